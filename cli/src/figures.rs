@@ -1,0 +1,208 @@
+//! Pictures the commands write: grey and colour PNGs, and small SVG line plots.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+use crate::cmd::{CliError, CmdResult};
+
+/// An 8-bit RGB picture in memory.
+#[derive(Clone, Debug)]
+pub struct Rgb {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// `width·height·3` bytes, row-major.
+    pub data: Vec<u8>,
+}
+
+impl Rgb {
+    /// A picture from a grey plane (stride = width).
+    pub fn from_gray(gray: &[u8], width: usize, height: usize) -> Self {
+        let mut data = Vec::with_capacity(width * height * 3);
+        for &g in &gray[..width * height] {
+            data.extend_from_slice(&[g, g, g]);
+        }
+        Rgb {
+            width,
+            height,
+            data,
+        }
+    }
+
+    /// Two pictures of equal height side by side with a gap.
+    pub fn side_by_side(a: &Rgb, b: &Rgb, gap: usize) -> Rgb {
+        let height = a.height.max(b.height);
+        let width = a.width + gap + b.width;
+        let mut out = Rgb {
+            width,
+            height,
+            data: vec![255; width * height * 3],
+        };
+        out.blit(a, 0, 0);
+        out.blit(b, a.width + gap, 0);
+        out
+    }
+
+    /// Copy `src` with its top-left corner at `(x0, y0)`.
+    pub fn blit(&mut self, src: &Rgb, x0: usize, y0: usize) {
+        for y in 0..src.height.min(self.height.saturating_sub(y0)) {
+            let w = src.width.min(self.width.saturating_sub(x0));
+            let d = ((y0 + y) * self.width + x0) * 3;
+            let s = y * src.width * 3;
+            self.data[d..d + w * 3].copy_from_slice(&src.data[s..s + w * 3]);
+        }
+    }
+
+    /// Write as PNG.
+    pub fn write_png(&self, path: &Path) -> CmdResult {
+        write_png(
+            path,
+            &self.data,
+            self.width,
+            self.height,
+            png::ColorType::Rgb,
+        )
+    }
+}
+
+fn write_png(path: &Path, data: &[u8], w: usize, h: usize, color: png::ColorType) -> CmdResult {
+    let err = |e: &dyn std::fmt::Display| CliError(format!("cannot write {}: {e}", path.display()));
+    if let Some(dir) = path.parent() {
+        if !dir.as_os_str().is_empty() {
+            std::fs::create_dir_all(dir).map_err(|e| err(&e))?;
+        }
+    }
+    let file = File::create(path).map_err(|e| err(&e))?;
+    let mut enc = png::Encoder::new(BufWriter::new(file), w as u32, h as u32);
+    enc.set_color(color);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut writer = enc.write_header().map_err(|e| err(&e))?;
+    writer.write_image_data(data).map_err(|e| err(&e))?;
+    writer.finish().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// A named series of `(x, y)` points for [`line_plot_svg`].
+pub struct Series<'a> {
+    /// Legend text.
+    pub name: &'a str,
+    /// CSS colour.
+    pub color: &'a str,
+    /// The points.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A simple SVG line plot with axes, ticks and a legend.
+pub fn line_plot_svg(title: &str, x_label: &str, y_label: &str, series: &[Series<'_>]) -> String {
+    let (w, h, ml, mr, mt, mb) = (720.0, 420.0, 70.0, 160.0, 40.0, 50.0);
+    let pts = series.iter().flat_map(|s| s.points.iter());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    if x0 > x1 {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    if (x1 - x0).abs() < 1e-12 {
+        x1 = x0 + 1.0;
+    }
+    if (y1 - y0).abs() < 1e-12 {
+        y1 = y0 + 1.0;
+    }
+    let pad = 0.05 * (y1 - y0);
+    let (y0, y1) = (y0 - pad, y1 + pad);
+    let px = |x: f64| ml + (x - x0) / (x1 - x0) * (w - ml - mr);
+    let py = |y: f64| h - mb - (y - y0) / (y1 - y0) * (h - mt - mb);
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{}\" y=\"22\" font-size=\"15\">{}</text>\n",
+        ml,
+        xml(title)
+    );
+    s += &format!(
+        "<line x1=\"{ml}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n<line x1=\"{ml}\" y1=\"{mt}\" x2=\"{ml}\" y2=\"{}\" stroke=\"black\"/>\n",
+        h - mb,
+        w - mr,
+        h - mb,
+        h - mb
+    );
+    for k in 0..=5 {
+        let xv = x0 + (x1 - x0) * k as f64 / 5.0;
+        let yv = y0 + (y1 - y0) * k as f64 / 5.0;
+        s += &format!(
+            "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n<text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{}</text>\n",
+            px(xv),
+            h - mb + 16.0,
+            tick(xv),
+            ml - 6.0,
+            py(yv) + 4.0,
+            tick(yv)
+        );
+    }
+    s += &format!(
+        "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n<text x=\"16\" y=\"{:.1}\" transform=\"rotate(-90 16 {:.1})\" text-anchor=\"middle\">{}</text>\n",
+        (ml + w - mr) / 2.0,
+        h - 12.0,
+        xml(x_label),
+        (mt + h - mb) / 2.0,
+        (mt + h - mb) / 2.0,
+        xml(y_label)
+    );
+    for (i, ser) in series.iter().enumerate() {
+        let path: Vec<String> = ser
+            .points
+            .iter()
+            .map(|&(x, y)| format!("{:.1},{:.1}", px(x), py(y)))
+            .collect();
+        s += &format!(
+            "<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\" points=\"{}\"/>\n",
+            ser.color,
+            path.join(" ")
+        );
+        let ly = mt + 18.0 * i as f64;
+        s += &format!(
+            "<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{}\" stroke-width=\"3\"/><text x=\"{}\" y=\"{}\">{}</text>\n",
+            w - mr + 10.0,
+            w - mr + 30.0,
+            ser.color,
+            w - mr + 35.0,
+            ly + 4.0,
+            xml(ser.name)
+        );
+    }
+    s += "</svg>\n";
+    s
+}
+
+fn tick(v: f64) -> String {
+    if v.abs() >= 100.0 {
+        format!("{v:.0}")
+    } else if v.abs() >= 1.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
+/// Escape text for XML.
+pub fn xml(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+/// Write a text file, creating its folder.
+pub fn write_text(path: &Path, text: &str) -> CmdResult {
+    if let Some(dir) = path.parent() {
+        if !dir.as_os_str().is_empty() {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| CliError(format!("cannot create {}: {e}", dir.display())))?;
+        }
+    }
+    std::fs::write(path, text)
+        .map_err(|e| CliError(format!("cannot write {}: {e}", path.display())))
+}

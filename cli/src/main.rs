@@ -1,0 +1,41 @@
+//! `grab`: offline tools, file formats, benchmarks, figures and the demo of the grab grasping stack.
+//!
+//! Every command prints JSON (or, for `grab demo` without `--json`, a readable account) on stdout
+//! and errors on stderr with a non-zero exit code.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod cmd;
+mod figures;
+
+/// grab — stereo object detection and grasp planning for the NAO robot.
+///
+/// `grab demo` runs the whole job on a simulated NAO with no hardware and no files.
+#[derive(Parser, Debug)]
+#[command(name = "grab", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the main job on the simulated NAO and write pictures of what happened.
+    Demo(cmd::demo::DemoArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Demo(args) => cmd::demo::run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("grab: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

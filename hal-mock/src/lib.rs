@@ -1,0 +1,37 @@
+//! # grab-hal-mock
+//!
+//! A deterministic simulated NAO behind the `grab-hal` traits. Same seed, same bytes: nothing here
+//! reads a wall clock; simulated time advances by one joint-bus period (12 ms) each time the bus is
+//! read, as a LoLA client waits for the next state on the robot.
+//!
+//! * the arm follows commanded positions within the NAO's joint limits and speed limits, the hand
+//!   opens and closes over 0.7 s ([`world`]);
+//! * the stereo camera serves 30 Hz pairs from a [`scene::SceneSource`] ([`sim::SimCamera`]);
+//! * [`faults::Faults`] injects dropped frames, stereo skew, bus timeouts and stale states.
+//!
+//! ```
+//! use grab_hal_mock::sim::{SimConfig, SimNao};
+//! use grab_hal::frame_loop::FrameLoop;
+//! use grab_core::controller::{Controller, FrameInput};
+//! use grab_core::robot::JointCommand;
+//!
+//! struct Hold;
+//! impl Controller for Hold {
+//!     fn step(&mut self, i: &FrameInput<'_>) -> JointCommand { JointCommand::hold(i.joints, 0.8) }
+//! }
+//! let sim = SimNao::new(SimConfig::default());
+//! let mut lp = FrameLoop::new(sim.camera(), sim.bus(), sim.clock());
+//! for _ in 0..10 {
+//!     lp.cycle(&mut Hold).unwrap();
+//! }
+//! assert_eq!(sim.time().as_micros(), 10 * 12_000);
+//! assert!(lp.stats().frames >= 3);
+//! ```
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod faults;
+pub mod rng;
+pub mod scene;
+pub mod sim;
+pub mod world;
