@@ -7,8 +7,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-mod cmd;
-mod figures;
+use grab_cli::cmd;
 
 /// grab — stereo object detection and grasp planning for the NAO robot.
 ///
@@ -24,12 +23,15 @@ struct Cli {
 enum Command {
     /// Run the main job on the simulated NAO and write pictures of what happened.
     Demo(cmd::demo::DemoArgs),
+    /// Time every stage with its peer and its limit in one run.
+    Bench(cmd::bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(&args),
+        Command::Bench(args) => cmd::bench::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,5 +1,6 @@
 //! One module per `grab` subcommand.
 
+pub mod bench;
 pub mod demo;
 
 /// The error type of every command: a message for the user.

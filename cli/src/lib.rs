@@ -1,0 +1,8 @@
+//! The library behind the `grab` command: subcommands, file formats, figures and benchmarks.
+//!
+//! The binary (`src/main.rs`) only parses arguments and dispatches to [`cmd`].
+#![forbid(unsafe_code)]
+
+pub mod bench;
+pub mod cmd;
+pub mod figures;
