@@ -55,6 +55,37 @@ impl Rgb {
         }
     }
 
+    /// Set one pixel, ignoring points outside.
+    pub fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
+            let i = (y as usize * self.width + x as usize) * 3;
+            self.data[i..i + 3].copy_from_slice(&c);
+        }
+    }
+
+    /// A filled square of side `2r+1` around `(x, y)`.
+    pub fn dot(&mut self, x: f32, y: f32, r: i64, c: [u8; 3]) {
+        let (cx, cy) = (x.round() as i64, y.round() as i64);
+        for dy in -r..=r {
+            for dx in -r..=r {
+                self.put(cx + dx, cy + dy, c);
+            }
+        }
+    }
+
+    /// A straight line.
+    pub fn line(&mut self, x0: f32, y0: f32, x1: f32, y1: f32, c: [u8; 3]) {
+        let n = (x1 - x0).abs().max((y1 - y0).abs()).ceil().clamp(1.0, 1e5) as i64;
+        for k in 0..=n {
+            let t = k as f32 / n as f32;
+            self.put(
+                (x0 + t * (x1 - x0)).round() as i64,
+                (y0 + t * (y1 - y0)).round() as i64,
+                c,
+            );
+        }
+    }
+
     /// Write as PNG.
     pub fn write_png(&self, path: &Path) -> CmdResult {
         write_png(

@@ -6,3 +6,4 @@
 pub mod bench;
 pub mod cmd;
 pub mod figures;
+pub mod formats;

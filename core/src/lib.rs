@@ -25,6 +25,7 @@
 #![warn(missing_docs)]
 
 pub mod controller;
+pub mod geometry;
 pub mod image;
 pub mod joints;
 pub mod motion;

@@ -109,8 +109,11 @@ mod tests {
 
     #[test]
     fn nan_keeps_previous() {
-        let prev = JointCommand::zeroed();
-        let mut cmd = JointCommand::zeroed();
+        let mut prev = JointCommand::zeroed();
+        for i in 0..JOINT_COUNT {
+            prev.position[i] = 0.0f32.clamp(POSITION_LIMITS[i].0, POSITION_LIMITS[i].1);
+        }
+        let mut cmd = prev;
         cmd.position[3] = f32::NAN;
         cmd.stiffness[3] = f32::NAN;
         let r = limit_command(&prev, &mut cmd, 0.01);
