@@ -31,3 +31,4 @@ pub mod joints;
 pub mod motion;
 pub mod robot;
 pub mod time;
+pub mod vision;
