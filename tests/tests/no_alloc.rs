@@ -67,3 +67,27 @@ fn controller_cycle_and_limiter_do_not_allocate() {
     });
     assert_eq!(n, 0, "the core allocated {n} times in 500 cycles");
 }
+
+/// The whole generic frame loop (hal) over the simulated NAO, after its buffers exist: no
+/// allocation per cycle, with faults switched on.
+#[test]
+fn frame_loop_cycles_do_not_allocate() {
+    use grab_hal::frame_loop::FrameLoop;
+    use grab_hal_mock::faults::Faults;
+    use grab_hal_mock::sim::{SimConfig, SimNao};
+    let sim = SimNao::new(SimConfig {
+        width: 64,
+        height: 48,
+        faults: Faults::rough(),
+        ..SimConfig::default()
+    });
+    let mut controller = PostureController::new(Arm::Right, &SCRIPT, 0.5);
+    let mut lp = FrameLoop::new(sim.camera(), sim.bus(), sim.clock());
+    let _ = lp.cycle(&mut controller);
+    let ((), n) = count_allocations(|| {
+        for _ in 0..500 {
+            let _ = lp.cycle(&mut controller);
+        }
+    });
+    assert_eq!(n, 0, "the frame loop allocated {n} times in 500 cycles");
+}
