@@ -24,11 +24,15 @@
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
+#[cfg(test)]
+extern crate std;
+
 pub mod controller;
 pub mod geometry;
 pub mod image;
 pub mod joints;
 pub mod motion;
+pub mod plan;
 pub mod robot;
 pub mod time;
 pub mod vision;

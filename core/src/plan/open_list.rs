@@ -1,0 +1,198 @@
+//! A bounded priority queue for A*: a binary min-heap in fixed storage that, when full, drops
+//! its worst entry (or the new one, if that is worse) instead of failing, and remembers the best
+//! key it ever dropped — so the planner can still say whether its answer is provably optimal.
+
+use heapless::Vec;
+
+/// What [`OpenList::push`] did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Pushed<T> {
+    /// Stored; nothing was dropped.
+    Stored,
+    /// Stored, and the worst entry (key, item) was dropped to make room.
+    Evicted(f32, T),
+    /// The list was full and the new entry was the worst: it was dropped.
+    Rejected,
+}
+
+/// A bounded min-heap of `(key, item)` with capacity `N`.
+///
+/// ```
+/// use grab_core::plan::open_list::{OpenList, Pushed};
+/// let mut open: OpenList<u32, 2> = OpenList::new();
+/// assert_eq!(open.push(3.0, 30), Pushed::Stored);
+/// assert_eq!(open.push(1.0, 10), Pushed::Stored);
+/// assert_eq!(open.push(2.0, 20), Pushed::Evicted(3.0, 30)); // full: the worst goes
+/// assert_eq!(open.push(9.0, 90), Pushed::Rejected);
+/// assert_eq!(open.best_dropped(), Some(3.0)); // the best key ever dropped
+/// assert_eq!(open.pop(), Some((1.0, 10)));
+/// assert_eq!(open.pop(), Some((2.0, 20)));
+/// assert_eq!(open.pop(), None);
+/// ```
+#[derive(Clone, Debug)]
+pub struct OpenList<T: Copy, const N: usize> {
+    heap: Vec<(f32, T), N>,
+    best_dropped: Option<f32>,
+}
+
+impl<T: Copy, const N: usize> Default for OpenList<T, N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<T: Copy, const N: usize> OpenList<T, N> {
+    /// An empty list.
+    pub const fn new() -> Self {
+        OpenList {
+            heap: Vec::new(),
+            best_dropped: None,
+        }
+    }
+
+    /// Remove everything and forget dropped keys.
+    pub fn clear(&mut self) {
+        self.heap.clear();
+        self.best_dropped = None;
+    }
+
+    /// Number of entries.
+    pub fn len(&self) -> usize {
+        self.heap.len()
+    }
+
+    /// Whether empty.
+    pub fn is_empty(&self) -> bool {
+        self.heap.is_empty()
+    }
+
+    /// The smallest key ever dropped because the list was full (`None` if nothing was dropped).
+    pub fn best_dropped(&self) -> Option<f32> {
+        self.best_dropped
+    }
+
+    /// The smallest key, without removing it.
+    pub fn peek_key(&self) -> Option<f32> {
+        self.heap.first().map(|e| e.0)
+    }
+
+    /// Insert. NaN keys are treated as +∞.
+    pub fn push(&mut self, key: f32, item: T) -> Pushed<T> {
+        let key = if key.is_nan() { f32::INFINITY } else { key };
+        match self.heap.push((key, item)) {
+            Ok(()) => {
+                let last = self.heap.len() - 1;
+                self.sift_up(last);
+                Pushed::Stored
+            }
+            Err(entry) => {
+                // Full: the worst entry is a leaf.
+                let n = self.heap.len();
+                let mut worst = n / 2;
+                for i in n / 2..n {
+                    if self.heap[i].0 > self.heap[worst].0 {
+                        worst = i;
+                    }
+                }
+                if n == 0 || entry.0 >= self.heap[worst].0 {
+                    self.note_dropped(entry.0);
+                    return Pushed::Rejected;
+                }
+                let old = self.heap[worst];
+                self.note_dropped(old.0);
+                self.heap[worst] = entry;
+                self.sift_up(worst);
+                Pushed::Evicted(old.0, old.1)
+            }
+        }
+    }
+
+    /// Remove and return the entry with the smallest key.
+    pub fn pop(&mut self) -> Option<(f32, T)> {
+        let n = self.heap.len();
+        if n == 0 {
+            return None;
+        }
+        self.heap.swap(0, n - 1);
+        let top = self.heap.pop();
+        self.sift_down(0);
+        top
+    }
+
+    fn note_dropped(&mut self, key: f32) {
+        self.best_dropped = Some(match self.best_dropped {
+            Some(k) => k.min(key),
+            None => key,
+        });
+    }
+
+    fn sift_up(&mut self, mut i: usize) {
+        while i > 0 {
+            let p = (i - 1) / 2;
+            if self.heap[i].0 < self.heap[p].0 {
+                self.heap.swap(i, p);
+                i = p;
+            } else {
+                break;
+            }
+        }
+    }
+
+    fn sift_down(&mut self, mut i: usize) {
+        let n = self.heap.len();
+        loop {
+            let (l, r) = (2 * i + 1, 2 * i + 2);
+            let mut m = i;
+            if l < n && self.heap[l].0 < self.heap[m].0 {
+                m = l;
+            }
+            if r < n && self.heap[r].0 < self.heap[m].0 {
+                m = r;
+            }
+            if m == i {
+                break;
+            }
+            self.heap.swap(i, m);
+            i = m;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Against a model: the list keeps exactly the N smallest keys seen and pops them in order.
+        #[test]
+        fn keeps_the_smallest(keys in proptest::collection::vec(0u16..1000, 0..200)) {
+            let mut open: OpenList<usize, 16> = OpenList::new();
+            for (i, k) in keys.iter().enumerate() {
+                open.push(*k as f32, i);
+            }
+            let mut sorted: std::vec::Vec<u16> = keys.clone();
+            sorted.sort();
+            let kept: std::vec::Vec<f32> = sorted.iter().take(16).map(|k| *k as f32).collect();
+            let mut popped = std::vec::Vec::new();
+            while let Some((k, _)) = open.pop() {
+                popped.push(k);
+            }
+            prop_assert_eq!(popped, kept);
+            if keys.len() > 16 {
+                prop_assert_eq!(open.best_dropped(), Some(sorted[16] as f32));
+            } else {
+                prop_assert_eq!(open.best_dropped(), None);
+            }
+        }
+    }
+
+    #[test]
+    fn nan_is_last() {
+        let mut open: OpenList<u8, 4> = OpenList::new();
+        open.push(f32::NAN, 1);
+        open.push(5.0, 2);
+        assert_eq!(open.pop(), Some((5.0, 2)));
+        assert_eq!(open.pop().map(|e| e.1), Some(1));
+    }
+}
