@@ -101,7 +101,7 @@ pub fn finger_hits(finger: &Segment, finger_radius: f32, cylinder: &Cylinder) ->
     let (d2, _, _) = segment_distance_sq(finger, &cylinder.axis);
     let r = finger_radius + cylinder.radius;
     // NaN input compares false here: treat it as a collision, the safe answer.
-    !(d2 >= r * r)
+    d2.is_nan() || d2 < r * r
 }
 
 #[cfg(test)]
