@@ -1,0 +1,517 @@
+//! The bounded, allocation-free A* planner through the cells of the reachability map (paper IV.D).
+//!
+//! **Graph.** Nodes are the map's cells (26-connected). Each cell gets one lower-arm direction
+//! `d(x)`: the cell's reachable direction nearest to a reference that blends the grasp direction
+//! into the hand's current direction by progress along the way (so `d(x)` depends on the cell
+//! only, which keeps the search a proper graph search). A cell is usable only if it has such a
+//! direction and the open hand's fingers placed at the cell centre with that direction collide
+//! with no obstacle; an edge is usable only if its two directions differ by at most
+//! [`PlannerParams::max_turn`].
+//!
+//! **Costs.** Edge cost (9): `f_c0·|x_k − x_{k−1}| + f_c1·|d(x_k) − d(x_{k−1})|`; heuristic (6):
+//! `f_h0·|x − x_goal| + f_h1·|d(x) − d(x_goal)|` (chord lengths of unit directions). With
+//! `f_h0 ≤ f_c0` and `f_h1 ≤ f_c1` the heuristic is consistent (triangle inequality), and the answer
+//! is optimal unless the bounded open list had to drop a node that could have been better.
+//!
+//! **Direction of search.** As in the paper, from the selected grasp (start) to the current hand
+//! cell (goal); the waypoints come out in the order the hand moves: hand first, grasp last.
+
+use glam::Vec3;
+use heapless::Vec;
+
+use super::collision::{finger_hits, Cylinder, Segment};
+use super::open_list::{OpenList, Pushed};
+use super::spline::Waypoint;
+
+/// Index of a cell: `x + nx·(y + ny·z)`.
+pub type CellId = u32;
+
+/// The cell space the planner searches: the reachability map seen from one shoulder position.
+pub trait CellSpace {
+    /// Cells along x, y, z.
+    fn dims(&self) -> [u32; 3];
+    /// Centre of a cell in the planning frame (torso frame).
+    fn center(&self, cell: [u32; 3]) -> Vec3;
+    /// The cell containing a point, if inside the space.
+    fn cell_of(&self, p: Vec3) -> Option<[u32; 3]>;
+    /// The reachable lower-arm direction of `cell` nearest to `wanted` (unit), if any lies within
+    /// `max_angle` radians of it.
+    fn nearest_direction(&self, cell: [u32; 3], wanted: Vec3, max_angle: f32) -> Option<Vec3>;
+}
+
+/// The open hand's finger segments in the wrist frame (after WristYaw), from `shared/NAO.md`:
+/// two fingers of three 14.36 mm phalanges and a thumb of two 12.36 mm phalanges, modelled
+/// straight (hand open).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HandModel {
+    /// Finger segments in the wrist frame.
+    pub fingers: [Segment; 3],
+    /// Radius of a finger, m.
+    pub finger_radius: f32,
+    /// The palm point in the wrist frame.
+    pub palm_in_wrist: Vec3,
+}
+
+impl HandModel {
+    /// The NAO's open hand.
+    pub fn nao_open() -> Self {
+        let finger = |y: f32| Segment {
+            a: Vec3::new(0.06907, y, -0.00304),
+            b: Vec3::new(0.06907 + 3.0 * 0.01436, y, -0.00304),
+        };
+        // The open thumb points forward and away from the palm (about 25° down).
+        let (c, s) = (0.906_307_8, -0.422_618_3);
+        let thumb_base = Vec3::new(0.04895, 0.0, -0.02638);
+        HandModel {
+            fingers: [
+                finger(0.01157),
+                finger(-0.01157),
+                Segment {
+                    a: thumb_base,
+                    b: thumb_base + Vec3::new(c, 0.0, s) * (2.0 * 0.01236),
+                },
+            ],
+            finger_radius: 0.007,
+            palm_in_wrist: Vec3::new(0.05775, 0.0, -0.01231),
+        }
+    }
+
+    /// The wrist frame's axes for a lower-arm direction `dir` and a wanted hand "up" (the wrist
+    /// frame's z axis as close to `up` as the forearm allows): returns (x, y, z).
+    pub fn wrist_axes(dir: Vec3, up: Vec3) -> (Vec3, Vec3, Vec3) {
+        let x = dir.normalize_or(Vec3::X);
+        let mut z = up - x * up.dot(x);
+        if z.length_squared() < 1e-8 {
+            let alt = if x.z.abs() < 0.9 { Vec3::Z } else { Vec3::Y };
+            z = alt - x * alt.dot(x);
+        }
+        let z = z.normalize();
+        (x, z.cross(x), z)
+    }
+
+    /// Whether the hand with its palm at `palm` and lower-arm direction `dir` touches an obstacle.
+    pub fn collides(&self, palm: Vec3, dir: Vec3, up: Vec3, obstacles: &[Cylinder]) -> bool {
+        let (x, y, z) = Self::wrist_axes(dir, up);
+        let to_torso = |p: Vec3| x * p.x + y * p.y + z * p.z;
+        let origin = palm - to_torso(self.palm_in_wrist);
+        self.fingers.iter().any(|f| {
+            let seg = Segment {
+                a: origin + to_torso(f.a),
+                b: origin + to_torso(f.b),
+            };
+            obstacles
+                .iter()
+                .any(|c| finger_hits(&seg, self.finger_radius, c))
+        })
+    }
+}
+
+/// The four factors of the paper's Table I and the search limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlannerParams {
+    /// `f_c0`: weight of distance in the cost.
+    pub f_c0: f32,
+    /// `f_c1`: weight of direction change in the cost.
+    pub f_c1: f32,
+    /// `f_h0`: weight of distance in the heuristic.
+    pub f_h0: f32,
+    /// `f_h1`: weight of direction difference in the heuristic.
+    pub f_h1: f32,
+    /// Largest change of lower-arm direction between neighbouring waypoints, rad.
+    pub max_turn: f32,
+    /// Largest angle between a cell's direction and its reference, rad.
+    pub max_deviation: f32,
+    /// Node expansions before giving up.
+    pub max_expansions: u32,
+    /// The hand's wanted "up" (wrist z axis), torso frame.
+    pub hand_up: Vec3,
+}
+
+impl PlannerParams {
+    /// Table I, row 1: admissible, prefers homogeneous directions (`1, 0.5, 1, 0.5`).
+    pub const TABLE_I_1: (f32, f32, f32, f32) = (1.0, 0.5, 1.0, 0.5);
+    /// Table I, row 2: admissible, distances only (`1, 0, 1, 0`).
+    pub const TABLE_I_2: (f32, f32, f32, f32) = (1.0, 0.0, 1.0, 0.0);
+    /// Table I, row 3: greedy, distance and direction (`0, 0, 1, 1`).
+    pub const TABLE_I_3: (f32, f32, f32, f32) = (0.0, 0.0, 1.0, 1.0);
+    /// Table I, row 4: greedy, distance only (`0, 0, 1, 0`).
+    pub const TABLE_I_4: (f32, f32, f32, f32) = (0.0, 0.0, 1.0, 0.0);
+
+    /// Parameters with the given factors and default limits.
+    pub fn with_factors((f_c0, f_c1, f_h0, f_h1): (f32, f32, f32, f32)) -> Self {
+        PlannerParams {
+            f_c0,
+            f_c1,
+            f_h0,
+            f_h1,
+            ..Self::default()
+        }
+    }
+
+    /// Whether the heuristic never overestimates (then a found path is optimal unless nodes were dropped).
+    pub fn is_admissible(&self) -> bool {
+        self.f_h0 <= self.f_c0 && self.f_h1 <= self.f_c1
+    }
+}
+
+impl Default for PlannerParams {
+    /// Table I row 1, 25° per step, 40° deviation, 20 000 expansions, hand up = torso z.
+    fn default() -> Self {
+        PlannerParams {
+            f_c0: 1.0,
+            f_c1: 0.5,
+            f_h0: 1.0,
+            f_h1: 0.5,
+            max_turn: 25f32.to_radians(),
+            max_deviation: 40f32.to_radians(),
+            max_expansions: 20_000,
+            hand_up: Vec3::Z,
+        }
+    }
+}
+
+/// Why planning could not start.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlanError {
+    /// The cell space has more cells than the storage holds.
+    StorageTooSmall {
+        /// Cells in the space.
+        cells: u32,
+        /// Cells the storage holds.
+        capacity: u32,
+    },
+    /// The start (grasp) lies outside the cell space.
+    StartOutside,
+    /// The goal (hand) lies outside the cell space.
+    GoalOutside,
+    /// A position or direction is NaN or infinite, or a direction is zero.
+    NotFinite,
+}
+
+/// How a search ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlanStatus {
+    /// A path was found; `optimal` says whether it is provably optimal for the parameters.
+    Found {
+        /// Provably optimal (admissible parameters, and no dropped node could have been better).
+        optimal: bool,
+    },
+    /// No path: `proven` when the whole reachable graph was searched, otherwise the budget or the
+    /// open list's capacity ran out.
+    NoPath {
+        /// The graph holds no path.
+        proven: bool,
+    },
+}
+
+/// The result of [`Planner::plan`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanReport {
+    /// How it ended.
+    pub status: PlanStatus,
+    /// Path cost (9) (0 if no path).
+    pub cost: f32,
+    /// Nodes expanded.
+    pub expanded: u32,
+    /// Cells whose usability was evaluated (direction lookup and finger collision check).
+    pub evaluated: u32,
+    /// Nodes dropped because the open list was full.
+    pub dropped: u32,
+}
+
+/// A bitset over `64·W` cells.
+#[derive(Clone, Debug)]
+pub struct BitSet<const W: usize> {
+    words: [u64; W],
+}
+
+impl<const W: usize> BitSet<W> {
+    /// All clear.
+    pub const fn new() -> Self {
+        BitSet { words: [0; W] }
+    }
+    /// Clear all.
+    pub fn clear(&mut self) {
+        self.words = [0; W];
+    }
+    /// Bit `i` (false beyond the capacity).
+    pub fn get(&self, i: u32) -> bool {
+        let (w, b) = ((i / 64) as usize, i % 64);
+        w < W && self.words[w] & (1 << b) != 0
+    }
+    /// Set bit `i` (ignored beyond the capacity).
+    pub fn set(&mut self, i: u32) {
+        let (w, b) = ((i / 64) as usize, i % 64);
+        if w < W {
+            self.words[w] |= 1 << b;
+        }
+    }
+    /// Bits held.
+    pub const fn capacity() -> u32 {
+        (W * 64) as u32
+    }
+}
+
+impl<const W: usize> Default for BitSet<W> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+const NO_PARENT: u32 = u32::MAX;
+
+/// The lower-arm direction a cell gets in the plan of `request`, or `None` if the cell is not
+/// usable: no reachable direction near its reference (the grasp direction blended into the hand's
+/// by progress), or the open hand there touches an obstacle. Depends on the cell only.
+pub fn usable_direction<S: CellSpace>(
+    space: &S,
+    request: &PlanRequest<'_>,
+    cell: [u32; 3],
+) -> Option<Vec3> {
+    let x = space.center(cell);
+    let x_start = space.center(space.cell_of(request.grasp.palm)?);
+    let x_goal = space.center(space.cell_of(request.hand.palm)?);
+    let (d_start, d_goal) = (
+        request.grasp.dir.normalize_or(Vec3::X),
+        request.hand.dir.normalize_or(Vec3::X),
+    );
+    let (a, b) = ((x - x_start).length(), (x - x_goal).length());
+    let lambda = if a + b > 0.0 { a / (a + b) } else { 0.0 };
+    let reference = (d_start * (1.0 - lambda) + d_goal * lambda).normalize_or(d_start);
+    let d = space.nearest_direction(cell, reference, request.params.max_deviation)?;
+    if request
+        .hand_model
+        .collides(x, d, request.params.hand_up, request.obstacles)
+    {
+        None
+    } else {
+        Some(d)
+    }
+}
+
+/// The planner with its caller-provided fixed storage: up to `C` cells (`W = ⌈C/64⌉` words of
+/// bitset) and an open list of `OPEN` entries. It is large (about 30 bytes per cell): keep it in a
+/// `static` or a long-lived struct, not on a small stack.
+pub struct Planner<const C: usize, const W: usize, const OPEN: usize> {
+    closed: BitSet<W>,
+    evaluated: BitSet<W>,
+    usable: BitSet<W>,
+    g: [f32; C],
+    parent: [u32; C],
+    dir: [Vec3; C],
+    open: OpenList<(u32, f32), OPEN>,
+}
+
+impl<const C: usize, const W: usize, const OPEN: usize> Default for Planner<C, W, OPEN> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// One planning request.
+#[derive(Clone, Copy, Debug)]
+pub struct PlanRequest<'a> {
+    /// The grasp: palm point and lower-arm direction (the search's start).
+    pub grasp: Waypoint,
+    /// The hand now (the search's goal).
+    pub hand: Waypoint,
+    /// Cylinders the fingers must not touch.
+    pub obstacles: &'a [Cylinder],
+    /// The hand model.
+    pub hand_model: &'a HandModel,
+    /// Factors and limits.
+    pub params: &'a PlannerParams,
+}
+
+impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
+    /// Empty storage.
+    pub fn new() -> Self {
+        Planner {
+            closed: BitSet::new(),
+            evaluated: BitSet::new(),
+            usable: BitSet::new(),
+            g: [f32::INFINITY; C],
+            parent: [NO_PARENT; C],
+            dir: [Vec3::ZERO; C],
+            open: OpenList::new(),
+        }
+    }
+
+    /// Plan from `request.grasp` to `request.hand` through `space`; the waypoints (hand first,
+    /// grasp last) go into `path`. If `path` is too short for the found path, the report says Found
+    /// but `path` holds only the first `P` waypoints — size it for the space's diameter.
+    pub fn plan<S: CellSpace, const P: usize>(
+        &mut self,
+        space: &S,
+        request: &PlanRequest<'_>,
+        path: &mut Vec<Waypoint, P>,
+    ) -> Result<PlanReport, PlanError> {
+        path.clear();
+        let [nx, ny, nz] = space.dims();
+        let cells = nx.saturating_mul(ny).saturating_mul(nz);
+        let capacity = (C as u32).min(BitSet::<W>::capacity());
+        if cells > capacity || nx == 0 || ny == 0 || nz == 0 {
+            return Err(PlanError::StorageTooSmall { cells, capacity });
+        }
+        let g_ok = |w: &Waypoint| {
+            w.palm.is_finite() && w.dir.is_finite() && w.dir.length_squared() > 1e-12
+        };
+        if !g_ok(&request.grasp) || !g_ok(&request.hand) {
+            return Err(PlanError::NotFinite);
+        }
+        let p = request.params;
+        let start_c = space
+            .cell_of(request.grasp.palm)
+            .ok_or(PlanError::StartOutside)?;
+        let goal_c = space
+            .cell_of(request.hand.palm)
+            .ok_or(PlanError::GoalOutside)?;
+        let id = |c: [u32; 3]| c[0] + nx * (c[1] + ny * c[2]);
+        let unid = |i: u32| [i % nx, (i / nx) % ny, i / (nx * ny)];
+        let (start, goal) = (id(start_c), id(goal_c));
+        let (d_start, d_goal) = (request.grasp.dir.normalize(), request.hand.dir.normalize());
+
+        self.closed.clear();
+        self.evaluated.clear();
+        self.usable.clear();
+        self.open.clear();
+        for i in 0..cells as usize {
+            self.g[i] = f32::INFINITY;
+            self.parent[i] = NO_PARENT;
+        }
+        let mut report = PlanReport {
+            status: PlanStatus::NoPath { proven: false },
+            cost: 0.0,
+            expanded: 0,
+            evaluated: 0,
+            dropped: 0,
+        };
+        // The two ends are where the hand is and where the grasp is: usable by definition.
+        for (c, d) in [(start, d_start), (goal, d_goal)] {
+            self.evaluated.set(c);
+            self.usable.set(c);
+            self.dir[c as usize] = d;
+        }
+        let x_goal = space.center(goal_c);
+        let x_start = space.center(start_c);
+        let h = |x: Vec3, d: Vec3| p.f_h0 * (x - x_goal).length() + p.f_h1 * (d - d_goal).length();
+        let cos_turn = libm::cosf(p.max_turn);
+        self.g[start as usize] = 0.0;
+        self.open.push(h(x_start, d_start), (start, 0.0));
+        while let Some((_, (cell, g_at_push))) = self.open.pop() {
+            if self.closed.get(cell) || g_at_push > self.g[cell as usize] {
+                continue; // a stale duplicate
+            }
+            if cell == goal {
+                report.cost = self.g[cell as usize];
+                let optimal =
+                    p.is_admissible() && self.open.best_dropped().is_none_or(|k| report.cost <= k);
+                report.status = PlanStatus::Found { optimal };
+                self.write_path(space, request, goal, start, unid, path);
+                return Ok(report);
+            }
+            if report.expanded >= p.max_expansions {
+                return Ok(report);
+            }
+            self.closed.set(cell);
+            report.expanded += 1;
+            let c = unid(cell);
+            let (x_c, d_c) = (space.center(c), self.dir[cell as usize]);
+            for dz in -1i32..=1 {
+                for dy in -1i32..=1 {
+                    for dx in -1i32..=1 {
+                        if dx == 0 && dy == 0 && dz == 0 {
+                            continue;
+                        }
+                        let n = [c[0] as i32 + dx, c[1] as i32 + dy, c[2] as i32 + dz];
+                        if n[0] < 0
+                            || n[1] < 0
+                            || n[2] < 0
+                            || n[0] >= nx as i32
+                            || n[1] >= ny as i32
+                            || n[2] >= nz as i32
+                        {
+                            continue;
+                        }
+                        let nc = [n[0] as u32, n[1] as u32, n[2] as u32];
+                        let ni = id(nc);
+                        if self.closed.get(ni) {
+                            continue;
+                        }
+                        let x_n = space.center(nc);
+                        if !self.evaluated.get(ni) {
+                            self.evaluated.set(ni);
+                            report.evaluated += 1;
+                            if let Some(d) = usable_direction(space, request, nc) {
+                                self.usable.set(ni);
+                                self.dir[ni as usize] = d;
+                            }
+                        }
+                        if !self.usable.get(ni) {
+                            continue;
+                        }
+                        let d_n = self.dir[ni as usize];
+                        if d_n.dot(d_c) < cos_turn {
+                            continue;
+                        }
+                        let g_new = self.g[cell as usize]
+                            + p.f_c0 * (x_n - x_c).length()
+                            + p.f_c1 * (d_n - d_c).length();
+                        if g_new < self.g[ni as usize] {
+                            self.g[ni as usize] = g_new;
+                            self.parent[ni as usize] = cell;
+                            match self.open.push(g_new + h(x_n, d_n), (ni, g_new)) {
+                                Pushed::Stored => {}
+                                Pushed::Evicted(..) | Pushed::Rejected => report.dropped += 1,
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        report.status = PlanStatus::NoPath {
+            proven: report.dropped == 0,
+        };
+        Ok(report)
+    }
+
+    fn write_path<S: CellSpace, const P: usize>(
+        &self,
+        space: &S,
+        request: &PlanRequest<'_>,
+        goal: u32,
+        start: u32,
+        unid: impl Fn(u32) -> [u32; 3],
+        path: &mut Vec<Waypoint, P>,
+    ) {
+        // Parents point from the goal (hand) back toward the start (grasp): that is the order of motion.
+        let mut cell = goal;
+        let mut guard = 0usize;
+        loop {
+            let palm = if cell == goal {
+                request.hand.palm
+            } else if cell == start {
+                request.grasp.palm
+            } else {
+                space.center(unid(cell))
+            };
+            if path
+                .push(Waypoint {
+                    palm,
+                    dir: self.dir[cell as usize],
+                })
+                .is_err()
+            {
+                return;
+            }
+            if cell == start {
+                return;
+            }
+            cell = self.parent[cell as usize];
+            guard += 1;
+            if cell == NO_PARENT || guard > C {
+                return;
+            }
+        }
+    }
+}
