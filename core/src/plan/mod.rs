@@ -5,3 +5,4 @@ pub mod astar;
 pub mod collision;
 pub mod open_list;
 pub mod spline;
+pub mod trajectory;

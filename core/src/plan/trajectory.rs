@@ -1,0 +1,170 @@
+//! The trajectory-following motion engine: a Bezier path sampled at the motion rate, each sample
+//! turned into arm joints by inverse kinematics, with the path's speed lowered wherever a joint
+//! would exceed its speed limit.
+
+use glam::Vec3;
+
+use super::spline::{BezierPath, Waypoint};
+use crate::joints::Arm;
+
+/// Inverse kinematics as the motion engine needs it: palm point and lower-arm direction (torso
+/// frame) to the five arm joints, preferring the solution nearest `near`, within joint limits.
+pub trait ArmSolver {
+    /// Joints (ShoulderPitch, ShoulderRoll, ElbowYaw, ElbowRoll, WristYaw), or `None` if unreachable.
+    fn solve(&self, arm: Arm, target: &Waypoint, near: &[f32; 5]) -> Option<[f32; 5]>;
+}
+
+/// Limits of a trajectory.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MotionLimits {
+    /// Largest palm speed, m/s.
+    pub max_palm_speed: f32,
+    /// Largest joint speed as a fraction of each joint's speed limit.
+    pub speed_fraction: f32,
+    /// Motion period, s (LoLA: 0.012).
+    pub dt: f32,
+}
+
+impl Default for MotionLimits {
+    /// 0.15 m/s, 50 % of the joint speed limits, 12 ms.
+    fn default() -> Self {
+        MotionLimits {
+            max_palm_speed: 0.15,
+            speed_fraction: 0.5,
+            dt: 0.012,
+        }
+    }
+}
+
+/// Why a trajectory step failed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TrajectoryError {
+    /// No inverse-kinematics solution at path parameter `u`.
+    Unreachable {
+        /// Where on the path.
+        u: f32,
+    },
+    /// The path could not advance within the joint speed limits (a singular or folded pose).
+    Stalled {
+        /// Where on the path.
+        u: f32,
+    },
+}
+
+/// Follows a path one motion period at a time.
+///
+/// ```
+/// use grab_core::plan::spline::{BezierPath, Waypoint};
+/// use grab_core::plan::trajectory::{ArmSolver, MotionLimits, TrajectoryFollower};
+/// use grab_core::joints::Arm;
+/// use glam::Vec3;
+/// /// A toy arm whose "joints" are the palm coordinates (enough to show the follower).
+/// struct Toy;
+/// impl ArmSolver for Toy {
+///     fn solve(&self, _: Arm, t: &Waypoint, _: &[f32; 5]) -> Option<[f32; 5]> {
+///         Some([t.palm.x, t.palm.y, t.palm.z, 0.0, 0.0])
+///     }
+/// }
+/// let wp = |x| Waypoint { palm: Vec3::new(x, 0.0, 0.0), dir: Vec3::X };
+/// let path: BezierPath<4> = BezierPath::from_waypoints(&[wp(0.0), wp(0.1)]).unwrap();
+/// let mut f = TrajectoryFollower::new(Arm::Left, MotionLimits::default(), [0.0; 5]);
+/// let mut steps = 0;
+/// while !f.is_done(&path) {
+///     f.step(&path, &Toy).unwrap();
+///     steps += 1;
+/// }
+/// assert!((f.joints()[0] - 0.1).abs() < 1e-6);
+/// assert!(steps as f32 * 0.012 >= 0.1 / 0.15); // never faster than 0.15 m/s
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrajectoryFollower {
+    arm: Arm,
+    limits: MotionLimits,
+    u: f32,
+    joints: [f32; 5],
+}
+
+impl TrajectoryFollower {
+    /// Start at the beginning of a path with the arm at `joints`.
+    pub fn new(arm: Arm, limits: MotionLimits, joints: [f32; 5]) -> Self {
+        TrajectoryFollower {
+            arm,
+            limits,
+            u: 0.0,
+            joints,
+        }
+    }
+
+    /// Where on the path (knot parameter).
+    pub fn u(&self) -> f32 {
+        self.u
+    }
+
+    /// The joints of the last step.
+    pub fn joints(&self) -> [f32; 5] {
+        self.joints
+    }
+
+    /// Whether the end of `path` has been reached.
+    pub fn is_done<const N: usize>(&self, path: &BezierPath<N>) -> bool {
+        self.u >= path.total()
+    }
+
+    /// Continue on a new path (after re-planning) from its start, keeping the current joints.
+    pub fn restart(&mut self) {
+        self.u = 0.0;
+    }
+
+    /// Advance one motion period and return the joints to command.
+    pub fn step<const N: usize, S: ArmSolver>(
+        &mut self,
+        path: &BezierPath<N>,
+        solver: &S,
+    ) -> Result<[f32; 5], TrajectoryError> {
+        if self.is_done(path) {
+            return Ok(self.joints);
+        }
+        let (here, rate) = path.eval(self.u);
+        let max_step = self.limits.max_palm_speed * self.limits.dt;
+        // First guess from the palm's rate; near the ends (rate → 0) a small floor step.
+        let floor = (path.total() * 1e-3).max(1e-6);
+        let mut du = if rate.length() > 1e-9 {
+            (max_step / rate.length()).max(floor)
+        } else {
+            floor
+        };
+        let speed_limits = self
+            .arm
+            .joints()
+            .map(|j| j.max_speed() * self.limits.speed_fraction * self.limits.dt);
+        for _ in 0..16 {
+            let u_next = (self.u + du).min(path.total());
+            let (target, _) = path.eval(u_next);
+            // Palm speed and joint speeds are both checked on the actual step, then the step shrinks.
+            if (target.palm - here.palm).length() > max_step * 1.0001 {
+                du *= 0.5;
+                continue;
+            }
+            let q = solver
+                .solve(self.arm, &target, &self.joints)
+                .ok_or(TrajectoryError::Unreachable { u: u_next })?;
+            let within = q
+                .iter()
+                .zip(self.joints.iter())
+                .zip(speed_limits.iter())
+                .all(|((a, b), l)| (a - b).abs() <= *l);
+            if within {
+                self.u = u_next;
+                self.joints = q;
+                return Ok(q);
+            }
+            du *= 0.5;
+        }
+        Err(TrajectoryError::Stalled { u: self.u })
+    }
+}
+
+/// The palm speed between two samples (for checks and figures).
+pub fn palm_speed(a: Vec3, b: Vec3, dt: f32) -> f32 {
+    (b - a).length() / dt
+}
