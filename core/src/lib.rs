@@ -28,6 +28,7 @@
 extern crate std;
 
 pub mod controller;
+pub mod detect;
 pub mod geometry;
 pub mod image;
 pub mod joints;

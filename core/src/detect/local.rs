@@ -1,0 +1,300 @@
+//! Local search (paper III.B): refine a pose one degree of freedom at a time, round-robin.
+//!
+//! For each DOF the scorer evaluates 8×8 shifted responses around the pose, around the pose one
+//! step up and around it one step down in that DOF. The sub-pixel maximum of these 3×8×8 responses
+//! (parabola fits in the shift and in the step) gives the new pose; the image shift becomes a
+//! rotation of the object about the left camera. The DOFs are depth along the viewing ray, two
+//! tilts and the turn about the object's up axis (skipped for the symmetric proxy). Steps start at
+//! about 3 pixels of contour motion and adapt: they shrink when the centre wins and grow back when
+//! the maximum lies at a step.
+
+use super::pose_ops::{move_along_ray, object_axes, rotate_about_origin, shift_in_image};
+use super::{Shape, StereoScorer, BLOCK};
+use crate::geometry::Pose;
+
+/// Settings of the local search.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LocalParams {
+    /// Contour motion of one initial step, pixels.
+    pub step_px: f32,
+    /// Smallest step as a fraction of the initial step.
+    pub min_step_fraction: f32,
+    /// Round-robin passes over all DOFs.
+    pub passes: u32,
+}
+
+impl Default for LocalParams {
+    /// 3 px steps (the paper), down to 1/8, 4 passes.
+    fn default() -> Self {
+        LocalParams {
+            step_px: 3.0,
+            min_step_fraction: 0.125,
+            passes: 4,
+        }
+    }
+}
+
+/// What a refinement did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Refined {
+    /// The refined pose.
+    pub pose: Pose,
+    /// The stereo response at the refined pose (0..1).
+    pub response: f32,
+    /// Blocks scored.
+    pub blocks: u32,
+}
+
+/// The DOFs of a shape, in round-robin order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Dof {
+    Depth,
+    Tilt1,
+    Tilt2,
+    Spin,
+}
+
+const FULL_DOFS: [Dof; 4] = [Dof::Depth, Dof::Tilt1, Dof::Tilt2, Dof::Spin];
+const PROXY_DOFS: [Dof; 3] = [Dof::Depth, Dof::Tilt1, Dof::Tilt2];
+
+fn apply(pose: &Pose, dof: Dof, amount: f32, up_in_model: glam::Vec3) -> Pose {
+    if amount == 0.0 {
+        return *pose;
+    }
+    let [up, t1, t2] = object_axes(pose, up_in_model);
+    match dof {
+        Dof::Depth => move_along_ray(pose, amount),
+        Dof::Tilt1 => rotate_about_origin(pose, t1, amount),
+        Dof::Tilt2 => rotate_about_origin(pose, t2, amount),
+        Dof::Spin => rotate_about_origin(pose, up, amount),
+    }
+}
+
+/// Vertex of the parabola through `(−1, a)`, `(0, b)`, `(1, c)`, clamped to ±0.5 (0 if flat or not a maximum).
+fn parabola_peak(a: f32, b: f32, c: f32) -> f32 {
+    let d = a - 2.0 * b + c;
+    if d < -1e-9 {
+        (0.5 * (a - c) / d).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    }
+}
+
+/// The response at the pose itself (shift 0, 0).
+pub fn score<S: StereoScorer>(scorer: &mut S, shape: Shape, pose: &Pose) -> f32 {
+    let mut out = [0.0; BLOCK * BLOCK];
+    scorer.block(shape, pose, 0, 0, &mut out);
+    out[0]
+}
+
+/// Refine `pose` for `shape`.
+pub fn refine<S: StereoScorer>(
+    scorer: &mut S,
+    shape: Shape,
+    pose: &Pose,
+    params: &LocalParams,
+) -> Refined {
+    let k = scorer.rig().left;
+    let up = scorer.up_in_model();
+    let radius = scorer.radius().max(0.005);
+    let baseline = scorer.rig().right_from_left.translation.length();
+    let dofs: &[Dof] = match shape {
+        Shape::Full => &FULL_DOFS,
+        Shape::Proxy => &PROXY_DOFS,
+    };
+    // Initial steps from size and distance: `step_px` of contour motion.
+    let z = pose.translation.length().max(0.05);
+    let f = k.fx.max(1.0);
+    let initial = |dof: Dof| match dof {
+        // Both the size change and the disparity change move the contours.
+        Dof::Depth => params.step_px * z * z / (f * radius.max(baseline)),
+        _ => params.step_px * z / (f * radius),
+    };
+    let mut steps = [0.0f32; 4];
+    for (i, d) in dofs.iter().enumerate() {
+        steps[i] = initial(*d);
+    }
+    let mut pose = *pose;
+    let mut best = 0.0;
+    let mut blocks = 0;
+    let half = (BLOCK / 2) as i32;
+    let mut grids = [[0.0f32; BLOCK * BLOCK]; 3];
+    for _ in 0..params.passes.max(1) {
+        for (di, &dof) in dofs.iter().enumerate() {
+            let step = steps[di];
+            for (g, s) in grids.iter_mut().zip([-1.0f32, 0.0, 1.0]) {
+                let candidate = apply(&pose, dof, s * step, up);
+                scorer.block(shape, &candidate, -half, -half, g);
+                blocks += 1;
+            }
+            // Arg-max over 3×8×8.
+            let (mut bk, mut bi) = (1usize, 0usize);
+            let mut bv = f32::MIN;
+            for (kk, g) in grids.iter().enumerate() {
+                for (i, v) in g.iter().enumerate() {
+                    // Ties go to the unchanged pose and the centre shift: no drift on flat ground.
+                    if *v > bv || (*v == bv && kk == 1 && i == (half as usize) * (BLOCK + 1)) {
+                        bv = *v;
+                        bk = kk;
+                        bi = i;
+                    }
+                }
+            }
+            let (ix, iy) = ((bi % BLOCK) as i32, (bi / BLOCK) as i32);
+            let g = &grids[bk];
+            let at = |x: i32, y: i32| g[(y as usize) * BLOCK + x as usize];
+            let sx = if ix > 0 && ix < BLOCK as i32 - 1 {
+                parabola_peak(at(ix - 1, iy), bv, at(ix + 1, iy))
+            } else {
+                0.0
+            };
+            let sy = if iy > 0 && iy < BLOCK as i32 - 1 {
+                parabola_peak(at(ix, iy - 1), bv, at(ix, iy + 1))
+            } else {
+                0.0
+            };
+            let vals = [grids[0][bi], grids[1][bi], grids[2][bi]];
+            let sk = match bk {
+                1 => parabola_peak(vals[0], vals[1], vals[2]),
+                0 => -1.0,
+                _ => 1.0,
+            };
+            let moved = apply(&pose, dof, sk * step, up);
+            pose = shift_in_image(&moved, &k, (ix - half) as f32 + sx, (iy - half) as f32 + sy);
+            best = bv;
+            // Adapt: the centre won → finer; a step won → back toward the initial size.
+            let min = initial(dof) * params.min_step_fraction;
+            steps[di] = if bk == 1 {
+                (step * 0.6).max(min)
+            } else {
+                (step * 1.5).min(initial(dof))
+            };
+        }
+    }
+    let response = score(scorer, shape, &pose);
+    blocks += 1;
+    Refined {
+        pose,
+        response: if response.is_finite() { response } else { best },
+        blocks,
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::geometry::{Intrinsics, StereoRig};
+    use glam::Vec3;
+
+    /// A scorer whose response is a smooth bump around a true pose, in image units: the distance of
+    /// the projected origin and of a projected "handle" point from their true images.
+    pub struct Bump {
+        pub rig: StereoRig,
+        pub truth: Pose,
+        pub handle: Vec3,
+    }
+
+    impl StereoScorer for Bump {
+        fn rig(&self) -> &StereoRig {
+            &self.rig
+        }
+        fn up_in_model(&self) -> Vec3 {
+            Vec3::Z
+        }
+        fn radius(&self) -> f32 {
+            0.045
+        }
+        fn block(&mut self, shape: Shape, pose: &Pose, ox: i32, oy: i32, out: &mut [f32; 64]) {
+            let k = self.rig.left;
+            let kr = self.rig.right;
+            let rl = self.rig.right_from_left;
+            let pts = [Vec3::ZERO, Vec3::new(0.0, 0.0, 0.09), self.handle];
+            let n = if shape == Shape::Full { 3 } else { 2 };
+            for j in 0..8 {
+                for i in 0..8 {
+                    let mut d2 = 0.0;
+                    for p in &pts[..n] {
+                        let a = pose.transform_point(*p);
+                        let b = self.truth.transform_point(*p);
+                        let s = glam::Vec2::new((ox + i) as f32, (oy + j) as f32);
+                        let (pa, pb) = (k.project(a).unwrap() + s, k.project(b).unwrap());
+                        let (qa, qb) = (
+                            kr.project(rl.transform_point(a)).unwrap() + s,
+                            kr.project(rl.transform_point(b)).unwrap(),
+                        );
+                        d2 += (pa - pb).length_squared() + (qa - qb).length_squared();
+                    }
+                    out[(j * 8 + i) as usize] = libm::expf(-d2 / (2.0 * 6.0 * 6.0 * n as f32));
+                }
+            }
+        }
+    }
+
+    pub fn rig() -> StereoRig {
+        let k = Intrinsics {
+            width: 640,
+            height: 480,
+            fx: 543.6,
+            fy: 543.6,
+            cx: 319.5,
+            cy: 239.5,
+        };
+        StereoRig::new_checked(
+            k,
+            k,
+            Pose::from_translation(Vec3::new(-0.06, 0.0, 0.0)),
+            Vec3::new(0.0, -0.8, 0.6),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn refinement_converges_on_a_smooth_bump() {
+        let truth = super::super::pose_ops::upright_pose(
+            Vec3::Z,
+            Vec3::new(0.0, -0.8, 0.6),
+            Vec3::new(0.03, 0.02, 0.28),
+            0.4,
+        );
+        let mut s = Bump {
+            rig: rig(),
+            truth,
+            handle: Vec3::new(0.06, 0.0, 0.05),
+        };
+        // Start 15 mm off and 12° turned.
+        let start = rotate_about_origin(
+            &Pose::new(
+                truth.rotation,
+                truth.translation + Vec3::new(0.012, -0.006, 0.008),
+            ),
+            truth.rotation * Vec3::Z,
+            0.2,
+        );
+        let r = refine(
+            &mut s,
+            Shape::Full,
+            &start,
+            &LocalParams {
+                passes: 12,
+                ..LocalParams::default()
+            },
+        );
+        assert!(
+            (r.pose.translation - truth.translation).length() < 0.002,
+            "{:?}",
+            r.pose.translation - truth.translation
+        );
+        assert!(
+            super::super::pose_ops::rotation_angle_between(&r.pose.rotation, &truth.rotation)
+                < 0.05
+        );
+        assert!(r.response > 0.95, "{}", r.response);
+    }
+
+    #[test]
+    fn parabola() {
+        assert_eq!(parabola_peak(1.0, 2.0, 1.0), 0.0);
+        assert!((parabola_peak(1.0, 2.0, 1.5) - 0.1666).abs() < 1e-3);
+        assert_eq!(parabola_peak(1.0, 1.0, 1.0), 0.0);
+    }
+}

@@ -1,0 +1,225 @@
+//! The detector's state machine: global search until a pose scores above the acceptance threshold
+//! (0.65), then tracking by local refinement each frame; back to search after the response stays
+//! below the loss threshold (0.5) for 15 frames.
+
+use super::global::{GlobalParams, GlobalSearch, SearchProgress};
+use super::local::{refine, LocalParams};
+use super::{Shape, StereoScorer};
+use crate::geometry::Pose;
+
+/// Settings of the detector.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DetectorParams {
+    /// The global search.
+    pub global: GlobalParams,
+    /// Refinement per frame while tracking.
+    pub track: LocalParams,
+    /// Response above which a search result is accepted and tracking starts.
+    pub accept: f32,
+    /// Response below which a tracked frame counts as weak.
+    pub lost: f32,
+    /// Weak frames in a row after which the object counts as lost.
+    pub lost_frames: u32,
+    /// Patches of the global search per frame (`u32::MAX`: the whole search in one frame).
+    pub patches_per_frame: u32,
+}
+
+impl Default for DetectorParams {
+    /// The paper's values: accept 0.65, lost below 0.5 for 15 frames, 2 patches per frame.
+    fn default() -> Self {
+        DetectorParams {
+            global: GlobalParams::default(),
+            track: LocalParams {
+                passes: 3,
+                ..LocalParams::default()
+            },
+            accept: 0.65,
+            lost: 0.5,
+            lost_frames: 15,
+            patches_per_frame: 2,
+        }
+    }
+}
+
+/// The detector's mode.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Mode {
+    /// Scanning the image (`done` of `total` patches).
+    Searching {
+        /// Patches done.
+        done: u32,
+        /// Patches in all.
+        total: u32,
+    },
+    /// Following the object.
+    Tracking {
+        /// Weak frames in a row.
+        weak_frames: u32,
+    },
+}
+
+/// One frame's outcome.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Detection {
+    /// The mode after this frame.
+    pub mode: Mode,
+    /// The object's pose in the left camera, when known this frame.
+    pub pose: Option<Pose>,
+    /// The response of that pose (0 without one).
+    pub response: f32,
+    /// Blocks scored this frame.
+    pub blocks: u32,
+}
+
+/// Global search and tracking with `K` search candidates.
+#[derive(Clone, Debug)]
+pub struct Detector<const K: usize> {
+    params: DetectorParams,
+    search: GlobalSearch<K>,
+    pose: Option<Pose>,
+    weak: u32,
+}
+
+impl<const K: usize> Detector<K> {
+    /// A detector that starts searching.
+    pub fn new(params: DetectorParams) -> Self {
+        Detector {
+            params,
+            search: GlobalSearch::new(),
+            pose: None,
+            weak: 0,
+        }
+    }
+
+    /// The settings.
+    pub fn params(&self) -> &DetectorParams {
+        &self.params
+    }
+
+    /// Forget the object and search again.
+    pub fn reset(&mut self) {
+        self.search.reset();
+        self.pose = None;
+        self.weak = 0;
+    }
+
+    /// Process one stereo pair (through `scorer`).
+    pub fn frame<S: StereoScorer>(&mut self, scorer: &mut S) -> Detection {
+        if let Some(pose) = self.pose {
+            let r = refine(scorer, Shape::Full, &pose, &self.params.track);
+            if r.response < self.params.lost {
+                self.weak += 1;
+            } else {
+                self.weak = 0;
+            }
+            if self.weak >= self.params.lost_frames {
+                self.reset();
+                return Detection {
+                    mode: Mode::Searching { done: 0, total: 0 },
+                    pose: None,
+                    response: r.response,
+                    blocks: r.blocks,
+                };
+            }
+            self.pose = Some(r.pose);
+            return Detection {
+                mode: Mode::Tracking {
+                    weak_frames: self.weak,
+                },
+                pose: Some(r.pose),
+                response: r.response,
+                blocks: r.blocks,
+            };
+        }
+        let before = self.search.blocks();
+        match self.search.step(
+            scorer,
+            &self.params.global,
+            self.params.patches_per_frame.max(1),
+        ) {
+            SearchProgress::Scanning { done, total } => Detection {
+                mode: Mode::Searching { done, total },
+                pose: None,
+                response: 0.0,
+                blocks: self.search.blocks() - before,
+            },
+            SearchProgress::Finished(r) => {
+                let blocks = r.blocks.saturating_sub(before);
+                self.search.reset();
+                if r.response >= self.params.accept {
+                    self.pose = Some(r.pose);
+                    self.weak = 0;
+                    Detection {
+                        mode: Mode::Tracking { weak_frames: 0 },
+                        pose: Some(r.pose),
+                        response: r.response,
+                        blocks,
+                    }
+                } else {
+                    Detection {
+                        mode: Mode::Searching { done: 0, total: 0 },
+                        pose: None,
+                        response: r.response,
+                        blocks,
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detect::local::tests::{rig, Bump};
+    use crate::detect::pose_ops::{rotation_angle_between, upright_pose};
+    use glam::Vec3;
+
+    #[test]
+    fn search_finds_then_tracks_a_moving_object_and_loses_it() {
+        let up = Vec3::new(0.0, -0.8, 0.6);
+        let truth = upright_pose(Vec3::Z, up, Vec3::new(-0.04, 0.03, 0.27), 2.0);
+        let mut s = Bump {
+            rig: rig(),
+            truth,
+            handle: Vec3::new(0.06, 0.0, 0.05),
+        };
+        let params = DetectorParams {
+            patches_per_frame: 7,
+            ..DetectorParams::default()
+        };
+        let mut d: Detector<4> = Detector::new(params);
+        let mut frames = 0;
+        let found = loop {
+            frames += 1;
+            let r = d.frame(&mut s);
+            if let Some(p) = r.pose {
+                break p;
+            }
+            assert!(frames < 40, "no detection after {frames} frames");
+        };
+        // 100 patches at 7 per frame.
+        assert_eq!(frames, 15);
+        assert!((found.translation - truth.translation).length() < 0.003);
+        assert!(rotation_angle_between(&found.rotation, &truth.rotation) < 0.1);
+        // Follow the object moving 3 mm per frame.
+        for _ in 0..20 {
+            s.truth.translation += Vec3::new(0.003, 0.0, 0.001);
+            let r = d.frame(&mut s);
+            assert!(matches!(r.mode, Mode::Tracking { weak_frames: 0 }));
+            let e = (r.pose.unwrap().translation - s.truth.translation).length();
+            assert!(e < 0.003);
+        }
+        // The object vanishes: after 15 weak frames the detector searches again.
+        s.truth.translation += Vec3::new(1.0, 0.0, 0.0);
+        let mut weak = 0;
+        loop {
+            let r = d.frame(&mut s);
+            if let Mode::Searching { .. } = r.mode {
+                break;
+            }
+            weak += 1;
+        }
+        assert_eq!(weak, 14);
+    }
+}
