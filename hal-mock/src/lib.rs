@@ -7,7 +7,11 @@
 //! * the arm follows commanded positions within the NAO's joint limits and speed limits, the hand
 //!   opens and closes over 0.7 s ([`world`]);
 //! * the stereo camera serves 30 Hz pairs from a [`scene::SceneSource`] ([`sim::SimCamera`]);
-//! * [`faults::Faults`] injects dropped frames, stereo skew, bus timeouts and stale states.
+//! * [`faults::Faults`] injects dropped frames, stereo skew, bus timeouts and stale states;
+//! * [`lola_sim::LolaSim`] serves the same body over a LoLA Unix socket (MessagePack at 83 Hz, or
+//!   time-scaled faster), the robot the NAO adapter `grab-hal-nao` is tested against. It runs on
+//!   its own thread against the wall clock, so unlike the rest of this crate it is not
+//!   bit-for-bit deterministic in timing (the states it sends are, for a given command sequence).
 //!
 //! ```
 //! use grab_hal_mock::sim::{SimConfig, SimNao};
@@ -31,6 +35,7 @@
 #![warn(missing_docs)]
 
 pub mod faults;
+pub mod lola_sim;
 pub mod rng;
 pub mod scene;
 pub mod sim;
