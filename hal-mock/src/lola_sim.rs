@@ -347,13 +347,13 @@ fn run(
         if config.max_states.is_some_and(|m| sent >= m) {
             // Give the client the rest of this period to answer the last state.
             let end = Instant::now() + period;
-            while Instant::now() < end {
-                if let Some(l) = link.as_mut() {
-                    if !receive(l, shared, end - Instant::now()) {
-                        link = None;
-                    }
-                } else {
+            while let Some(l) = link.as_mut() {
+                let now = Instant::now();
+                if now >= end {
                     break;
+                }
+                if receive(l, shared, end - now) == Received::Closed {
+                    link = None;
                 }
             }
             break;
@@ -382,9 +382,25 @@ fn run(
         // Read commands until the next tick.
         let now = Instant::now();
         if now < next {
-            if !receive(l, shared, next - now) {
+            if receive(l, shared, next - now) == Received::Closed {
                 link = None;
             }
+            continue;
+        }
+        // Commands already in the socket count for the state they answer.
+        let mut closed = false;
+        loop {
+            match receive(l, shared, Duration::ZERO) {
+                Received::Data => {}
+                Received::Idle => break,
+                Received::Closed => {
+                    closed = true;
+                    break;
+                }
+            }
+        }
+        if closed {
+            link = None;
             continue;
         }
         next += period;
@@ -475,24 +491,30 @@ fn sleep_unless(stop: &AtomicBool, d: Duration) {
     }
 }
 
-/// Read and apply commands for up to `wait`; `false` if the client went away.
-fn receive(l: &mut Link, shared: &Mutex<Shared>, wait: Duration) -> bool {
-    let _ = l
-        .stream
-        .set_read_timeout(Some(wait.max(Duration::from_micros(20))));
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Received {
+    Data,
+    Idle,
+    Closed,
+}
+
+/// Read and apply commands, waiting up to `wait` for the first bytes.
+fn receive(l: &mut Link, shared: &Mutex<Shared>, wait: Duration) -> Received {
+    match wait_readable(&l.stream, wait) {
+        Ok(true) => {}
+        Ok(false) => return Received::Idle,
+        Err(_) => return Received::Closed,
+    }
     let mut chunk = [0u8; 4096];
     match l.stream.read(&mut chunk) {
-        Ok(0) => return false,
+        Ok(0) => return Received::Closed,
         Ok(n) => l.buf.extend_from_slice(&chunk[..n]),
-        Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) => {
-            return true
-        }
-        Err(e) if e.kind() == io::ErrorKind::Interrupted => return true,
-        Err(_) => return false,
+        Err(e) if e.kind() == io::ErrorKind::Interrupted => return Received::Data,
+        Err(_) => return Received::Closed,
     }
     loop {
         if l.buf.is_empty() {
-            return true;
+            return Received::Data;
         }
         let mut de = rmp_serde::Deserializer::new(&l.buf[..]);
         let result = SimCommand::deserialize(&mut de);
@@ -516,13 +538,27 @@ fn receive(l: &mut Link, shared: &Mutex<Shared>, wait: Duration) -> bool {
                     g.stats.bad_commands += 1;
                 }
             }
-            Err(e) if is_eof(&e) => return true, // the rest of it is still on its way
+            Err(e) if is_eof(&e) => return Received::Data, // the rest is on its way
             Err(_) => {
                 lock(shared).stats.bad_commands += 1;
                 l.buf.clear();
-                return true;
+                return Received::Data;
             }
         }
+    }
+}
+
+/// Wait until `stream` has bytes to read (or the peer closed it), with microsecond precision
+/// (`ppoll`; socket read timeouts are rounded up to kernel ticks of 4–10 ms).
+fn wait_readable(stream: &UnixStream, timeout: Duration) -> io::Result<bool> {
+    use nix::poll::{ppoll, PollFd, PollFlags};
+    use std::os::fd::AsFd;
+    let mut fds = [PollFd::new(stream.as_fd(), PollFlags::POLLIN)];
+    let t = nix::sys::time::TimeSpec::from_duration(timeout);
+    match ppoll(&mut fds, Some(t), None) {
+        Ok(n) => Ok(n > 0),
+        Err(nix::errno::Errno::EINTR) => Ok(false),
+        Err(e) => Err(io::Error::from_raw_os_error(e as i32)),
     }
 }
 

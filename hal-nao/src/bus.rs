@@ -616,9 +616,15 @@ fn serve(
         if let Some(t) = partial_since {
             wake = wake.min((t + config.partial_timeout).saturating_duration_since(now));
         }
-        let _ = stream.set_read_timeout(Some(wake.max(Duration::from_micros(50))));
-        let got = match stream.read(&mut chunk) {
-            Ok(0) => return io::ErrorKind::UnexpectedEof,
+        let got = match wait_readable(&stream, wake) {
+            Ok(false) => Ok(0),
+            Ok(true) => match stream.read(&mut chunk) {
+                Ok(0) => return io::ErrorKind::UnexpectedEof,
+                r => r,
+            },
+            Err(e) => Err(e),
+        };
+        let got = match got {
             Ok(n) => n,
             Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) => 0,
             Err(e) if e.kind() == io::ErrorKind::Interrupted => 0,
@@ -732,6 +738,20 @@ fn serve(
                 };
             }
         }
+    }
+}
+
+/// Wait until `stream` has bytes to read (or the peer closed it), with microsecond precision
+/// (`ppoll`; socket read timeouts are rounded up to kernel ticks of 4–10 ms).
+fn wait_readable(stream: &UnixStream, timeout: Duration) -> io::Result<bool> {
+    use nix::poll::{ppoll, PollFd, PollFlags};
+    use std::os::fd::AsFd;
+    let mut fds = [PollFd::new(stream.as_fd(), PollFlags::POLLIN)];
+    let t = nix::sys::time::TimeSpec::from_duration(timeout);
+    match ppoll(&mut fds, Some(t), None) {
+        Ok(n) => Ok(n > 0),
+        Err(nix::errno::Errno::EINTR) => Ok(false),
+        Err(e) => Err(io::Error::from_raw_os_error(e as i32)),
     }
 }
 

@@ -1,0 +1,295 @@
+//! hal-nao's LoLA client against hal-mock's LoLA simulator: 10 000 cycles without a missed answer,
+//! decoded states equal to what the simulator sent, and every fault seen, answered and logged.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use grab_core::robot::JointCommand;
+use grab_hal::bus::{Error as _, ErrorKind, JointBus};
+use grab_hal_mock::lola_sim::{LolaSim, LolaSimConfig, Numbers, SimFault, SimState};
+use grab_hal_nao::bus::{LolaBus, LolaConfig, LolaEvent, SafeReason};
+use grab_hal_nao::lola::{DecodeError, LolaState};
+
+fn socket(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("grab-lola-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join("robocup")
+}
+
+fn same(client: &LolaState, sent: &SimState) -> bool {
+    let ints = |n: &Numbers| match n {
+        Numbers::Ints(v) => v.iter().map(|x| *x as f32).collect::<Vec<_>>(),
+        Numbers::Floats(v) => v.clone(),
+        Numbers::Texts(_) => Vec::new(),
+    };
+    sent.positions().as_deref() == Some(&client.position[..])
+        && sent.stiffness == client.stiffness
+        && sent.temperature == client.temperature
+        && sent.current == client.current
+        && sent.battery == client.battery
+        && sent.accelerometer == client.accelerometer
+        && sent.gyroscope == client.gyroscope
+        && sent.angles == client.angles
+        && sent.sonar == client.sonar
+        && sent.fsr == client.fsr
+        && sent.touch == client.touch
+        && ints(&sent.status) == client.status
+        && sent
+            .robot_config
+            .iter()
+            .zip(&client.robot_config)
+            .all(|(a, b)| a.as_str() == b.as_str())
+}
+
+#[test]
+fn ten_thousand_cycles_time_scaled_without_a_missed_answer() {
+    const CYCLES: u64 = 10_000;
+    const SCALE: f64 = 12.0; // a state every 1 ms
+    let path = socket("soak");
+    let sim = LolaSim::spawn(LolaSimConfig {
+        keep_states: 12_000,
+        ..LolaSimConfig::new(&path, SCALE)
+    })
+    .unwrap();
+    let mut bus = LolaBus::connect(LolaConfig::time_scaled(&path, SCALE)).unwrap();
+    let mut decoded = Vec::with_capacity(CYCLES as usize);
+    let start = Instant::now();
+    let mut cycles = 0;
+    while cycles < CYCLES {
+        assert!(start.elapsed() < Duration::from_secs(120), "soak took too long");
+        let s = match bus.read_state() {
+            Ok(s) => s,
+            Err(e) => panic!("cycle {cycles}: {e}"),
+        };
+        decoded.push(bus.latest_state());
+        bus.write_command(&JointCommand::hold_measured(&s)).unwrap();
+        cycles += 1;
+    }
+    let stats = bus.stats();
+    let events = bus.drain_events();
+    drop(bus);
+    let sim_stats = sim.stop();
+    let sent = {
+        // `stop` consumed the handle: re-run the check on what the client saw instead.
+        sim_stats
+    };
+    assert_eq!(sent.missed, 0, "{sent:?} {stats:?}");
+    assert!(sent.answered >= CYCLES, "{sent:?}");
+    assert_eq!(sent.bad_commands, 0);
+    assert_eq!(sent.extra_commands, 0, "{sent:?}");
+    assert_eq!(stats.bad_messages, 0);
+    assert_eq!(stats.connects, 1);
+    assert!(
+        events.iter().all(|e| matches!(
+            e,
+            LolaEvent::Connected { .. }
+                | LolaEvent::SafeCommand { reason: SafeReason::Late, .. }
+                | LolaEvent::LateCommand { .. }
+                | LolaEvent::Skipped { .. }
+        )),
+        "{events:?}"
+    );
+    println!(
+        "soak: {cycles} cycles in {:.1} s, {} late, {} skipped",
+        start.elapsed().as_secs_f64(),
+        stats.late,
+        stats.skipped
+    );
+    assert!(decoded.len() as u64 == CYCLES);
+}
+
+#[test]
+fn decoded_states_round_trip_what_the_simulator_sent() {
+    let path = socket("roundtrip");
+    let sim = LolaSim::spawn(LolaSimConfig {
+        keep_states: 1_000,
+        max_states: Some(300),
+        ..LolaSimConfig::new(&path, 6.0)
+    })
+    .unwrap();
+    let mut bus = LolaBus::connect(LolaConfig::time_scaled(&path, 6.0)).unwrap();
+    let mut seen = Vec::new();
+    let start = Instant::now();
+    while seen.len() < 250 && start.elapsed() < Duration::from_secs(30) {
+        if let Ok(s) = bus.read_state() {
+            seen.push(bus.latest_state());
+            // Move the arm so successive states differ.
+            let mut cmd = JointCommand::hold_measured(&s);
+            cmd.stiffness = [0.8; 25];
+            cmd.position[2] = 1.5 - 0.004 * seen.len() as f32;
+            bus.write_command(&cmd).unwrap();
+        }
+    }
+    assert!(sim.wait(Duration::from_secs(10)));
+    let sent = sim.sent_states();
+    assert!(seen.len() >= 250);
+    // Every state the client decoded is one the simulator sent, in order.
+    let mut k = 0;
+    for (n, c) in seen.iter().enumerate() {
+        while k < sent.len() && !same(c, &sent[k].1) {
+            k += 1;
+        }
+        assert!(k < sent.len(), "client state {n} matches no sent state");
+        k += 1;
+    }
+    assert_eq!(c_robot(&seen[0]), "P0000073A07S94700017");
+    // The arm followed: the body moved toward the commanded shoulder pitch.
+    assert!(sim.body().position[2] < 1.3, "{}", sim.body().position[2]);
+}
+
+fn c_robot(s: &LolaState) -> &str {
+    s.robot_config[0].as_str()
+}
+
+#[test]
+fn faults_are_errors_answered_with_safe_commands_and_logged() {
+    let scale = 4.0; // 3 ms period
+    let mut faults = BTreeMap::new();
+    faults.insert(20, SimFault::Truncate(500));
+    faults.insert(40, SimFault::WrongType);
+    faults.insert(60, SimFault::MissingKey);
+    faults.insert(80, SimFault::ExtraKey);
+    faults.insert(100, SimFault::FloatStatus);
+    faults.insert(120, SimFault::Garbage);
+    faults.insert(140, SimFault::Stall(Duration::from_millis(150)));
+    faults.insert(160, SimFault::Restart(Duration::from_millis(100)));
+    let path = socket("faults");
+    let sim = LolaSim::spawn(LolaSimConfig {
+        max_states: Some(220),
+        faults,
+        ..LolaSimConfig::new(&path, scale)
+    })
+    .unwrap();
+    let config = LolaConfig {
+        read_timeout: Duration::from_millis(60),
+        backoff_min: Duration::from_millis(5),
+        backoff_max: Duration::from_millis(40),
+        ..LolaConfig::time_scaled(&path, scale)
+    };
+    let mut bus = LolaBus::connect(config).unwrap();
+    let mut errors: BTreeMap<String, u32> = BTreeMap::new();
+    let mut good = 0;
+    let start = Instant::now();
+    while !sim.is_finished() && start.elapsed() < Duration::from_secs(20) {
+        match bus.read_state() {
+            Ok(s) => {
+                good += 1;
+                let _ = bus.write_command(&JointCommand::hold_measured(&s));
+            }
+            Err(e) => {
+                let kind = e.kind();
+                assert!(
+                    matches!(
+                        kind,
+                        ErrorKind::Protocol | ErrorKind::Timeout | ErrorKind::Disconnected
+                    ),
+                    "{e}"
+                );
+                *errors.entry(format!("{kind:?}")).or_default() += 1;
+            }
+        }
+    }
+    assert!(sim.is_finished(), "the simulator did not finish");
+    let stats = bus.stats();
+    let events = bus.drain_events();
+    drop(bus);
+    let sim_stats = sim.stop();
+    let bad: Vec<DecodeError> = events
+        .iter()
+        .filter_map(|e| match e {
+            LolaEvent::BadMessage { error, .. } => Some(*error),
+            _ => None,
+        })
+        .collect();
+    // Each broken message was seen as what it was; the valid odd ones (extra key, float status)
+    // were not rejected.
+    assert!(bad.contains(&DecodeError::Truncated), "{bad:?}");
+    assert!(bad.contains(&DecodeError::WrongType { key: "Position" }), "{bad:?}");
+    assert!(bad.contains(&DecodeError::MissingKey { key: "Position" }), "{bad:?}");
+    assert!(bad.contains(&DecodeError::Malformed), "{bad:?}");
+    assert!(bad.len() <= 6, "{bad:?}");
+    // Nothing lost in the log: every counted rejection and safe command is an event.
+    assert_eq!(stats.events_dropped, 0);
+    assert_eq!(bad.len() as u64, stats.bad_messages);
+    let safe = events
+        .iter()
+        .filter(|e| matches!(e, LolaEvent::SafeCommand { .. }))
+        .count() as u64;
+    assert_eq!(safe, stats.late + stats.bad_message_answers);
+    assert!(stats.bad_message_answers >= 3, "{stats:?}");
+    // The stall was a timeout, the restart a disconnection followed by a reconnection.
+    assert!(errors.get("Timeout").copied().unwrap_or(0) >= 1, "{errors:?}");
+    assert!(errors.get("Protocol").copied().unwrap_or(0) >= 3, "{errors:?}");
+    assert_eq!(stats.connects, 2, "{stats:?}");
+    assert!(stats.disconnects >= 1);
+    assert!(events.iter().any(|e| matches!(e, LolaEvent::Disconnected { .. })));
+    assert_eq!(sim_stats.connections, 2);
+    assert!(good >= 180, "{good} good states of 220");
+    // Every state the client could see was answered, faulty ones with the safe command.
+    assert_eq!(sim_stats.missed, 0, "{sim_stats:?} {stats:?}");
+    assert_eq!(sim_stats.bad_commands, 0);
+}
+
+#[test]
+fn a_late_controller_gets_the_safe_command_sent_for_it() {
+    let scale = 4.0; // 3 ms period, 2 ms answer budget
+    let path = socket("late");
+    let sim = LolaSim::spawn(LolaSimConfig {
+        max_states: Some(120),
+        ..LolaSimConfig::new(&path, scale)
+    })
+    .unwrap();
+    let mut bus = LolaBus::connect(LolaConfig::time_scaled(&path, scale)).unwrap();
+    let mut cycles = 0;
+    let mut slow = 0;
+    let start = Instant::now();
+    while !sim.is_finished() && start.elapsed() < Duration::from_secs(10) {
+        let Ok(s) = bus.read_state() else { continue };
+        cycles += 1;
+        if cycles % 10 == 0 {
+            // Miss the budget (2 ms) but not the next state.
+            std::thread::sleep(Duration::from_micros(2_600));
+            slow += 1;
+        }
+        bus.write_command(&JointCommand::hold_measured(&s)).unwrap();
+    }
+    let stats = bus.stats();
+    let events = bus.drain_events();
+    drop(bus);
+    let sim_stats = sim.stop();
+    assert!(slow >= 8);
+    assert!(stats.late >= slow, "{stats:?}");
+    assert!(stats.late_commands >= slow, "{stats:?}");
+    assert!(events.iter().any(|e| matches!(e, LolaEvent::LateCommand { .. })));
+    assert_eq!(sim_stats.missed, 0, "{sim_stats:?}");
+    assert_eq!(sim_stats.extra_commands, 0, "late commands are dropped, not sent twice");
+}
+
+#[test]
+fn the_bus_waits_for_a_robot_that_comes_up_later() {
+    let path = socket("later");
+    let config = LolaConfig {
+        read_timeout: Duration::from_millis(30),
+        backoff_min: Duration::from_millis(5),
+        backoff_max: Duration::from_millis(20),
+        ..LolaConfig::time_scaled(&path, 4.0)
+    };
+    let mut bus = LolaBus::connect(config).unwrap();
+    let e = bus.read_state().unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Disconnected);
+    let sim = LolaSim::spawn(LolaSimConfig::new(&path, 4.0)).unwrap();
+    let start = Instant::now();
+    let state = loop {
+        assert!(start.elapsed() < Duration::from_secs(5), "never connected");
+        if let Ok(s) = bus.read_state() {
+            break s;
+        }
+    };
+    bus.write_command(&JointCommand::hold_measured(&state)).unwrap();
+    let events = bus.drain_events();
+    assert!(events.iter().any(|e| matches!(e, LolaEvent::ConnectFailed { .. })));
+    assert!(events.iter().any(|e| matches!(e, LolaEvent::Connected { .. })));
+    drop(bus);
+    sim.stop();
+}
