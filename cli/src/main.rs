@@ -25,6 +25,10 @@ enum Command {
     Demo(cmd::demo::DemoArgs),
     /// Time every stage with its peer and its limit in one run.
     Bench(cmd::bench::BenchArgs),
+    /// Run on the NAO through LoLA and V4L2 (`--no-camera --cycles N`: hold the posture for N
+    /// states and print the cycle latency). The grasp controller is not plugged in yet: the loop
+    /// holds the measured posture.
+    Robot(cmd::robot::RobotArgs),
 }
 
 fn main() -> ExitCode {
@@ -32,6 +36,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(&args),
         Command::Bench(args) => cmd::bench::run(&args),
+        Command::Robot(args) => cmd::robot::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -326,6 +326,7 @@ pub struct LolaBus {
     clock: MonotonicClock,
     config: LolaConfig,
     handed_seq: u64,
+    handed_received: Option<std::time::Instant>,
 }
 
 impl LolaBus {
@@ -370,6 +371,7 @@ impl LolaBus {
             clock,
             config,
             handed_seq: 0,
+            handed_received: None,
         })
     }
 
@@ -393,7 +395,8 @@ impl LolaBus {
         self.shared.lock().latest.clone()
     }
 
-    /// State received → command sent, µs, for the last command sent by `write_command`.
+    /// State received → command written, µs, of the last `write_command` (for a late command
+    /// dropped after the safe command, the time it came).
     pub fn last_latency_us(&self) -> Option<u64> {
         self.shared.lock().last_latency_us
     }
@@ -439,6 +442,7 @@ impl JointBus for LolaBus {
         loop {
             if g.seq > self.handed_seq {
                 self.handed_seq = g.seq;
+                self.handed_received = g.pending.map(|p| p.received);
                 g.stats.handed += 1;
                 // A rejected message since the last read is reported in the stats and the log;
                 // the newer good state wins.
@@ -476,7 +480,10 @@ impl JointBus for LolaBus {
             // The safe command already answered this state: drop the late one.
             g.stats.late_commands += 1;
             let at = self.clock.now().unwrap_or(Instant::ZERO);
-            let after_us = g.last_latency_us.unwrap_or(0);
+            let after_us = self
+                .handed_received
+                .map_or(0, |t| t.elapsed().as_micros() as u64);
+            g.last_latency_us = Some(after_us);
             g.log(LolaEvent::LateCommand { at, after_us });
             return if g.connected {
                 Ok(())

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod demo;
+pub mod robot;
 
 /// The error type of every command: a message for the user.
 pub type CmdResult<T = ()> = Result<T, CliError>;
