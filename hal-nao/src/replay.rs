@@ -23,7 +23,8 @@
 //! [`RecordingBus`] and [`RecordingCamera`] wrap a real bus and camera and write every state, pair
 //! and command through a shared [`Recorder`]; [`Log::player`] gives a [`ReplayBus`],
 //! [`ReplayCamera`] and [`ReplayClock`] that serve the file in order: each `read_state` takes the
-//! next state, and the camera hands out the newest pair recorded before that state.
+//! next state, and the camera hands out the newest pair recorded in that state's cycle (after the
+//! state, before the next one: the frame loop reads the bus first, then the camera).
 //!
 //! ```
 //! use grab_hal_nao::replay::{Log, Recorder};
@@ -400,8 +401,8 @@ impl ReplayBus {
 impl JointBus for ReplayBus {
     type Error = bus::ErrorKind;
 
-    /// The next state; pairs recorded before it become the camera's newest. The end of the log
-    /// is [`bus::ErrorKind::Disconnected`].
+    /// The next state; the newest pair recorded in its cycle becomes the camera's. The end of
+    /// the log is [`bus::ErrorKind::Disconnected`].
     fn read_state(&mut self) -> Result<JointState, bus::ErrorKind> {
         let mut c = self.shared.borrow_mut();
         while c.next < c.log.records.len() {
@@ -411,6 +412,19 @@ impl JointBus for ReplayBus {
                 Record::State(s) => {
                     let s = *s;
                     c.now = s.time;
+                    // The pairs recorded in this state's cycle (up to the next state) are the
+                    // camera's for this cycle.
+                    while c.next < c.log.records.len() {
+                        match c.log.records[c.next] {
+                            Record::State(_) => break,
+                            Record::Pair(_) => {
+                                c.pair = Some(c.next);
+                                c.pair_fresh = true;
+                            }
+                            Record::Command(..) => {}
+                        }
+                        c.next += 1;
+                    }
                     return Ok(s);
                 }
                 Record::Pair(_) => {

@@ -512,3 +512,170 @@ impl<D: CaptureDevice> StereoCamera for V4l2Stereo<D> {
         Ok(pair)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::fake::FakeDevice;
+    use super::*;
+
+    fn small() -> CameraConfig {
+        CameraConfig {
+            width: 8,
+            height: 4,
+            ..CameraConfig::default()
+        }
+    }
+
+    #[test]
+    fn negotiation_accepts_yuyv_at_the_size_and_rejects_the_rest() {
+        let want = Format::yuyv(640, 480);
+        assert!(negotiate(want, want).is_ok());
+        let padded = Format {
+            bytes_per_line: 1344,
+            size_image: 1344 * 480,
+            ..want
+        };
+        assert!(negotiate(want, padded).is_ok());
+        let mjpeg = Format {
+            pixel_format: u32::from_le_bytes(*b"MJPG"),
+            ..want
+        };
+        assert!(matches!(negotiate(want, mjpeg), Err(CaptureError::FormatRejected { .. })));
+        assert!(negotiate(want, Format::yuyv(320, 240)).is_err());
+        let short = Format {
+            size_image: 100,
+            ..want
+        };
+        assert!(negotiate(want, short).is_err());
+
+        let mut dev = FakeDevice::new();
+        dev.offers = Some(Format::yuyv(320, 240));
+        let e = Camera::open(dev, CameraConfig::default()).err().unwrap();
+        assert!(e.to_string().contains("320x240"), "{e}");
+        let mut dev = FakeDevice::new();
+        dev.max_buffers = 1;
+        assert!(matches!(Camera::open(dev, small()), Err(CaptureError::TooFewBuffers(1))));
+    }
+
+    #[test]
+    fn three_buffers_controls_and_the_y_plane() {
+        let mut dev = FakeDevice::new();
+        dev.max_buffers = 8;
+        let config = CameraConfig {
+            exposure_us: Some(10_000),
+            gain: Some(32),
+            ..small()
+        };
+        let mut cam = Camera::open(dev, config).unwrap();
+        assert_eq!(cam.device_mut().queued(), 3);
+        assert_eq!(
+            cam.device_mut().controls,
+            vec![
+                (Control::AutoExposure, 0),
+                (Control::ExposureAbsolute, 100),
+                (Control::AutoGain, 0),
+                (Control::Gain, 32)
+            ]
+        );
+        assert_eq!(cam.poll(), Ok(false));
+        cam.device_mut().capture(1_000, |x, y| (10 * y + x) as u8);
+        assert_eq!(cam.poll(), Ok(true));
+        assert_eq!(cam.y_plane()[3 * 8 + 5], 35);
+        assert_eq!(cam.newest(), (1_000, true));
+        assert_eq!(cam.device_mut().queued(), 3, "the buffer went back to the driver");
+    }
+
+    #[test]
+    fn the_newest_frame_wins_and_older_ones_are_requeued() {
+        let mut cam = Camera::open(FakeDevice::new(), small()).unwrap();
+        for (k, t) in [10u64, 20, 30].iter().enumerate() {
+            assert!(cam.device_mut().capture(*t, |_, _| k as u8));
+        }
+        // All three buffers are full: a fourth frame is lost by the driver.
+        assert!(!cam.device_mut().capture(40, |_, _| 9));
+        assert_eq!(cam.poll(), Ok(true));
+        assert_eq!(cam.newest().0, 30);
+        assert_eq!(cam.y_plane()[0], 2);
+        let s = cam.stats();
+        assert_eq!((s.skipped, s.frames), (2, 1));
+        assert_eq!(cam.device_mut().queued(), 3);
+        // The lost frame shows as a sequence gap at the next one.
+        cam.device_mut().capture(50, |_, _| 5);
+        cam.poll().unwrap();
+        assert_eq!(cam.stats().dropped, 1);
+    }
+
+    #[test]
+    fn broken_and_short_buffers_are_errors_and_go_back() {
+        let mut cam = Camera::open(FakeDevice::new(), small()).unwrap();
+        cam.device_mut().capture_broken(10, true, 64);
+        assert_eq!(cam.poll(), Err(ErrorKind::Dropped));
+        cam.device_mut().capture_broken(20, false, 10);
+        assert_eq!(cam.poll(), Err(ErrorKind::Device));
+        assert_eq!(cam.stats().short_buffers, 1);
+        assert_eq!(cam.device_mut().queued(), 3);
+    }
+
+    #[test]
+    fn a_second_without_frames_resets_the_camera() {
+        let mut cam = Camera::open(FakeDevice::new(), small()).unwrap();
+        cam.device_mut().now_us = 900_000;
+        assert_eq!(cam.poll(), Ok(false));
+        cam.device_mut().now_us = 1_000_001;
+        assert_eq!(cam.poll(), Err(ErrorKind::Timeout));
+        assert_eq!(cam.stats().resets, 1);
+        assert_eq!((cam.device_mut().starts, cam.device_mut().stops), (2, 1));
+        // The clock restarts at the reset: no second reset right away.
+        assert_eq!(cam.poll(), Ok(false));
+        cam.device_mut().capture(1_000_100, |_, _| 1);
+        assert_eq!(cam.poll(), Ok(true));
+    }
+
+    fn stereo(max_skew_us: u64) -> V4l2Stereo<FakeDevice> {
+        let l = Camera::open(FakeDevice::new(), small()).unwrap();
+        let r = Camera::open(FakeDevice::new(), small()).unwrap();
+        V4l2Stereo::new(l, r, StereoConfig { max_skew_us }, 1_000)
+    }
+
+    #[test]
+    fn pairs_are_matched_by_time_stamp() {
+        let mut s = stereo(5_000);
+        assert_eq!(s.read_pair().err(), Some(ErrorKind::NoNewFrame));
+        s.cameras_mut().0.device_mut().capture(34_333, |_, _| 1);
+        // Only the left one so far: wait for its partner.
+        assert_eq!(s.read_pair().err(), Some(ErrorKind::NoNewFrame));
+        s.cameras_mut().1.device_mut().capture(35_333, |_, _| 2);
+        let p = s.read_pair().unwrap();
+        assert_eq!(p.left.time.as_micros(), 33_333, "relative to the clock origin");
+        assert_eq!(p.skew_us(), 1_000);
+        assert_eq!((p.left.image.get(0, 0), p.right.image.get(7, 3)), (Some(1), Some(2)));
+        // Handed out once.
+        assert_eq!(s.read_pair().err(), Some(ErrorKind::NoNewFrame));
+    }
+
+    #[test]
+    fn skewed_frames_are_dropped_not_paired() {
+        let mut s = stereo(5_000);
+        s.cameras_mut().0.device_mut().capture(10_000, |_, _| 1);
+        s.cameras_mut().1.device_mut().capture(30_000, |_, _| 2);
+        assert_eq!(s.read_pair().err(), Some(ErrorKind::Skew));
+        // The stale left frame is gone; the right one pairs with the next left one.
+        assert_eq!(s.read_pair().err(), Some(ErrorKind::NoNewFrame));
+        s.cameras_mut().0.device_mut().capture(31_000, |_, _| 3);
+        let p = s.read_pair().unwrap();
+        assert_eq!(p.left.image.get(0, 0), Some(3));
+        assert_eq!(p.skew_us(), 1_000);
+    }
+
+    #[test]
+    fn yuyv_conversion_checks_sizes() {
+        let mut y = [0u8; 4];
+        assert_eq!(yuyv_to_y(&[0; 7], 2, 2, 4, &mut y), Err(ErrorKind::Device));
+        assert_eq!(yuyv_to_y(&[0; 8], 2, 2, 3, &mut y), Err(ErrorKind::Device));
+        assert_eq!(yuyv_to_y(&[0; 8], 2, 2, 4, &mut y[..3]), Err(ErrorKind::Device));
+        // A padded stride skips the padding.
+        let frame = [1, 0, 2, 0, 99, 99, 3, 0, 4, 0];
+        yuyv_to_y(&frame, 2, 2, 6, &mut y).unwrap();
+        assert_eq!(y, [1, 2, 3, 4]);
+    }
+}
