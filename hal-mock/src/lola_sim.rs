@@ -632,9 +632,16 @@ mod tests {
     #[test]
     fn faults_change_the_message() {
         let mut rng = Rng::new(3);
-        let missing = rmp_serde::to_vec_named(&measure(&Body::new(), &mut rng, Some(&SimFault::MissingKey))).unwrap();
+        let missing = rmp_serde::to_vec_named(&measure(
+            &Body::new(),
+            &mut rng,
+            Some(&SimFault::MissingKey),
+        ))
+        .unwrap();
         assert_eq!(missing[0], 0x8c);
-        let extra = rmp_serde::to_vec_named(&measure(&Body::new(), &mut rng, Some(&SimFault::ExtraKey))).unwrap();
+        let extra =
+            rmp_serde::to_vec_named(&measure(&Body::new(), &mut rng, Some(&SimFault::ExtraKey)))
+                .unwrap();
         assert_eq!(extra[0], 0x8e);
     }
 }

@@ -633,7 +633,14 @@ fn serve(
         };
         let got = match got {
             Ok(n) => n,
-            Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) => 0,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                ) =>
+            {
+                0
+            }
             Err(e) if e.kind() == io::ErrorKind::Interrupted => 0,
             Err(e) => return e.kind(),
         };

@@ -127,7 +127,10 @@ impl<W: Write> Recorder<W> {
     pub fn pair(&mut self, p: &StereoPair<'_>) -> io::Result<()> {
         let (w, h) = (p.left.image.width(), p.left.image.height());
         if p.right.image.width() != w || p.right.image.height() != h {
-            return Err(io::Error::new(io::ErrorKind::InvalidInput, "stereo images differ in size"));
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                "stereo images differ in size",
+            ));
         }
         self.record(TAG_PAIR, p.left.time, 28 + 2 * w * h)?;
         let mut meta = [0u8; 28];
@@ -311,7 +314,9 @@ impl Log {
                     let (w, h) = (u32_at(p, 0) as usize, u32_at(p, 4) as usize);
                     let plane = w.checked_mul(h).filter(|n| *n > 0);
                     match plane {
-                        Some(n) if n.checked_mul(2).and_then(|m| m.checked_add(28)) == Some(len) => {
+                        Some(n)
+                            if n.checked_mul(2).and_then(|m| m.checked_add(28)) == Some(len) =>
+                        {
                             log.records.push(Record::Pair(PairRecord {
                                 width: w,
                                 height: h,
@@ -609,7 +614,8 @@ mod tests {
             s.position[0] = k as f32;
             s.current[24] = -(k as f32);
             rec.state(&s).unwrap();
-            rec.command(s.time, &JointCommand::hold_measured(&s)).unwrap();
+            rec.command(s.time, &JointCommand::hold_measured(&s))
+                .unwrap();
         }
         rec.into_inner().unwrap()
     }
@@ -652,11 +658,17 @@ mod tests {
         assert_eq!(Log::parse(b"NOTALOG1"), Err(LogError::BadMagic));
         let mut bad = MAGIC.to_vec();
         bad.extend_from_slice(&[TAG_STATE, 0, 0, 0, 0, 0, 0, 0, 0, 4, 0, 0, 0, 1, 2, 3, 4]);
-        assert!(matches!(Log::parse(&bad), Err(LogError::BadRecord { tag: 1, .. })));
+        assert!(matches!(
+            Log::parse(&bad),
+            Err(LogError::BadRecord { tag: 1, .. })
+        ));
         let mut pair = MAGIC.to_vec();
         pair.extend_from_slice(&[TAG_PAIR, 0, 0, 0, 0, 0, 0, 0, 0, 28, 0, 0, 0]);
         pair.extend_from_slice(&[0xff; 28]); // 4G×4G image in 28 bytes
-        assert!(matches!(Log::parse(&pair), Err(LogError::BadRecord { tag: 2, .. })));
+        assert!(matches!(
+            Log::parse(&pair),
+            Err(LogError::BadRecord { tag: 2, .. })
+        ));
         let mut unknown = MAGIC.to_vec();
         unknown.extend_from_slice(&[9, 0, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0, 0, 7, 7]);
         assert_eq!(Log::parse(&unknown).unwrap().unknown, 1);

@@ -57,7 +57,10 @@ fn ten_thousand_cycles_time_scaled_without_a_missed_answer() {
     let start = Instant::now();
     let mut cycles = 0;
     while cycles < CYCLES {
-        assert!(start.elapsed() < Duration::from_secs(120), "soak took too long");
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "soak took too long"
+        );
         let s = match bus.read_state() {
             Ok(s) => s,
             Err(e) => panic!("cycle {cycles}: {e}"),
@@ -84,7 +87,10 @@ fn ten_thousand_cycles_time_scaled_without_a_missed_answer() {
         events.iter().all(|e| matches!(
             e,
             LolaEvent::Connected { .. }
-                | LolaEvent::SafeCommand { reason: SafeReason::Late, .. }
+                | LolaEvent::SafeCommand {
+                    reason: SafeReason::Late,
+                    ..
+                }
                 | LolaEvent::LateCommand { .. }
                 | LolaEvent::Skipped { .. }
         )),
@@ -205,8 +211,14 @@ fn faults_are_errors_answered_with_safe_commands_and_logged() {
     // Each broken message was seen as what it was; the valid odd ones (extra key, float status)
     // were not rejected.
     assert!(bad.contains(&DecodeError::Truncated), "{bad:?}");
-    assert!(bad.contains(&DecodeError::WrongType { key: "Position" }), "{bad:?}");
-    assert!(bad.contains(&DecodeError::MissingKey { key: "Position" }), "{bad:?}");
+    assert!(
+        bad.contains(&DecodeError::WrongType { key: "Position" }),
+        "{bad:?}"
+    );
+    assert!(
+        bad.contains(&DecodeError::MissingKey { key: "Position" }),
+        "{bad:?}"
+    );
     assert!(bad.contains(&DecodeError::Malformed), "{bad:?}");
     assert!(bad.len() <= 6, "{bad:?}");
     // Nothing lost in the log: every counted rejection and safe command is an event.
@@ -219,11 +231,19 @@ fn faults_are_errors_answered_with_safe_commands_and_logged() {
     assert_eq!(safe, stats.late + stats.bad_message_answers);
     assert!(stats.bad_message_answers >= 3, "{stats:?}");
     // The stall was a timeout, the restart a disconnection followed by a reconnection.
-    assert!(errors.get("Timeout").copied().unwrap_or(0) >= 1, "{errors:?}");
-    assert!(errors.get("Protocol").copied().unwrap_or(0) >= 3, "{errors:?}");
+    assert!(
+        errors.get("Timeout").copied().unwrap_or(0) >= 1,
+        "{errors:?}"
+    );
+    assert!(
+        errors.get("Protocol").copied().unwrap_or(0) >= 3,
+        "{errors:?}"
+    );
     assert_eq!(stats.connects, 2, "{stats:?}");
     assert!(stats.disconnects >= 1);
-    assert!(events.iter().any(|e| matches!(e, LolaEvent::Disconnected { .. })));
+    assert!(events
+        .iter()
+        .any(|e| matches!(e, LolaEvent::Disconnected { .. })));
     assert_eq!(sim_stats.connections, 2);
     assert!(good >= 180, "{good} good states of 220");
     // Every state the client could see was answered, faulty ones with the safe command.
@@ -261,9 +281,14 @@ fn a_late_controller_gets_the_safe_command_sent_for_it() {
     assert!(slow >= 8);
     assert!(stats.late >= slow, "{stats:?}");
     assert!(stats.late_commands >= slow, "{stats:?}");
-    assert!(events.iter().any(|e| matches!(e, LolaEvent::LateCommand { .. })));
+    assert!(events
+        .iter()
+        .any(|e| matches!(e, LolaEvent::LateCommand { .. })));
     assert_eq!(sim_stats.missed, 0, "{sim_stats:?}");
-    assert_eq!(sim_stats.extra_commands, 0, "late commands are dropped, not sent twice");
+    assert_eq!(
+        sim_stats.extra_commands, 0,
+        "late commands are dropped, not sent twice"
+    );
 }
 
 #[test]
@@ -286,10 +311,15 @@ fn the_bus_waits_for_a_robot_that_comes_up_later() {
             break s;
         }
     };
-    bus.write_command(&JointCommand::hold_measured(&state)).unwrap();
+    bus.write_command(&JointCommand::hold_measured(&state))
+        .unwrap();
     let events = bus.drain_events();
-    assert!(events.iter().any(|e| matches!(e, LolaEvent::ConnectFailed { .. })));
-    assert!(events.iter().any(|e| matches!(e, LolaEvent::Connected { .. })));
+    assert!(events
+        .iter()
+        .any(|e| matches!(e, LolaEvent::ConnectFailed { .. })));
+    assert!(events
+        .iter()
+        .any(|e| matches!(e, LolaEvent::Connected { .. })));
     drop(bus);
     sim.stop();
 }

@@ -64,7 +64,11 @@ fn a_recorded_run_replays_to_the_same_commands() {
     let mut replay = FrameLoop::new(camera, bus, clock);
     let mut controller = PostureController::new(Arm::Left, &SCRIPT, 0.5);
     while replay.cycle(&mut controller).is_ok() {}
-    assert_eq!(replay.stats().frames, frames, "the same pairs reached the controller");
+    assert_eq!(
+        replay.stats().frames,
+        frames,
+        "the same pairs reached the controller"
+    );
     let (_, bus, _) = replay.into_parts();
     assert_eq!(bus.commands(), recorded);
 

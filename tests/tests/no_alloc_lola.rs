@@ -89,7 +89,10 @@ fn stereo_capture_does_not_allocate() {
         for k in 1..200u64 {
             let t = k * 33_333;
             s.cameras_mut().0.device_mut().capture(t, |x, _| x as u8);
-            s.cameras_mut().1.device_mut().capture(t + 200, |_, y| y as u8);
+            s.cameras_mut()
+                .1
+                .device_mut()
+                .capture(t + 200, |_, y| y as u8);
             if let Ok(p) = s.read_pair() {
                 pairs += usize::from(p.left.image.get(5, 0) == Some(5));
             }

@@ -117,7 +117,9 @@ fn plain_latencies(cycles: usize) -> Option<Vec<f64>> {
 /// Register the LoLA stages.
 pub fn register(b: &mut Bench) {
     if b.wants("lola_cycle_latency") {
-        if let (Some((mut ours, late)), Some(mut plain)) = (client_latencies(10_000), plain_latencies(3_000)) {
+        if let (Some((mut ours, late)), Some(mut plain)) =
+            (client_latencies(10_000), plain_latencies(3_000))
+        {
             ours.sort_by(f64::total_cmp);
             plain.sort_by(f64::total_cmp);
             // Limit: one write of a command on a Unix socket (the other end drained by a thread).
@@ -134,7 +136,10 @@ pub fn register(b: &mut Bench) {
                 }
             });
             let mut cmd = Vec::new();
-            let _ = encode_command(&LolaCommand::from_joint_command(&JointCommand::zeroed()), &mut cmd);
+            let _ = encode_command(
+                &LolaCommand::from_joint_command(&JointCommand::zeroed()),
+                &mut cmd,
+            );
             let limit = time(b.budget_ms, || {
                 let _ = a.write_all(&cmd);
             });

@@ -98,8 +98,9 @@ pub fn run(args: &RobotArgs) -> CmdResult {
     }
     let sim = if args.sim {
         Some(
-            LolaSim::spawn(LolaSimConfig::new(&args.lola, args.time_scale))
-                .map_err(|e| cli_err!("cannot start the simulator on {}: {e}", args.lola.display()))?,
+            LolaSim::spawn(LolaSimConfig::new(&args.lola, args.time_scale)).map_err(|e| {
+                cli_err!("cannot start the simulator on {}: {e}", args.lola.display())
+            })?,
         )
     } else {
         None
@@ -192,7 +193,8 @@ fn open_eyes(args: &RobotArgs, clock: MonotonicClock) -> CmdResult<Eyes> {
         ..CameraConfig::default()
     };
     let open = |path: &PathBuf| -> CmdResult<Camera<V4l2Device>> {
-        let dev = V4l2Device::open(path).map_err(|e| cli_err!("cannot open {}: {e}", path.display()))?;
+        let dev =
+            V4l2Device::open(path).map_err(|e| cli_err!("cannot open {}: {e}", path.display()))?;
         Camera::open(dev, config).map_err(|e| cli_err!("{}: {e}", path.display()))
     };
     let left = open(&args.left)?;
@@ -207,14 +209,20 @@ fn open_eyes(args: &RobotArgs, clock: MonotonicClock) -> CmdResult<Eyes> {
     ))))
 }
 
-fn frame_loop(args: &RobotArgs, bus: LolaBus, clock: MonotonicClock) -> CmdResult<serde_json::Value> {
+fn frame_loop(
+    args: &RobotArgs,
+    bus: LolaBus,
+    clock: MonotonicClock,
+) -> CmdResult<serde_json::Value> {
     let eyes = open_eyes(args, clock)?;
     let give_up = Duration::from_secs_f64(args.give_up_s);
     match &args.record {
         Some(path) => {
-            let file = File::create(path).map_err(|e| cli_err!("cannot create {}: {e}", path.display()))?;
+            let file = File::create(path)
+                .map_err(|e| cli_err!("cannot create {}: {e}", path.display()))?;
             let rec = Rc::new(RefCell::new(
-                Recorder::new(BufWriter::new(file)).map_err(|e| cli_err!("{}: {e}", path.display()))?,
+                Recorder::new(BufWriter::new(file))
+                    .map_err(|e| cli_err!("{}: {e}", path.display()))?,
             ));
             let mut lp = FrameLoop::new(
                 RecordingCamera::new(eyes, rec.clone()),
@@ -224,7 +232,8 @@ fn frame_loop(args: &RobotArgs, bus: LolaBus, clock: MonotonicClock) -> CmdResul
             let mut v = drive(&mut lp, args.cycles, give_up)?;
             let mut r = rec.borrow_mut();
             r.flush().map_err(|e| cli_err!("{}: {e}", path.display()))?;
-            v["recorded"] = serde_json::json!({"path": path.display().to_string(), "records": r.records()});
+            v["recorded"] =
+                serde_json::json!({"path": path.display().to_string(), "records": r.records()});
             Ok(v)
         }
         None => {

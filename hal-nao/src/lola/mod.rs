@@ -190,7 +190,10 @@ impl fmt::Display for DecodeError {
                 write!(f, "state key `{key}` does not hold an array of numbers")
             }
             DecodeError::WrongLength { key, expected, got } => {
-                write!(f, "state key `{key}` holds {got} entries, {expected} expected")
+                write!(
+                    f,
+                    "state key `{key}` holds {got} entries, {expected} expected"
+                )
             }
             DecodeError::DuplicateKey { key } => write!(f, "state key `{key}` appears twice"),
             DecodeError::MissingKey { key } => write!(f, "state message has no `{key}`"),
@@ -539,7 +542,12 @@ pub(crate) mod tests {
         s.battery = [0.9, 1.0, -0.5, 40.0];
         s.accelerometer = [0.1, -0.2, -9.81];
         s.touch[3] = 1.0;
-        let cfg = ["P0000073A07S94700017", "6.0.0", "P0000074A05S93M00061", "6.0.0"];
+        let cfg = [
+            "P0000073A07S94700017",
+            "6.0.0",
+            "P0000074A05S93M00061",
+            "6.0.0",
+        ];
         for (slot, c) in s.robot_config.iter_mut().zip(cfg) {
             slot.push_str(c).unwrap();
         }
@@ -560,7 +568,11 @@ pub(crate) mod tests {
     fn every_truncation_is_an_error_never_a_panic() {
         let bytes = nao_state_bytes(&sample_state());
         for n in 0..bytes.len() {
-            assert_eq!(decode_state(&bytes[..n]), Err(DecodeError::Truncated), "{n}");
+            assert_eq!(
+                decode_state(&bytes[..n]),
+                Err(DecodeError::Truncated),
+                "{n}"
+            );
         }
     }
 

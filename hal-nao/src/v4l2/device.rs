@@ -295,11 +295,7 @@ impl CaptureDevice for V4l2Device {
         unsafe { vidioc_s_parm(self.raw(), &mut p) }.map_err(errno)?;
         // SAFETY: for a capture type the kernel fills the `capture` member.
         let t = unsafe { p.parm.capture.timeperframe };
-        Ok(if t.numerator == 0 {
-            fps
-        } else {
-            t.denominator / t.numerator
-        })
+        Ok(t.denominator.checked_div(t.numerator).unwrap_or(fps))
     }
 
     fn start(&mut self, buffers: u32) -> io::Result<u32> {
@@ -406,7 +402,11 @@ impl CaptureDevice for V4l2Device {
         let (id, value) = match control {
             Control::AutoExposure => (
                 CID_EXPOSURE_AUTO,
-                if value != 0 { EXPOSURE_AUTO } else { EXPOSURE_MANUAL },
+                if value != 0 {
+                    EXPOSURE_AUTO
+                } else {
+                    EXPOSURE_MANUAL
+                },
             ),
             Control::ExposureAbsolute => (CID_EXPOSURE_ABSOLUTE, value),
             Control::AutoGain => (CID_AUTOGAIN, value),
@@ -447,11 +447,23 @@ mod tests {
     fn ioctl_numbers_match_videodev2() {
         // The well-known x86_64 values of the kernel headers.
         if std::mem::size_of::<usize>() == 8 {
-            assert_eq!(nix::request_code_readwrite!(b'V', 5, std::mem::size_of::<V4l2Format>()), 0xc0d0_5605);
-            assert_eq!(nix::request_code_readwrite!(b'V', 15, std::mem::size_of::<Buffer>()), 0xc058_560f);
-            assert_eq!(nix::request_code_readwrite!(b'V', 17, std::mem::size_of::<Buffer>()), 0xc058_5611);
+            assert_eq!(
+                nix::request_code_readwrite!(b'V', 5, std::mem::size_of::<V4l2Format>()),
+                0xc0d0_5605
+            );
+            assert_eq!(
+                nix::request_code_readwrite!(b'V', 15, std::mem::size_of::<Buffer>()),
+                0xc058_560f
+            );
+            assert_eq!(
+                nix::request_code_readwrite!(b'V', 17, std::mem::size_of::<Buffer>()),
+                0xc058_5611
+            );
         }
-        assert_eq!(nix::request_code_write!(b'V', 18, std::mem::size_of::<i32>()), 0x4004_5612);
+        assert_eq!(
+            nix::request_code_write!(b'V', 18, std::mem::size_of::<i32>()),
+            0x4004_5612
+        );
     }
 
     #[test]

@@ -137,7 +137,7 @@ impl CaptureDevice for FakeDevice {
 
     fn dequeue(&mut self) -> io::Result<Option<Dequeued>> {
         if !self.streaming {
-            return Err(io::Error::new(io::ErrorKind::Other, "not streaming"));
+            return Err(io::Error::other("not streaming"));
         }
         Ok(self.filled.pop_front())
     }

@@ -163,9 +163,16 @@ impl core::fmt::Display for CaptureError {
             CaptureError::FormatRejected { wanted, got } => write!(
                 f,
                 "camera offers {}x{} fourcc {:08x} (stride {}), wanted YUYV {}x{}",
-                got.width, got.height, got.pixel_format, got.bytes_per_line, wanted.width, wanted.height
+                got.width,
+                got.height,
+                got.pixel_format,
+                got.bytes_per_line,
+                wanted.width,
+                wanted.height
             ),
-            CaptureError::TooFewBuffers(n) => write!(f, "driver granted {n} buffers, at least 2 needed"),
+            CaptureError::TooFewBuffers(n) => {
+                write!(f, "driver granted {n} buffers, at least 2 needed")
+            }
             CaptureError::Io(e) => write!(f, "camera device: {e}"),
         }
     }
@@ -348,7 +355,10 @@ impl<D: CaptureDevice> Camera<D> {
         let converted = if d.error {
             self.stats.dropped += 1;
             Err(ErrorKind::Dropped)
-        } else if (d.bytes_used as usize) < self.format.bytes_per_line as usize * (self.format.height as usize - 1) + self.format.width as usize * 2 {
+        } else if (d.bytes_used as usize)
+            < self.format.bytes_per_line as usize * (self.format.height as usize - 1)
+                + self.format.width as usize * 2
+        {
             self.stats.short_buffers += 1;
             Err(ErrorKind::Device)
         } else {
@@ -430,7 +440,12 @@ impl<D: CaptureDevice> V4l2Stereo<D> {
     /// Two opened cameras. Buffer time stamps (raw `CLOCK_MONOTONIC` µs) are handed out relative
     /// to `origin_raw_us`, the robot clock's origin
     /// ([`crate::clock::MonotonicClock::origin_raw_us`]).
-    pub fn new(left: Camera<D>, right: Camera<D>, stereo: StereoConfig, origin_raw_us: u64) -> Self {
+    pub fn new(
+        left: Camera<D>,
+        right: Camera<D>,
+        stereo: StereoConfig,
+        origin_raw_us: u64,
+    ) -> Self {
         let exposure_us = left.config.exposure_us.unwrap_or(0);
         V4l2Stereo {
             left,
@@ -493,9 +508,14 @@ impl<D: CaptureDevice> StereoCamera for V4l2Stereo<D> {
         }
         self.left.mark_used();
         self.right.mark_used();
-        let (w, h) = (self.left.format.width as usize, self.left.format.height as usize);
-        let li = GrayImage::new_checked(self.left.y_plane(), w, h, w).map_err(|_| ErrorKind::Device)?;
-        let ri = GrayImage::new_checked(self.right.y_plane(), w, h, w).map_err(|_| ErrorKind::Device)?;
+        let (w, h) = (
+            self.left.format.width as usize,
+            self.left.format.height as usize,
+        );
+        let li =
+            GrayImage::new_checked(self.left.y_plane(), w, h, w).map_err(|_| ErrorKind::Device)?;
+        let ri =
+            GrayImage::new_checked(self.right.y_plane(), w, h, w).map_err(|_| ErrorKind::Device)?;
         let pair = StereoPair {
             left: CameraImage {
                 image: li,
@@ -540,7 +560,10 @@ mod tests {
             pixel_format: u32::from_le_bytes(*b"MJPG"),
             ..want
         };
-        assert!(matches!(negotiate(want, mjpeg), Err(CaptureError::FormatRejected { .. })));
+        assert!(matches!(
+            negotiate(want, mjpeg),
+            Err(CaptureError::FormatRejected { .. })
+        ));
         assert!(negotiate(want, Format::yuyv(320, 240)).is_err());
         let short = Format {
             size_image: 100,
@@ -554,7 +577,10 @@ mod tests {
         assert!(e.to_string().contains("320x240"), "{e}");
         let mut dev = FakeDevice::new();
         dev.max_buffers = 1;
-        assert!(matches!(Camera::open(dev, small()), Err(CaptureError::TooFewBuffers(1))));
+        assert!(matches!(
+            Camera::open(dev, small()),
+            Err(CaptureError::TooFewBuffers(1))
+        ));
     }
 
     #[test]
@@ -582,7 +608,11 @@ mod tests {
         assert_eq!(cam.poll(), Ok(true));
         assert_eq!(cam.y_plane()[3 * 8 + 5], 35);
         assert_eq!(cam.newest(), (1_000, true));
-        assert_eq!(cam.device_mut().queued(), 3, "the buffer went back to the driver");
+        assert_eq!(
+            cam.device_mut().queued(),
+            3,
+            "the buffer went back to the driver"
+        );
     }
 
     #[test]
@@ -646,9 +676,16 @@ mod tests {
         assert_eq!(s.read_pair().err(), Some(ErrorKind::NoNewFrame));
         s.cameras_mut().1.device_mut().capture(35_333, |_, _| 2);
         let p = s.read_pair().unwrap();
-        assert_eq!(p.left.time.as_micros(), 33_333, "relative to the clock origin");
+        assert_eq!(
+            p.left.time.as_micros(),
+            33_333,
+            "relative to the clock origin"
+        );
         assert_eq!(p.skew_us(), 1_000);
-        assert_eq!((p.left.image.get(0, 0), p.right.image.get(7, 3)), (Some(1), Some(2)));
+        assert_eq!(
+            (p.left.image.get(0, 0), p.right.image.get(7, 3)),
+            (Some(1), Some(2))
+        );
         // Handed out once.
         assert_eq!(s.read_pair().err(), Some(ErrorKind::NoNewFrame));
     }
@@ -672,7 +709,10 @@ mod tests {
         let mut y = [0u8; 4];
         assert_eq!(yuyv_to_y(&[0; 7], 2, 2, 4, &mut y), Err(ErrorKind::Device));
         assert_eq!(yuyv_to_y(&[0; 8], 2, 2, 3, &mut y), Err(ErrorKind::Device));
-        assert_eq!(yuyv_to_y(&[0; 8], 2, 2, 4, &mut y[..3]), Err(ErrorKind::Device));
+        assert_eq!(
+            yuyv_to_y(&[0; 8], 2, 2, 4, &mut y[..3]),
+            Err(ErrorKind::Device)
+        );
         // A padded stride skips the padding.
         let frame = [1, 0, 2, 0, 99, 99, 3, 0, 4, 0];
         yuyv_to_y(&frame, 2, 2, 6, &mut y).unwrap();
