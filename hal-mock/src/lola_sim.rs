@@ -353,6 +353,7 @@ fn run(
                     break;
                 }
                 if receive(l, shared, end - now) == Received::Closed {
+                    close_books(l, shared);
                     link = None;
                 }
             }
@@ -383,6 +384,7 @@ fn run(
         let now = Instant::now();
         if now < next {
             if receive(l, shared, next - now) == Received::Closed {
+                close_books(l, shared);
                 link = None;
             }
             continue;
@@ -400,6 +402,7 @@ fn run(
             }
         }
         if closed {
+            close_books(l, shared);
             link = None;
             continue;
         }
@@ -408,18 +411,8 @@ fn run(
             next = now + period; // we fell behind (a stall): do not burst
         }
         // One tick: close the books on the previous state, step the body, send the next state.
-        {
-            let mut g = lock(shared);
-            match l.since_state {
-                Some(0) => g.stats.missed += 1,
-                Some(n) => {
-                    g.stats.answered += 1;
-                    g.stats.extra_commands += n - 1;
-                }
-                None => {}
-            }
-            g.body.step(dt);
-        }
+        close_books(l, shared);
+        lock(shared).body.step(dt);
         sent += 1;
         let fault = config.faults.get(&sent).cloned();
         let state = {
@@ -469,19 +462,25 @@ fn run(
             _ => {}
         }
     }
-    // The last state's answer.
-    if let Some(l) = link {
-        let mut g = lock(shared);
-        match l.since_state {
-            Some(0) => g.stats.missed += 1,
-            Some(n) => {
-                g.stats.answered += 1;
-                g.stats.extra_commands += n - 1;
-            }
-            None => {}
-        }
+    // The last state's answer: take what is already in the socket first.
+    if let Some(mut l) = link {
+        while receive(&mut l, shared, Duration::ZERO) == Received::Data {}
+        close_books(&l, shared);
     }
     Ok(())
+}
+
+/// Count whether the last state sent on `l` was answered.
+fn close_books(l: &Link, shared: &Mutex<Shared>) {
+    let mut g = lock(shared);
+    match l.since_state {
+        Some(0) => g.stats.missed += 1,
+        Some(n) => {
+            g.stats.answered += 1;
+            g.stats.extra_commands += n - 1;
+        }
+        None => {}
+    }
 }
 
 fn sleep_unless(stop: &AtomicBool, d: Duration) {

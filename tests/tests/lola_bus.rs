@@ -1,5 +1,6 @@
-//! hal-nao's LoLA client against hal-mock's LoLA simulator: 10 000 cycles without a missed answer,
-//! decoded states equal to what the simulator sent, and every fault seen, answered and logged.
+//! hal-nao's LoLA client against hal-mock's LoLA simulator: decoded states equal to what the
+//! simulator sent, and every fault seen, answered and logged. (The 10 000-cycle soak is in
+//! `lola_soak.rs`, its own test binary, so it does not share the two cores with these.)
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -8,7 +9,7 @@ use std::time::{Duration, Instant};
 use grab_core::robot::JointCommand;
 use grab_hal::bus::{Error as _, ErrorKind, JointBus};
 use grab_hal_mock::lola_sim::{LolaSim, LolaSimConfig, Numbers, SimFault, SimState};
-use grab_hal_nao::bus::{LolaBus, LolaConfig, LolaEvent, SafeReason};
+use grab_hal_nao::bus::{LolaBus, LolaConfig, LolaEvent};
 use grab_hal_nao::lola::{DecodeError, LolaState};
 
 fn socket(name: &str) -> PathBuf {
@@ -40,69 +41,6 @@ fn same(client: &LolaState, sent: &SimState) -> bool {
             .iter()
             .zip(&client.robot_config)
             .all(|(a, b)| a.as_str() == b.as_str())
-}
-
-#[test]
-fn ten_thousand_cycles_time_scaled_without_a_missed_answer() {
-    const CYCLES: u64 = 10_000;
-    const SCALE: f64 = 12.0; // a state every 1 ms
-    let path = socket("soak");
-    let sim = LolaSim::spawn(LolaSimConfig {
-        keep_states: 12_000,
-        ..LolaSimConfig::new(&path, SCALE)
-    })
-    .unwrap();
-    let mut bus = LolaBus::connect(LolaConfig::time_scaled(&path, SCALE)).unwrap();
-    let mut decoded = Vec::with_capacity(CYCLES as usize);
-    let start = Instant::now();
-    let mut cycles = 0;
-    while cycles < CYCLES {
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "soak took too long"
-        );
-        let s = match bus.read_state() {
-            Ok(s) => s,
-            Err(e) => panic!("cycle {cycles}: {e}"),
-        };
-        decoded.push(bus.latest_state());
-        bus.write_command(&JointCommand::hold_measured(&s)).unwrap();
-        cycles += 1;
-    }
-    let stats = bus.stats();
-    let events = bus.drain_events();
-    drop(bus);
-    let sim_stats = sim.stop();
-    let sent = {
-        // `stop` consumed the handle: re-run the check on what the client saw instead.
-        sim_stats
-    };
-    assert_eq!(sent.missed, 0, "{sent:?} {stats:?}");
-    assert!(sent.answered >= CYCLES, "{sent:?}");
-    assert_eq!(sent.bad_commands, 0);
-    assert_eq!(sent.extra_commands, 0, "{sent:?}");
-    assert_eq!(stats.bad_messages, 0);
-    assert_eq!(stats.connects, 1);
-    assert!(
-        events.iter().all(|e| matches!(
-            e,
-            LolaEvent::Connected { .. }
-                | LolaEvent::SafeCommand {
-                    reason: SafeReason::Late,
-                    ..
-                }
-                | LolaEvent::LateCommand { .. }
-                | LolaEvent::Skipped { .. }
-        )),
-        "{events:?}"
-    );
-    println!(
-        "soak: {cycles} cycles in {:.1} s, {} late, {} skipped",
-        start.elapsed().as_secs_f64(),
-        stats.late,
-        stats.skipped
-    );
-    assert!(decoded.len() as u64 == CYCLES);
 }
 
 #[test]

@@ -111,7 +111,22 @@ pub fn run(args: &RobotArgs) -> CmdResult {
     let bus = LolaBus::with_clock(config, clock)
         .map_err(|e| cli_err!("cannot start the LoLA bus: {e}"))?;
     let summary = if args.no_camera && args.cycles.is_some() {
-        hold_cycles(bus, args.cycles.unwrap_or(1), args.give_up_s)?
+        let mut recorder = match &args.record {
+            Some(path) => Some(open_recorder(path)?),
+            None => None,
+        };
+        let mut v = hold_cycles(
+            bus,
+            args.cycles.unwrap_or(1),
+            args.give_up_s,
+            recorder.as_mut(),
+        )?;
+        if let (Some(r), Some(path)) = (recorder.as_mut(), &args.record) {
+            r.flush().map_err(|e| cli_err!("{}: {e}", path.display()))?;
+            v["recorded"] =
+                serde_json::json!({"path": path.display().to_string(), "records": r.records()});
+        }
+        v
     } else {
         frame_loop(args, bus, clock)?
     };
@@ -120,8 +135,19 @@ pub fn run(args: &RobotArgs) -> CmdResult {
     Ok(())
 }
 
-/// Answer `cycles` states with the measured posture; the contract's JSON.
-pub fn hold_cycles(mut bus: LolaBus, cycles: u64, give_up_s: f64) -> CmdResult<serde_json::Value> {
+fn open_recorder(path: &PathBuf) -> CmdResult<Recorder<BufWriter<File>>> {
+    let file = File::create(path).map_err(|e| cli_err!("cannot create {}: {e}", path.display()))?;
+    Recorder::new(BufWriter::new(file)).map_err(|e| cli_err!("{}: {e}", path.display()))
+}
+
+/// Answer `cycles` states with the measured posture (recording states and commands if asked);
+/// the contract's JSON.
+pub fn hold_cycles(
+    mut bus: LolaBus,
+    cycles: u64,
+    give_up_s: f64,
+    mut recorder: Option<&mut Recorder<BufWriter<File>>>,
+) -> CmdResult<serde_json::Value> {
     let give_up = Duration::from_secs_f64(give_up_s);
     let mut latencies: Vec<u64> = Vec::with_capacity(cycles as usize);
     let mut last_good = Instant::now();
@@ -130,9 +156,16 @@ pub fn hold_cycles(mut bus: LolaBus, cycles: u64, give_up_s: f64) -> CmdResult<s
         match bus.read_state() {
             Ok(s) => {
                 last_good = Instant::now();
-                match bus.write_command(&JointCommand::hold_measured(&s)) {
+                let command = JointCommand::hold_measured(&s);
+                match bus.write_command(&command) {
                     Ok(()) => latencies.push(bus.last_latency_us().unwrap_or(0)),
                     Err(e) => count(&mut errors, e.kind()),
+                }
+                if let Some(r) = recorder.as_mut() {
+                    // After the answer: recording never delays the robot.
+                    r.state(&s)
+                        .and_then(|()| r.command(s.time, &command))
+                        .map_err(|e| cli_err!("recording failed: {e}"))?;
                 }
             }
             Err(e) => {
@@ -292,7 +325,7 @@ mod tests {
         let sock = dir.join("robocup");
         let sim = LolaSim::spawn(LolaSimConfig::new(&sock, 6.0)).unwrap();
         let bus = LolaBus::connect(LolaConfig::time_scaled(&sock, 6.0)).unwrap();
-        let v = hold_cycles(bus, 200, 5.0).unwrap();
+        let v = hold_cycles(bus, 200, 5.0, None).unwrap();
         let stats = sim.stop();
         assert_eq!(v["cycles"], 200);
         assert!(v["late"].as_u64().is_some());
@@ -304,13 +337,45 @@ mod tests {
     }
 
     #[test]
+    fn the_frame_loop_runs_blind_on_the_simulator_and_records_a_replayable_log() {
+        let dir = std::env::temp_dir().join(format!("grab-robot-loop-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let log = dir.join("run.grablog");
+        let args = RobotArgs {
+            lola: dir.join("robocup"),
+            no_camera: true,
+            cycles: Some(60),
+            left: PathBuf::from("/dev/null"),
+            right: PathBuf::from("/dev/null"),
+            max_skew_us: 5_000,
+            exposure_us: None,
+            gain: None,
+            record: Some(log.clone()),
+            sim: true,
+            time_scale: 6.0,
+            give_up_s: 5.0,
+        };
+        let sim = LolaSim::spawn(LolaSimConfig::new(&args.lola, 6.0)).unwrap();
+        let clock = MonotonicClock::new();
+        let bus = LolaBus::with_clock(LolaConfig::time_scaled(&args.lola, 6.0), clock).unwrap();
+        let v = frame_loop(&args, bus, clock).unwrap();
+        let stats = sim.stop();
+        assert_eq!(v["cycles"], 60);
+        assert_eq!(v["frames"], 0);
+        assert_eq!(stats.missed, 0, "{stats:?}");
+        let parsed = grab_hal_nao::replay::Log::read(&log).unwrap();
+        assert_eq!(parsed.states(), 60);
+        assert_eq!(parsed.records.len(), 120);
+    }
+
+    #[test]
     fn no_robot_is_an_error_not_a_hang() {
         let bus = LolaBus::connect(LolaConfig {
             read_timeout: Duration::from_millis(20),
             ..LolaConfig::time_scaled("/nonexistent/robocup", 1.0)
         })
         .unwrap();
-        let e = hold_cycles(bus, 5, 0.2).unwrap_err();
+        let e = hold_cycles(bus, 5, 0.2, None).unwrap_err();
         assert!(e.0.contains("no state"), "{e}");
     }
 }

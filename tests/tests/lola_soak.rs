@@ -1,0 +1,86 @@
+//! The soak: hal-nao's real LoLA client runs 10 000 cycles against the time-scaled simulator and
+//! every state is answered before the next one goes out. Alone in its test binary (cargo runs test
+//! binaries one after another) so that other tests do not compete for the two cores.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use grab_core::robot::JointCommand;
+use grab_hal::bus::JointBus;
+use grab_hal_mock::lola_sim::{LolaSim, LolaSimConfig};
+use grab_hal_nao::bus::{LolaBus, LolaConfig, LolaEvent, SafeReason};
+
+fn socket(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("grab-lola-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join("robocup")
+}
+
+#[test]
+fn ten_thousand_cycles_time_scaled_without_a_missed_answer() {
+    const CYCLES: u64 = 10_000;
+    // A state every 3 ms: four times the robot's rate, with room for the scheduling hiccups of a
+    // loaded 2-core machine (at 1–2 ms a busy neighbour now and then makes an answer cross the
+    // next state). 10 000 cycles take 30 s.
+    const SCALE: f64 = 4.0;
+    let path = socket("soak");
+    let sim = LolaSim::spawn(LolaSimConfig {
+        max_states: Some(CYCLES),
+        ..LolaSimConfig::new(&path, SCALE)
+    })
+    .unwrap();
+    let mut bus = LolaBus::connect(LolaConfig::time_scaled(&path, SCALE)).unwrap();
+    let mut decoded = Vec::with_capacity(CYCLES as usize);
+    let start = Instant::now();
+    let mut cycles = 0;
+    while cycles < CYCLES {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "soak took too long"
+        );
+        let s = match bus.read_state() {
+            Ok(s) => s,
+            Err(e) => panic!("cycle {cycles}: {e}"),
+        };
+        decoded.push(bus.latest_state());
+        bus.write_command(&JointCommand::hold_measured(&s)).unwrap();
+        cycles += 1;
+    }
+    // The simulator ends by itself after its last state (and that state's answer).
+    assert!(sim.wait(Duration::from_secs(5)));
+    let stats = bus.stats();
+    let events = bus.drain_events();
+    drop(bus);
+    let sent = sim.stop();
+    assert_eq!(sent.missed, 0, "{sent:?} {stats:?}");
+    assert_eq!(sent.answered, CYCLES, "{sent:?}");
+    assert_eq!(stats.handed, CYCLES, "no state was skipped: {stats:?}");
+    assert_eq!(sent.bad_commands, 0);
+    assert_eq!(sent.extra_commands, 0, "{sent:?}");
+    assert_eq!(stats.bad_messages, 0);
+    assert_eq!(stats.connects, 1);
+    assert!(
+        events.iter().all(|e| matches!(
+            e,
+            LolaEvent::Connected { .. }
+                | LolaEvent::SafeCommand {
+                    reason: SafeReason::Late,
+                    ..
+                }
+                | LolaEvent::LateCommand { .. }
+                | LolaEvent::Skipped { .. }
+        )),
+        "{events:?}"
+    );
+    println!(
+        "soak: {cycles} cycles in {:.1} s, {} late, {} skipped",
+        start.elapsed().as_secs_f64(),
+        stats.late,
+        stats.skipped
+    );
+    assert_eq!(decoded.len() as u64, CYCLES);
+    // Every decoded state is a well-formed robot state.
+    assert!(decoded
+        .iter()
+        .all(|s| s.robot_config[1].as_str() == "6.0.0" && s.has("Touch")));
+}
