@@ -25,6 +25,12 @@ enum Command {
     Demo(cmd::demo::DemoArgs),
     /// Time every stage with its peer and its limit in one run.
     Bench(cmd::bench::BenchArgs),
+    /// Forward kinematics of an arm: palm, lower-arm direction and elbow in the torso frame.
+    Fk(cmd::kin::FkArgs),
+    /// Inverse kinematics of an arm: the five joints for a palm point and lower-arm direction.
+    Ik(cmd::kin::IkArgs),
+    /// The reachability map: build, query, plot.
+    Reach(cmd::reach::ReachArgs),
 }
 
 fn main() -> ExitCode {
@@ -32,6 +38,9 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(&args),
         Command::Bench(args) => cmd::bench::run(&args),
+        Command::Fk(args) => cmd::kin::run_fk(&args),
+        Command::Ik(args) => cmd::kin::run_ik(&args),
+        Command::Reach(args) => cmd::reach::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,6 +2,8 @@
 
 pub mod bench;
 pub mod demo;
+pub mod kin;
+pub mod reach;
 
 /// The error type of every command: a message for the user.
 pub type CmdResult<T = ()> = Result<T, CliError>;

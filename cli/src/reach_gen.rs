@@ -1,0 +1,516 @@
+//! The offline generator of the reachability map (`grab reach build`).
+//!
+//! Forward kinematics at every `step` (default 0.5°) of the four position joints of an arm within
+//! their limits — ≈7.5·10⁹ configurations at 0.5° — marks the cell of the palm and the direction
+//! bin of the lower arm. To be fast the forward kinematics is incremental: the joint angles are
+//! sampled once into sine/cosine tables, and for each (ShoulderRoll, ElbowYaw, ElbowRoll) the palm
+//! and lower-arm direction *before* ShoulderPitch are computed once; the innermost loop over
+//! ShoulderPitch is then a rotation about y (four multiply-adds each for palm and direction, whose
+//! y components and hence the cell's y index stay fixed), a cell index and a direction bin from a
+//! cube-map table that is exact (ambiguous table cells keep the few candidates that can be nearest).
+//!
+//! Work is spread over all cores with rayon; every worker fills its own bit map and the maps are
+//! OR-ed, so the bytes do not depend on the number of threads or the order of work. All arithmetic
+//! is IEEE f64 with sines and cosines from the `libm` crate (not the platform's), so the bytes do
+//! not depend on the platform either.
+
+use std::time::Instant;
+
+use grab_core::joints::Arm;
+use grab_core::kinematics::arm::{arm_limits, ELBOW_IN_UPPER_ARM, PALM_IN_FOREARM};
+use grab_core::reach::spiral::{DIRECTIONS_F64, DIRECTION_COUNT};
+use grab_core::reach::{DirectionSet, MapGeometry};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+
+use crate::cli_err;
+use crate::cmd::CmdResult;
+
+/// What to generate.
+#[derive(Clone, Copy, Debug)]
+pub struct GenConfig {
+    /// Which arm.
+    pub arm: Arm,
+    /// Joint-angle step, rad.
+    pub step: f64,
+    /// Cell edge, metres.
+    pub cell_size: f32,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+    /// Worker threads (`None`: all cores).
+    pub threads: Option<usize>,
+}
+
+/// A generated map.
+#[derive(Clone, Debug)]
+pub struct Generated {
+    /// The cube.
+    pub geometry: MapGeometry,
+    /// One direction set per cell, payload order.
+    pub cells: Vec<DirectionSet>,
+    /// Configurations evaluated.
+    pub configurations: u64,
+    /// Samples per joint (ShoulderPitch, ShoulderRoll, ElbowYaw, ElbowRoll).
+    pub samples: [usize; 4],
+    /// Wall-clock time of the generation, s.
+    pub seconds: f64,
+}
+
+impl Generated {
+    /// The blob (the format of `grab_core::reach::map`).
+    pub fn to_blob(&self) -> Vec<u8> {
+        let mut out = vec![0u8; self.geometry.blob_len()];
+        self.geometry
+            .write_blob(&self.cells, &mut out)
+            .expect("cells and buffer are sized from the geometry");
+        out
+    }
+}
+
+/// The angles `lo, …, hi` evenly spaced, at most `step` apart, as `(sin, cos)`.
+pub fn joint_samples(lo: f64, hi: f64, step: f64) -> Vec<(f64, f64)> {
+    let n = (((hi - lo) / step) - 1e-9).ceil().max(0.0) as usize + 1;
+    (0..n)
+        .map(|i| {
+            let a = if n == 1 {
+                lo
+            } else {
+                lo + (hi - lo) * i as f64 / (n - 1) as f64
+            };
+            (libm::sin(a), libm::cos(a))
+        })
+        .collect()
+}
+
+/// Direction → nearest spiral index, by a cube map of `G × G` cells per face. A table cell whose
+/// region can touch several Voronoi regions lists every candidate; the lookup compares those.
+pub struct DirectionBins {
+    g: usize,
+    entries: Vec<u32>,
+    candidates: Vec<u16>,
+    /// Per direction `b`, the unit normals `(v_b − v_j)/|v_b − v_j|` of the bisector planes to every
+    /// `v_j` that can share a Voronoi edge with `b` (all within twice the covering radius): a
+    /// direction is nearest to `b` exactly when it is on `b`'s side of all of them.
+    normals: Vec<[f64; 3]>,
+    normal_offsets: Vec<usize>,
+    /// Per direction, the cosine of (a hair less than) half the angle to its nearest neighbour: a
+    /// unit vector at least this close (by dot product) is certainly nearest to that direction.
+    inner_cos: Vec<f64>,
+}
+
+const AMBIGUOUS: u32 = 1 << 31;
+
+fn face_point(face: usize, u: f64, v: f64) -> [f64; 3] {
+    match face {
+        0 => [1.0, u, v],
+        1 => [-1.0, u, v],
+        2 => [u, 1.0, v],
+        3 => [u, -1.0, v],
+        4 => [u, v, 1.0],
+        _ => [u, v, -1.0],
+    }
+}
+
+fn normalized(p: [f64; 3]) -> [f64; 3] {
+    let n = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+    [p[0] / n, p[1] / n, p[2] / n]
+}
+
+#[inline]
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl DirectionBins {
+    /// Build the table (`g` cells per face edge).
+    pub fn new(g: usize) -> Self {
+        let cells: Vec<(u32, Vec<u16>, f64)> = (0..6 * g * g)
+            .into_par_iter()
+            .map(|e| {
+                let (face, iv, iu) = (e / (g * g), e / g % g, e % g);
+                let uv = |i: usize| -1.0 + 2.0 * i as f64 / g as f64;
+                let c = normalized(face_point(
+                    face,
+                    0.5 * (uv(iu) + uv(iu + 1)),
+                    0.5 * (uv(iv) + uv(iv + 1)),
+                ));
+                // Angular radius of the table cell: its farthest corner.
+                let mut r: f64 = 0.0;
+                for (a, b) in [(iu, iv), (iu + 1, iv), (iu, iv + 1), (iu + 1, iv + 1)] {
+                    let p = normalized(face_point(face, uv(a), uv(b)));
+                    r = r.max(libm::acos(dot(p, c).min(1.0)));
+                }
+                let dots: Vec<f64> = DIRECTIONS_F64.iter().map(|&d| dot(d, c)).collect();
+                let best = dots.iter().cloned().fold(f64::MIN, f64::max);
+                let limit = libm::cos((libm::acos(best.min(1.0)) + 2.0 * r + 1e-6).min(PI));
+                let cands: Vec<u16> = (0..DIRECTION_COUNT)
+                    .filter(|&i| dots[i] >= limit)
+                    .map(|i| i as u16)
+                    .collect();
+                // No point of this table cell is further than this from its nearest direction.
+                let cover = libm::acos(best.min(1.0)) + r;
+                if cands.len() == 1 {
+                    (cands[0] as u32, Vec::new(), cover)
+                } else {
+                    (AMBIGUOUS, cands, cover)
+                }
+            })
+            .collect();
+        let mut entries = Vec::with_capacity(cells.len());
+        let mut candidates = Vec::new();
+        let covering = cells.iter().map(|c| c.2).fold(0.0, f64::max);
+        for (e, c, _) in cells {
+            if e == AMBIGUOUS {
+                entries.push(AMBIGUOUS | ((candidates.len() as u32) << 8) | c.len() as u32);
+                candidates.extend_from_slice(&c);
+            } else {
+                entries.push(e);
+            }
+        }
+        // Voronoi neighbours are at most twice the covering radius apart.
+        let reach = libm::cos((2.0 * covering + 1e-6).min(PI));
+        let mut normals = Vec::new();
+        let mut normal_offsets = vec![0];
+        for b in 0..DIRECTION_COUNT {
+            let vb = DIRECTIONS_F64[b];
+            for (j, &vj) in DIRECTIONS_F64.iter().enumerate() {
+                if j != b && dot(vb, vj) >= reach {
+                    normals.push(normalized([vb[0] - vj[0], vb[1] - vj[1], vb[2] - vj[2]]));
+                }
+            }
+            normal_offsets.push(normals.len());
+        }
+        let inner_cos = (0..DIRECTION_COUNT)
+            .map(|i| {
+                let nearest = (0..DIRECTION_COUNT)
+                    .filter(|&j| j != i)
+                    .map(|j| dot(DIRECTIONS_F64[i], DIRECTIONS_F64[j]))
+                    .fold(f64::MIN, f64::max);
+                libm::cos(0.5 * libm::acos(nearest.min(1.0)) - 1e-9)
+            })
+            .collect();
+        DirectionBins {
+            g,
+            entries,
+            candidates,
+            normals,
+            normal_offsets,
+            inner_cos,
+        }
+    }
+
+    /// How far a unit `d` is inside the Voronoi cell of direction `b`: the smallest distance to the
+    /// cell's bisector planes, positive inside (a rotation of `d` by an angle below this keeps it
+    /// nearest to `b`); negative or zero when `b` is not (certainly) the nearest. `b` past 511: −1.
+    #[inline]
+    pub fn margin(&self, b: usize, d: [f64; 3]) -> f64 {
+        if b >= DIRECTION_COUNT {
+            return -1.0;
+        }
+        let mut m = f64::INFINITY;
+        for n in &self.normals[self.normal_offsets[b]..self.normal_offsets[b + 1]] {
+            m = m.min(dot(*n, d));
+        }
+        m
+    }
+
+    /// Fraction of table cells that need a comparison.
+    pub fn ambiguous_fraction(&self) -> f64 {
+        self.entries.iter().filter(|&&e| e & AMBIGUOUS != 0).count() as f64
+            / self.entries.len() as f64
+    }
+
+    /// Mean number of bisector planes per direction.
+    pub fn mean_neighbours(&self) -> f64 {
+        self.normals.len() as f64 / DIRECTION_COUNT as f64
+    }
+
+    /// The nearest spiral index to a non-zero `d` (any length); ties go to the lower index.
+    #[inline]
+    pub fn lookup(&self, d: [f64; 3]) -> usize {
+        let (ax, ay, az) = (d[0].abs(), d[1].abs(), d[2].abs());
+        let (face, u, v, m) = if ax >= ay && ax >= az {
+            (usize::from(d[0] < 0.0), d[1], d[2], ax)
+        } else if ay >= az {
+            (2 + usize::from(d[1] < 0.0), d[0], d[2], ay)
+        } else {
+            (4 + usize::from(d[2] < 0.0), d[0], d[1], az)
+        };
+        let s = 0.5 * self.g as f64 / m;
+        let gm = self.g - 1;
+        let iu = ((u * s + 0.5 * self.g as f64) as usize).min(gm);
+        let iv = ((v * s + 0.5 * self.g as f64) as usize).min(gm);
+        let e = self.entries[(face * self.g + iv) * self.g + iu];
+        if e & AMBIGUOUS == 0 {
+            return e as usize;
+        }
+        let off = ((e & !AMBIGUOUS) >> 8) as usize;
+        let n = (e & 0xFF) as usize;
+        let mut best = 0usize;
+        let mut best_dot = f64::NEG_INFINITY;
+        for &i in &self.candidates[off..off + n] {
+            let x = dot(DIRECTIONS_F64[i as usize], d);
+            if x > best_dot {
+                best_dot = x;
+                best = i as usize;
+            }
+        }
+        best
+    }
+}
+
+const PI: f64 = std::f64::consts::PI;
+
+/// Cube-map resolution of the generator's direction bins.
+pub const BIN_TABLE_SIZE: usize = 128;
+
+/// Cell boundaries of the cube along each axis (f64, from the f32 geometry). A coordinate `x`
+/// is in slab `i` when `b[i] ≤ x < b[i + 1]`.
+struct Grid {
+    bounds: [Vec<f64>; 3],
+    n: [usize; 3],
+    origin: [f64; 3],
+    inv_cell: f64,
+}
+
+impl Grid {
+    fn new(g: &MapGeometry) -> Self {
+        let n = g.cells.map(|c| c as usize);
+        let origin = g.origin.to_array().map(|x| x as f64);
+        let cs = g.cell_size as f64;
+        Grid {
+            bounds: [0, 1, 2].map(|a| (0..=n[a]).map(|i| origin[a] + i as f64 * cs).collect()),
+            n,
+            origin,
+            inv_cell: 1.0 / cs,
+        }
+    }
+
+    /// The slab of `x` along `axis`, `None` outside.
+    #[inline]
+    fn cell(&self, axis: usize, x: f64) -> Option<usize> {
+        let b = &self.bounds[axis];
+        if !(x >= b[0] && x < b[self.n[axis]]) {
+            return None;
+        }
+        let mut i = (((x - self.origin[axis]) * self.inv_cell) as usize).min(self.n[axis] - 1);
+        while x < b[i] {
+            i -= 1;
+        }
+        while x >= b[i + 1] {
+            i += 1;
+        }
+        Some(i)
+    }
+}
+
+/// The innermost loop: ShoulderPitch turns the palm `w` and the lower arm `u` (both as they are
+/// before ShoulderPitch) about y, through the samples `sp`. The cell's y slab `j` is fixed. The
+/// cell is only recomputed when the palm leaves the current cell's x/z slabs, and the direction
+/// bin only when the lower arm leaves the disc around the bin's direction in which that bin is
+/// certainly the nearest (one dot product). Every sample is evaluated, branches stay predictable
+/// (consecutive samples are 0.5° apart), and the result equals a full nearest-direction search at
+/// every sample.
+#[inline(never)]
+fn sweep_pitch(
+    bits: &mut [u64],
+    sp: &[(f64, f64)],
+    w: [f64; 3],
+    u: [f64; 3],
+    j: usize,
+    grid: &Grid,
+    bins: &DirectionBins,
+) {
+    let [nx, ny, _] = grid.n;
+    let (bx, bz) = (&grid.bounds[0], &grid.bounds[2]);
+    // Current cell's slab bounds (empty: recompute at the first sample).
+    let (mut xlo, mut xhi, mut zlo, mut zhi) = (1.0, 0.0, 1.0, 0.0);
+    let mut cell = 0usize;
+    let mut bin = 0usize;
+    let mut vb = [0.0f64; 3];
+    // A dot product above 1: the first sample always looks the bin up.
+    let mut cb = 2.0;
+    for &(s, c) in sp {
+        let px = c * w[0] + s * w[2];
+        let pz = c * w[2] - s * w[0];
+        let d = [c * u[0] + s * u[2], u[1], c * u[2] - s * u[0]];
+        let mut changed = false;
+        if !(px >= xlo && px < xhi && pz >= zlo && pz < zhi) {
+            let (Some(ci), Some(ck)) = (grid.cell(0, px), grid.cell(2, pz)) else {
+                (xlo, xhi) = (1.0, 0.0);
+                continue;
+            };
+            (xlo, xhi, zlo, zhi) = (bx[ci], bx[ci + 1], bz[ck], bz[ck + 1]);
+            cell = ci + nx * (j + ny * ck);
+            changed = true;
+        }
+        if !(dot(vb, d) > cb) {
+            let b = bins.lookup(d);
+            if b != bin || cb > 1.0 {
+                bin = b;
+                vb = DIRECTIONS_F64[b];
+                cb = bins.inner_cos[b];
+                changed = true;
+            }
+        }
+        if changed {
+            bits[cell * 8 + (bin >> 6)] |= 1u64 << (bin & 63);
+        }
+    }
+}
+
+/// Generate a map.
+pub fn generate(cfg: &GenConfig) -> CmdResult<Generated> {
+    if !(cfg.step.is_finite() && cfg.step >= 1e-4 && cfg.step <= 0.5) {
+        return Err(cli_err!(
+            "step must be between 0.0057° and 28.6°, got {} rad",
+            cfg.step
+        ));
+    }
+    let geometry = MapGeometry::around_shoulder(cfg.arm, cfg.cell_size, cfg.step as f32)
+        .ok_or_else(|| cli_err!("cell size must be at least 1 mm, got {} m", cfg.cell_size))?;
+    let run = || generate_in_pool(cfg, geometry);
+    match cfg.threads {
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build()
+            .map_err(|e| cli_err!("cannot start {n} threads: {e}"))?
+            .install(run),
+        None => run(),
+    }
+}
+
+fn generate_in_pool(cfg: &GenConfig, geometry: MapGeometry) -> CmdResult<Generated> {
+    let start = Instant::now();
+    let lim = arm_limits(Arm::Left).map(|(lo, hi)| (lo as f64, hi as f64));
+    let sp = joint_samples(lim[0].0, lim[0].1, cfg.step);
+    let sr = joint_samples(lim[1].0, lim[1].1, cfg.step);
+    let ey = joint_samples(lim[2].0, lim[2].1, cfg.step);
+    let er = joint_samples(lim[3].0, lim[3].1, cfg.step);
+    let bins = DirectionBins::new(BIN_TABLE_SIZE);
+    // The right arm is the mirror image of the left one: y → −y.
+    let ys = match cfg.arm {
+        Arm::Left => 1.0,
+        Arm::Right => -1.0,
+    };
+    let (a, b) = (ELBOW_IN_UPPER_ARM.x as f64, ELBOW_IN_UPPER_ARM.y as f64);
+    let (l, h) = (PALM_IN_FOREARM.x as f64, PALM_IN_FOREARM.z as f64);
+    let grid = Grid::new(&geometry);
+    let words = geometry.cell_count() * 8;
+
+    let pairs = sr.len() * ey.len();
+    let pb = if cfg.progress {
+        let pb = ProgressBar::new(pairs as u64);
+        pb.set_style(
+            ProgressStyle::with_template(
+                "reach map [{elapsed_precise}] {bar:40} {percent:>3}% eta {eta}",
+            )
+            .expect("valid template"),
+        );
+        pb
+    } else {
+        ProgressBar::hidden()
+    };
+
+    let bits = (0..pairs)
+        .into_par_iter()
+        .fold(
+            || vec![0u64; words],
+            |mut bits, pair| {
+                let (s_sr, c_sr) = sr[pair / ey.len()];
+                let (s_ey, c_ey) = ey[pair % ey.len()];
+                for &(s_er, c_er) in &er {
+                    // Forearm frame, then ElbowYaw: the palm relative to the upper-arm frame.
+                    let f = [l * c_er, l * s_er, h];
+                    let fy = c_ey * f[1] - s_ey * f[2];
+                    let fz = s_ey * f[1] + c_ey * f[2];
+                    let q = [a + f[0], b + fy, fz];
+                    let dl = [c_er, c_ey * s_er, s_ey * s_er];
+                    // ShoulderRoll about z.
+                    let w = [c_sr * q[0] - s_sr * q[1], s_sr * q[0] + c_sr * q[1], q[2]];
+                    let u = [c_sr * dl[0] - s_sr * dl[1], s_sr * dl[0] + c_sr * dl[1], dl[2]];
+                    let (wy, uy) = (ys * w[1], ys * u[1]);
+                    let Some(j) = grid.cell(1, wy) else {
+                        continue;
+                    };
+                    sweep_pitch(&mut bits, &sp, w, [u[0], uy, u[2]], j, &grid, &bins);
+                }
+                pb.inc(1);
+                bits
+            },
+        )
+        .reduce(
+            || vec![0u64; words],
+            |mut x, y| {
+                for (a, b) in x.iter_mut().zip(y) {
+                    *a |= b;
+                }
+                x
+            },
+        );
+    pb.finish_and_clear();
+    let cells = bits
+        .chunks_exact(8)
+        .map(|w| DirectionSet(w.try_into().expect("chunks of 8")))
+        .collect();
+    Ok(Generated {
+        geometry,
+        cells,
+        configurations: (sp.len() * sr.len() * ey.len() * er.len()) as u64,
+        samples: [sp.len(), sr.len(), ey.len(), er.len()],
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bins_agree_with_brute_force() {
+        let bins = DirectionBins::new(32);
+        let mut state = 12345u64;
+        let mut rnd = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..20_000 {
+            let d = [rnd(), rnd(), rnd()];
+            let brute = (0..DIRECTION_COUNT)
+                .max_by(|&i, &j| {
+                    dot(DIRECTIONS_F64[i], d)
+                        .total_cmp(&dot(DIRECTIONS_F64[j], d))
+                        .then(j.cmp(&i))
+                })
+                .unwrap();
+            assert_eq!(bins.lookup(d), brute, "{d:?}");
+            let unit = normalized(d);
+            // The margin is positive for the nearest direction only.
+            assert!(bins.margin(brute, unit) >= 0.0);
+            let other = (brute + 1) % DIRECTION_COUNT;
+            assert!(bins.margin(other, unit) <= 0.0);
+        }
+        // Face edges and corners.
+        for d in [[1.0, 1.0, 0.0], [1.0, 1.0, 1.0], [0.0, -1.0, 1.0], [0.0, 0.0, -1.0]] {
+            let brute = (0..DIRECTION_COUNT)
+                .max_by(|&i, &j| {
+                    dot(DIRECTIONS_F64[i], d)
+                        .total_cmp(&dot(DIRECTIONS_F64[j], d))
+                        .then(j.cmp(&i))
+                })
+                .unwrap();
+            assert_eq!(bins.lookup(d), brute);
+        }
+    }
+
+    #[test]
+    fn samples_cover_the_limits() {
+        let s = joint_samples(-1.0, 1.0, 0.5);
+        assert_eq!(s.len(), 5);
+        assert!((s[0].0 - libm::sin(-1.0)).abs() < 1e-15);
+        assert!((s[4].0 - libm::sin(1.0)).abs() < 1e-15);
+        assert_eq!(joint_samples(0.0, 1.0, 0.3).len(), 5);
+    }
+}
