@@ -1,0 +1,244 @@
+//! The reachability map: sound (set bits are realised by some configuration), complete (forward
+//! kinematics lands on set bits), deterministic, and its blob rejects corruption.
+//!
+//! A coarse map (2° steps, 40 mm cells) is generated here for soundness and determinism; the
+//! committed default maps (0.5°, 20 mm) are checked for completeness.
+
+use std::sync::OnceLock;
+
+use glam::Vec3;
+use grab_cli::reach_gen::{generate, GenConfig, Generated};
+use grab_core::joints::Arm;
+use grab_core::kinematics::arm::{arm_limits, shoulder_in_torso};
+use grab_core::kinematics::{forward, inverse, IkRequest};
+use grab_core::reach::spiral::{nearest, DIRECTIONS};
+use grab_core::reach::map::DEFAULT_CAPACITY;
+use grab_core::reach::{BlobError, CellIndex, MapGeometry, ReachMap, ShoulderPosition};
+use proptest::prelude::*;
+
+static LEFT: &[u8] = include_bytes!("../../cli/assets/reach/left_20mm.reach");
+static RIGHT: &[u8] = include_bytes!("../../cli/assets/reach/right_20mm.reach");
+
+const COARSE_STEP_DEG: f64 = 2.0;
+
+fn coarse(arm: Arm, threads: usize) -> Generated {
+    generate(&GenConfig {
+        arm,
+        step: COARSE_STEP_DEG.to_radians(),
+        cell_size: 0.04,
+        progress: false,
+        threads: Some(threads),
+    })
+    .unwrap()
+}
+
+fn coarse_left() -> &'static (Generated, Vec<u8>) {
+    static C: OnceLock<(Generated, Vec<u8>)> = OnceLock::new();
+    C.get_or_init(|| {
+        let g = coarse(Arm::Left, 2);
+        let b = g.to_blob();
+        (g, b)
+    })
+}
+
+/// A tiny deterministic generator for the samples.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f32 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+    fn config(&mut self, arm: Arm) -> [f32; 5] {
+        let l = arm_limits(arm);
+        core::array::from_fn(|k| l[k].0 + (l[k].1 - l[k].0) * self.next())
+    }
+}
+
+/// Whether some (cell, bin) near `(p, d)` is set: the cells of `p` moved by up to `tol_m` along
+/// each axis, and every bin whose direction is within `tol_rad` more than the nearest.
+fn lands_on_set_bits(map: &ReachMap<'_>, arm: Arm, p: Vec3, d: Vec3, tol_m: f32, tol_rad: f32) -> bool {
+    let g = map.geometry();
+    let p = p - shoulder_in_torso(arm);
+    let best = DIRECTIONS[nearest(d).unwrap()].dot(d);
+    let limit = (best.clamp(-1.0, 1.0).acos() + tol_rad).cos();
+    let bins: Vec<usize> = (0..512).filter(|&i| DIRECTIONS[i].dot(d) >= limit).collect();
+    for dx in [-tol_m, 0.0, tol_m] {
+        for dy in [-tol_m, 0.0, tol_m] {
+            for dz in [-tol_m, 0.0, tol_m] {
+                if let Some(c) = g.cell_of(p + Vec3::new(dx, dy, dz)) {
+                    let set = map.cell(c);
+                    if bins.iter().any(|&b| set.contains(b)) {
+                        return true;
+                    }
+                }
+            }
+        }
+    }
+    false
+}
+
+#[test]
+fn generation_is_deterministic_across_thread_counts() {
+    let (_, two) = coarse_left();
+    let one = coarse(Arm::Left, 1).to_blob();
+    assert!(one == *two, "1 and 2 threads gave different bytes");
+    let right = coarse(Arm::Right, 2);
+    assert_eq!(right.geometry.arm, Arm::Right);
+    assert!(right.to_blob() != *two);
+}
+
+#[test]
+fn coarse_map_is_complete_on_its_grid() {
+    // Forward kinematics at grid configurations of the generator (every 2°, limits included).
+    let (g, blob) = coarse_left();
+    let map = ReachMap::<DEFAULT_CAPACITY>::parse(blob).unwrap();
+    let l = arm_limits(Arm::Left);
+    let n: Vec<usize> = g.samples.to_vec();
+    let mut rng = Rng(7);
+    for _ in 0..2000 {
+        let q: [f32; 5] = core::array::from_fn(|k| {
+            if k == 4 {
+                return 0.0;
+            }
+            let i = (rng.next() * n[k] as f32) as usize % n[k];
+            let (lo, hi) = (l[k].0 as f64, l[k].1 as f64);
+            (lo + (hi - lo) * i as f64 / (n[k] - 1) as f64) as f32
+        });
+        let pose = forward(Arm::Left, &q).unwrap();
+        // f32 here, f64 in the generator: allow for a point or direction on a boundary.
+        assert!(
+            lands_on_set_bits(&map, Arm::Left, pose.palm, pose.lower_arm_dir, 1e-5, 1e-5),
+            "grid configuration {q:?} not in the map"
+        );
+    }
+}
+
+#[test]
+fn committed_maps_are_complete_for_random_configurations() {
+    for (arm, bytes) in [(Arm::Left, LEFT), (Arm::Right, RIGHT)] {
+        let map = ReachMap::<DEFAULT_CAPACITY>::parse(bytes).unwrap();
+        assert_eq!(map.arm(), arm);
+        assert_eq!(map.geometry().cells, [24, 24, 24]);
+        let mut rng = Rng(arm as u64 + 11);
+        let (mut exact, total) = (0, 3000);
+        for _ in 0..total {
+            let q = rng.config(arm);
+            let pose = forward(arm, &q).unwrap();
+            // Off-grid configurations are within 0.25° per joint of a grid one: the palm within
+            // ~2 mm and the lower arm within ~0.6°.
+            assert!(
+                lands_on_set_bits(&map, arm, pose.palm, pose.lower_arm_dir, 0.0025, 0.012),
+                "{arm:?} {q:?} not in the map"
+            );
+            if lands_on_set_bits(&map, arm, pose.palm, pose.lower_arm_dir, 0.0, 0.0) {
+                exact += 1;
+            }
+        }
+        // Almost all land exactly on their own (cell, bin).
+        assert!(exact * 100 >= total * 97, "{arm:?}: only {exact}/{total} exact");
+    }
+}
+
+#[test]
+fn coarse_map_is_sound() {
+    // Sampled set bits are realised: IK for points of the cell and the bin's direction finds a
+    // configuration whose palm is in the cell and whose lower arm is nearest to the bin.
+    let (g, blob) = coarse_left();
+    let map = ReachMap::<DEFAULT_CAPACITY>::parse(blob).unwrap();
+    let geo: MapGeometry = g.geometry;
+    let shoulder = shoulder_in_torso(Arm::Left);
+    let mut bits = Vec::new();
+    for (c, set) in g.cells.iter().enumerate() {
+        for b in set.iter() {
+            bits.push((c, b));
+        }
+    }
+    assert!(bits.len() > 5000, "the coarse map holds {} bits", bits.len());
+    let mut rng = Rng(3);
+    let samples = 150;
+    let mut realised = 0;
+    for _ in 0..samples {
+        let (c, b) = bits[(rng.next() * bits.len() as f32) as usize % bits.len()];
+        let cell: CellIndex = geo.cell_at(c).unwrap();
+        assert!(map.cell(cell).contains(b));
+        let corner = geo.origin + Vec3::new(cell.i as f32, cell.j as f32, cell.k as f32) * geo.cell_size;
+        let mut found = false;
+        'search: for a in 0..6 {
+            for e in 0..6 {
+                for f in 0..6 {
+                    let t = Vec3::new(a as f32 + 0.5, e as f32 + 0.5, f as f32 + 0.5) / 6.0;
+                    let p = shoulder + corner + t * geo.cell_size;
+                    let mut req = IkRequest::new(p, DIRECTIONS[b]);
+                    req.max_dir_error = 0.5;
+                    for s in inverse(Arm::Left, &req).unwrap() {
+                        let pose = forward(Arm::Left, &s.joints).unwrap();
+                        if geo.cell_of(pose.palm - shoulder) == Some(cell)
+                            && nearest(pose.lower_arm_dir) == Some(b)
+                        {
+                            found = true;
+                            break 'search;
+                        }
+                    }
+                }
+            }
+        }
+        realised += usize::from(found);
+    }
+    // A few bits are set by a configuration that grazes a cell corner or a bin edge, which a
+    // 6×6×6 search of nearest-direction IK may miss.
+    assert!(realised * 100 >= samples * 95, "only {realised}/{samples} set bits realised");
+}
+
+#[test]
+fn shoulder_positions_extend_the_workspace() {
+    let map = ReachMap::<DEFAULT_CAPACITY>::parse(LEFT).unwrap();
+    // Low in front of the feet: out of reach standing, reachable crouched.
+    let mut only_sit = 0;
+    let mut stand = 0;
+    let mut union = 0;
+    for i in 0..40 {
+        for k in 0..40 {
+            let p = Vec3::new(-0.1 + 0.01 * i as f32, 0.1, -0.25 + 0.015 * k as f32);
+            let r: Vec<bool> = ShoulderPosition::ALL
+                .iter()
+                .map(|&s| map.directions_at(p, s).is_some_and(|(_, d)| !d.is_empty()))
+                .collect();
+            stand += usize::from(r[0]);
+            union += usize::from(r.iter().any(|&x| x));
+            only_sit += usize::from(r[1] && !r[0]);
+        }
+    }
+    assert!(stand > 100 && only_sit > 20 && union > stand + 20, "{stand} {only_sit} {union}");
+}
+
+#[test]
+fn committed_maps_fit_in_a_mebibyte() {
+    for bytes in [LEFT, RIGHT] {
+        assert!(bytes.len() <= 1 << 20, "{} bytes", bytes.len());
+        assert!(ReachMap::<DEFAULT_CAPACITY>::parse(bytes).is_ok());
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn truncated_blobs_are_rejected(len in 0usize..2000, from_end in proptest::bool::ANY) {
+        let (_, blob) = coarse_left();
+        let cut = if from_end { blob.len().saturating_sub(len + 1) } else { len.min(blob.len() - 1) };
+        let r = ReachMap::<DEFAULT_CAPACITY>::parse(&blob[..cut]);
+        prop_assert!(matches!(r, Err(BlobError::TooShort { .. } | BlobError::BadLength { .. })), "{r:?}");
+    }
+
+    #[test]
+    fn corrupted_blobs_are_rejected(pos in 0usize..1_000_000, flip in 1u8..=255) {
+        let (_, blob) = coarse_left();
+        let mut b = blob.clone();
+        let pos = pos % b.len();
+        b[pos] ^= flip;
+        prop_assert!(ReachMap::<DEFAULT_CAPACITY>::parse(&b).is_err(), "byte {pos} ^ {flip:#x} accepted");
+    }
+}
