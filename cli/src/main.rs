@@ -29,6 +29,12 @@ enum Command {
     /// states and print the cycle latency). The grasp controller is not plugged in yet: the loop
     /// holds the measured posture.
     Robot(cmd::robot::RobotArgs),
+    /// Forward kinematics of an arm: palm, lower-arm direction and elbow in the torso frame.
+    Fk(cmd::kin::FkArgs),
+    /// Inverse kinematics of an arm: the five joints for a palm point and lower-arm direction.
+    Ik(cmd::kin::IkArgs),
+    /// The reachability map: build, query, plot.
+    Reach(cmd::reach::ReachArgs),
 }
 
 fn main() -> ExitCode {
@@ -37,6 +43,9 @@ fn main() -> ExitCode {
         Command::Demo(args) => cmd::demo::run(&args),
         Command::Bench(args) => cmd::bench::run(&args),
         Command::Robot(args) => cmd::robot::run(&args),
+        Command::Fk(args) => cmd::kin::run_fk(&args),
+        Command::Ik(args) => cmd::kin::run_ik(&args),
+        Command::Reach(args) => cmd::reach::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -194,7 +194,9 @@ pub fn cpu_name() -> String {
 pub fn run_all(bench: &mut Bench) {
     frame_loop::register(bench);
     lola::register(bench);
+    reach::register(bench);
 }
 
 mod frame_loop;
 mod lola;
+mod reach;

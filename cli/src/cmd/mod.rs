@@ -2,6 +2,8 @@
 
 pub mod bench;
 pub mod demo;
+pub mod kin;
+pub mod reach;
 pub mod robot;
 
 /// The error type of every command: a message for the user.
