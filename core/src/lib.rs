@@ -30,6 +30,7 @@ extern crate std;
 pub mod controller;
 pub mod detect;
 pub mod geometry;
+pub mod grasp;
 pub mod image;
 pub mod joints;
 pub mod kinematics;

@@ -148,12 +148,18 @@ impl TrajectoryFollower {
             let q = solver
                 .solve(self.arm, &target, &self.joints)
                 .ok_or(TrajectoryError::Unreachable { u: u_next })?;
-            let within = q
+            // The four position joints must follow the path within their limits; WristYaw only turns
+            // the hand about the forearm (it moves neither palm nor direction), so it heads for its
+            // target at its own speed limit instead of holding the path back (the paper handles the
+            // wrist after the other four).
+            let within = q[..4]
                 .iter()
                 .zip(self.joints.iter())
                 .zip(speed_limits.iter())
                 .all(|((a, b), l)| (a - b).abs() <= *l);
             if within {
+                let mut q = q;
+                q[4] = crate::motion::step_toward(self.joints[4], q[4], speed_limits[4]);
                 self.u = u_next;
                 self.joints = q;
                 return Ok(q);
