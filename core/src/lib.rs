@@ -28,6 +28,7 @@ pub mod controller;
 pub mod geometry;
 pub mod image;
 pub mod joints;
+pub mod model;
 pub mod motion;
 pub mod robot;
 pub mod time;

@@ -31,6 +31,8 @@
 #![warn(missing_docs)]
 
 pub mod faults;
+pub mod mug;
+pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod sim;

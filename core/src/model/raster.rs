@@ -1,0 +1,291 @@
+//! Contour rasterization (paper III.A): pose + camera → contour points for the response kernels.
+//!
+//! 1. The camera's position in the model frame picks a cell of the view table.
+//! 2. The cell's vertex list is projected, four vertices at a time with glam's `Vec4` — the SIMD
+//!    path: SSE2 `__m128` on x86/x86_64 (NEON on aarch64); glam falls back to scalar code where
+//!    the target has no SIMD (i586), with the same arithmetic order, so results agree.
+//! 3. Each contour edge takes its two projected vertices (shared with its neighbours in the
+//!    list) and emits its midpoint with the contour normal `(−dy, dx)/|d|` — one square root, no
+//!    trigonometry. Midpoints outside the image, and edges behind the camera, are skipped.
+//!
+//! ```
+//! use grab_core::model::raster::Rasterizer;
+//! // Scratch for up to 1024 vertices per cell; reuse it across frames (no allocation).
+//! let r = Rasterizer::<1024>::new();
+//! assert_eq!(r.projected_count(), 0);
+//! ```
+
+use glam::{Vec2, Vec3, Vec4};
+
+use super::blob::{MeshPart, NO_FACE};
+use super::table::{TableError, ViewTable};
+use crate::geometry::{Intrinsics, Pose, StereoRig};
+use crate::vision::contour::{ContourPoint, NORMAL_SCALE};
+
+/// Why a rasterization failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RasterError {
+    /// The pose is not finite.
+    BadPose(TableError),
+    /// The cell's vertex list is longer than the rasterizer's capacity.
+    CellTooLarge {
+        /// Vertices in the cell.
+        vertices: usize,
+        /// Capacity (`V`).
+        capacity: usize,
+    },
+    /// The part has no cell list for this table.
+    TableMismatch,
+}
+
+impl core::fmt::Display for RasterError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            RasterError::BadPose(e) => write!(f, "cannot rasterize: {e}"),
+            RasterError::CellTooLarge { vertices, capacity } => write!(
+                f,
+                "a view cell has {vertices} contour vertices, the rasterizer holds {capacity}"
+            ),
+            RasterError::TableMismatch => f.write_str("model part and view table disagree"),
+        }
+    }
+}
+
+/// What one rasterization produced.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RasterCount {
+    /// Points written to the output.
+    pub written: usize,
+    /// Edges skipped: midpoint outside the image, behind the camera or of zero projected length.
+    pub skipped: usize,
+    /// Points that did not fit into the output.
+    pub dropped: usize,
+    /// The view-table cell used.
+    pub cell: usize,
+}
+
+/// Reusable scratch for the projected vertices of one cell (`V` = capacity).
+#[derive(Clone, Debug)]
+pub struct Rasterizer<const V: usize> {
+    px: [f32; V],
+    py: [f32; V],
+    projected: usize,
+}
+
+impl<const V: usize> Default for Rasterizer<V> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Round half away from zero into an `i32` (no `libm` call: this is on the hot path).
+#[inline(always)]
+fn round_i32(v: f32) -> i32 {
+    if v >= 0.0 {
+        (v + 0.5) as i32
+    } else {
+        (v - 0.5) as i32
+    }
+}
+
+/// The camera's position in the model frame for a `model_in_camera` pose (`camera_from_model`).
+#[inline]
+pub fn camera_in_model(model_in_camera: &Pose) -> Vec3 {
+    -(model_in_camera.rotation.transpose() * model_in_camera.translation)
+}
+
+impl<const V: usize> Rasterizer<V> {
+    /// Empty scratch.
+    pub const fn new() -> Self {
+        Rasterizer {
+            px: [0.0; V],
+            py: [0.0; V],
+            projected: 0,
+        }
+    }
+
+    /// How many vertices the last call projected.
+    pub fn projected_count(&self) -> usize {
+        self.projected
+    }
+
+    /// Projected vertex `i` of the last call's cell (`None` behind the camera or past the end).
+    pub fn projected(&self, i: usize) -> Option<Vec2> {
+        if i >= self.projected || !self.px[i].is_finite() {
+            return None;
+        }
+        Some(Vec2::new(self.px[i], self.py[i]))
+    }
+
+    /// Rasterize `part` seen by a camera with intrinsics `k` at pose `model_in_camera`
+    /// (`camera_from_model`) into `out`; returns the counts. Never allocates.
+    pub fn rasterize(
+        &mut self,
+        part: &MeshPart<'_>,
+        table: &ViewTable,
+        model_in_camera: &Pose,
+        k: &Intrinsics,
+        out: &mut [ContourPoint],
+    ) -> Result<RasterCount, RasterError> {
+        if part.cell_count() != table.cell_count() {
+            return Err(RasterError::TableMismatch);
+        }
+        let cell_index = table
+            .cell_of(camera_in_model(model_in_camera))
+            .map_err(RasterError::BadPose)?;
+        let cell = part.cell(cell_index);
+        let n = cell.vertex_count();
+        if n > V {
+            return Err(RasterError::CellTooLarge {
+                vertices: n,
+                capacity: V,
+            });
+        }
+        self.project(part, &cell, model_in_camera, k);
+
+        let (xmax, ymax) = (k.width as f32 - 0.5, k.height as f32 - 0.5);
+        let mut count = RasterCount {
+            cell: cell_index,
+            ..RasterCount::default()
+        };
+        let scale = NORMAL_SCALE as f32;
+        for i in 0..cell.edge_count() {
+            let (a, b) = cell.edge(i);
+            let (a, b) = (a as usize, b as usize);
+            // Validated at load: a, b < n ≤ V.
+            let (ax, ay, bx, by) = (self.px[a], self.py[a], self.px[b], self.py[b]);
+            let mx = 0.5 * (ax + bx);
+            let my = 0.5 * (ay + by);
+            let (dx, dy) = (bx - ax, by - ay);
+            let l2 = dx * dx + dy * dy;
+            // NaN (behind the camera) fails every comparison and is skipped here too.
+            if !(mx >= -0.5 && my >= -0.5 && mx < xmax && my < ymax && l2 > 1e-12) {
+                count.skipped += 1;
+                continue;
+            }
+            if count.written >= out.len() {
+                count.dropped += 1;
+                continue;
+            }
+            let s = scale / libm::sqrtf(l2);
+            out[count.written] = ContourPoint {
+                x: (mx + 0.5) as i16,
+                y: (my + 0.5) as i16,
+                nx: round_i32(-dy * s) as i8,
+                ny: round_i32(dx * s) as i8,
+            };
+            count.written += 1;
+        }
+        Ok(count)
+    }
+
+    /// Both cameras of a stereo rig for `model_in_left`; the right pose is
+    /// `right_from_left ∘ model_in_left`.
+    pub fn rasterize_stereo(
+        &mut self,
+        part: &MeshPart<'_>,
+        table: &ViewTable,
+        rig: &StereoRig,
+        model_in_left: &Pose,
+        left: &mut [ContourPoint],
+        right: &mut [ContourPoint],
+    ) -> Result<(RasterCount, RasterCount), RasterError> {
+        let l = self.rasterize(part, table, model_in_left, &rig.left, left)?;
+        let model_in_right = rig.right_from_left.compose(model_in_left);
+        let r = self.rasterize(part, table, &model_in_right, &rig.right, right)?;
+        Ok((l, r))
+    }
+
+    /// Project the cell's vertex list into `px`/`py`, four at a time (NaN behind the camera).
+    #[inline]
+    fn project(
+        &mut self,
+        part: &MeshPart<'_>,
+        cell: &super::blob::Cell<'_>,
+        model_in_camera: &Pose,
+        k: &Intrinsics,
+    ) {
+        let n = cell.vertex_count().min(V);
+        let r = model_in_camera.rotation;
+        let t = model_in_camera.translation;
+        let s = Vec4::splat;
+        let (c0, c1, c2) = (r.x_axis, r.y_axis, r.z_axis);
+        let (fx, fy, cx, cy) = (s(k.fx), s(k.fy), s(k.cx), s(k.cy));
+        let near = s(1e-6);
+        let nan = s(f32::NAN);
+        let one = s(1.0);
+        let mut i = 0;
+        while i < n {
+            let mut xs = [0f32; 4];
+            let mut ys = [0f32; 4];
+            let mut zs = [1f32; 4];
+            let lanes = (n - i).min(4);
+            for l in 0..lanes {
+                let p = part.vertex(cell.vertex(i + l) as usize);
+                xs[l] = p.x;
+                ys[l] = p.y;
+                zs[l] = p.z;
+            }
+            let (x, y, z) = (Vec4::from_array(xs), Vec4::from_array(ys), Vec4::from_array(zs));
+            // Same operation order as `Pose::transform_point` + `Intrinsics::project`.
+            let xc = s(c0.x) * x + s(c1.x) * y + s(c2.x) * z + s(t.x);
+            let yc = s(c0.y) * x + s(c1.y) * y + s(c2.y) * z + s(t.y);
+            let zc = s(c0.z) * x + s(c1.z) * y + s(c2.z) * z + s(t.z);
+            let in_front = zc.cmpgt(near);
+            let iz = one / zc;
+            let u = Vec4::select(in_front, fx * xc * iz + cx, nan).to_array();
+            let v = Vec4::select(in_front, fy * yc * iz + cy, nan).to_array();
+            self.px[i..i + lanes].copy_from_slice(&u[..lanes]);
+            self.py[i..i + lanes].copy_from_slice(&v[..lanes]);
+            i += lanes;
+        }
+        self.projected = n;
+    }
+}
+
+/// Whether mesh edge `edge` is on the contour seen from `camera` (model frame), ignoring
+/// occlusion: one adjacent face front-facing and the other back-facing, both faces front-facing
+/// with different labels, or an open boundary. The brute-force rule of the paper, used to build
+/// and to check the view table.
+pub fn is_contour_edge(part: &MeshPart<'_>, edge: usize, camera: Vec3) -> bool {
+    let e = part.edge(edge);
+    if e.faces[1] == NO_FACE {
+        return true;
+    }
+    let front = |f: u16| {
+        let face = part.face(f as usize);
+        let [a, b, c] = face.vertices.map(|v| part.vertex(v as usize));
+        (b - a).cross(c - a).dot(camera - a) > 0.0
+    };
+    let (f0, f1) = (front(e.faces[0]), front(e.faces[1]));
+    if f0 != f1 {
+        return true;
+    }
+    f0 && part.face(e.faces[0] as usize).label != part.face(e.faces[1] as usize).label
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rounding_matches_the_contour_point_constructor() {
+        for k in -2000..=2000 {
+            let c = k as f32 / 2000.0;
+            let s = libm::sqrtf((1.0 - c * c).max(0.0));
+            let p = ContourPoint::new(0, 0, c, s);
+            assert_eq!(round_i32(c * NORMAL_SCALE as f32) as i8, p.nx, "{c}");
+            assert_eq!(round_i32(s * NORMAL_SCALE as f32) as i8, p.ny, "{s}");
+        }
+    }
+
+    #[test]
+    fn camera_position_is_the_inverse_translation() {
+        let pose = Pose::new(
+            glam::Mat3::from_rotation_x(0.7) * glam::Mat3::from_rotation_z(0.3),
+            Vec3::new(0.1, -0.05, 0.3),
+        );
+        let c = camera_in_model(&pose);
+        assert!(pose.transform_point(c).length() < 1e-6);
+    }
+}

@@ -1,0 +1,765 @@
+//! A deterministic software renderer of grey stereo pairs: meshes in cluttered scenes.
+//!
+//! Per camera: triangles are clipped at a near plane, rasterized with a z-buffer (1/z
+//! interpolated in screen space, pixel centres at integers) into a triangle-id buffer, then each
+//! pixel is shaded from the exact ray–plane intersection with its triangle: Lambert with a
+//! seeded light, an ambient term, a procedural texture (checker or value noise in the object's
+//! own frame), a gain; then a `[1 2 1]` optical blur and Gaussian sensor noise. Same seed, same
+//! bytes.
+//!
+//! [`RandomScene`] draws the scenes of `grab dataset`: the object upright (tilt ≤ 8°, any yaw) on
+//! a textured table, boxes, cylinders and other meshes around it, sometimes a partial occluder,
+//! and a camera 0.15–0.40 m from the object looking down 15–55°.
+//!
+//! ```
+//! use grab_hal_mock::render::RandomScene;
+//! let mug = grab_hal_mock::mug::mug();
+//! let s = RandomScene::generate(3, &mug, glam::Vec3::Z, true);
+//! let (w, h) = (s.rig.left.width as usize, s.rig.left.height as usize);
+//! let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
+//! s.render(0, &mut l, &mut r);
+//! let (mut l2, mut r2) = (vec![0u8; w * h], vec![0u8; w * h]);
+//! RandomScene::generate(3, &mug, glam::Vec3::Z, true).render(0, &mut l2, &mut r2);
+//! assert!(l == l2 && r == r2);
+//! assert!(s.model_in_left().is_some());
+//! ```
+
+use glam::{Mat3, Vec3};
+use grab_core::geometry::{Intrinsics, Pose, StereoRig};
+
+use crate::rng::Rng;
+use crate::scene::{FrameRequest, SceneSource};
+
+/// A triangle mesh with optional face labels.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Mesh {
+    /// Vertex positions.
+    pub vertices: Vec<Vec3>,
+    /// Triangles (counter-clockwise seen from the front).
+    pub faces: Vec<[u32; 3]>,
+    /// One label index per face (empty: all 0).
+    pub labels: Vec<u16>,
+    /// Label names.
+    pub label_names: Vec<String>,
+}
+
+impl Mesh {
+    /// Axis-aligned bounds `(min, max)` (zeros for an empty mesh).
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        if self.vertices.is_empty() {
+            return (Vec3::ZERO, Vec3::ZERO);
+        }
+        self.vertices
+            .iter()
+            .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), &p| (lo.min(p), hi.max(p)))
+    }
+
+    /// An axis-aligned box with half sizes `h`, centred at the origin.
+    pub fn cuboid(h: Vec3) -> Mesh {
+        let mut m = Mesh::default();
+        for k in 0..8 {
+            let s = |b: usize| if k & b != 0 { 1.0 } else { -1.0 };
+            m.vertices.push(Vec3::new(s(1) * h.x, s(2) * h.y, s(4) * h.z));
+        }
+        // Outward quads.
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        for q in quads {
+            m.faces.push([q[0], q[1], q[2]]);
+            m.faces.push([q[0], q[2], q[3]]);
+        }
+        m
+    }
+
+    /// A closed surface of revolution about z through `(radius, height)` profile points
+    /// (bottom to top), with `segments` around and flat caps.
+    pub fn lathe(profile: &[(f32, f32)], segments: usize) -> Mesh {
+        let mut m = Mesh::default();
+        let n = segments.max(3) as u32;
+        for &(r, z) in profile {
+            for j in 0..n {
+                let a = j as f32 / n as f32 * core::f32::consts::TAU;
+                m.vertices.push(Vec3::new(r * a.cos(), r * a.sin(), z));
+            }
+        }
+        for k in 0..profile.len().saturating_sub(1) as u32 {
+            for j in 0..n {
+                let (a, b) = (k * n + j, k * n + (j + 1) % n);
+                m.faces.push([a, b, b + n]);
+                m.faces.push([a, b + n, a + n]);
+            }
+        }
+        if let (Some(&(_, z0)), Some(&(_, z1))) = (profile.first(), profile.last()) {
+            let top = (profile.len() as u32 - 1) * n;
+            let c0 = m.vertices.len() as u32;
+            m.vertices.push(Vec3::new(0.0, 0.0, z0));
+            m.vertices.push(Vec3::new(0.0, 0.0, z1));
+            for j in 0..n {
+                let k = (j + 1) % n;
+                m.faces.push([c0, k, j]);
+                m.faces.push([c0 + 1, top + j, top + k]);
+            }
+        }
+        m
+    }
+
+    /// A closed cylinder of radius `r` from z = 0 to z = `h`.
+    pub fn cylinder(r: f32, h: f32, segments: usize) -> Mesh {
+        Mesh::lathe(&[(r, 0.0), (r, h)], segments)
+    }
+}
+
+/// A procedural surface texture (multiplies the albedo).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Texture {
+    /// Uniform.
+    Flat,
+    /// A checkerboard of squares of side `scale` (m) in the object's xy-plane, the dark squares
+    /// at `1 − contrast`.
+    Checker {
+        /// Square side, m.
+        scale: f32,
+        /// 0..1.
+        contrast: f32,
+    },
+    /// Smooth value noise of feature size `scale` (m).
+    Noise {
+        /// Feature size, m.
+        scale: f32,
+        /// 0..1.
+        contrast: f32,
+        /// Lattice seed.
+        seed: u32,
+    },
+}
+
+/// How a surface reflects light.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Material {
+    /// Diffuse reflectance 0..1.
+    pub albedo: f32,
+    /// Texture.
+    pub texture: Texture,
+}
+
+/// A mesh placed in the world.
+#[derive(Clone, Debug)]
+pub struct Object {
+    /// The mesh in its own frame.
+    pub mesh: Mesh,
+    /// Its pose.
+    pub world_from_object: Pose,
+    /// Its surface.
+    pub material: Material,
+}
+
+/// Everything in view, and the light.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// Objects.
+    pub objects: Vec<Object>,
+    /// Unit direction towards the light (world frame).
+    pub light: Vec3,
+    /// Ambient fraction 0..1.
+    pub ambient: f32,
+    /// Exposure gain.
+    pub gain: f32,
+    /// Standard deviation of the sensor noise, grey levels.
+    pub noise: f32,
+    /// Grey level where no object is hit.
+    pub background: f32,
+    /// Seed of the noise.
+    pub seed: u64,
+}
+
+fn hash(x: i32, y: i32, z: i32, seed: u32) -> f32 {
+    let mut h = (x as u32).wrapping_mul(0x8DA6_B343)
+        ^ (y as u32).wrapping_mul(0xD816_3841)
+        ^ (z as u32).wrapping_mul(0xCB1A_B31F)
+        ^ seed.wrapping_mul(0x9E37_79B9);
+    h ^= h >> 13;
+    h = h.wrapping_mul(0x5BD1_E995);
+    h ^= h >> 15;
+    (h & 0xFFFF) as f32 / 65535.0
+}
+
+fn value_noise(p: Vec3, seed: u32) -> f32 {
+    let f = p.floor();
+    let t = p - f;
+    let s = t * t * (Vec3::splat(3.0) - 2.0 * t);
+    let (x, y, z) = (f.x as i32, f.y as i32, f.z as i32);
+    let mut acc = 0.0;
+    for dz in 0..2 {
+        for dy in 0..2 {
+            for dx in 0..2 {
+                let w = (if dx == 1 { s.x } else { 1.0 - s.x })
+                    * (if dy == 1 { s.y } else { 1.0 - s.y })
+                    * (if dz == 1 { s.z } else { 1.0 - s.z });
+                acc += w * hash(x + dx, y + dy, z + dz, seed);
+            }
+        }
+    }
+    acc
+}
+
+impl Texture {
+    fn at(&self, p: Vec3) -> f32 {
+        match *self {
+            Texture::Flat => 1.0,
+            Texture::Checker { scale, contrast } => {
+                let q = (p / scale.max(1e-4)).floor();
+                if (q.x as i64 + q.y as i64) & 1 == 0 {
+                    1.0
+                } else {
+                    1.0 - contrast
+                }
+            }
+            Texture::Noise {
+                scale,
+                contrast,
+                seed,
+            } => {
+                let q = p / scale.max(1e-4);
+                let n = 0.65 * value_noise(q, seed) + 0.35 * value_noise(q * 3.1, seed ^ 0x55);
+                1.0 - contrast + contrast * n
+            }
+        }
+    }
+}
+
+/// A stereo camera placed in the world.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StereoView {
+    /// Intrinsics and extrinsics.
+    pub rig: StereoRig,
+    /// Pose of the world in the left camera.
+    pub left_from_world: Pose,
+}
+
+struct WorldTri {
+    p: [Vec3; 3],
+    object: u32,
+}
+
+fn world_triangles(scene: &Scene) -> Vec<WorldTri> {
+    let mut out = Vec::new();
+    for (oi, o) in scene.objects.iter().enumerate() {
+        let w: Vec<Vec3> = o
+            .mesh
+            .vertices
+            .iter()
+            .map(|&v| o.world_from_object.transform_point(v))
+            .collect();
+        for f in &o.mesh.faces {
+            let p = f.map(|i| w.get(i as usize).copied().unwrap_or(Vec3::ZERO));
+            out.push(WorldTri { p, object: oi as u32 });
+        }
+    }
+    out
+}
+
+const NEAR: f32 = 0.005;
+
+/// Render one camera into `out` (`k.width·k.height` bytes) without noise: the noiseless
+/// radiance in grey levels as f32 (for tests and the stereo renderer).
+fn render_radiance(scene: &Scene, tris: &[WorldTri], k: &Intrinsics, cam_from_world: &Pose) -> Vec<f32> {
+    let (w, h) = (k.width as usize, k.height as usize);
+    let mut zbuf = vec![0f32; w * h];
+    let mut ids = vec![u32::MAX; w * h];
+    let r = cam_from_world.rotation;
+    let t = cam_from_world.translation;
+    let mut cam_tris: Vec<([Vec3; 3], Vec3, f32)> = Vec::with_capacity(tris.len());
+    for (ti, tri) in tris.iter().enumerate() {
+        let c = tri.p.map(|p| r * p + t);
+        let n = (c[1] - c[0]).cross(c[2] - c[0]);
+        let len = n.length();
+        if !(len > 1e-14) {
+            cam_tris.push((c, Vec3::ZERO, 0.0));
+            continue;
+        }
+        let n = n / len;
+        cam_tris.push((c, n, n.dot(c[0])));
+        // Clip against z = NEAR (Sutherland–Hodgman), then fan.
+        let mut poly = [Vec3::ZERO; 4];
+        let mut np = 0;
+        for i in 0..3 {
+            let (a, b) = (c[i], c[(i + 1) % 3]);
+            let (ia, ib) = (a.z >= NEAR, b.z >= NEAR);
+            if ia {
+                poly[np] = a;
+                np += 1;
+            }
+            if ia != ib {
+                let s = (NEAR - a.z) / (b.z - a.z);
+                poly[np] = a + (b - a) * s;
+                np += 1;
+            }
+        }
+        for f in 1..np.saturating_sub(1) {
+            raster_tri(
+                [poly[0], poly[f], poly[f + 1]],
+                k,
+                ti as u32,
+                &mut zbuf,
+                &mut ids,
+            );
+        }
+    }
+    let light = (r * scene.light).normalize_or_zero();
+    let inv = cam_from_world.inverse();
+    let object_from_world: Vec<Pose> = scene
+        .objects
+        .iter()
+        .map(|o| o.world_from_object.inverse())
+        .collect();
+    let mut out = vec![0f32; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            let id = ids[i];
+            if id == u32::MAX {
+                out[i] = scene.background * scene.gain * (0.9 + 0.2 * y as f32 / h as f32);
+                continue;
+            }
+            let (_, mut n, d) = cam_tris[id as usize];
+            let ray = Vec3::new((x as f32 - k.cx) / k.fx, (y as f32 - k.cy) / k.fy, 1.0);
+            let den = n.dot(ray);
+            let p = if den.abs() > 1e-9 { ray * (d / den) } else { ray * (1.0 / zbuf[i].max(1e-6)) };
+            if n.dot(p) > 0.0 {
+                n = -n;
+            }
+            let oi = tris[id as usize].object as usize;
+            let o = &scene.objects[oi];
+            let po = object_from_world[oi].transform_point(inv.transform_point(p));
+            let lambert = n.dot(light).max(0.0);
+            let shade = scene.ambient + (1.0 - scene.ambient) * lambert;
+            out[i] = 255.0 * scene.gain * o.material.albedo * o.material.texture.at(po) * shade;
+        }
+    }
+    out
+}
+
+fn raster_tri(c: [Vec3; 3], k: &Intrinsics, id: u32, zbuf: &mut [f32], ids: &mut [u32]) {
+    let (w, h) = (k.width as i64, k.height as i64);
+    let s = c.map(|p| (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, 1.0 / p.z));
+    let area = (s[1].0 - s[0].0) * (s[2].1 - s[0].1) - (s[1].1 - s[0].1) * (s[2].0 - s[0].0);
+    if !(area.abs() > 1e-9) || !area.is_finite() {
+        return;
+    }
+    let minx = s.iter().map(|p| p.0).fold(f32::MAX, f32::min).ceil().max(0.0) as i64;
+    let maxx = (s.iter().map(|p| p.0).fold(f32::MIN, f32::max).floor() as i64).min(w - 1);
+    let miny = s.iter().map(|p| p.1).fold(f32::MAX, f32::min).ceil().max(0.0) as i64;
+    let maxy = (s.iter().map(|p| p.1).fold(f32::MIN, f32::max).floor() as i64).min(h - 1);
+    let inv_area = 1.0 / area;
+    for y in miny..=maxy {
+        let py = y as f32;
+        for x in minx..=maxx {
+            let px = x as f32;
+            let e = |a: usize, b: usize| {
+                (s[b].0 - s[a].0) * (py - s[a].1) - (s[b].1 - s[a].1) * (px - s[a].0)
+            };
+            let w0 = e(1, 2) * inv_area;
+            let w1 = e(2, 0) * inv_area;
+            let w2 = e(0, 1) * inv_area;
+            if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                continue;
+            }
+            let iz = w0 * s[0].2 + w1 * s[1].2 + w2 * s[2].2;
+            let i = (y * w + x) as usize;
+            if iz > zbuf[i] {
+                zbuf[i] = iz;
+                ids[i] = id;
+            }
+        }
+    }
+}
+
+fn finish(radiance: &[f32], w: usize, h: usize, noise: f32, rng: &mut Rng, out: &mut [u8]) {
+    // [1 2 1] ⊗ [1 2 1] / 16 blur (lens), clamped borders.
+    let at = |x: isize, y: isize| {
+        let x = x.clamp(0, w as isize - 1) as usize;
+        let y = y.clamp(0, h as isize - 1) as usize;
+        radiance[y * w + x]
+    };
+    for y in 0..h as isize {
+        for x in 0..w as isize {
+            let mut acc = 0.0;
+            for dy in -1..=1isize {
+                for dx in -1..=1isize {
+                    let wgt = ((2 - dx.abs()) * (2 - dy.abs())) as f32;
+                    acc += wgt * at(x + dx, y + dy);
+                }
+            }
+            let v = acc / 16.0 + noise * rng.normal() as f32;
+            out[y as usize * w + x as usize] = v.round().clamp(0.0, 255.0) as u8;
+        }
+    }
+}
+
+/// Render a stereo pair of `scene` into `left` and `right` (each `width·height` of the rig).
+/// `frame` selects the noise sub-stream: same scene, view and frame, same bytes.
+pub fn render_stereo(scene: &Scene, view: &StereoView, frame: u64, left: &mut [u8], right: &mut [u8]) {
+    let tris = world_triangles(scene);
+    let rng = Rng::new(scene.seed).fork(0x5EED_0000 + frame);
+    let right_from_world = view.rig.right_from_left.compose(&view.left_from_world);
+    for (k, pose, out, stream) in [
+        (&view.rig.left, &view.left_from_world, left, 1u64),
+        (&view.rig.right, &right_from_world, right, 2u64),
+    ] {
+        let rad = render_radiance(scene, &tris, k, pose);
+        let (w, h) = (k.width as usize, k.height as usize);
+        finish(&rad, w, h, scene.noise, &mut rng.fork(stream), &mut out[..w * h]);
+    }
+}
+
+/// Render one camera (no noise, no blur) as grey levels: for figures.
+pub fn render_mono(scene: &Scene, k: &Intrinsics, cam_from_world: &Pose) -> Vec<u8> {
+    let tris = world_triangles(scene);
+    render_radiance(scene, &tris, k, cam_from_world)
+        .iter()
+        .map(|v| v.round().clamp(0.0, 255.0) as u8)
+        .collect()
+}
+
+/// The NAO's stereo head at VGA: 543.6 px focal length (60.97° horizontal field of view),
+/// centred principal point, 60 mm baseline.
+pub fn nao_rig(up_in_left: Vec3) -> StereoRig {
+    let k = Intrinsics {
+        width: 640,
+        height: 480,
+        fx: 543.6,
+        fy: 543.6,
+        cx: 319.5,
+        cy: 239.5,
+    };
+    StereoRig {
+        left: k,
+        right: k,
+        right_from_left: Pose::from_translation(Vec3::new(-0.06, 0.0, 0.0)),
+        up_in_left: up_in_left.normalize_or_zero(),
+    }
+}
+
+/// `camera_from_world` of a camera at `eye` looking along `forward` (world z up), rolled by
+/// `roll` about its optical axis; OpenCV axes (x right, y down, z forward).
+pub fn look_along(eye: Vec3, forward: Vec3, roll: f32) -> Pose {
+    let z = forward.normalize();
+    let x0 = z.cross(Vec3::Z).normalize_or(Vec3::X);
+    let y0 = z.cross(x0);
+    let (s, c) = roll.sin_cos();
+    let x = x0 * c + y0 * s;
+    let y = z.cross(x);
+    let rot = Mat3::from_cols(x, y, z).transpose();
+    Pose::new(rot, -(rot * eye))
+}
+
+/// A seeded cluttered scene with (or, for negatives, without) the object.
+#[derive(Clone, Debug)]
+pub struct RandomScene {
+    /// What is rendered.
+    pub scene: Scene,
+    /// The cameras.
+    pub view: StereoView,
+    /// The rig (same as `view.rig`).
+    pub rig: StereoRig,
+    /// The object's pose in the world (`None` for a negative scene).
+    pub world_from_model: Option<Pose>,
+}
+
+impl RandomScene {
+    /// Draw a scene from `seed` for `object` whose `up_in_model` axis points up when it stands.
+    /// With `with_object == false` everything else is drawn the same but the object is left out.
+    pub fn generate(seed: u64, object: &Mesh, up_in_model: Vec3, with_object: bool) -> Self {
+        let root = Rng::new(seed);
+        let mut rng = root.fork(1);
+        let mut u = |lo: f32, hi: f32| rng.uniform(lo as f64, hi as f64) as f32;
+        let deg = core::f32::consts::PI / 180.0;
+        // Object: up axis to world z, any yaw, tilt ≤ 8°, resting on the table at the origin.
+        let align = glam::Quat::from_rotation_arc(up_in_model.normalize_or(Vec3::Z), Vec3::Z);
+        let yaw = glam::Quat::from_rotation_z(u(0.0, 360.0) * deg);
+        let tilt_axis = u(0.0, 360.0) * deg;
+        let tilt = glam::Quat::from_axis_angle(
+            Vec3::new(tilt_axis.cos(), tilt_axis.sin(), 0.0),
+            u(0.0, 8.0) * deg,
+        );
+        let rot = Mat3::from_quat(tilt * yaw * align);
+        let (zmin, lo, hi) = object.vertices.iter().fold(
+            (f32::MAX, Vec3::MAX, Vec3::MIN),
+            |(z, lo, hi), &v| {
+                let p = rot * v;
+                (z.min(p.z), lo.min(p), hi.max(p))
+            },
+        );
+        let world_from_model = Pose::new(rot, Vec3::new(0.0, 0.0, -zmin));
+        let centre = 0.5 * (lo + hi) + Vec3::new(0.0, 0.0, -zmin);
+        let radius = 0.5 * (hi - lo).truncate().length();
+
+        // Camera: 0.15–0.40 m from the object centre, looking down 15–55°, any azimuth; the
+        // aim jitters so the object is not always in the image centre.
+        let dist = u(0.15, 0.40);
+        let down = u(15.0, 55.0) * deg;
+        let az = u(0.0, 360.0) * deg;
+        let to_obj = Vec3::new(down.cos() * az.cos(), down.cos() * az.sin(), -down.sin());
+        let eye = centre - to_obj * dist;
+        let (jy, jp) = (u(-9.0, 9.0) * deg, u(-7.0, 7.0) * deg);
+        let fwd = Mat3::from_rotation_z(jy)
+            * Mat3::from_axis_angle(to_obj.cross(Vec3::Z).normalize(), jp)
+            * to_obj;
+        let left_from_world = look_along(eye, fwd, u(-3.0, 3.0) * deg);
+        let rig = nao_rig(left_from_world.transform_vector(Vec3::Z));
+        let view = StereoView {
+            rig,
+            left_from_world,
+        };
+
+        let mut objects = Vec::new();
+        // The table: a large textured plane.
+        let table_tex = if u(0.0, 1.0) < 0.5 {
+            Texture::Checker {
+                scale: u(0.02, 0.09),
+                contrast: u(0.1, 0.5),
+            }
+        } else {
+            Texture::Noise {
+                scale: u(0.01, 0.06),
+                contrast: u(0.2, 0.7),
+                seed: (seed as u32) ^ 0xA5A5,
+            }
+        };
+        objects.push(Object {
+            mesh: Mesh::cuboid(Vec3::new(1.5, 1.5, 0.01)),
+            world_from_object: Pose::new(
+                Mat3::from_rotation_z(u(0.0, 1.0)),
+                Vec3::new(0.0, 0.0, -0.01),
+            ),
+            material: Material {
+                albedo: u(0.25, 0.75),
+                texture: table_tex,
+            },
+        });
+        // A wall behind the object, sometimes.
+        if u(0.0, 1.0) < 0.5 {
+            let back = u(0.4, 1.0);
+            let dir = Vec3::new(az.cos(), az.sin(), 0.0);
+            objects.push(Object {
+                mesh: Mesh::cuboid(Vec3::new(0.01, 1.5, 1.0)),
+                world_from_object: Pose::new(
+                    Mat3::from_rotation_z(az),
+                    centre.with_z(0.0) + dir * back,
+                ),
+                material: Material {
+                    albedo: u(0.3, 0.9),
+                    texture: Texture::Noise {
+                        scale: u(0.03, 0.2),
+                        contrast: u(0.1, 0.5),
+                        seed: (seed as u32) ^ 0x5A5A,
+                    },
+                },
+            });
+        }
+        // Clutter on the table, away from the object.
+        let clutter = 2 + (u(0.0, 4.0) as usize);
+        for _ in 0..clutter {
+            let kind = u(0.0, 3.0) as u32;
+            let size = u(0.02, 0.06);
+            let mesh = match kind {
+                0 => Mesh::cuboid(Vec3::new(size, u(0.015, 0.06), u(0.015, 0.07))),
+                1 => Mesh::cylinder(size * 0.8, u(0.03, 0.15), 24),
+                _ => Mesh::lathe(
+                    &[
+                        (size, 0.0),
+                        (size * u(0.8, 1.2), u(0.02, 0.05)),
+                        (size * u(0.3, 0.6), u(0.06, 0.12)),
+                        (size * u(0.2, 0.4), u(0.12, 0.2)),
+                    ],
+                    20,
+                ),
+            };
+            let (mlo, _) = mesh.bounds();
+            let a = u(0.0, 360.0) * deg;
+            let d = radius + size * 1.5 + u(0.01, 0.35);
+            let pos = Vec3::new(centre.x + d * a.cos(), centre.y + d * a.sin(), -mlo.z);
+            // Keep the clutter out of the camera's own position.
+            if (pos - eye).truncate().length() < size * 2.0 + 0.03 {
+                continue;
+            }
+            objects.push(Object {
+                mesh,
+                world_from_object: Pose::new(Mat3::from_rotation_z(u(0.0, 6.3)), pos),
+                material: Material {
+                    albedo: u(0.15, 0.95),
+                    texture: if u(0.0, 1.0) < 0.5 {
+                        Texture::Flat
+                    } else {
+                        Texture::Checker {
+                            scale: u(0.005, 0.03),
+                            contrast: u(0.1, 0.6),
+                        }
+                    },
+                },
+            });
+        }
+        // A partial occluder between camera and object, sometimes.
+        if u(0.0, 1.0) < 0.4 {
+            let horiz = (centre - eye).truncate();
+            let hd = horiz.length();
+            let f = u(0.35, 0.6);
+            let side = horiz.perp().normalize() * u(-1.0, 1.0) * radius * 1.2;
+            let base = eye.truncate() + horiz * f + side;
+            let r = hd * u(0.06, 0.15);
+            let height = u(0.3, 0.9) * eye.z;
+            let mesh = if u(0.0, 1.0) < 0.5 {
+                Mesh::cylinder(r, height, 20)
+            } else {
+                let mut m = Mesh::cuboid(Vec3::new(r, r, height * 0.5));
+                m.vertices.iter_mut().for_each(|v| v.z += height * 0.5);
+                m
+            };
+            objects.push(Object {
+                mesh,
+                world_from_object: Pose::new(
+                    Mat3::from_rotation_z(u(0.0, 6.3)),
+                    base.extend(0.0),
+                ),
+                material: Material {
+                    albedo: u(0.15, 0.9),
+                    texture: Texture::Flat,
+                },
+            });
+        }
+        let object_albedo = u(0.55, 0.95);
+        if with_object {
+            objects.push(Object {
+                mesh: object.clone(),
+                world_from_object: world_from_model,
+                material: Material {
+                    albedo: object_albedo,
+                    texture: Texture::Flat,
+                },
+            });
+        }
+        let el = u(30.0, 80.0) * deg;
+        let laz = u(0.0, 360.0) * deg;
+        let scene = Scene {
+            objects,
+            light: Vec3::new(el.cos() * laz.cos(), el.cos() * laz.sin(), el.sin()),
+            ambient: u(0.15, 0.4),
+            gain: u(0.8, 1.15),
+            noise: u(1.0, 3.5),
+            background: u(90.0, 200.0),
+            seed: root.fork(2).next_u64(),
+        };
+        RandomScene {
+            scene,
+            view,
+            rig,
+            world_from_model: with_object.then_some(world_from_model),
+        }
+    }
+
+    /// The object's pose in the left camera (`None` for a negative scene).
+    pub fn model_in_left(&self) -> Option<Pose> {
+        self.world_from_model
+            .map(|w| self.view.left_from_world.compose(&w))
+    }
+
+    /// Render frame `frame` (the noise sub-stream) into two `640·480` buffers.
+    pub fn render(&self, frame: u64, left: &mut [u8], right: &mut [u8]) {
+        render_stereo(&self.scene, &self.view, frame, left, right);
+    }
+}
+
+/// A [`SceneSource`] that renders a fixed scene from a fixed stereo view; requests of another
+/// size scale the intrinsics.
+pub struct RenderedScene {
+    /// The scene.
+    pub scene: Scene,
+    /// The cameras.
+    pub view: StereoView,
+}
+
+impl SceneSource for RenderedScene {
+    fn render(&mut self, request: &FrameRequest<'_>, left: &mut [u8], right: &mut [u8]) {
+        let mut view = self.view;
+        for k in [&mut view.rig.left, &mut view.rig.right] {
+            let (sx, sy) = (
+                request.width as f32 / k.width as f32,
+                request.height as f32 / k.height as f32,
+            );
+            *k = Intrinsics {
+                width: request.width as u32,
+                height: request.height as u32,
+                fx: k.fx * sx,
+                fy: k.fy * sy,
+                cx: (k.cx + 0.5) * sx - 0.5,
+                cy: (k.cy + 0.5) * sy - 0.5,
+            };
+        }
+        render_stereo(&self.scene, &view, request.index, left, right);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_box_in_front_is_brighter_where_lit_and_occludes_the_background() {
+        let scene = Scene {
+            objects: vec![Object {
+                mesh: Mesh::cuboid(Vec3::splat(0.05)),
+                world_from_object: Pose::IDENTITY,
+                material: Material {
+                    albedo: 0.8,
+                    texture: Texture::Flat,
+                },
+            }],
+            light: Vec3::new(0.0, -1.0, 0.0),
+            ambient: 0.2,
+            gain: 1.0,
+            noise: 0.0,
+            background: 20.0,
+            seed: 1,
+        };
+        // Camera on -y looking along +y: sees the lit face.
+        let cam = look_along(Vec3::new(0.0, -0.5, 0.0), Vec3::Y, 0.0);
+        let k = nao_rig(Vec3::Z).left;
+        let img = render_mono(&scene, &k, &cam);
+        let centre = img[240 * 640 + 320];
+        assert_eq!(centre, (255.0f32 * 0.8).round() as u8);
+        assert!(img[0] < 30);
+        // The face spans 0.1 m at 0.45 m: about 121 px wide.
+        let row = &img[240 * 640..241 * 640];
+        let lit = row.iter().filter(|&&v| v > 150).count();
+        assert!((115..=127).contains(&lit), "{lit}");
+    }
+
+    #[test]
+    fn random_scenes_respect_the_ranges() {
+        let mug = crate::mug::mug();
+        for seed in 0..40 {
+            let s = RandomScene::generate(seed, &mug, Vec3::Z, true);
+            let p = s.model_in_left().unwrap();
+            let centre = p.transform_point(Vec3::new(0.0, 0.0, 0.0475));
+            let d = centre.length();
+            assert!((0.13..0.43).contains(&d), "seed {seed}: distance {d}");
+            let px = s.rig.left.project(centre).unwrap();
+            assert!(s.rig.left.contains(px), "seed {seed}: centre off image {px}");
+            // Object up within 8° of world up.
+            let up = p.transform_vector(Vec3::Z);
+            assert!(up.dot(s.rig.up_in_left) > (8.5f32).to_radians().cos());
+            // Looking down 15–55° (optical axis vs horizontal), within the aim jitter.
+            let down = (-s.rig.up_in_left.z).asin().to_degrees();
+            assert!((6.0..64.0).contains(&down), "seed {seed}: down {down}");
+            assert!(RandomScene::generate(seed, &mug, Vec3::Z, false)
+                .model_in_left()
+                .is_none());
+        }
+    }
+}
