@@ -7,3 +7,4 @@ pub mod bench;
 pub mod cmd;
 pub mod figures;
 pub mod formats;
+pub mod model_build;

@@ -4,3 +4,4 @@
 pub mod calib;
 pub mod image;
 pub mod npy;
+pub mod obj;
