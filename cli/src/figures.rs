@@ -237,3 +237,18 @@ pub fn write_text(path: &Path, text: &str) -> CmdResult {
     std::fs::write(path, text)
         .map_err(|e| CliError(format!("cannot write {}: {e}", path.display())))
 }
+
+/// Draw contour points: a dot at each point and a short tick along its normal.
+pub fn draw_contour(
+    img: &mut Rgb,
+    points: &[grab_core::vision::contour::ContourPoint],
+    x0: f32,
+    color: [u8; 3],
+) {
+    let s = 5.0 / grab_core::vision::contour::NORMAL_SCALE as f32;
+    for p in points {
+        let (x, y) = (p.x as f32 + x0, p.y as f32);
+        img.line(x, y, x + p.nx as f32 * s, y + p.ny as f32 * s, color);
+        img.dot(x, y, 1, color);
+    }
+}

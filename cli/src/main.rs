@@ -25,6 +25,10 @@ enum Command {
     Demo(cmd::demo::DemoArgs),
     /// Time every stage with its peer and its limit in one run.
     Bench(cmd::bench::BenchArgs),
+    /// Build or inspect object models (contour-edge tables, symmetric proxies).
+    Model(cmd::model::ModelArgs),
+    /// Render stereo scenes with ground truth from the simulated cameras.
+    Dataset(cmd::dataset::DatasetArgs),
 }
 
 fn main() -> ExitCode {
@@ -32,6 +36,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(&args),
         Command::Bench(args) => cmd::bench::run(&args),
+        Command::Model(args) => cmd::model::run(&args),
+        Command::Dataset(args) => cmd::dataset::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -18,8 +18,8 @@
 //!   circle (least squares) to the outermost samples of the sectors within a shrinking tolerance
 //!   (30 % → 4 %) of their height's median radius. With a label named
 //!   `body` (or one given), only that label's faces are sampled. The profile is simplified to the
-//!   rings that matter (0.3 mm tolerance) and turned into a closed surface of revolution with 32
-//!   sectors; its side and caps get different labels so the rim's front edge is a contour edge.
+//!   rings that matter (0.3 mm tolerance), split into bands of at most 1/8 of the height, and
+//!   turned into a closed surface of revolution with 32 sectors; its side and caps get different labels so the rim's front edge is a contour edge.
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -704,13 +704,26 @@ pub fn symmetric_profile(part: &PartData, up: Vec3, label: Option<(u16, String)>
 /// The proxy mesh of a profile (32 sectors, closed); side faces get `side_label`, caps `cap_label`.
 pub fn proxy_mesh(p: &Profile, side_label: u16, cap_label: u16) -> Mesh {
     let segments = 32;
-    let mut m = Mesh::lathe(&p.rings.iter().map(|&(h, r)| (r, h)).collect::<Vec<_>>(), segments);
+    // Split long pieces into bands of at most 1/8 of the height: the rasterizer uses one point
+    // per contour edge, so a single tall band would give one point per side.
+    let height = p.rings.last().map(|r| r.0).unwrap_or(0.0) - p.rings[0].0;
+    let band = (height / 8.0).max(1e-6);
+    let mut rings: Vec<(f32, f32)> = vec![(p.rings[0].1, p.rings[0].0)];
+    for w in p.rings.windows(2) {
+        let ((h0, r0), (h1, r1)) = (w[0], w[1]);
+        let n = (((h1 - h0) / band).ceil() as usize).clamp(1, 64);
+        for k in 1..=n {
+            let t = k as f32 / n as f32;
+            rings.push((r0 + t * (r1 - r0), h0 + t * (h1 - h0)));
+        }
+    }
+    let mut m = Mesh::lathe(&rings, segments);
     let e1 = p.up.any_orthonormal_vector();
     let e2 = p.up.cross(e1);
     for v in m.vertices.iter_mut() {
         *v = p.origin + e1 * v.x + e2 * v.y + p.up * v.z;
     }
-    let side = (p.rings.len() - 1) * 2 * segments;
+    let side = (rings.len() - 1) * 2 * segments;
     m.labels = (0..m.faces.len()).map(|i| if i < side { side_label } else { cap_label }).collect();
     m
 }

@@ -649,7 +649,7 @@ impl RandomScene {
         let scene = Scene {
             objects,
             light: Vec3::new(el.cos() * laz.cos(), el.cos() * laz.sin(), el.sin()),
-            ambient: u(0.15, 0.4),
+            ambient: u(0.25, 0.5),
             gain: u(0.8, 1.15),
             noise: u(1.0, 3.5),
             background: u(90.0, 200.0),

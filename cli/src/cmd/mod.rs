@@ -1,7 +1,9 @@
 //! One module per `grab` subcommand.
 
 pub mod bench;
+pub mod dataset;
 pub mod demo;
+pub mod model;
 
 /// The error type of every command: a message for the user.
 pub type CmdResult<T = ()> = Result<T, CliError>;
