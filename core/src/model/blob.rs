@@ -167,8 +167,15 @@ fn rd_f32(b: &[u8], o: usize) -> f32 {
     f32::from_bits(rd_u32(b, o))
 }
 
+#[inline]
 fn rd_vec3(b: &[u8], o: usize) -> Vec3 {
-    Vec3::new(rd_f32(b, o), rd_f32(b, o + 4), rd_f32(b, o + 8))
+    match b.get(o..o + 12) {
+        Some(s) => {
+            let f = |i: usize| f32::from_le_bytes([s[i], s[i + 1], s[i + 2], s[i + 3]]);
+            Vec3::new(f(0), f(4), f(8))
+        }
+        None => Vec3::ZERO,
+    }
 }
 
 /// A face: three vertex indices and a label.

@@ -6,7 +6,8 @@
 //!    the target has no SIMD (i586), with the same arithmetic order, so results agree.
 //! 3. Each contour edge takes its two projected vertices (shared with its neighbours in the
 //!    list) and emits its midpoint with the contour normal `(−dy, dx)/|d|` — one square root, no
-//!    trigonometry. Midpoints outside the image, and edges behind the camera, are skipped.
+//!    trigonometry — again four edges per `Vec4`. Midpoints outside the image, and edges behind
+//!    the camera, are skipped.
 //!
 //! ```
 //! use grab_core::model::raster::Rasterizer;
@@ -78,14 +79,19 @@ impl<const V: usize> Default for Rasterizer<V> {
     }
 }
 
-/// Round half away from zero into an `i32` (no `libm` call: this is on the hot path).
+/// `1.5·2²³`: adding it to a float of magnitude below 2²² leaves the rounded integer in the
+/// low mantissa bits.
+const MAGIC: f32 = 12_582_912.0;
+
+/// Round four lanes to the nearest integer (ties to even) without per-lane conversion checks:
+/// Rust's saturating `as i32` costs a NaN and range test per lane, this is one add per `Vec4`
+/// and a bit reinterpretation. Valid for |v| < 2²² — image coordinates and normals; lanes
+/// outside that range (NaN, far off-image) are masked out by the caller.
 #[inline(always)]
-fn round_i32(v: f32) -> i32 {
-    if v >= 0.0 {
-        (v + 0.5) as i32
-    } else {
-        (v - 0.5) as i32
-    }
+fn round_lanes(v: Vec4) -> [i32; 4] {
+    (v + Vec4::splat(MAGIC))
+        .to_array()
+        .map(|f| (f.to_bits() as i32).wrapping_sub(0x4B40_0000))
 }
 
 /// The camera's position in the model frame for a `model_in_camera` pose (`camera_from_model`).
@@ -143,38 +149,64 @@ impl<const V: usize> Rasterizer<V> {
         }
         self.project(part, &cell, model_in_camera, k);
 
-        let (xmax, ymax) = (k.width as f32 - 0.5, k.height as f32 - 0.5);
         let mut count = RasterCount {
             cell: cell_index,
             ..RasterCount::default()
         };
-        let scale = NORMAL_SCALE as f32;
-        for i in 0..cell.edge_count() {
-            let (a, b) = cell.edge(i);
-            let (a, b) = (a as usize, b as usize);
-            // Validated at load: a, b < n ≤ V.
-            let (ax, ay, bx, by) = (self.px[a], self.py[a], self.px[b], self.py[b]);
-            let mx = 0.5 * (ax + bx);
-            let my = 0.5 * (ay + by);
+        let s = Vec4::splat;
+        let (xmax, ymax) = (s(k.width as f32 - 0.5), s(k.height as f32 - 0.5));
+        let (lo, half, tiny) = (s(-0.5), s(0.5), s(1e-12));
+        let scale = s(NORMAL_SCALE as f32);
+        let ne = cell.edge_count();
+        let mut i = 0;
+        // Four edges at a time: gather their projected end points, then midpoints, bounds
+        // test, normals and quantization in Vec4 lanes; only the compaction is per lane.
+        while i < ne {
+            let lanes = (ne - i).min(4);
+            let mut g = [[f32::NAN; 4]; 4];
+            for l in 0..lanes {
+                let (a, b) = cell.edge(i + l);
+                // Validated at load: a, b < n ≤ V.
+                let (a, b) = (a as usize, b as usize);
+                g[0][l] = self.px[a];
+                g[1][l] = self.py[a];
+                g[2][l] = self.px[b];
+                g[3][l] = self.py[b];
+            }
+            let (ax, ay, bx, by) = (
+                Vec4::from_array(g[0]),
+                Vec4::from_array(g[1]),
+                Vec4::from_array(g[2]),
+                Vec4::from_array(g[3]),
+            );
+            let mx = half * (ax + bx);
+            let my = half * (ay + by);
             let (dx, dy) = (bx - ax, by - ay);
             let l2 = dx * dx + dy * dy;
-            // NaN (behind the camera) fails every comparison and is skipped here too.
-            if !(mx >= -0.5 && my >= -0.5 && mx < xmax && my < ymax && l2 > 1e-12) {
-                count.skipped += 1;
-                continue;
+            // NaN (behind the camera, or an unused lane) fails every comparison: skipped.
+            let ok = mx.cmpge(lo) & my.cmpge(lo) & mx.cmplt(xmax) & my.cmplt(ymax) & l2.cmpgt(tiny);
+            let inv = scale / Vec4::from_array(l2.to_array().map(libm::sqrtf));
+            let xs = round_lanes(mx);
+            let ys = round_lanes(my);
+            let nxs = round_lanes(-dy * inv);
+            let nys = round_lanes(dx * inv);
+            let mask = ok.bitmask();
+            for l in 0..lanes {
+                if mask & (1 << l) == 0 {
+                    count.skipped += 1;
+                } else if count.written < out.len() {
+                    out[count.written] = ContourPoint {
+                        x: xs[l] as i16,
+                        y: ys[l] as i16,
+                        nx: nxs[l] as i8,
+                        ny: nys[l] as i8,
+                    };
+                    count.written += 1;
+                } else {
+                    count.dropped += 1;
+                }
             }
-            if count.written >= out.len() {
-                count.dropped += 1;
-                continue;
-            }
-            let s = scale / libm::sqrtf(l2);
-            out[count.written] = ContourPoint {
-                x: (mx + 0.5) as i16,
-                y: (my + 0.5) as i16,
-                nx: round_i32(-dy * s) as i8,
-                ny: round_i32(dx * s) as i8,
-            };
-            count.written += 1;
+            i += lanes;
         }
         Ok(count)
     }
@@ -269,14 +301,27 @@ mod tests {
     use super::*;
 
     #[test]
-    fn rounding_matches_the_contour_point_constructor() {
+    fn vector_rounding_matches_the_contour_point_constructor() {
         for k in -2000..=2000 {
             let c = k as f32 / 2000.0;
-            let s = libm::sqrtf((1.0 - c * c).max(0.0));
-            let p = ContourPoint::new(0, 0, c, s);
-            assert_eq!(round_i32(c * NORMAL_SCALE as f32) as i8, p.nx, "{c}");
-            assert_eq!(round_i32(s * NORMAL_SCALE as f32) as i8, p.ny, "{s}");
+            let sn = libm::sqrtf((1.0 - c * c).max(0.0));
+            let p = ContourPoint::new(0, 0, c, sn);
+            let q = round_lanes(Vec4::new(c, sn, -c, 0.0) * NORMAL_SCALE as f32);
+            // Ties round to even here and away from zero in the constructor: at most 1 apart.
+            assert!((q[0] - p.nx as i32).abs() <= 1 && (q[1] - p.ny as i32).abs() <= 1, "{c}");
+            let exact = |v: f32| v * NORMAL_SCALE as f32 - (v * NORMAL_SCALE as f32).round();
+            if exact(c).abs() != 0.5 {
+                assert_eq!(q[0], p.nx as i32, "{c}");
+                assert_eq!(q[2], -(p.nx as i32), "{c}");
+            }
         }
+    }
+
+    #[test]
+    fn lane_rounding_is_nearest_integer() {
+        let v = Vec4::new(-3.4, 2.6, 479.49, -0.51);
+        assert_eq!(round_lanes(v), [-3, 3, 479, -1]);
+        assert_eq!(round_lanes(Vec4::new(0.5, 1.5, -0.5, 2.5)), [0, 2, 0, 2]);
     }
 
     #[test]
