@@ -25,7 +25,9 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use glam::{DVec3, Vec3};
-use grab_core::model::blob::{PartHeader, HEADER_LEN, MAGIC, MAX_VERTICES, NO_FACE, PARTS_OFFSET, VERSION};
+use grab_core::model::blob::{
+    PartHeader, HEADER_LEN, MAGIC, MAX_VERTICES, NO_FACE, PARTS_OFFSET, VERSION,
+};
 use grab_core::model::crc32::crc32;
 use grab_core::model::table::ViewTable;
 use grab_hal_mock::render::Mesh;
@@ -74,7 +76,11 @@ pub fn parse_up_axis(s: &str) -> Result<Vec3, String> {
         "-y" => -Vec3::Y,
         "z" | "+z" => Vec3::Z,
         "-z" => -Vec3::Z,
-        other => return Err(format!("up axis must be one of x, -x, y, -y, z, -z; got {other:?}")),
+        other => {
+            return Err(format!(
+                "up axis must be one of x, -x, y, -y, z, -z; got {other:?}"
+            ))
+        }
     })
 }
 
@@ -179,7 +185,11 @@ pub fn weld(mesh: &Mesh) -> Result<(PartData, WeldStats), String> {
             return Err(format!("face {fi} uses a vertex that does not exist"));
         }
         let [a, b, c] = g.map(|i| welded[i as usize].as_dvec3());
-        if g[0] == g[1] || g[1] == g[2] || g[0] == g[2] || (b - a).cross(c - a).length() * 0.5 <= min_area {
+        if g[0] == g[1]
+            || g[1] == g[2]
+            || g[0] == g[2]
+            || (b - a).cross(c - a).length() * 0.5 <= min_area
+        {
             stats.degenerate_faces += 1;
             continue;
         }
@@ -381,8 +391,12 @@ fn slab(lo: DVec3, hi: DVec3, o: DVec3, inv: DVec3) -> bool {
     let tmin = t0.min(t1);
     let tmax = t0.max(t1);
     // NaN (0·∞ on an axis-parallel segment touching a face) must not prune: treat as "maybe".
-    let enter = [tmin.x, tmin.y, tmin.z].iter().fold(0.0f64, |a, &b| if b > a { b } else { a });
-    let exit = [tmax.x, tmax.y, tmax.z].iter().fold(1.0f64, |a, &b| if b < a { b } else { a });
+    let enter = [tmin.x, tmin.y, tmin.z]
+        .iter()
+        .fold(0.0f64, |a, &b| if b > a { b } else { a });
+    let exit = [tmax.x, tmax.y, tmax.z]
+        .iter()
+        .fold(1.0f64, |a, &b| if b < a { b } else { a });
     enter <= exit
 }
 
@@ -432,7 +446,9 @@ pub fn is_contour(part: &PartData, e: &EdgeRec, camera: Vec3) -> bool {
 
 /// Whether an edge's midpoint is hidden from `camera` by the rest of the mesh.
 pub fn is_occluded(part: &PartData, bvh: &Bvh, e: &EdgeRec, camera: Vec3) -> bool {
-    let m = 0.5 * (part.vertices[e.vertices[0] as usize].as_dvec3() + part.vertices[e.vertices[1] as usize].as_dvec3());
+    let m = 0.5
+        * (part.vertices[e.vertices[0] as usize].as_dvec3()
+            + part.vertices[e.vertices[1] as usize].as_dvec3());
     bvh.occluded(m, camera.as_dvec3(), e.faces)
 }
 
@@ -532,7 +548,11 @@ pub struct Profile {
 }
 
 /// Derive the profile of the proxy; `label` restricts the sampled faces.
-pub fn symmetric_profile(part: &PartData, up: Vec3, label: Option<(u16, String)>) -> Result<Profile, String> {
+pub fn symmetric_profile(
+    part: &PartData,
+    up: Vec3,
+    label: Option<(u16, String)>,
+) -> Result<Profile, String> {
     let up = up.normalize();
     let e1 = up.any_orthonormal_vector();
     let e2 = up.cross(e1);
@@ -540,14 +560,22 @@ pub fn symmetric_profile(part: &PartData, up: Vec3, label: Option<(u16, String)>
     let selected = |l: u16| label.as_ref().is_none_or(|(want, _)| *want == l);
     // Sample densely enough that every height bin and sector of a wall gets samples.
     let (mut vlo, mut vhi) = (Vec3::MAX, Vec3::MIN);
-    for (f, _) in part.faces.iter().zip(&part.labels).filter(|(_, &l)| selected(l)) {
+    for (f, _) in part
+        .faces
+        .iter()
+        .zip(&part.labels)
+        .filter(|(_, &l)| selected(l))
+    {
         for &i in f {
             vlo = vlo.min(part.vertices[i as usize]);
             vhi = vhi.max(part.vertices[i as usize]);
         }
     }
     let size = (vhi - vlo).max(Vec3::ZERO);
-    let step = ((size.dot(up).abs() / hb as f32).min(size.max_element() * std::f32::consts::PI / ab as f32) / 1.5).max(1e-6);
+    let step = ((size.dot(up).abs() / hb as f32)
+        .min(size.max_element() * std::f32::consts::PI / ab as f32)
+        / 1.5)
+        .max(1e-6);
     let mut pts: Vec<(f32, f32, f32)> = Vec::new();
     for (f, &l) in part.faces.iter().zip(&part.labels) {
         if !selected(l) {
@@ -566,8 +594,10 @@ pub fn symmetric_profile(part: &PartData, up: Vec3, label: Option<(u16, String)>
     if pts.len() < 3 {
         return Err("no faces to derive the symmetric proxy from".into());
     }
-    let (hmin, hmax) = pts.iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| (lo.min(p.2), hi.max(p.2)));
-    if !(hmax - hmin > 1e-6) {
+    let (hmin, hmax) = pts.iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| {
+        (lo.min(p.2), hi.max(p.2))
+    });
+    if hmax - hmin <= 1e-6 {
         return Err("the mesh is flat along its up axis: no symmetric proxy".into());
     }
     let median = |mut v: Vec<f32>| {
@@ -647,7 +677,7 @@ pub fn symmetric_profile(part: &PartData, up: Vec3, label: Option<(u16, String)>
                 + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
         };
         let d = det3(&m);
-        if !(d.abs() > 1e-30) {
+        if d.is_nan() || d.abs() <= 1e-30 {
             break;
         }
         let solve = |k: usize| {
@@ -697,7 +727,9 @@ pub fn symmetric_profile(part: &PartData, up: Vec3, label: Option<(u16, String)>
         origin: e1 * cx + e2 * cy + up * hmin,
         up,
         rings: kept,
-        source: label.map(|(_, n)| format!("label {n:?}")).unwrap_or_else(|| "all faces".into()),
+        source: label
+            .map(|(_, n)| format!("label {n:?}"))
+            .unwrap_or_else(|| "all faces".into()),
     })
 }
 
@@ -724,15 +756,28 @@ pub fn proxy_mesh(p: &Profile, side_label: u16, cap_label: u16) -> Mesh {
         *v = p.origin + e1 * v.x + e2 * v.y + p.up * v.z;
     }
     let side = (rings.len() - 1) * 2 * segments;
-    m.labels = (0..m.faces.len()).map(|i| if i < side { side_label } else { cap_label }).collect();
+    m.labels = (0..m.faces.len())
+        .map(|i| if i < side { side_label } else { cap_label })
+        .collect();
     m
 }
 
 /// The blob bytes for two parts sharing a table and labels.
-pub fn write_blob(up: Vec3, table: &ViewTable, labels: &[String], parts: [&PartData; 2]) -> Result<Vec<u8>, String> {
+pub fn write_blob(
+    up: Vec3,
+    table: &ViewTable,
+    labels: &[String],
+    parts: [&PartData; 2],
+) -> Result<Vec<u8>, String> {
     let names: Vec<String> = labels
         .iter()
-        .map(|n| if n.is_empty() { "unnamed".to_string() } else { n.replace('\n', " ") })
+        .map(|n| {
+            if n.is_empty() {
+                "unnamed".to_string()
+            } else {
+                n.replace('\n', " ")
+            }
+        })
         .collect();
     let label_text = names.join("\n");
     let cells = table.cell_count();
@@ -742,7 +787,10 @@ pub fn write_blob(up: Vec3, table: &ViewTable, labels: &[String], parts: [&PartD
         if p.cells.len() != cells {
             return Err("internal: cell lists do not match the table".into());
         }
-        if p.vertices.len() > MAX_VERTICES || p.faces.len() > MAX_VERTICES || p.edges.len() > 3 * MAX_VERTICES {
+        if p.vertices.len() > MAX_VERTICES
+            || p.faces.len() > MAX_VERTICES
+            || p.edges.len() > 3 * MAX_VERTICES
+        {
             return Err(format!(
                 "too many vertices/faces/edges for a model ({} / {} / {}; at most {MAX_VERTICES} vertices and faces)",
                 p.vertices.len(),
@@ -756,8 +804,18 @@ pub fn write_blob(up: Vec3, table: &ViewTable, labels: &[String], parts: [&PartD
             edge_count: p.edges.len() as u32,
             cell_vertex_total: p.cells.iter().map(|c| c.vertices.len() as u32).sum(),
             cell_edge_total: p.cells.iter().map(|c| c.edges.len() as u32).sum(),
-            max_cell_vertices: p.cells.iter().map(|c| c.vertices.len() as u32).max().unwrap_or(0),
-            max_cell_edges: p.cells.iter().map(|c| c.edges.len() as u32).max().unwrap_or(0),
+            max_cell_vertices: p
+                .cells
+                .iter()
+                .map(|c| c.vertices.len() as u32)
+                .max()
+                .unwrap_or(0),
+            max_cell_edges: p
+                .cells
+                .iter()
+                .map(|c| c.edges.len() as u32)
+                .max()
+                .unwrap_or(0),
             non_manifold_edges: p.non_manifold as u32,
             ..PartHeader::default()
         };
@@ -791,7 +849,8 @@ pub fn write_blob(up: Vec3, table: &ViewTable, labels: &[String], parts: [&PartD
         for (i, f) in h.to_fields().iter().enumerate() {
             put(&mut b, PARTS_OFFSET + 4 * (14 * pi + i), *f);
         }
-        let u16at = |b: &mut Vec<u8>, o: usize, v: u16| b[o..o + 2].copy_from_slice(&v.to_le_bytes());
+        let u16at =
+            |b: &mut Vec<u8>, o: usize, v: u16| b[o..o + 2].copy_from_slice(&v.to_le_bytes());
         for (i, v) in p.vertices.iter().enumerate() {
             for k in 0..3 {
                 putf(&mut b, h.vertices_off as usize + 12 * i + 4 * k, v[k]);
@@ -859,14 +918,19 @@ pub fn build_model(mesh: &Mesh, opts: &BuildOptions) -> Result<Built, String> {
     let mut labels: Vec<String> = mesh.label_names.clone();
     let max_label = full.labels.iter().copied().max().unwrap_or(0) as usize;
     while labels.len() <= max_label {
-        labels.push(if labels.is_empty() { "default".into() } else { format!("label{}", labels.len()) });
+        labels.push(if labels.is_empty() {
+            "default".into()
+        } else {
+            format!("label{}", labels.len())
+        });
     }
     let proxy_label = match &opts.proxy_label {
         Some(name) => Some((
             labels
                 .iter()
                 .position(|l| l == name)
-                .ok_or_else(|| format!("no label {name:?} in the mesh (labels: {labels:?})"))? as u16,
+                .ok_or_else(|| format!("no label {name:?} in the mesh (labels: {labels:?})"))?
+                as u16,
             name.clone(),
         )),
         None => labels
@@ -886,7 +950,9 @@ pub fn build_model(mesh: &Mesh, opts: &BuildOptions) -> Result<Built, String> {
     let (lo, hi) = full
         .vertices
         .iter()
-        .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+        .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), &p| {
+            (lo.min(p), hi.max(p))
+        });
     let table = view_table(opts, 0.5 * (lo + hi))?;
     let t_weld = t0.elapsed();
     build_cells(&mut full, &table, opts.occlusion);
@@ -1004,7 +1070,10 @@ mod tests {
             })
             .collect();
         back.sort();
-        let mut want: Vec<[u32; 2]> = edges.iter().map(|e| [e[0].min(e[1]), e[0].max(e[1])]).collect();
+        let mut want: Vec<[u32; 2]> = edges
+            .iter()
+            .map(|e| [e[0].min(e[1]), e[0].max(e[1])])
+            .collect();
         want.sort();
         assert_eq!(back, want);
         // Two chains: 6 edges need only 7 projected vertices instead of 12.
@@ -1022,7 +1091,11 @@ mod tests {
             // The polygon's circumradius is 37.5 mm; its sectors' outermost samples lie between
             // the apothem and the circumradius.
             assert!(rmax > 0.0365 && rmax < 0.0376, "radius {rmax}: {prof:?}");
-            assert!(prof.origin.truncate().length() < 1e-3, "axis {:?}", prof.origin);
+            assert!(
+                prof.origin.truncate().length() < 1e-3,
+                "axis {:?}",
+                prof.origin
+            );
             let h = prof.rings.last().unwrap().0;
             assert!((h - 0.095).abs() < 1e-4);
             assert!(prof.rings.len() <= 6, "{:?}", prof.rings);

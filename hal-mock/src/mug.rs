@@ -98,7 +98,9 @@ pub fn mug() -> Mesh {
     const HANDLE: u16 = 3;
     let mut b = Builder {
         mesh: Mesh {
-            label_names: ["body", "rim", "inside", "handle"].map(String::from).to_vec(),
+            label_names: ["body", "rim", "inside", "handle"]
+                .map(String::from)
+                .to_vec(),
             ..Mesh::default()
         },
     };
@@ -196,9 +198,14 @@ mod tests {
         let pi = core::f32::consts::PI;
         // Body (all but the handle) is closed: outer cylinder minus the inner cavity.
         let body = volume(&m, |l| l != 3);
-        let ring_area = |r: f32| 0.5 * SEGMENTS as f32 * r * r * (core::f32::consts::TAU / SEGMENTS as f32).sin();
+        let ring_area = |r: f32| {
+            0.5 * SEGMENTS as f32 * r * r * (core::f32::consts::TAU / SEGMENTS as f32).sin()
+        };
         let expected = ring_area(RADIUS) * HEIGHT - ring_area(RADIUS - WALL) * (HEIGHT - BOTTOM);
-        assert!((body - expected).abs() < 1e-3 * expected, "{body} vs {expected}");
+        assert!(
+            (body - expected).abs() < 1e-3 * expected,
+            "{body} vs {expected}"
+        );
         assert!(expected > 0.3 * pi * RADIUS * RADIUS * HEIGHT * 0.2);
         // The handle is a closed tube: positive volume.
         assert!(volume(&m, |l| l == 3) > 1e-6);

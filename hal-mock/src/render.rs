@@ -51,7 +51,9 @@ impl Mesh {
         }
         self.vertices
             .iter()
-            .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), &p| (lo.min(p), hi.max(p)))
+            .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), &p| {
+                (lo.min(p), hi.max(p))
+            })
     }
 
     /// An axis-aligned box with half sizes `h`, centred at the origin.
@@ -59,7 +61,8 @@ impl Mesh {
         let mut m = Mesh::default();
         for k in 0..8 {
             let s = |b: usize| if k & b != 0 { 1.0 } else { -1.0 };
-            m.vertices.push(Vec3::new(s(1) * h.x, s(2) * h.y, s(4) * h.z));
+            m.vertices
+                .push(Vec3::new(s(1) * h.x, s(2) * h.y, s(4) * h.z));
         }
         // Outward quads.
         let quads = [
@@ -258,7 +261,10 @@ fn world_triangles(scene: &Scene) -> Vec<WorldTri> {
             .collect();
         for f in &o.mesh.faces {
             let p = f.map(|i| w.get(i as usize).copied().unwrap_or(Vec3::ZERO));
-            out.push(WorldTri { p, object: oi as u32 });
+            out.push(WorldTri {
+                p,
+                object: oi as u32,
+            });
         }
     }
     out
@@ -268,7 +274,12 @@ const NEAR: f32 = 0.005;
 
 /// Render one camera into `out` (`k.width·k.height` bytes) without noise: the noiseless
 /// radiance in grey levels as f32 (for tests and the stereo renderer).
-fn render_radiance(scene: &Scene, tris: &[WorldTri], k: &Intrinsics, cam_from_world: &Pose) -> Vec<f32> {
+fn render_radiance(
+    scene: &Scene,
+    tris: &[WorldTri],
+    k: &Intrinsics,
+    cam_from_world: &Pose,
+) -> Vec<f32> {
     let (w, h) = (k.width as usize, k.height as usize);
     let mut zbuf = vec![0f32; w * h];
     let mut ids = vec![u32::MAX; w * h];
@@ -279,7 +290,7 @@ fn render_radiance(scene: &Scene, tris: &[WorldTri], k: &Intrinsics, cam_from_wo
         let c = tri.p.map(|p| r * p + t);
         let n = (c[1] - c[0]).cross(c[2] - c[0]);
         let len = n.length();
-        if !(len > 1e-14) {
+        if len.is_nan() || len <= 1e-14 {
             cam_tris.push((c, Vec3::ZERO, 0.0));
             continue;
         }
@@ -330,7 +341,11 @@ fn render_radiance(scene: &Scene, tris: &[WorldTri], k: &Intrinsics, cam_from_wo
             let (_, mut n, d) = cam_tris[id as usize];
             let ray = Vec3::new((x as f32 - k.cx) / k.fx, (y as f32 - k.cy) / k.fy, 1.0);
             let den = n.dot(ray);
-            let p = if den.abs() > 1e-9 { ray * (d / den) } else { ray * (1.0 / zbuf[i].max(1e-6)) };
+            let p = if den.abs() > 1e-9 {
+                ray * (d / den)
+            } else {
+                ray * (1.0 / zbuf[i].max(1e-6))
+            };
             if n.dot(p) > 0.0 {
                 n = -n;
             }
@@ -349,12 +364,22 @@ fn raster_tri(c: [Vec3; 3], k: &Intrinsics, id: u32, zbuf: &mut [f32], ids: &mut
     let (w, h) = (k.width as i64, k.height as i64);
     let s = c.map(|p| (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, 1.0 / p.z));
     let area = (s[1].0 - s[0].0) * (s[2].1 - s[0].1) - (s[1].1 - s[0].1) * (s[2].0 - s[0].0);
-    if !(area.abs() > 1e-9) || !area.is_finite() {
+    if !area.is_finite() || area.abs() <= 1e-9 {
         return;
     }
-    let minx = s.iter().map(|p| p.0).fold(f32::MAX, f32::min).ceil().max(0.0) as i64;
+    let minx = s
+        .iter()
+        .map(|p| p.0)
+        .fold(f32::MAX, f32::min)
+        .ceil()
+        .max(0.0) as i64;
     let maxx = (s.iter().map(|p| p.0).fold(f32::MIN, f32::max).floor() as i64).min(w - 1);
-    let miny = s.iter().map(|p| p.1).fold(f32::MAX, f32::min).ceil().max(0.0) as i64;
+    let miny = s
+        .iter()
+        .map(|p| p.1)
+        .fold(f32::MAX, f32::min)
+        .ceil()
+        .max(0.0) as i64;
     let maxy = (s.iter().map(|p| p.1).fold(f32::MIN, f32::max).floor() as i64).min(h - 1);
     let inv_area = 1.0 / area;
     for y in miny..=maxy {
@@ -404,7 +429,13 @@ fn finish(radiance: &[f32], w: usize, h: usize, noise: f32, rng: &mut Rng, out: 
 
 /// Render a stereo pair of `scene` into `left` and `right` (each `width·height` of the rig).
 /// `frame` selects the noise sub-stream: same scene, view and frame, same bytes.
-pub fn render_stereo(scene: &Scene, view: &StereoView, frame: u64, left: &mut [u8], right: &mut [u8]) {
+pub fn render_stereo(
+    scene: &Scene,
+    view: &StereoView,
+    frame: u64,
+    left: &mut [u8],
+    right: &mut [u8],
+) {
     let tris = world_triangles(scene);
     let rng = Rng::new(scene.seed).fork(0x5EED_0000 + frame);
     let right_from_world = view.rig.right_from_left.compose(&view.left_from_world);
@@ -414,7 +445,14 @@ pub fn render_stereo(scene: &Scene, view: &StereoView, frame: u64, left: &mut [u
     ] {
         let rad = render_radiance(scene, &tris, k, pose);
         let (w, h) = (k.width as usize, k.height as usize);
-        finish(&rad, w, h, scene.noise, &mut rng.fork(stream), &mut out[..w * h]);
+        finish(
+            &rad,
+            w,
+            h,
+            scene.noise,
+            &mut rng.fork(stream),
+            &mut out[..w * h],
+        );
     }
 }
 
@@ -489,13 +527,14 @@ impl RandomScene {
             u(0.0, 8.0) * deg,
         );
         let rot = Mat3::from_quat(tilt * yaw * align);
-        let (zmin, lo, hi) = object.vertices.iter().fold(
-            (f32::MAX, Vec3::MAX, Vec3::MIN),
-            |(z, lo, hi), &v| {
-                let p = rot * v;
-                (z.min(p.z), lo.min(p), hi.max(p))
-            },
-        );
+        let (zmin, lo, hi) =
+            object
+                .vertices
+                .iter()
+                .fold((f32::MAX, Vec3::MAX, Vec3::MIN), |(z, lo, hi), &v| {
+                    let p = rot * v;
+                    (z.min(p.z), lo.min(p), hi.max(p))
+                });
         let world_from_model = Pose::new(rot, Vec3::new(0.0, 0.0, -zmin));
         let centre = 0.5 * (lo + hi) + Vec3::new(0.0, 0.0, -zmin);
         let radius = 0.5 * (hi - lo).truncate().length();
@@ -623,10 +662,7 @@ impl RandomScene {
             };
             objects.push(Object {
                 mesh,
-                world_from_object: Pose::new(
-                    Mat3::from_rotation_z(u(0.0, 6.3)),
-                    base.extend(0.0),
-                ),
+                world_from_object: Pose::new(Mat3::from_rotation_z(u(0.0, 6.3)), base.extend(0.0)),
                 material: Material {
                     albedo: u(0.15, 0.9),
                     texture: Texture::Flat,
@@ -750,7 +786,10 @@ mod tests {
             let d = centre.length();
             assert!((0.13..0.43).contains(&d), "seed {seed}: distance {d}");
             let px = s.rig.left.project(centre).unwrap();
-            assert!(s.rig.left.contains(px), "seed {seed}: centre off image {px}");
+            assert!(
+                s.rig.left.contains(px),
+                "seed {seed}: centre off image {px}"
+            );
             // Object up within 8° of world up.
             let up = p.transform_vector(Vec3::Z);
             assert!(up.dot(s.rig.up_in_left) > (8.5f32).to_radians().cos());

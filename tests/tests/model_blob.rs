@@ -13,12 +13,20 @@ use grab_hal_mock::render::Mesh;
 use proptest::prelude::*;
 
 fn opts() -> BuildOptions {
-    BuildOptions { bins: 3, shells: 2, ..BuildOptions::default() }
+    BuildOptions {
+        bins: 3,
+        shells: 2,
+        ..BuildOptions::default()
+    }
 }
 
 fn blob() -> &'static [u8] {
     static B: OnceLock<Vec<u8>> = OnceLock::new();
-    B.get_or_init(|| build_model(&grab_hal_mock::mug::mug(), &opts()).unwrap().blob)
+    B.get_or_init(|| {
+        build_model(&grab_hal_mock::mug::mug(), &opts())
+            .unwrap()
+            .blob
+    })
 }
 
 fn refresh_crc(b: &mut [u8]) {
@@ -34,7 +42,10 @@ fn the_blob_round_trips() {
     assert_eq!(m.full().vertex_count(), mug.vertices.len());
     assert_eq!(m.full().face_count(), mug.faces.len());
     assert_eq!(m.full().edge_count(), built.full.edges.len());
-    assert_eq!(m.label_names().collect::<Vec<_>>(), ["body", "rim", "inside", "handle", "proxy side", "proxy cap"]);
+    assert_eq!(
+        m.label_names().collect::<Vec<_>>(),
+        ["body", "rim", "inside", "handle", "proxy side", "proxy cap"]
+    );
     assert_eq!(m.up(), Vec3::Z);
     for (i, v) in built.full.vertices.iter().enumerate() {
         assert_eq!(m.full().vertex(i), *v);
@@ -42,7 +53,12 @@ fn the_blob_round_trips() {
     for (c, cl) in built.full.cells.iter().enumerate() {
         let cell = m.full().cell(c);
         assert_eq!(cell.vertex_count(), cl.vertices.len());
-        assert_eq!((0..cell.edge_count()).map(|i| cell.edge(i)).collect::<Vec<_>>(), cl.edges);
+        assert_eq!(
+            (0..cell.edge_count())
+                .map(|i| cell.edge(i))
+                .collect::<Vec<_>>(),
+            cl.edges
+        );
     }
     // Unaligned: the reader copies bytes, so any offset works (as with include_bytes!).
     let mut shifted = vec![0u8; built.blob.len() + 1];
@@ -59,26 +75,44 @@ fn specific_corruptions_give_specific_errors() {
     assert_eq!(Model::from_bytes(&b).err(), Some(BlobError::BadMagic));
     let mut b = good.clone();
     b[8] = 2;
-    assert_eq!(Model::from_bytes(&b).err(), Some(BlobError::UnsupportedVersion(2)));
+    assert_eq!(
+        Model::from_bytes(&b).err(),
+        Some(BlobError::UnsupportedVersion(2))
+    );
     let mut b = good.clone();
     b[HEADER_LEN + 3] ^= 1;
-    assert!(matches!(Model::from_bytes(&b), Err(BlobError::Checksum { .. })));
-    assert!(matches!(Model::from_bytes(&good[..good.len() - 1]), Err(BlobError::Truncated { .. })));
+    assert!(matches!(
+        Model::from_bytes(&b),
+        Err(BlobError::Checksum { .. })
+    ));
+    assert!(matches!(
+        Model::from_bytes(&good[..good.len() - 1]),
+        Err(BlobError::Truncated { .. })
+    ));
     let mut longer = good.clone();
     longer.push(0);
-    assert!(matches!(Model::from_bytes(&longer), Err(BlobError::LengthMismatch { .. })));
+    assert!(matches!(
+        Model::from_bytes(&longer),
+        Err(BlobError::LengthMismatch { .. })
+    ));
     // Consistent checksum but an out-of-range face index: validation beyond the CRC.
     let mut b = good.clone();
     let faces_off = u32::from_le_bytes(b[128 + 32..128 + 36].try_into().unwrap()) as usize;
     b[faces_off..faces_off + 2].copy_from_slice(&0xFFF0u16.to_le_bytes());
     refresh_crc(&mut b);
-    assert_eq!(Model::from_bytes(&b).err(), Some(BlobError::BadIndex { part: 0 }));
+    assert_eq!(
+        Model::from_bytes(&b).err(),
+        Some(BlobError::BadIndex { part: 0 })
+    );
     // A NaN vertex.
     let mut b = good.clone();
     let v_off = u32::from_le_bytes(b[128 + 28..128 + 32].try_into().unwrap()) as usize;
     b[v_off..v_off + 4].copy_from_slice(&f32::NAN.to_le_bytes());
     refresh_crc(&mut b);
-    assert_eq!(Model::from_bytes(&b).err(), Some(BlobError::BadVertex { part: 0 }));
+    assert_eq!(
+        Model::from_bytes(&b).err(),
+        Some(BlobError::BadVertex { part: 0 })
+    );
     // Shell count out of range.
     let mut b = good.clone();
     b[52..56].copy_from_slice(&9u32.to_le_bytes());
@@ -161,7 +195,11 @@ fn messy_meshes_build() {
     assert_eq!(r["proxy"]["source"], "all faces");
     let m = Model::from_bytes(&built.blob).unwrap();
     // The open rim is seen from above: its boundary edges are in the table.
-    let cell = m.full().cell(m.table().cell_of(m.table().centre() + Vec3::new(0.0, 0.0, 0.3)).unwrap());
+    let cell = m.full().cell(
+        m.table()
+            .cell_of(m.table().centre() + Vec3::new(0.0, 0.0, 0.3))
+            .unwrap(),
+    );
     assert!(cell.edge_count() >= n, "{} edges", cell.edge_count());
 }
 
@@ -178,8 +216,28 @@ fn capacity_errors_are_clear() {
     }
     let e = build_model(&m, &opts()).err().unwrap();
     assert!(e.contains("too many vertices"), "{e}");
-    assert!(build_model(&grab_hal_mock::mug::mug(), &BuildOptions { bins: 65, ..opts() }).is_err());
-    assert!(build_model(&grab_hal_mock::mug::mug(), &BuildOptions { near: 0.5, far: 0.2, ..opts() }).is_err());
-    let e = build_model(&grab_hal_mock::mug::mug(), &BuildOptions { proxy_label: Some("lid".into()), ..opts() }).err().unwrap();
+    assert!(build_model(
+        &grab_hal_mock::mug::mug(),
+        &BuildOptions { bins: 65, ..opts() }
+    )
+    .is_err());
+    assert!(build_model(
+        &grab_hal_mock::mug::mug(),
+        &BuildOptions {
+            near: 0.5,
+            far: 0.2,
+            ..opts()
+        }
+    )
+    .is_err());
+    let e = build_model(
+        &grab_hal_mock::mug::mug(),
+        &BuildOptions {
+            proxy_label: Some("lid".into()),
+            ..opts()
+        },
+    )
+    .err()
+    .unwrap();
     assert!(e.contains("lid"), "{e}");
 }

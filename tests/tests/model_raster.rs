@@ -14,16 +14,28 @@ use proptest::prelude::*;
 fn blob() -> &'static [u8] {
     static B: OnceLock<Vec<u8>> = OnceLock::new();
     B.get_or_init(|| {
-        let opts = BuildOptions { bins: 6, shells: 2, ..BuildOptions::default() };
+        let opts = BuildOptions {
+            bins: 6,
+            shells: 2,
+            ..BuildOptions::default()
+        };
         build_model(&grab_hal_mock::mug::mug(), &opts).unwrap().blob
     })
 }
 
-const K: Intrinsics = Intrinsics { width: 640, height: 480, fx: 543.6, fy: 548.1, cx: 319.5, cy: 241.2 };
+const K: Intrinsics = Intrinsics {
+    width: 640,
+    height: 480,
+    fx: 543.6,
+    fy: 548.1,
+    cx: 319.5,
+    cy: 241.2,
+};
 
 /// A pose of the mug `dist` m in front of the camera, tilted and yawed, shifted in the image.
 fn pose(yaw: f32, pitch: f32, roll: f32, dist: f32, sx: f32, sy: f32) -> Pose {
-    let rot = Mat3::from_rotation_x(pitch) * Mat3::from_rotation_y(roll) * Mat3::from_rotation_z(yaw);
+    let rot =
+        Mat3::from_rotation_x(pitch) * Mat3::from_rotation_y(roll) * Mat3::from_rotation_z(yaw);
     let centre = Vec3::new(0.014, 0.0, 0.0475);
     Pose::new(rot, Vec3::new(sx, sy, dist) - rot * centre)
 }
@@ -32,7 +44,12 @@ fn pose(yaw: f32, pitch: f32, roll: f32, dist: f32, sx: f32, sy: f32) -> Pose {
 fn reference(k: &Intrinsics, p: &Pose, v: Vec3) -> Option<(f64, f64)> {
     let r = p.rotation.as_dmat3();
     let c = r * v.as_dvec3() + p.translation.as_dvec3();
-    (c.z > 1e-6).then(|| (k.fx as f64 * c.x / c.z + k.cx as f64, k.fy as f64 * c.y / c.z + k.cy as f64))
+    (c.z > 1e-6).then(|| {
+        (
+            k.fx as f64 * c.x / c.z + k.cx as f64,
+            k.fy as f64 * c.y / c.z + k.cy as f64,
+        )
+    })
 }
 
 proptest! {
@@ -100,15 +117,21 @@ fn a_mug_ahead_gives_a_full_contour_and_one_behind_gives_none() {
     let mut r = Rasterizer::<512>::new();
     let mut out = [ContourPoint::default(); 512];
     let p = pose(0.3, -1.9, 0.0, 0.3, 0.0, 0.0);
-    let n = r.rasterize(model.full(), model.table(), &p, &K, &mut out).unwrap();
+    let n = r
+        .rasterize(model.full(), model.table(), &p, &K, &mut out)
+        .unwrap();
     assert!(n.written > 40 && n.skipped == 0 && n.dropped == 0, "{n:?}");
     // Behind the camera: every edge skipped.
     let behind = Pose::new(p.rotation, -p.translation);
-    let n = r.rasterize(model.full(), model.table(), &behind, &K, &mut out).unwrap();
+    let n = r
+        .rasterize(model.full(), model.table(), &behind, &K, &mut out)
+        .unwrap();
     assert_eq!(n.written, 0);
     // A small output keeps what fits and counts the rest.
     let mut small = [ContourPoint::default(); 10];
-    let n = r.rasterize(model.full(), model.table(), &p, &K, &mut small).unwrap();
+    let n = r
+        .rasterize(model.full(), model.table(), &p, &K, &mut small)
+        .unwrap();
     assert_eq!((n.written, n.written + n.dropped > 40), (10, true));
     // Too little scratch for the cell is an error, not a panic.
     let mut tiny = Rasterizer::<4>::new();
@@ -118,26 +141,54 @@ fn a_mug_ahead_gives_a_full_contour_and_one_behind_gives_none() {
     ));
     // A non-finite pose is an error.
     let bad = Pose::new(p.rotation, Vec3::new(f32::NAN, 0.0, 0.3));
-    assert!(matches!(r.rasterize(model.full(), model.table(), &bad, &K, &mut out), Err(RasterError::BadPose(_))));
+    assert!(matches!(
+        r.rasterize(model.full(), model.table(), &bad, &K, &mut out),
+        Err(RasterError::BadPose(_))
+    ));
 }
 
 #[test]
 fn stereo_is_two_monocular_rasterizations() {
     let model = Model::from_bytes(blob()).unwrap();
-    let rig = StereoRig::new_checked(K, Intrinsics { cx: 322.0, ..K }, Pose::from_translation(Vec3::new(-0.06, 0.0, 0.0)), Vec3::new(0.0, -0.8, 0.6)).unwrap();
+    let rig = StereoRig::new_checked(
+        K,
+        Intrinsics { cx: 322.0, ..K },
+        Pose::from_translation(Vec3::new(-0.06, 0.0, 0.0)),
+        Vec3::new(0.0, -0.8, 0.6),
+    )
+    .unwrap();
     let p = pose(1.0, -2.1, 0.05, 0.25, 0.02, 0.01);
     let mut r = Rasterizer::<512>::new();
-    let (mut l, mut rr) = ([ContourPoint::default(); 512], [ContourPoint::default(); 512]);
-    let (nl, nr) = r.rasterize_stereo(model.full(), model.table(), &rig, &p, &mut l, &mut rr).unwrap();
+    let (mut l, mut rr) = (
+        [ContourPoint::default(); 512],
+        [ContourPoint::default(); 512],
+    );
+    let (nl, nr) = r
+        .rasterize_stereo(model.full(), model.table(), &rig, &p, &mut l, &mut rr)
+        .unwrap();
     let mut mono = [ContourPoint::default(); 512];
-    let m = r.rasterize(model.full(), model.table(), &rig.right_from_left.compose(&p), &rig.right, &mut mono).unwrap();
+    let m = r
+        .rasterize(
+            model.full(),
+            model.table(),
+            &rig.right_from_left.compose(&p),
+            &rig.right,
+            &mut mono,
+        )
+        .unwrap();
     assert_eq!(nr, m);
     assert_eq!(&rr[..nr.written], &mono[..m.written]);
-    let m = r.rasterize(model.full(), model.table(), &p, &rig.left, &mut mono).unwrap();
+    let m = r
+        .rasterize(model.full(), model.table(), &p, &rig.left, &mut mono)
+        .unwrap();
     assert_eq!(&l[..nl.written], &mono[..m.written]);
     // Disparity: the right view's points sit left of the left view's (x smaller), ~fx·b/z.
-    let mean = |pts: &[ContourPoint]| pts.iter().map(|p| p.x as f64).sum::<f64>() / pts.len() as f64;
+    let mean =
+        |pts: &[ContourPoint]| pts.iter().map(|p| p.x as f64).sum::<f64>() / pts.len() as f64;
     let disparity = mean(&l[..nl.written]) - mean(&rr[..nr.written]) + (322.0 - 319.5);
     let expected = 543.6 * 0.06 / 0.25;
-    assert!((disparity - expected).abs() < 0.15 * expected, "{disparity} vs {expected}");
+    assert!(
+        (disparity - expected).abs() < 0.15 * expected,
+        "{disparity} vs {expected}"
+    );
 }

@@ -23,7 +23,16 @@ fn gradient_at(img: &[u8], w: usize, x: usize, y: usize, nx: f32, ny: f32) -> f3
 #[test]
 fn contours_of_the_truth_pose_lie_on_image_edges() {
     let mug = grab_hal_mock::mug::mug();
-    let blob = build_model(&mug, &BuildOptions { bins: 6, shells: 2, ..BuildOptions::default() }).unwrap().blob;
+    let blob = build_model(
+        &mug,
+        &BuildOptions {
+            bins: 6,
+            shells: 2,
+            ..BuildOptions::default()
+        },
+    )
+    .unwrap()
+    .blob;
     let model = Model::from_bytes(&blob).unwrap();
     let mut raster = Rasterizer::<1024>::new();
     let (mut on, mut off) = (0f32, 0f32);
@@ -33,7 +42,15 @@ fn contours_of_the_truth_pose_lie_on_image_edges() {
         let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
         s.render(0, &mut l, &mut r);
         let mut pts = [ContourPoint::default(); 1024];
-        let n = raster.rasterize(model.full(), model.table(), &s.model_in_left().unwrap(), &s.rig.left, &mut pts).unwrap();
+        let n = raster
+            .rasterize(
+                model.full(),
+                model.table(),
+                &s.model_in_left().unwrap(),
+                &s.rig.left,
+                &mut pts,
+            )
+            .unwrap();
         for p in &pts[..n.written] {
             let (x, y) = (p.x as usize, p.y as usize);
             if x < 8 || y < 8 || x + 8 >= w || y + 8 >= h {
@@ -42,11 +59,17 @@ fn contours_of_the_truth_pose_lie_on_image_edges() {
             let (nx, ny) = (p.nx as f32 / 64.0, p.ny as f32 / 64.0);
             on += gradient_at(&l, w, x, y, nx, ny);
             // Six pixels away along the normal: usually inside a face or the background.
-            let (ox, oy) = ((x as f32 + 6.0 * nx).round() as usize, (y as f32 + 6.0 * ny).round() as usize);
+            let (ox, oy) = (
+                (x as f32 + 6.0 * nx).round() as usize,
+                (y as f32 + 6.0 * ny).round() as usize,
+            );
             off += gradient_at(&l, w, ox, oy, nx, ny);
         }
     }
-    assert!(on > 2.0 * off, "gradient on the contour {on} vs beside it {off}");
+    assert!(
+        on > 2.0 * off,
+        "gradient on the contour {on} vs beside it {off}"
+    );
 }
 
 #[test]
@@ -62,19 +85,35 @@ fn same_seed_same_bytes_and_negatives_differ_only_by_the_object() {
     assert_eq!(a, render(11, true));
     assert_ne!(a.0, render(12, true).0);
     let neg = render(11, false);
-    let changed = a.0.iter().zip(&neg.0).filter(|(x, y)| (**x as i32 - **y as i32).abs() > 20).count();
+    let changed =
+        a.0.iter()
+            .zip(&neg.0)
+            .filter(|(x, y)| (**x as i32 - **y as i32).abs() > 20)
+            .count();
     // The mug covers a few thousand pixels at 0.15–0.4 m.
-    assert!(changed > 1000 && changed < 640 * 480 / 2, "{changed} pixels changed");
+    assert!(
+        changed > 1000 && changed < 640 * 480 / 2,
+        "{changed} pixels changed"
+    );
 }
 
 #[test]
 fn the_rendered_scene_is_a_scene_source() {
     let mug = grab_hal_mock::mug::mug();
     let s = RandomScene::generate(2, &mug, Vec3::Z, true);
-    let mut src = RenderedScene { scene: s.scene.clone(), view: s.view };
+    let mut src = RenderedScene {
+        scene: s.scene.clone(),
+        view: s.view,
+    };
     let joints = [0.0; 25];
     let (mut l, mut r) = (vec![0u8; 320 * 240], vec![0u8; 320 * 240]);
-    let req = FrameRequest { time: Instant::ZERO, index: 3, width: 320, height: 240, joints: &joints };
+    let req = FrameRequest {
+        time: Instant::ZERO,
+        index: 3,
+        width: 320,
+        height: 240,
+        joints: &joints,
+    };
     src.render(&req, &mut l, &mut r);
     let (mut l2, mut r2) = (vec![0u8; 320 * 240], vec![0u8; 320 * 240]);
     src.render(&req, &mut l2, &mut r2);
@@ -106,18 +145,27 @@ fn grab_dataset_writes_the_contract_files() {
         let a = dir.join("a").join(i);
         for f in ["left.pgm", "right.pgm", "calib.json", "truth.json"] {
             let x = std::fs::read(a.join(f)).unwrap();
-            assert_eq!(x, std::fs::read(dir.join("b").join(i).join(f)).unwrap(), "{f} differs between runs");
+            assert_eq!(
+                x,
+                std::fs::read(dir.join("b").join(i).join(f)).unwrap(),
+                "{f} differs between runs"
+            );
         }
         assert!(a.join("overlay.png").exists());
-        let rig = parse_calibration(&std::fs::read_to_string(a.join("calib.json")).unwrap()).unwrap();
+        let rig =
+            parse_calibration(&std::fs::read_to_string(a.join("calib.json")).unwrap()).unwrap();
         assert_eq!((rig.left.width, rig.left.height), (640, 480));
-        let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(a.join("truth.json")).unwrap()).unwrap();
+        let truth: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(a.join("truth.json")).unwrap()).unwrap();
         assert_eq!(truth["found"], true);
         let pose = parse_pose(&truth["model_in_left"]).unwrap();
         let d = pose.translation.length();
         assert!((0.1..0.5).contains(&d), "{d}");
         assert_eq!(read_gray(&a.join("left.pgm")).unwrap().width, 640);
-        let neg: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("neg").join(i).join("truth.json")).unwrap()).unwrap();
+        let neg: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("neg").join(i).join("truth.json")).unwrap(),
+        )
+        .unwrap();
         assert_eq!(neg["found"], false);
         assert!(neg.get("model_in_left").is_none());
     }

@@ -25,7 +25,9 @@ fn mug() -> &'static Built {
 }
 
 fn tri(part: &MeshPart<'_>, f: usize) -> [DVec3; 3] {
-    part.face(f).vertices.map(|v| part.vertex(v as usize).as_dvec3())
+    part.face(f)
+        .vertices
+        .map(|v| part.vertex(v as usize).as_dvec3())
 }
 
 /// Möller–Trumbore over every face: the reference ray caster.
@@ -51,12 +53,14 @@ fn occluded_naive(part: &MeshPart<'_>, from: DVec3, to: DVec3, skip: [u16; 2]) -
     })
 }
 
+type EdgeSet = BTreeSet<(u16, u16)>;
+
 fn key(a: u16, b: u16) -> (u16, u16) {
     (a.min(b), a.max(b))
 }
 
 /// (table edges, brute-force unoccluded contour edges, brute-force occluded contour edges).
-fn compare(part: &MeshPart<'_>, model: &Model<'_>, cam: Vec3) -> (BTreeSet<(u16, u16)>, BTreeSet<(u16, u16)>, usize) {
+fn compare(part: &MeshPart<'_>, model: &Model<'_>, cam: Vec3) -> (EdgeSet, EdgeSet, usize) {
     let cell_idx = model.table().cell_of(cam).unwrap();
     let rep = model.table().cell_camera(cell_idx);
     let cell = part.cell(cell_idx);
@@ -74,8 +78,17 @@ fn compare(part: &MeshPart<'_>, model: &Model<'_>, cam: Vec3) -> (BTreeSet<(u16,
             continue;
         }
         let edge = part.edge(e);
-        let m = 0.5 * (part.vertex(edge.vertices[0] as usize) + part.vertex(edge.vertices[1] as usize)).as_dvec3();
-        let skip = [edge.faces[0], if edge.faces[1] == NO_FACE { u16::MAX } else { edge.faces[1] }];
+        let m = 0.5
+            * (part.vertex(edge.vertices[0] as usize) + part.vertex(edge.vertices[1] as usize))
+                .as_dvec3();
+        let skip = [
+            edge.faces[0],
+            if edge.faces[1] == NO_FACE {
+                u16::MAX
+            } else {
+                edge.faces[1]
+            },
+        ];
         if occluded_naive(part, m, rep.as_dvec3(), skip) {
             hidden += 1;
         } else {
@@ -112,7 +125,10 @@ fn every_cell_matches_and_occlusion_removes_many_edges() {
         hidden_total += hidden;
     }
     // The handle behind the body, the inner wall behind the outer one: occlusion matters.
-    assert!(hidden_total > 1000, "only {hidden_total} occluded contour edges in all cells");
+    assert!(
+        hidden_total > 1000,
+        "only {hidden_total} occluded contour edges in all cells"
+    );
 }
 
 #[test]
@@ -124,21 +140,33 @@ fn the_table_matches_the_true_view_closely_inside_a_cell() {
     let mut rng = grab_hal_mock::rng::Rng::new(5);
     let (mut inter, mut union) = (0usize, 0usize);
     for _ in 0..40 {
-        let az = rng.uniform(0.0, 6.28) as f32;
+        let az = rng.uniform(0.0, std::f64::consts::TAU) as f32;
         let el = rng.uniform(0.2, 1.0) as f32;
         let d = rng.uniform(0.16, 0.44) as f32;
-        let cam = model.table().centre() + d * Vec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+        let cam = model.table().centre()
+            + d * Vec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
         let part = model.full();
         let cell = part.cell(model.table().cell_of(cam).unwrap());
-        let table: BTreeSet<_> = (0..cell.edge_count()).map(|i| { let (a, b) = cell.edge_vertices(i); key(a, b) }).collect();
+        let table: BTreeSet<_> = (0..cell.edge_count())
+            .map(|i| {
+                let (a, b) = cell.edge_vertices(i);
+                key(a, b)
+            })
+            .collect();
         let truth: BTreeSet<_> = (0..part.edge_count())
             .filter(|&e| is_contour_edge(part, e, cam))
             .filter(|&e| {
                 let edge = part.edge(e);
-                let m = 0.5 * (part.vertex(edge.vertices[0] as usize) + part.vertex(edge.vertices[1] as usize)).as_dvec3();
+                let m = 0.5
+                    * (part.vertex(edge.vertices[0] as usize)
+                        + part.vertex(edge.vertices[1] as usize))
+                    .as_dvec3();
                 !occluded_naive(part, m, cam.as_dvec3(), [edge.faces[0], edge.faces[1]])
             })
-            .map(|e| { let v = part.edge(e).vertices; key(v[0], v[1]) })
+            .map(|e| {
+                let v = part.edge(e).vertices;
+                key(v[0], v[1])
+            })
             .collect();
         inter += table.intersection(&truth).count();
         union += table.union(&truth).count();

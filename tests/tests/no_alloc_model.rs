@@ -21,10 +21,27 @@ fn the_counter_sees_a_vec() {
 
 #[test]
 fn rasterization_does_not_allocate() {
-    let opts = BuildOptions { bins: 4, shells: 2, ..BuildOptions::default() };
+    let opts = BuildOptions {
+        bins: 4,
+        shells: 2,
+        ..BuildOptions::default()
+    };
     let blob = build_model(&grab_hal_mock::mug::mug(), &opts).unwrap().blob;
-    let k = Intrinsics { width: 640, height: 480, fx: 543.6, fy: 543.6, cx: 319.5, cy: 239.5 };
-    let rig = StereoRig::new_checked(k, k, Pose::from_translation(Vec3::new(-0.06, 0.0, 0.0)), Vec3::new(0.0, -0.8, 0.6)).unwrap();
+    let k = Intrinsics {
+        width: 640,
+        height: 480,
+        fx: 543.6,
+        fy: 543.6,
+        cx: 319.5,
+        cy: 239.5,
+    };
+    let rig = StereoRig::new_checked(
+        k,
+        k,
+        Pose::from_translation(Vec3::new(-0.06, 0.0, 0.0)),
+        Vec3::new(0.0, -0.8, 0.6),
+    )
+    .unwrap();
     let mut raster = Box::new(Rasterizer::<1024>::new());
     let mut left = vec![ContourPoint::default(); 1024];
     let mut right = vec![ContourPoint::default(); 1024];
@@ -34,15 +51,30 @@ fn rasterization_does_not_allocate() {
         for i in 0..200 {
             let yaw = i as f32 * 0.1;
             let rot = Mat3::from_rotation_x(-2.0) * Mat3::from_rotation_z(yaw);
-            let pose = Pose::new(rot, Vec3::new(0.0, 0.0, 0.3) - rot * Vec3::new(0.0, 0.0, 0.05));
+            let pose = Pose::new(
+                rot,
+                Vec3::new(0.0, 0.0, 0.3) - rot * Vec3::new(0.0, 0.0, 0.05),
+            );
             let (l, r) = raster
-                .rasterize_stereo(model.full(), model.table(), &rig, &pose, &mut left, &mut right)
+                .rasterize_stereo(
+                    model.full(),
+                    model.table(),
+                    &rig,
+                    &pose,
+                    &mut left,
+                    &mut right,
+                )
                 .unwrap();
-            let p = raster.rasterize(model.proxy(), model.table(), &pose, &k, &mut left).unwrap();
+            let p = raster
+                .rasterize(model.proxy(), model.table(), &pose, &k, &mut left)
+                .unwrap();
             total += l.written + r.written + p.written;
         }
         total
     });
-    assert!(total > 200 * 100, "rasterization produced only {total} points");
+    assert!(
+        total > 200 * 100,
+        "rasterization produced only {total} points"
+    );
     assert_eq!(n, 0, "the model code allocated {n} times");
 }

@@ -24,15 +24,25 @@ fn poses(centre: Vec3) -> Vec<Pose> {
             let yaw = rng.uniform(0.0, std::f64::consts::TAU) as f32;
             let d = rng.uniform(0.15, 0.40) as f32;
             // Camera x right, y down, z forward; the mug's z axis points up (−y) tilted by `down`.
-            let rot = Mat3::from_rotation_x(-std::f32::consts::FRAC_PI_2 - down) * Mat3::from_rotation_z(yaw);
-            let shift = Vec3::new(rng.uniform(-0.05, 0.05) as f32, rng.uniform(-0.03, 0.03) as f32, d);
+            let rot = Mat3::from_rotation_x(-std::f32::consts::FRAC_PI_2 - down)
+                * Mat3::from_rotation_z(yaw);
+            let shift = Vec3::new(
+                rng.uniform(-0.05, 0.05) as f32,
+                rng.uniform(-0.03, 0.03) as f32,
+                d,
+            );
             Pose::new(rot, shift - rot * centre)
         })
         .collect()
 }
 
 /// The paper's rasterization without a table: test every edge's faces, project its vertices.
-fn scan_all_edges(part: &MeshPart<'_>, pose: &Pose, k: &Intrinsics, out: &mut [ContourPoint]) -> usize {
+fn scan_all_edges(
+    part: &MeshPart<'_>,
+    pose: &Pose,
+    k: &Intrinsics,
+    out: &mut [ContourPoint],
+) -> usize {
     let cam = camera_in_model(pose);
     let mut n = 0;
     for e in 0..part.edge_count() {
@@ -70,7 +80,11 @@ fn read_cell(part: &MeshPart<'_>, table: &ViewTable, pose: &Pose) -> f32 {
 
 /// Register the model stages.
 pub fn register(b: &mut Bench) {
-    let names = ["raster_mug_per_camera", "raster_proxy_per_camera", "model_table_build_mug"];
+    let names = [
+        "raster_mug_per_camera",
+        "raster_proxy_per_camera",
+        "model_table_build_mug",
+    ];
     if !names.iter().any(|n| b.wants(n)) {
         return;
     }
@@ -81,7 +95,10 @@ pub fn register(b: &mut Bench) {
     let ps = poses(model.table().centre());
     let mut raster = Box::new(Rasterizer::<1024>::new());
     let mut out = vec![ContourPoint::default(); 1024];
-    for (name, part) in [("raster_mug_per_camera", model.full()), ("raster_proxy_per_camera", model.proxy())] {
+    for (name, part) in [
+        ("raster_mug_per_camera", model.full()),
+        ("raster_proxy_per_camera", model.proxy()),
+    ] {
         if !b.wants(name) {
             continue;
         }

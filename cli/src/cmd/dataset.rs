@@ -100,7 +100,8 @@ pub fn run(a: &DatasetArgs) -> CmdResult {
             let (nl, nr) = raster
                 .rasterize_stereo(m.full(), m.table(), &s.rig, &pose, &mut lp, &mut rp)
                 .map_err(|e| cli_err!("{e}"))?;
-            let mut img = Rgb::side_by_side(&Rgb::from_gray(&l, w, h), &Rgb::from_gray(&r, w, h), 8);
+            let mut img =
+                Rgb::side_by_side(&Rgb::from_gray(&l, w, h), &Rgb::from_gray(&r, w, h), 8);
             draw_contour(&mut img, &lp[..nl.written], 0.0, [255, 40, 40]);
             draw_contour(&mut img, &rp[..nr.written], (w + 8) as f32, [255, 40, 40]);
             img.write_png(&dir.join("overlay.png"))?;

@@ -8,7 +8,9 @@ use grab_core::geometry::{Intrinsics, Pose};
 use grab_core::model::blob::{MeshPart, Model, MAGIC};
 use grab_core::model::raster::Rasterizer;
 use grab_core::vision::contour::ContourPoint;
-use grab_hal_mock::render::{look_along, nao_rig, render_mono, Material, Mesh, Object, Scene, Texture};
+use grab_hal_mock::render::{
+    look_along, nao_rig, render_mono, Material, Mesh, Object, Scene, Texture,
+};
 use serde_json::{json, Value};
 
 use super::CmdResult;
@@ -174,7 +176,10 @@ fn info(a: &InfoArgs) -> CmdResult {
     let bytes =
         std::fs::read(&a.model).map_err(|e| cli_err!("cannot read {}: {e}", a.model.display()))?;
     let m = Model::from_bytes(&bytes).map_err(|e| cli_err!("{}: {e}", a.model.display()))?;
-    println!("{}", serde_json::to_string_pretty(&model_json(&m)).expect("JSON"));
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&model_json(&m)).expect("JSON")
+    );
     Ok(())
 }
 
@@ -251,6 +256,9 @@ mod tests {
             std::fs::write(&path, &text).unwrap();
         }
         let on_disk = std::fs::read_to_string(&path).expect("cli/assets/mug.obj exists");
-        assert!(on_disk == text, "cli/assets/mug.obj differs from mug(); rerun with GRAB_BLESS=1");
+        assert!(
+            on_disk == text,
+            "cli/assets/mug.obj differs from mug(); rerun with GRAB_BLESS=1"
+        );
     }
 }

@@ -201,12 +201,24 @@ mod tests {
         assert_eq!(m.faces, vec![[0, 1, 2], [0, 2, 3], [0, 2, 3], [0, 1, 2]]);
         assert_eq!(m.label_names, vec!["red", "other"]);
         assert_eq!(m.labels, vec![0, 0, 1, 0]);
-        assert_eq!(st, ObjStats { polygons: 3, triangulated: 1 });
+        assert_eq!(
+            st,
+            ObjStats {
+                polygons: 3,
+                triangulated: 1
+            }
+        );
     }
 
     #[test]
     fn bad_inputs_name_their_line() {
-        assert_eq!(err(""), ObjError { line: 1, message: "empty file: no faces".into() });
+        assert_eq!(
+            err(""),
+            ObjError {
+                line: 1,
+                message: "empty file: no faces".into()
+            }
+        );
         assert_eq!(err("v 0 0 0\n\n").line, 2);
         let e = err("v 0 0 0\nv 1 x 0\n");
         assert_eq!(e.line, 2);
@@ -225,7 +237,10 @@ mod tests {
         assert_eq!(err("f 1 2 3\nv 0 0 0\nv 1 0 0\nv 0 1 0\n").line, 1);
         let many = "v 0 0 0\n".repeat(5) + "f 1 2 3\n";
         let e = parse_obj_limited(&many, 4).unwrap_err();
-        assert!(e.line == 5 && e.message.contains("too many vertices"), "{e}");
+        assert!(
+            e.line == 5 && e.message.contains("too many vertices"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -235,7 +250,10 @@ mod tests {
         assert_eq!(back.faces, mug.faces);
         // Labels are numbered in order of first use; the names per face must agree.
         let names = |m: &Mesh| -> Vec<String> {
-            m.labels.iter().map(|&l| m.label_names[l as usize].clone()).collect()
+            m.labels
+                .iter()
+                .map(|&l| m.label_names[l as usize].clone())
+                .collect()
         };
         assert!(names(&back) == names(&mug), "face labels differ");
         for (a, b) in back.vertices.iter().zip(&mug.vertices) {

@@ -124,7 +124,10 @@ impl core::fmt::Display for BlobError {
             }
             BlobError::BadMagic => f.write_str("not a grab model blob (bad magic)"),
             BlobError::UnsupportedVersion(v) => {
-                write!(f, "model blob version {v} is not supported (expected {VERSION})")
+                write!(
+                    f,
+                    "model blob version {v} is not supported (expected {VERSION})"
+                )
             }
             BlobError::LengthMismatch { header, got } => {
                 write!(f, "model blob says {header} bytes but has {got}")
@@ -398,7 +401,10 @@ impl<'a> MeshPart<'a> {
     /// The contour edges of a table cell (empty for an index past the end).
     #[inline]
     pub fn cell(&self, cell: usize) -> Cell<'a> {
-        let (v0, e0) = (rd_u32(self.cells, 8 * cell), rd_u32(self.cells, 8 * cell + 4));
+        let (v0, e0) = (
+            rd_u32(self.cells, 8 * cell),
+            rd_u32(self.cells, 8 * cell + 4),
+        );
         let (v1, e1) = (
             rd_u32(self.cells, 8 * cell + 8),
             rd_u32(self.cells, 8 * cell + 12),
@@ -406,9 +412,7 @@ impl<'a> MeshPart<'a> {
         let vs = self.cell_vertices;
         let es = self.cell_edges;
         Cell {
-            vertices: vs
-                .get(2 * v0 as usize..2 * v1 as usize)
-                .unwrap_or(&[]),
+            vertices: vs.get(2 * v0 as usize..2 * v1 as usize).unwrap_or(&[]),
             edges: es.get(4 * e0 as usize..4 * e1 as usize).unwrap_or(&[]),
         }
     }
@@ -514,7 +518,12 @@ impl<'a> Model<'a> {
         })
     }
 
-    fn read_part(bytes: &'a [u8], part: u8, cells: usize, labels: u32) -> Result<MeshPart<'a>, BlobError> {
+    fn read_part(
+        bytes: &'a [u8],
+        part: u8,
+        cells: usize,
+        labels: u32,
+    ) -> Result<MeshPart<'a>, BlobError> {
         let base = PARTS_OFFSET + 4 * PART_FIELDS * part as usize;
         let mut f = [0u32; PART_FIELDS];
         for (i, x) in f.iter_mut().enumerate() {
@@ -556,7 +565,8 @@ impl<'a> Model<'a> {
         }
         for i in 0..nf {
             let face = p.face(i);
-            if face.vertices.iter().any(|&v| v as usize >= nv) || face.label as u32 >= labels.max(1) {
+            if face.vertices.iter().any(|&v| v as usize >= nv) || face.label as u32 >= labels.max(1)
+            {
                 return Err(bad_index);
             }
         }

@@ -258,7 +258,11 @@ impl<const V: usize> Rasterizer<V> {
                 ys[l] = p.y;
                 zs[l] = p.z;
             }
-            let (x, y, z) = (Vec4::from_array(xs), Vec4::from_array(ys), Vec4::from_array(zs));
+            let (x, y, z) = (
+                Vec4::from_array(xs),
+                Vec4::from_array(ys),
+                Vec4::from_array(zs),
+            );
             // Same operation order as `Pose::transform_point` + `Intrinsics::project`.
             let xc = s(c0.x) * x + s(c1.x) * y + s(c2.x) * z + s(t.x);
             let yc = s(c0.y) * x + s(c1.y) * y + s(c2.y) * z + s(t.y);
@@ -308,7 +312,10 @@ mod tests {
             let p = ContourPoint::new(0, 0, c, sn);
             let q = round_lanes(Vec4::new(c, sn, -c, 0.0) * NORMAL_SCALE as f32);
             // Ties round to even here and away from zero in the constructor: at most 1 apart.
-            assert!((q[0] - p.nx as i32).abs() <= 1 && (q[1] - p.ny as i32).abs() <= 1, "{c}");
+            assert!(
+                (q[0] - p.nx as i32).abs() <= 1 && (q[1] - p.ny as i32).abs() <= 1,
+                "{c}"
+            );
             let exact = |v: f32| v * NORMAL_SCALE as f32 - (v * NORMAL_SCALE as f32).round();
             if exact(c).abs() != 0.5 {
                 assert_eq!(q[0], p.nx as i32, "{c}");
@@ -322,6 +329,184 @@ mod tests {
         let v = Vec4::new(-3.4, 2.6, 479.49, -0.51);
         assert_eq!(round_lanes(v), [-3, 3, 479, -1]);
         assert_eq!(round_lanes(Vec4::new(0.5, 1.5, -0.5, 2.5)), [0, 2, 0, 2]);
+    }
+
+    use crate::model::blob::{
+        Model, PartHeader, HEADER_LEN, MAGIC, PARTS_OFFSET, PART_FIELDS, VERSION,
+    };
+    use crate::model::crc32::crc32;
+
+    const TETRA: [[f32; 3]; 4] = [
+        [0.05, 0.0, 0.0],
+        [-0.025, 0.0433, 0.0],
+        [-0.025, -0.0433, 0.0],
+        [0.0, 0.0, 0.07],
+    ];
+    // Counter-clockwise seen from outside.
+    const FACES: [[u16; 3]; 4] = [[0, 2, 1], [0, 1, 3], [1, 2, 3], [2, 0, 3]];
+    const EDGES: [[u16; 4]; 6] = [
+        [0, 1, 0, 1],
+        [0, 2, 0, 3],
+        [0, 3, 1, 3],
+        [1, 2, 0, 2],
+        [1, 3, 1, 2],
+        [2, 3, 2, 3],
+    ];
+
+    /// A hand-written blob: a tetrahedron whose every cell lists all six edges (not a real
+    /// contour table — enough to exercise validation and rasterization on every target).
+    fn tetra_blob(buf: &mut [u8; 2048]) -> usize {
+        let cells = 6;
+        let mut end = HEADER_LEN + 1;
+        let mut headers = [PartHeader::default(); 2];
+        for h in headers.iter_mut() {
+            let (laid, e) = PartHeader {
+                vertex_count: 4,
+                face_count: 4,
+                edge_count: 6,
+                cell_vertex_total: 4 * cells,
+                cell_edge_total: 6 * cells,
+                max_cell_vertices: 4,
+                max_cell_edges: 6,
+                ..PartHeader::default()
+            }
+            .lay_out(end, cells as usize);
+            *h = laid;
+            end = e;
+        }
+        let b = &mut buf[..end];
+        b.fill(0);
+        let put = |b: &mut [u8], o: usize, v: &[u8]| b[o..o + v.len()].copy_from_slice(v);
+        put(b, 0, &MAGIC);
+        put(b, 8, &VERSION.to_le_bytes());
+        put(b, 16, &(end as u32).to_le_bytes());
+        put(b, 20, &1u32.to_le_bytes());
+        put(b, 32, &1f32.to_le_bytes()); // up = z
+        put(b, 48, &1u32.to_le_bytes()); // bins
+        put(b, 52, &1u32.to_le_bytes()); // shells
+        put(b, 88, &0.3f32.to_le_bytes()); // distance
+        put(b, 120, &(HEADER_LEN as u32).to_le_bytes());
+        put(b, 124, &1u32.to_le_bytes());
+        put(b, HEADER_LEN, b"a");
+        for (pi, h) in headers.iter().enumerate() {
+            for (i, f) in h.to_fields().iter().enumerate() {
+                put(
+                    b,
+                    PARTS_OFFSET + 4 * (PART_FIELDS * pi + i),
+                    &f.to_le_bytes(),
+                );
+            }
+            for (i, v) in TETRA.iter().enumerate() {
+                for k in 0..3 {
+                    put(
+                        b,
+                        h.vertices_off as usize + 12 * i + 4 * k,
+                        &v[k].to_le_bytes(),
+                    );
+                }
+            }
+            for (i, f) in FACES.iter().enumerate() {
+                for k in 0..3 {
+                    put(b, h.faces_off as usize + 8 * i + 2 * k, &f[k].to_le_bytes());
+                }
+            }
+            for (i, e) in EDGES.iter().enumerate() {
+                for k in 0..4 {
+                    put(b, h.edges_off as usize + 8 * i + 2 * k, &e[k].to_le_bytes());
+                }
+            }
+            for c in 0..cells as usize {
+                let o = h.cells_off as usize + 8 * (c + 1);
+                put(b, o, &(4 * (c as u32 + 1)).to_le_bytes());
+                put(b, o + 4, &(6 * (c as u32 + 1)).to_le_bytes());
+                for v in 0..4u16 {
+                    put(
+                        b,
+                        h.cell_vertices_off as usize + 2 * (4 * c + v as usize),
+                        &v.to_le_bytes(),
+                    );
+                }
+                for (i, e) in EDGES.iter().enumerate() {
+                    let o = h.cell_edges_off as usize + 4 * (6 * c + i);
+                    put(b, o, &e[0].to_le_bytes());
+                    put(b, o + 2, &e[1].to_le_bytes());
+                }
+            }
+        }
+        let crc = crc32(&b[16..]);
+        put(b, 12, &crc.to_le_bytes());
+        end
+    }
+
+    const K: Intrinsics = Intrinsics {
+        width: 640,
+        height: 480,
+        fx: 543.6,
+        fy: 543.6,
+        cx: 319.5,
+        cy: 239.5,
+    };
+
+    #[test]
+    fn a_hand_written_blob_rasterizes_like_the_reference_pinhole() {
+        let mut buf = [0u8; 2048];
+        let n = tetra_blob(&mut buf);
+        let model = Model::from_bytes(&buf[..n]).unwrap();
+        assert_eq!(model.label_names().next(), Some("a"));
+        let mut r = Rasterizer::<8>::new();
+        let mut out = [ContourPoint::default(); 8];
+        for k in 0..50 {
+            let a = k as f32 * 0.13;
+            let rot = glam::Mat3::from_rotation_x(-1.9 + 0.01 * k as f32)
+                * glam::Mat3::from_rotation_z(a);
+            let pose = Pose::new(rot, Vec3::new(0.01 * (k % 5) as f32 - 0.02, 0.0, 0.3));
+            let c = r
+                .rasterize(model.full(), model.table(), &pose, &K, &mut out)
+                .unwrap();
+            assert_eq!((c.written, c.skipped), (6, 0));
+            for i in 0..4 {
+                let want = K
+                    .project(pose.transform_point(Vec3::from_array(TETRA[i])))
+                    .unwrap();
+                let got = r.projected(i).unwrap();
+                assert!((got - want).abs().max_element() <= 1e-4, "{got} vs {want}");
+            }
+            for (p, e) in out[..c.written].iter().zip(EDGES) {
+                let (pa, pb) = (
+                    r.projected(e[0] as usize).unwrap(),
+                    r.projected(e[1] as usize).unwrap(),
+                );
+                let m = 0.5 * (pa + pb);
+                assert!(
+                    (p.x as f32 - m.x).abs() <= 0.5 + 1e-3
+                        && (p.y as f32 - m.y).abs() <= 0.5 + 1e-3
+                );
+                // The normal is perpendicular to the projected edge.
+                let d = (pb - pa).normalize();
+                let dot = (p.nx as f32 * d.x + p.ny as f32 * d.y) / NORMAL_SCALE as f32;
+                assert!(dot.abs() < 0.03, "normal not perpendicular: {dot}");
+            }
+            // A generic view of a tetrahedron has a silhouette of 3 or 4 edges.
+            let cam = camera_in_model(&pose);
+            let sil = (0..6)
+                .filter(|&e| is_contour_edge(model.full(), e, cam))
+                .count();
+            assert!(sil == 3 || sil == 4, "{sil} silhouette edges");
+        }
+    }
+
+    #[test]
+    fn every_truncation_and_byte_flip_of_the_hand_written_blob_is_rejected() {
+        let mut buf = [0u8; 2048];
+        let n = tetra_blob(&mut buf);
+        for len in 0..n {
+            assert!(Model::from_bytes(&buf[..len]).is_err(), "length {len}");
+        }
+        for pos in (0..n).step_by(7) {
+            let mut b = buf;
+            b[pos] ^= 0x5A;
+            assert!(Model::from_bytes(&b[..n]).is_err(), "byte {pos}");
+        }
     }
 
     #[test]

@@ -81,7 +81,9 @@ impl ViewTable {
         if bins == 0 || bins > MAX_BINS {
             return Err(TableError::BadBins);
         }
-        if distances.is_empty() || distances.len() > MAX_SHELLS || limits.len() + 1 != distances.len()
+        if distances.is_empty()
+            || distances.len() > MAX_SHELLS
+            || limits.len() + 1 != distances.len()
         {
             return Err(TableError::BadShellCount);
         }
@@ -206,7 +208,13 @@ mod tests {
     use proptest::prelude::*;
 
     fn table() -> ViewTable {
-        ViewTable::new(Vec3::new(0.0, 0.0, 0.05), 7, &[0.2, 0.3], &[0.15, 0.25, 0.4]).unwrap()
+        ViewTable::new(
+            Vec3::new(0.0, 0.0, 0.05),
+            7,
+            &[0.2, 0.3],
+            &[0.15, 0.25, 0.4],
+        )
+        .unwrap()
     }
 
     #[test]
@@ -214,13 +222,34 @@ mod tests {
         let c = Vec3::ZERO;
         assert_eq!(ViewTable::new(c, 0, &[], &[1.0]), Err(TableError::BadBins));
         assert_eq!(ViewTable::new(c, 65, &[], &[1.0]), Err(TableError::BadBins));
-        assert_eq!(ViewTable::new(c, 4, &[], &[]), Err(TableError::BadShellCount));
-        assert_eq!(ViewTable::new(c, 4, &[0.5], &[1.0]), Err(TableError::BadShellCount));
-        assert_eq!(ViewTable::new(c, 4, &[0.5], &[0.6, 1.0]), Err(TableError::BadShells));
-        assert_eq!(ViewTable::new(c, 4, &[0.5, 0.4], &[0.3, 0.45, 0.6]), Err(TableError::BadShells));
-        assert_eq!(ViewTable::new(c, 4, &[f32::NAN], &[0.3, 0.6]), Err(TableError::BadShells));
-        assert_eq!(ViewTable::new(Vec3::NAN, 4, &[], &[1.0]), Err(TableError::BadCentre));
-        assert_eq!(table().cell_of(Vec3::new(f32::INFINITY, 0.0, 0.0)), Err(TableError::BadCamera));
+        assert_eq!(
+            ViewTable::new(c, 4, &[], &[]),
+            Err(TableError::BadShellCount)
+        );
+        assert_eq!(
+            ViewTable::new(c, 4, &[0.5], &[1.0]),
+            Err(TableError::BadShellCount)
+        );
+        assert_eq!(
+            ViewTable::new(c, 4, &[0.5], &[0.6, 1.0]),
+            Err(TableError::BadShells)
+        );
+        assert_eq!(
+            ViewTable::new(c, 4, &[0.5, 0.4], &[0.3, 0.45, 0.6]),
+            Err(TableError::BadShells)
+        );
+        assert_eq!(
+            ViewTable::new(c, 4, &[f32::NAN], &[0.3, 0.6]),
+            Err(TableError::BadShells)
+        );
+        assert_eq!(
+            ViewTable::new(Vec3::NAN, 4, &[], &[1.0]),
+            Err(TableError::BadCentre)
+        );
+        assert_eq!(
+            table().cell_of(Vec3::new(f32::INFINITY, 0.0, 0.0)),
+            Err(TableError::BadCamera)
+        );
         // The centre itself is a valid (degenerate) position.
         assert!(table().cell_of(table().centre()).is_ok());
     }
