@@ -711,18 +711,41 @@ impl RandomScene {
     }
 }
 
-/// A [`SceneSource`] that renders a fixed scene from a fixed stereo view; requests of another
-/// size scale the intrinsics.
+/// The NAO's stereo head in the torso frame for head yaw and pitch (NAO.md): HeadYaw at
+/// (0, 0, 0.1265) about z, HeadPitch about y, the eyes at (0.056, ±0.030, 0.045) in the head
+/// frame looking along head x. Returns `left_from_torso`.
+pub fn left_from_torso(head_yaw: f32, head_pitch: f32) -> Pose {
+    let torso_from_head = Pose::new(
+        Mat3::from_rotation_z(head_yaw) * Mat3::from_rotation_y(head_pitch),
+        Vec3::new(0.0, 0.0, 0.1265),
+    );
+    // Camera axes in the head frame: x right = −y, y down = −z, z forward = x.
+    let head_from_left = Pose::new(
+        Mat3::from_cols(-Vec3::Y, -Vec3::Z, Vec3::X),
+        Vec3::new(0.056, 0.030, 0.045),
+    );
+    torso_from_head.compose(&head_from_left).inverse()
+}
+
+/// A [`SceneSource`] that renders a scene from a stereo view; requests of another size scale
+/// the intrinsics. With `world_from_torso` set, the cameras follow the head joints of each
+/// request ([`left_from_torso`]); otherwise `view.left_from_world` stays fixed.
 pub struct RenderedScene {
     /// The scene.
     pub scene: Scene,
-    /// The cameras.
+    /// The cameras (intrinsics, baseline and, without a torso pose, the fixed placement).
     pub view: StereoView,
+    /// Where the robot's torso stands in the world, to mount the cameras on its head.
+    pub world_from_torso: Option<Pose>,
 }
 
 impl SceneSource for RenderedScene {
     fn render(&mut self, request: &FrameRequest<'_>, left: &mut [u8], right: &mut [u8]) {
         let mut view = self.view;
+        if let Some(world_from_torso) = self.world_from_torso {
+            let j = request.joints;
+            view.left_from_world = left_from_torso(j[0], j[1]).compose(&world_from_torso.inverse());
+        }
         for k in [&mut view.rig.left, &mut view.rig.right] {
             let (sx, sy) = (
                 request.width as f32 / k.width as f32,
@@ -774,6 +797,27 @@ mod tests {
         let row = &img[240 * 640..241 * 640];
         let lit = row.iter().filter(|&&v| v > 150).count();
         assert!((115..=127).contains(&lit), "{lit}");
+    }
+
+    #[test]
+    fn head_cameras_follow_the_joints() {
+        let eye = |yaw: f32, pitch: f32| left_from_torso(yaw, pitch).inverse().translation;
+        assert!((eye(0.0, 0.0) - Vec3::new(0.056, 0.03, 0.1715)).length() < 1e-6);
+        // Looking along torso x at zero angles; pitching down tilts the optical axis down.
+        let axis = |yaw: f32, pitch: f32| {
+            left_from_torso(yaw, pitch)
+                .inverse()
+                .transform_vector(Vec3::Z)
+        };
+        assert!((axis(0.0, 0.0) - Vec3::X).length() < 1e-6);
+        assert!(axis(0.0, 0.4).z < -0.38);
+        assert!(axis(0.5, 0.0).y > 0.47, "yaw left turns the view to +y");
+        // The right eye is 60 mm to the right of the left one, as the rig says.
+        let r = nao_rig(Vec3::Z)
+            .right_from_left
+            .compose(&left_from_torso(0.3, 0.2));
+        let right_eye = r.inverse().translation;
+        assert!((right_eye - eye(0.3, 0.2)).length() - 0.06 < 1e-5);
     }
 
     #[test]

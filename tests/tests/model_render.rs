@@ -104,6 +104,7 @@ fn the_rendered_scene_is_a_scene_source() {
     let mut src = RenderedScene {
         scene: s.scene.clone(),
         view: s.view,
+        world_from_torso: None,
     };
     let joints = [0.0; 25];
     let (mut l, mut r) = (vec![0u8; 320 * 240], vec![0u8; 320 * 240]);
@@ -123,6 +124,25 @@ fn the_rendered_scene_is_a_scene_source() {
     assert_ne!(l, l2, "noise differs per frame");
     let mean = l.iter().map(|&v| v as f64).sum::<f64>() / l.len() as f64;
     assert!(mean > 10.0 && mean < 245.0);
+    // Mounted on a head: turning the head changes the picture.
+    let mut head = RenderedScene {
+        world_from_torso: Some(grab_core::geometry::Pose::from_translation(Vec3::new(
+            -0.3, 0.0, 0.0,
+        ))),
+        ..src
+    };
+    let mut turned = joints;
+    turned[0] = 0.4;
+    head.render(&req, &mut l, &mut r);
+    head.render(
+        &FrameRequest {
+            joints: &turned,
+            ..req
+        },
+        &mut l2,
+        &mut r2,
+    );
+    assert_ne!(l, l2);
 }
 
 #[test]
