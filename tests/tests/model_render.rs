@@ -66,6 +66,7 @@ fn contours_of_the_truth_pose_lie_on_image_edges() {
             off += gradient_at(&l, w, ox, oy, nx, ny);
         }
     }
+    eprintln!("gradient along the normal: on the contour {on:.0}, 6 px beside it {off:.0}");
     assert!(
         on > 2.0 * off,
         "gradient on the contour {on} vs beside it {off}"

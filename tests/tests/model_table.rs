@@ -125,6 +125,7 @@ fn every_cell_matches_and_occlusion_removes_many_edges() {
         hidden_total += hidden;
     }
     // The handle behind the body, the inner wall behind the outer one: occlusion matters.
+    eprintln!("occluded contour edges over all cells: {hidden_total}");
     assert!(
         hidden_total > 1000,
         "only {hidden_total} occluded contour edges in all cells"
@@ -172,5 +173,6 @@ fn the_table_matches_the_true_view_closely_inside_a_cell() {
         union += table.union(&truth).count();
     }
     let jaccard = inter as f64 / union as f64;
+    eprintln!("table cell vs true contour at random cameras: Jaccard {jaccard:.3}");
     assert!(jaccard > 0.8, "table vs true contour Jaccard {jaccard}");
 }
