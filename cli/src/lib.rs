@@ -7,4 +7,5 @@ pub mod bench;
 pub mod cmd;
 pub mod figures;
 pub mod formats;
+pub mod model_build;
 pub mod reach_gen;

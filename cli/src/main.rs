@@ -35,6 +35,10 @@ enum Command {
     Ik(cmd::kin::IkArgs),
     /// The reachability map: build, query, plot.
     Reach(cmd::reach::ReachArgs),
+    /// Build or inspect object models (contour-edge tables, symmetric proxies).
+    Model(cmd::model::ModelArgs),
+    /// Render stereo scenes with ground truth from the simulated cameras.
+    Dataset(cmd::dataset::DatasetArgs),
 }
 
 fn main() -> ExitCode {
@@ -46,6 +50,8 @@ fn main() -> ExitCode {
         Command::Fk(args) => cmd::kin::run_fk(&args),
         Command::Ik(args) => cmd::kin::run_ik(&args),
         Command::Reach(args) => cmd::reach::run(&args),
+        Command::Model(args) => cmd::model::run(&args),
+        Command::Dataset(args) => cmd::dataset::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -34,6 +34,7 @@ pub mod grasp;
 pub mod image;
 pub mod joints;
 pub mod kinematics;
+pub mod model;
 pub mod motion;
 pub mod plan;
 pub mod reach;

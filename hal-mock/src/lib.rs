@@ -36,6 +36,8 @@
 
 pub mod faults;
 pub mod lola_sim;
+pub mod mug;
+pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod sim;

@@ -195,8 +195,10 @@ pub fn run_all(bench: &mut Bench) {
     frame_loop::register(bench);
     lola::register(bench);
     reach::register(bench);
+    model::register(bench);
 }
 
 mod frame_loop;
 mod lola;
+mod model;
 mod reach;

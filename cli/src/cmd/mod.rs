@@ -1,8 +1,10 @@
 //! One module per `grab` subcommand.
 
 pub mod bench;
+pub mod dataset;
 pub mod demo;
 pub mod kin;
+pub mod model;
 pub mod reach;
 pub mod robot;
 
