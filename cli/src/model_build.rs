@@ -25,10 +25,10 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use glam::{DVec3, Vec3};
+use grab_core::crc32::crc32;
 use grab_core::model::blob::{
     PartHeader, HEADER_LEN, MAGIC, MAX_VERTICES, NO_FACE, PARTS_OFFSET, VERSION,
 };
-use grab_core::model::crc32::crc32;
 use grab_core::model::table::ViewTable;
 use grab_hal_mock::render::Mesh;
 use serde_json::{json, Value};

@@ -28,6 +28,7 @@
 extern crate std;
 
 pub mod controller;
+pub mod crc32;
 pub mod detect;
 pub mod geometry;
 pub mod grasp;

@@ -7,8 +7,8 @@ use std::sync::OnceLock;
 use glam::Vec3;
 use grab_cli::formats::obj::parse_obj;
 use grab_cli::model_build::{build_model, BuildOptions};
+use grab_core::crc32::crc32;
 use grab_core::model::blob::{BlobError, Model, HEADER_LEN};
-use grab_core::model::crc32::crc32;
 use grab_hal_mock::render::Mesh;
 use proptest::prelude::*;
 

@@ -33,8 +33,8 @@
 
 use glam::Vec3;
 
-use super::crc32::crc32;
 use super::table::{TableError, ViewTable, MAX_SHELLS};
+use crate::crc32::crc32;
 
 /// The magic bytes.
 pub const MAGIC: [u8; 8] = *b"GRABMODL";

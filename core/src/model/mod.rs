@@ -15,6 +15,6 @@
 #![forbid(unsafe_code)]
 
 pub mod blob;
-pub mod crc32;
+
 pub mod raster;
 pub mod table;

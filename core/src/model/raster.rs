@@ -331,10 +331,10 @@ mod tests {
         assert_eq!(round_lanes(Vec4::new(0.5, 1.5, -0.5, 2.5)), [0, 2, 0, 2]);
     }
 
+    use crate::crc32::crc32;
     use crate::model::blob::{
         Model, PartHeader, HEADER_LEN, MAGIC, PARTS_OFFSET, PART_FIELDS, VERSION,
     };
-    use crate::model::crc32::crc32;
 
     const TETRA: [[f32; 3]; 4] = [
         [0.05, 0.0, 0.0],

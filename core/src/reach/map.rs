@@ -24,9 +24,9 @@
 
 use glam::Vec3;
 
-use super::crc32;
 use super::shoulder::ShoulderPosition;
 use super::spiral::{DIRECTIONS, DIRECTION_COUNT};
+use crate::crc32;
 use crate::joints::Arm;
 use crate::kinematics::arm::{shoulder_in_torso, MAX_PALM_DISTANCE};
 

@@ -6,7 +6,6 @@
 //! take a shoulder position ([`shoulder::ShoulderPosition`]): the map's origin is the shoulder, so
 //! leaning or sitting moves the map relative to the standing robot without any inverse kinematics.
 
-pub mod crc32;
 pub mod map;
 pub mod shoulder;
 pub mod spiral;

@@ -27,7 +27,7 @@ static TABLE: [u32; 256] = make_table();
 /// An incremental CRC-32.
 ///
 /// ```
-/// use grab_core::model::crc32::{crc32, Crc32};
+/// use grab_core::crc32::{crc32, Crc32};
 /// assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
 /// let mut c = Crc32::new();
 /// c.update(b"1234");
@@ -109,4 +109,16 @@ mod tests {
             proptest::prop_assert_eq!(crc32(&bytes), slow(&bytes));
         }
     }
+}
+
+/// Continue a CRC-32 over more bytes: `update(crc32(a), b) == crc32(a ++ b)`.
+///
+/// ```
+/// use grab_core::crc32::{crc32, update};
+/// assert_eq!(update(crc32(b"1234"), b"56789"), crc32(b"123456789"));
+/// ```
+pub fn update(crc: u32, bytes: &[u8]) -> u32 {
+    let mut c = Crc32 { state: !crc };
+    c.update(bytes);
+    c.finish()
 }
