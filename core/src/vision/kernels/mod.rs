@@ -1,0 +1,325 @@
+//! The SIMD kernels behind [`cns`](super::cns) and [`response`](super::response), and how one is
+//! chosen.
+//!
+//! Every kernel computes *exactly* the same integers and floats as the [`scalar`] reference (the
+//! tests check this bit for bit), so the choice only changes speed:
+//!
+//! | kernel | ISA | who runs it |
+//! |---|---|---|
+//! | [`Kernel::Scalar`] | none | NAO V3 (Geode), other architectures, the `scalar` feature |
+//! | [`Kernel::Sse2`] | SSE2 | the x86_64 baseline |
+//! | [`Kernel::Ssse3`] | SSSE3 (`pmaddubsw`, `pmulhrsw`) | NAO V4/V5 Atom, NAO V6 |
+//! | [`Kernel::Avx2`] | AVX2 | development machines |
+//!
+//! [`Kernel::best`] picks the fastest kernel the CPU has: at compile time from
+//! `cfg(target_feature)` (which works in `no_std`), and with the crate's `std` feature also at run
+//! time (`is_x86_feature_detected!`). The `scalar` feature makes [`Kernel::best`] return the
+//! reference. Every kernel can also be called explicitly through the `*_with` functions, which is
+//! how the tests and `grab bench` compare them; a kernel the CPU lacks is never run (the `*_with`
+//! functions fall back to the reference for it, see [`Kernel::or_scalar`]).
+//!
+//! The SIMD modules are the only place in the crate with `unsafe` code.
+
+#[cfg(feature = "std")]
+extern crate std;
+
+pub mod scalar;
+
+// The SIMD modules are private: their entry points check that the CPU has the instructions
+// (falling back to the reference) so nothing outside can reach an instruction the CPU lacks.
+#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+mod avx2;
+#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+mod sse2;
+#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+mod ssse3;
+
+/// Number of contour points a 16-bit accumulator lane can take before it is widened to 32 bits:
+/// one point adds at most `(16384² + 2¹⁴) >> 15 = 8192`, and `7·8192 = 57344 ≤ 65535`.
+pub const POINTS_PER_U16_GROUP: usize = 7;
+
+/// Column strip width of the CNS driver: 3 rows × 256 columns × 8 bytes of intermediates = 6 KiB
+/// of stack, which stays in L1.
+pub const STRIP: usize = 256;
+
+/// One implementation of the CNS and response kernels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Kernel {
+    /// The plain reference (any CPU).
+    Scalar,
+    /// SSE2, 8 pixels (CNS) or 8 shifts (response) per instruction.
+    Sse2,
+    /// SSSE3: `pmaddubsw` evaluates `n·cns` of 8 shifts in one instruction.
+    Ssse3,
+    /// AVX2: 16 pixels / shifts per instruction.
+    Avx2,
+}
+
+impl Kernel {
+    /// All kernels, slowest first.
+    pub const ALL: [Kernel; 4] = [Kernel::Scalar, Kernel::Sse2, Kernel::Ssse3, Kernel::Avx2];
+
+    /// Lower-case name (`scalar`, `sse2`, `ssse3`, `avx2`), as used in benchmark names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Scalar => "scalar",
+            Kernel::Sse2 => "sse2",
+            Kernel::Ssse3 => "ssse3",
+            Kernel::Avx2 => "avx2",
+        }
+    }
+
+    /// The kernel of that [`name`](Kernel::name), if any.
+    pub fn from_name(name: &str) -> Option<Kernel> {
+        Kernel::ALL.into_iter().find(|k| k.name() == name)
+    }
+
+    /// Whether this CPU can run the kernel (compile-time features, plus run-time detection with
+    /// the `std` feature).
+    ///
+    /// ```
+    /// use grab_core::vision::kernels::Kernel;
+    /// assert!(Kernel::Scalar.is_available());
+    /// assert!(Kernel::available().contains(&Kernel::best()));
+    /// ```
+    pub fn is_available(self) -> bool {
+        match self {
+            Kernel::Scalar => true,
+            Kernel::Sse2 => has_sse2(),
+            Kernel::Ssse3 => has_ssse3(),
+            Kernel::Avx2 => has_avx2(),
+        }
+    }
+
+    /// The kernels this CPU can run, slowest first (always starts with [`Kernel::Scalar`]).
+    pub fn available() -> heapless::Vec<Kernel, 4> {
+        let mut v = heapless::Vec::new();
+        for k in Kernel::ALL {
+            if k.is_available() {
+                // Capacity 4 holds all of `ALL`.
+                let _ = v.push(k);
+            }
+        }
+        v
+    }
+
+    /// The fastest available kernel; [`Kernel::Scalar`] with the `scalar` feature.
+    pub fn best() -> Kernel {
+        if cfg!(feature = "scalar") {
+            return Kernel::Scalar;
+        }
+        let mut best = Kernel::Scalar;
+        for k in Kernel::ALL {
+            if k.is_available() {
+                best = k;
+            }
+        }
+        best
+    }
+
+    /// `self` if the CPU can run it, else the scalar reference (which computes the same values).
+    pub fn or_scalar(self) -> Kernel {
+        if self.is_available() {
+            self
+        } else {
+            Kernel::Scalar
+        }
+    }
+}
+
+#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+fn has_sse2() -> bool {
+    #[cfg(feature = "std")]
+    {
+        cfg!(target_feature = "sse2") || std::is_x86_feature_detected!("sse2")
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        cfg!(target_feature = "sse2")
+    }
+}
+
+#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+fn has_ssse3() -> bool {
+    #[cfg(feature = "std")]
+    {
+        cfg!(target_feature = "ssse3") || std::is_x86_feature_detected!("ssse3")
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        cfg!(target_feature = "ssse3")
+    }
+}
+
+#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+fn has_avx2() -> bool {
+    #[cfg(feature = "std")]
+    {
+        cfg!(target_feature = "avx2") || std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        cfg!(target_feature = "avx2")
+    }
+}
+
+#[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+fn has_sse2() -> bool {
+    false
+}
+
+#[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+fn has_ssse3() -> bool {
+    false
+}
+
+#[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+fn has_avx2() -> bool {
+    false
+}
+
+/// One row of horizontal-pass results of the CNS filter, for the columns of one strip.
+///
+/// Index `i` belongs to image column `x0 + i` of the strip. Stored in natural column order by
+/// every kernel, so the SIMD kernels may recompute an overlapping last chunk.
+pub struct HRow {
+    /// `X[x−1] + 2·X[x] + X[x+1]` (≤ 1020).
+    pub h121: [i16; STRIP],
+    /// `X[x+1] − X[x−1]` (±255).
+    pub hdiff: [i16; STRIP],
+    /// `X[x−1]² + 2·X[x]² + X[x+1]²` (≤ 260100: 32 bits).
+    pub hsq: [i32; STRIP],
+}
+
+impl HRow {
+    /// A zeroed row.
+    pub const ZERO: HRow = HRow {
+        h121: [0; STRIP],
+        hdiff: [0; STRIP],
+        hsq: [0; STRIP],
+    };
+}
+
+/// A contour point ready for a block kernel: its byte offset in the CNS image (position of the
+/// block's shift (0, 0)), its clamped normal packed as the two bytes `(nx, ny)` and the offset
+/// correction `128·(nx + ny)`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PreparedPoint {
+    /// Byte offset of the point's shift-(0, 0) pixel in the CNS data.
+    pub offset: usize,
+    /// `nx` in the low byte, `ny` in the high byte (each in −64..=64).
+    pub normal: u16,
+    /// `128·(nx + ny)`, what `pmaddubsw` adds because the CNS bytes carry +128.
+    pub correction: i16,
+}
+
+impl PreparedPoint {
+    /// Prepare a point at `offset` with normal `(nx, ny)`: clamps both to ±64, so
+    /// `pmaddubsw` never saturates (`2·255·64 = 32640`) and `|n·cns| ≤ 16384`.
+    pub fn new(offset: usize, nx: i8, ny: i8) -> Self {
+        let nx = nx.clamp(-64, 64);
+        let ny = ny.clamp(-64, 64);
+        PreparedPoint {
+            offset,
+            normal: (nx as u8 as u16) | ((ny as u8 as u16) << 8),
+            correction: 128 * (nx as i16 + ny as i16),
+        }
+    }
+
+    /// The clamped normal.
+    pub fn nx_ny(&self) -> (i32, i32) {
+        (self.normal as u8 as i8 as i32, (self.normal >> 8) as u8 as i8 as i32)
+    }
+}
+
+/// The per-point, per-shift term of the response, as every kernel computes it: `dot = n·(cns −
+/// 128)` (exact, `|dot| ≤ 16384`), then `(dot² + 2¹⁴) >> 15` (`pmulhrsw`), so 1.0 ≙ 2048.
+#[inline]
+pub fn response_term(bx: u8, by: u8, nx: i32, ny: i32) -> u32 {
+    let dot = nx * (bx as i32 - 128) + ny * (by as i32 - 128);
+    ((dot * dot + (1 << 14)) >> 15) as u32
+}
+
+/// Horizontal pass of one strip row: columns `x0 .. x0 + n` of `src` into `out[0 .. n]`.
+/// Needs `1 ≤ x0`, `x0 + n < src.len()`, `n ≤ STRIP`.
+pub fn hpass(kernel: Kernel, src: &[u8], x0: usize, n: usize, out: &mut HRow) {
+    assert!(x0 >= 1 && x0 + n < src.len() && n <= STRIP, "hpass bounds");
+    match kernel.or_scalar() {
+        Kernel::Scalar => scalar::hpass(src, x0, n, out),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Sse2 | Kernel::Ssse3 => sse2::hpass(src, x0, n, out),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Avx2 => avx2::hpass(src, x0, n, out),
+        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+        _ => scalar::hpass(src, x0, n, out),
+    }
+}
+
+/// Vertical pass and normalisation of one strip row from the horizontal results of the rows
+/// above, at and below it: `n` CNS pixels (2·n bytes) into `out`. `reg` = 256·σ².
+pub fn vpass(kernel: Kernel, rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
+    assert!(n <= STRIP && out.len() >= 2 * n, "vpass bounds");
+    match kernel.or_scalar() {
+        Kernel::Scalar => scalar::vpass(rows, n, reg, out),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Sse2 | Kernel::Ssse3 => sse2::vpass(rows, n, reg, out),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Avx2 => avx2::vpass(rows, n, reg, out),
+        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+        _ => scalar::vpass(rows, n, reg, out),
+    }
+}
+
+/// Check that every prepared point's `b × b` block (rows `stride` bytes apart, `2·b` bytes each)
+/// lies inside `data`. The SIMD kernels rely on it.
+fn blocks_in_bounds(data: &[u8], stride: usize, pts: &[PreparedPoint], b: usize) -> bool {
+    let span = (b - 1) * stride + 2 * b;
+    pts.iter()
+        .all(|p| p.offset.checked_add(span).is_some_and(|end| end <= data.len()))
+}
+
+/// Add the response terms of `pts` for the 8×8 shifts to `sums[dy·8 + dx]`.
+/// Every point's block must lie inside `data` (checked; panics otherwise — a caller bug).
+pub fn accumulate_8x8(
+    kernel: Kernel,
+    data: &[u8],
+    stride: usize,
+    pts: &[PreparedPoint],
+    sums: &mut [u32; 64],
+) {
+    assert!(blocks_in_bounds(data, stride, pts, 8), "accumulate_8x8 bounds");
+    match kernel.or_scalar() {
+        Kernel::Scalar => scalar::accumulate::<8>(data, stride, pts, sums),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Sse2 => sse2::accumulate_8x8(data, stride, pts, sums),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Ssse3 => ssse3::accumulate_8x8(data, stride, pts, sums),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Avx2 => avx2::accumulate_8x8(data, stride, pts, sums),
+        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+        _ => scalar::accumulate::<8>(data, stride, pts, sums),
+    }
+}
+
+/// Add the response terms of `pts` for the 16×16 shifts to `sums[dy·16 + dx]`.
+/// Every point's block must lie inside `data` (checked; panics otherwise — a caller bug).
+pub fn accumulate_16x16(
+    kernel: Kernel,
+    data: &[u8],
+    stride: usize,
+    pts: &[PreparedPoint],
+    sums: &mut [u32; 256],
+) {
+    assert!(blocks_in_bounds(data, stride, pts, 16), "accumulate_16x16 bounds");
+    match kernel.or_scalar() {
+        Kernel::Scalar => scalar::accumulate::<16>(data, stride, pts, sums),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Sse2 => sse2::accumulate_16x16(data, stride, pts, sums),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Ssse3 => ssse3::accumulate_16x16(data, stride, pts, sums),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Avx2 => avx2::accumulate_16x16(data, stride, pts, sums),
+        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+        _ => scalar::accumulate::<16>(data, stride, pts, sums),
+    }
+}

@@ -1,0 +1,115 @@
+//! The scalar reference kernels: plain Rust, one pixel or shift at a time. The SIMD kernels must
+//! produce exactly these bytes and sums; the operations (and their order, for the floats) are the
+//! ones the SIMD code performs lane by lane.
+
+use super::{response_term, HRow, PreparedPoint};
+
+/// `128·√2`: `round(128·c)` with `c = √2·S/√D` is `S·(K·D^−½)` rounded.
+pub const K_SCALE: f32 = 181.019_34;
+
+/// Magic constant of the bit-level initial guess of `1/√d` (Lomont's).
+pub const RSQRT_MAGIC: i32 = 0x5f37_5a86;
+
+/// `1/√d` for `d ≥ 1` from the bit-level guess and two Newton steps, using only IEEE-exact
+/// operations in a fixed order so every SIMD kernel reproduces it bit for bit (hardware
+/// `rsqrtps` differs between CPU vendors). Relative error below 5·10⁻⁶.
+#[inline]
+pub fn rsqrt(d: f32) -> f32 {
+    let h = 0.5 * d;
+    let mut y = f32::from_bits((RSQRT_MAGIC - ((d.to_bits() >> 1) as i32)) as u32);
+    y = y * (1.5 - h * (y * y));
+    y = y * (1.5 - h * (y * y));
+    y
+}
+
+/// The quantised CNS byte of a Sobel value: `⌊S·k + 128.5⌋` clamped to 0..=255, which is
+/// `round(128·c) + 128` (ties up).
+#[inline]
+pub fn quantize(s: i32, k: f32) -> u8 {
+    let v = (s as f32) * k + 128.5;
+    v.max(0.0).min(255.0) as u8
+}
+
+/// The CNS of one pixel from its vertical-pass sums: `sx`, `sy` (Sobel), `mx = M∗X`,
+/// `mx2 = M∗X²`, `reg = 256σ²`. Returns the two bytes (x, y).
+#[inline]
+pub fn cns_pixel(sx: i32, sy: i32, mx: i32, mx2: i32, reg: f32) -> [u8; 2] {
+    // 16·(M∗X²) − (M∗X)² is 256× a weighted variance: ≥ 0 and below 2²⁴, exact in i32 and f32.
+    let d = (16 * mx2 - mx * mx) as f32 + reg;
+    let k = rsqrt(d) * K_SCALE;
+    [quantize(sx, k), quantize(sy, k)]
+}
+
+/// Horizontal pass, columns `x0 .. x0 + n` (see [`super::hpass`]).
+pub fn hpass(src: &[u8], x0: usize, n: usize, out: &mut HRow) {
+    for i in 0..n {
+        let x = x0 + i;
+        let (a, b, c) = (src[x - 1] as i32, src[x] as i32, src[x + 1] as i32);
+        out.h121[i] = (a + 2 * b + c) as i16;
+        out.hdiff[i] = (c - a) as i16;
+        out.hsq[i] = a * a + 2 * b * b + c * c;
+    }
+}
+
+/// Vertical pass of `n` pixels (see [`super::vpass`]).
+pub fn vpass(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
+    let [r0, r1, r2] = rows;
+    for i in 0..n {
+        let sx = r0.hdiff[i] as i32 + 2 * r1.hdiff[i] as i32 + r2.hdiff[i] as i32;
+        let sy = r2.h121[i] as i32 - r0.h121[i] as i32;
+        let mx = r0.h121[i] as i32 + 2 * r1.h121[i] as i32 + r2.h121[i] as i32;
+        let mx2 = r0.hsq[i] + 2 * r1.hsq[i] + r2.hsq[i];
+        let px = cns_pixel(sx, sy, mx, mx2, reg);
+        out[2 * i] = px[0];
+        out[2 * i + 1] = px[1];
+    }
+}
+
+/// Add the response terms of every point for the `B × B` shifts to `sums[dy·B + dx]`.
+/// Every block must lie inside `data` (the dispatcher checks).
+pub fn accumulate<const B: usize>(
+    data: &[u8],
+    stride: usize,
+    pts: &[PreparedPoint],
+    sums: &mut [u32],
+) {
+    for p in pts {
+        let (nx, ny) = p.nx_ny();
+        for dy in 0..B {
+            let row = &data[p.offset + dy * stride..][..2 * B];
+            for dx in 0..B {
+                sums[dy * B + dx] += response_term(row[2 * dx], row[2 * dx + 1], nx, ny);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rsqrt_is_accurate_over_the_cns_range() {
+        let mut d = 1.0f32;
+        while d < 3.0e8 {
+            let want = 1.0 / libm::sqrt(d as f64);
+            let got = rsqrt(d) as f64;
+            assert!(((got - want) / want).abs() < 5e-6, "d={d}: {got} vs {want}");
+            d *= 1.37;
+        }
+    }
+
+    #[test]
+    fn k_scale_is_128_sqrt2() {
+        assert!((K_SCALE as f64 - 128.0 * core::f64::consts::SQRT_2).abs() < 1e-4);
+    }
+
+    #[test]
+    fn quantize_rounds_and_clamps() {
+        assert_eq!(quantize(0, 1.0), 128);
+        assert_eq!(quantize(10, 0.5), 133);
+        assert_eq!(quantize(-10, 0.5), 123);
+        assert_eq!(quantize(1000, 1.0), 255);
+        assert_eq!(quantize(-1000, 1.0), 0);
+    }
+}

@@ -1,0 +1,267 @@
+//! SSE2 kernels: the x86_64 baseline. CNS 8 pixels per step; the response has no `pmaddubsw`
+//! here, so `n·cns` is a `pmaddwd` of the widened bytes, and `pmulhrsw` is emulated exactly.
+#![allow(unsafe_code)]
+
+#[cfg(target_arch = "x86")]
+use core::arch::x86::*;
+#[cfg(target_arch = "x86_64")]
+use core::arch::x86_64::*;
+
+use super::scalar::{K_SCALE, RSQRT_MAGIC};
+use super::{has_sse2, scalar, HRow, PreparedPoint, POINTS_PER_U16_GROUP};
+
+/// Horizontal pass (see [`super::hpass`]; the dispatcher checked the bounds).
+pub(super) fn hpass(src: &[u8], x0: usize, n: usize, out: &mut HRow) {
+    if n < 8 || !has_sse2() {
+        return scalar::hpass(src, x0, n, out);
+    }
+    // SAFETY: SSE2 is available (checked above). Bounds: the dispatcher asserted `x0 ≥ 1`,
+    // `x0 + n < src.len()` and `n ≤ STRIP`, which `hpass_sse2` relies on.
+    unsafe { hpass_sse2(src, x0, n, out) }
+}
+
+#[target_feature(enable = "sse2")]
+unsafe fn hpass_sse2(src: &[u8], x0: usize, n: usize, out: &mut HRow) {
+    let zero = _mm_setzero_si128();
+    let mut i = 0;
+    loop {
+        // The last chunk may overlap the previous one; it stores the same values again.
+        if i + 8 > n {
+            i = n - 8;
+        }
+        // SAFETY: reads bytes `x0+i−1 .. x0+i+9`; `x0 ≥ 1` and `x0 + i + 8 ≤ x0 + n < src.len()`.
+        // Stores 8 lanes at `i` with `i + 8 ≤ n ≤ STRIP`, the length of every `HRow` array.
+        unsafe {
+            let p = src.as_ptr().add(x0 + i - 1);
+            let a = _mm_unpacklo_epi8(_mm_loadl_epi64(p as *const __m128i), zero);
+            let b = _mm_unpacklo_epi8(_mm_loadl_epi64(p.add(1) as *const __m128i), zero);
+            let c = _mm_unpacklo_epi8(_mm_loadl_epi64(p.add(2) as *const __m128i), zero);
+            let h121 = _mm_add_epi16(_mm_add_epi16(a, c), _mm_add_epi16(b, b));
+            let hdiff = _mm_sub_epi16(c, a);
+            // (a, b)·(a, b) + (b, c)·(b, c) = a² + 2b² + c² in 32 bits.
+            let (ab_lo, ab_hi) = (_mm_unpacklo_epi16(a, b), _mm_unpackhi_epi16(a, b));
+            let (bc_lo, bc_hi) = (_mm_unpacklo_epi16(b, c), _mm_unpackhi_epi16(b, c));
+            let sq_lo = _mm_add_epi32(_mm_madd_epi16(ab_lo, ab_lo), _mm_madd_epi16(bc_lo, bc_lo));
+            let sq_hi = _mm_add_epi32(_mm_madd_epi16(ab_hi, ab_hi), _mm_madd_epi16(bc_hi, bc_hi));
+            _mm_storeu_si128(out.h121.as_mut_ptr().add(i) as *mut __m128i, h121);
+            _mm_storeu_si128(out.hdiff.as_mut_ptr().add(i) as *mut __m128i, hdiff);
+            _mm_storeu_si128(out.hsq.as_mut_ptr().add(i) as *mut __m128i, sq_lo);
+            _mm_storeu_si128(out.hsq.as_mut_ptr().add(i + 4) as *mut __m128i, sq_hi);
+        }
+        i += 8;
+        if i >= n {
+            break;
+        }
+    }
+}
+
+/// Vertical pass (see [`super::vpass`]; the dispatcher checked the bounds).
+pub(super) fn vpass(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
+    if n < 8 || !has_sse2() {
+        return scalar::vpass(rows, n, reg, out);
+    }
+    // SAFETY: SSE2 is available (checked above); the dispatcher asserted `n ≤ STRIP` and
+    // `out.len() ≥ 2n`, which `vpass_sse2` relies on.
+    unsafe { vpass_sse2(rows, n, reg, out) }
+}
+
+/// `1/√d` exactly as [`scalar::rsqrt`], 4 lanes.
+#[target_feature(enable = "sse2")]
+fn rsqrt4(d: __m128) -> __m128 {
+    let h = _mm_mul_ps(_mm_set1_ps(0.5), d);
+    let guess = _mm_sub_epi32(
+        _mm_set1_epi32(RSQRT_MAGIC),
+        _mm_srli_epi32(_mm_castps_si128(d), 1),
+    );
+    let mut y = _mm_castsi128_ps(guess);
+    let c15 = _mm_set1_ps(1.5);
+    y = _mm_mul_ps(y, _mm_sub_ps(c15, _mm_mul_ps(h, _mm_mul_ps(y, y))));
+    y = _mm_mul_ps(y, _mm_sub_ps(c15, _mm_mul_ps(h, _mm_mul_ps(y, y))));
+    y
+}
+
+/// [`scalar::quantize`] of 4 sign-extended Sobel values.
+#[target_feature(enable = "sse2")]
+fn quantize4(s: __m128i, k: __m128) -> __m128i {
+    let v = _mm_add_ps(_mm_mul_ps(_mm_cvtepi32_ps(s), k), _mm_set1_ps(128.5));
+    let v = _mm_min_ps(_mm_max_ps(v, _mm_setzero_ps()), _mm_set1_ps(255.0));
+    _mm_cvttps_epi32(v)
+}
+
+/// 4 pixels: the interleaved CNS bytes `x | y << 16` in 32-bit lanes.
+#[target_feature(enable = "sse2")]
+fn cns4(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m128i, reg: __m128) -> __m128i {
+    let mxsq = _mm_madd_epi16(mx, mx); // (mx, 0)·(mx, 0) = mx²
+    let d = _mm_add_ps(
+        _mm_cvtepi32_ps(_mm_sub_epi32(_mm_slli_epi32(mx2, 4), mxsq)),
+        reg,
+    );
+    let k = _mm_mul_ps(rsqrt4(d), _mm_set1_ps(K_SCALE));
+    _mm_or_si128(quantize4(sx, k), _mm_slli_epi32(quantize4(sy, k), 16))
+}
+
+/// Sign-extend the low 4 lanes 16 → 32 bits: `(s, s)` pairs shifted right arithmetically by 16.
+#[target_feature(enable = "sse2")]
+fn sext_lo(v: __m128i) -> __m128i {
+    _mm_srai_epi32(_mm_unpacklo_epi16(v, v), 16)
+}
+
+/// Sign-extend the high 4 lanes 16 → 32 bits.
+#[target_feature(enable = "sse2")]
+fn sext_hi(v: __m128i) -> __m128i {
+    _mm_srai_epi32(_mm_unpackhi_epi16(v, v), 16)
+}
+
+#[target_feature(enable = "sse2")]
+unsafe fn vpass_sse2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
+    let [r0, r1, r2] = rows;
+    let zero = _mm_setzero_si128();
+    let regv = _mm_set1_ps(reg);
+    let mut i = 0;
+    loop {
+        if i + 8 > n {
+            i = n - 8;
+        }
+        // SAFETY: loads 8 lanes at `i` with `i + 8 ≤ n ≤ STRIP` (the row arrays' length) and
+        // stores 16 bytes at `2i` with `2i + 16 ≤ 2n ≤ out.len()`.
+        unsafe {
+            // Macros rather than closures: closures would not inherit the target feature.
+            macro_rules! ld {
+                ($a:expr) => {
+                    _mm_loadu_si128($a.as_ptr().add(i) as *const __m128i)
+                };
+                ($a:expr, $j:expr) => {
+                    _mm_loadu_si128($a.as_ptr().add(i + $j) as *const __m128i)
+                };
+            }
+            let (h0, h1, h2) = (ld!(r0.h121), ld!(r1.h121), ld!(r2.h121));
+            let (d0, d1, d2) = (ld!(r0.hdiff), ld!(r1.hdiff), ld!(r2.hdiff));
+            let sx = _mm_add_epi16(_mm_add_epi16(d0, d2), _mm_add_epi16(d1, d1));
+            let sy = _mm_sub_epi16(h2, h0);
+            let mx = _mm_add_epi16(_mm_add_epi16(h0, h2), _mm_add_epi16(h1, h1));
+            macro_rules! mx2 {
+                ($j:expr) => {{
+                    let q1 = ld!(r1.hsq, $j);
+                    _mm_add_epi32(
+                        _mm_add_epi32(ld!(r0.hsq, $j), ld!(r2.hsq, $j)),
+                        _mm_add_epi32(q1, q1),
+                    )
+                }};
+            }
+            let w_lo = cns4(
+                sext_lo(sx),
+                sext_lo(sy),
+                _mm_unpacklo_epi16(mx, zero),
+                mx2!(0),
+                regv,
+            );
+            let w_hi = cns4(
+                sext_hi(sx),
+                sext_hi(sy),
+                _mm_unpackhi_epi16(mx, zero),
+                mx2!(4),
+                regv,
+            );
+            let bytes = _mm_packus_epi16(w_lo, w_hi);
+            _mm_storeu_si128(out.as_mut_ptr().add(2 * i) as *mut __m128i, bytes);
+        }
+        i += 8;
+        if i >= n {
+            break;
+        }
+    }
+}
+
+/// `pmulhrsw(d, d)` = `(d² + 2¹⁴) >> 15` from SSE2's 16-bit multiplies: with `d² = hi·2¹⁶ + lo`,
+/// the result is `2·hi + ⌊(⌊lo/2⌋ + 2¹³) / 2¹⁴⌋` (all intermediate values fit 16 bits).
+#[target_feature(enable = "sse2")]
+fn square_round(d: __m128i) -> __m128i {
+    let hi = _mm_mulhi_epi16(d, d);
+    let lo = _mm_mullo_epi16(d, d);
+    let carry = _mm_srli_epi16(_mm_add_epi16(_mm_srli_epi16(lo, 1), _mm_set1_epi16(1 << 13)), 14);
+    _mm_add_epi16(_mm_slli_epi16(hi, 1), carry)
+}
+
+/// Response terms of 8 shifts (16 CNS bytes at `p`).
+#[target_feature(enable = "sse2")]
+unsafe fn terms8(p: *const u8, normal: __m128i, corr: __m128i) -> __m128i {
+    let zero = _mm_setzero_si128();
+    // SAFETY: the caller guarantees 16 readable bytes at `p`.
+    let v = unsafe { _mm_loadu_si128(p as *const __m128i) };
+    let m = _mm_packs_epi32(
+        _mm_madd_epi16(_mm_unpacklo_epi8(v, zero), normal),
+        _mm_madd_epi16(_mm_unpackhi_epi8(v, zero), normal),
+    );
+    square_round(_mm_sub_epi16(m, corr))
+}
+
+/// Add the 8×8 response terms (see [`super::accumulate_8x8`]; bounds checked there).
+pub(super) fn accumulate_8x8(data: &[u8], stride: usize, pts: &[PreparedPoint], sums: &mut [u32; 64]) {
+    if !has_sse2() {
+        return scalar::accumulate::<8>(data, stride, pts, sums);
+    }
+    // SAFETY: SSE2 is available; the dispatcher checked that every point's 8×8 block is in `data`.
+    unsafe { accumulate_sse2::<8>(data, stride, pts, sums) }
+}
+
+/// Add the 16×16 response terms (see [`super::accumulate_16x16`]; bounds checked there).
+pub(super) fn accumulate_16x16(
+    data: &[u8],
+    stride: usize,
+    pts: &[PreparedPoint],
+    sums: &mut [u32; 256],
+) {
+    if !has_sse2() {
+        return scalar::accumulate::<16>(data, stride, pts, sums);
+    }
+    // SAFETY: SSE2 is available; the dispatcher checked every point's 16×16 block is in `data`.
+    unsafe { accumulate_sse2::<16>(data, stride, pts, sums) }
+}
+
+/// Shared by 8×8 and 16×16: `B / 8` vectors of 8 shifts per row, 16-bit accumulators for up to
+/// [`POINTS_PER_U16_GROUP`] points, then widened to 32 bits.
+#[target_feature(enable = "sse2")]
+unsafe fn accumulate_sse2<const B: usize>(
+    data: &[u8],
+    stride: usize,
+    pts: &[PreparedPoint],
+    sums: &mut [u32],
+) {
+    let zero = _mm_setzero_si128();
+    let mut wide = [[_mm_setzero_si128(); 4]; 16];
+    for group in pts.chunks(POINTS_PER_U16_GROUP) {
+        let mut acc = [[_mm_setzero_si128(); 2]; 16];
+        for p in group {
+            let (nx, ny) = p.nx_ny();
+            let normal = _mm_set1_epi32((ny << 16) | (nx & 0xffff));
+            let corr = _mm_set1_epi16(p.correction);
+            for dy in 0..B {
+                for v in 0..B / 8 {
+                    // SAFETY: the block of `p` lies in `data` (caller), so the 16 bytes at
+                    // `offset + dy·stride + 16v` (v < B/8, dy < B) are readable.
+                    let t = unsafe {
+                        terms8(data.as_ptr().add(p.offset + dy * stride + 16 * v), normal, corr)
+                    };
+                    acc[dy][v] = _mm_add_epi16(acc[dy][v], t);
+                }
+            }
+        }
+        for dy in 0..B {
+            for v in 0..B / 8 {
+                wide[dy][2 * v] = _mm_add_epi32(wide[dy][2 * v], _mm_unpacklo_epi16(acc[dy][v], zero));
+                wide[dy][2 * v + 1] =
+                    _mm_add_epi32(wide[dy][2 * v + 1], _mm_unpackhi_epi16(acc[dy][v], zero));
+            }
+        }
+    }
+    for dy in 0..B {
+        for q in 0..B / 4 {
+            let mut lanes = [0u32; 4];
+            // SAFETY: stores 16 bytes into a local `[u32; 4]`.
+            unsafe { _mm_storeu_si128(lanes.as_mut_ptr() as *mut __m128i, wide[dy][q]) };
+            for (j, l) in lanes.iter().enumerate() {
+                sums[dy * B + 4 * q + j] += l;
+            }
+        }
+    }
+}

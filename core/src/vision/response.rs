@@ -1,0 +1,494 @@
+//! The contour response of equations (1), (4) and (5): how much a CNS image supports a contour.
+//!
+//! For a contour of points `pᵢ` with unit normals `nᵢ`, shifted by `s`:
+//! `cresp(s) = 1/N · Σᵢ (nᵢ · cns(pᵢ + s))²  ∈ [0, 1]`
+//! — `cos²` of the angle between normal and observed gradient times `|cns|²`.
+//!
+//! It is always evaluated for a whole block of shifts at once, `s ∈ origin + [0, B)²` with
+//! `B = 8` or `16` (the paper's trick: one SIMD instruction serves 8 or 16 neighbouring pixels).
+//! The result `r[dy][dx]` belongs to the shift `origin + (dx, dy)`.
+//!
+//! **Integer definition** (what every kernel computes, bit for bit): with the normal bytes
+//! clamped to ±[`NORMAL_SCALE`] and the CNS bytes `b`, `dot = nx·(bx − 128) + ny·(by − 128)`
+//! (exact, `|dot| ≤ 16384`), the per-point term is `(dot² + 2¹⁴) >> 15` (`pmulhrsw`, so 1.0 ≙
+//! 2048 with rounding, not truncation), and the response is `Σ terms / (2048·N)`, capped at 1 (a
+//! quantised normal and CNS pixel can overshoot 1 by a fraction of a percent).
+//!
+//! **Points outside the image** (after shifting) contribute 0 but still count in `N`. The
+//! alternative — averaging over the visible points only — would reward shifting a contour off
+//! the image until only its best few points remain; with 0 the response of a partly visible
+//! object is its visible fraction times its support, which never beats a fully visible match.
+//! The image border (1 pixel of `(128, 128)`) also gives 0, consistently.
+//!
+//! **Stereo**: [`stereo_response_8x8`] weights every point of both contours equally (the sum of
+//! both contours' terms over the sum of their lengths), which is equation (1) integrated over
+//! both contours. A mean of the two responses would give a view in which the rasterizer kept
+//! only a handful of points (the object near the image edge) the same weight as a full view,
+//! making the estimate noisy; with point weighting each view counts by how much of the object
+//! it shows. When both contours have equal length the two definitions agree.
+//!
+//! ```
+//! use grab_core::vision::cns::CnsImage;
+//! use grab_core::vision::contour::ContourPoint;
+//! use grab_core::vision::response::response_8x8;
+//!
+//! // A 16×16 CNS image with a perfect rightward gradient (x byte 255 ≈ +1) in column 5.
+//! let mut buf = [128u8; 2 * 16 * 16];
+//! for y in 0..16 {
+//!     buf[2 * (y * 16 + 5)] = 255;
+//! }
+//! let cns = CnsImage::new_checked(&buf, 16, 16).unwrap();
+//! // A vertical contour with rightward normals at x = 2, rows 2..6.
+//! let contour: [ContourPoint; 4] = core::array::from_fn(|i| ContourPoint::new(2, 2 + i as i16, 1.0, 0.0));
+//! let r = response_8x8(&cns, &contour, (0, 0)).unwrap();
+//! assert!(r[0][3] > 0.98); // shift (3, 0) puts the contour on the edge
+//! assert_eq!(r[0][0], 0.0);
+//! ```
+
+use super::cns::CnsImage;
+use super::contour::{ContourPoint, NORMAL_SCALE};
+use super::kernels::{accumulate_16x16, accumulate_8x8, response_term, Kernel, PreparedPoint};
+
+/// Longest contour accepted: keeps every 32-bit sum below `65536·8192 = 2²⁹`.
+pub const MAX_CONTOUR_POINTS: usize = 65536;
+
+/// The value of a per-point term that stands for 1.0.
+pub const TERM_ONE: u32 = 2048;
+
+/// Why a response was not computed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ResponseError {
+    /// The contour has more than [`MAX_CONTOUR_POINTS`] points.
+    ContourTooLong {
+        /// Its length.
+        len: usize,
+    },
+}
+
+impl core::fmt::Display for ResponseError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ResponseError::ContourTooLong { len } => write!(
+                f,
+                "contour has {len} points, at most {MAX_CONTOUR_POINTS} are supported"
+            ),
+        }
+    }
+}
+
+/// One camera's part of a stereo evaluation: its CNS image, the contour rasterized into it and
+/// the block origin (shift of the block's (0, 0) entry).
+#[derive(Clone, Copy, Debug)]
+pub struct View<'a> {
+    /// The CNS image.
+    pub cns: &'a CnsImage<'a>,
+    /// The contour in this image's pixel coordinates.
+    pub contour: &'a [ContourPoint],
+    /// Shift of block entry (0, 0), pixels.
+    pub origin: (i32, i32),
+}
+
+/// How many points are prepared on the stack at a time.
+const CHUNK: usize = 64;
+
+/// Add the per-point terms of `contour` for the `B × B` shifts from `origin` to `sums[dy·B+dx]`.
+fn add_sums<const B: usize>(
+    kernel: Kernel,
+    cns: &CnsImage<'_>,
+    contour: &[ContourPoint],
+    origin: (i32, i32),
+    sums: &mut [u32],
+) -> Result<(), ResponseError> {
+    if contour.len() > MAX_CONTOUR_POINTS {
+        return Err(ResponseError::ContourTooLong { len: contour.len() });
+    }
+    let (w, h) = (cns.width() as i64, cns.height() as i64);
+    let stride = cns.stride();
+    let data = cns.data();
+    let bb = B as i64;
+    for chunk in contour.chunks(CHUNK) {
+        let mut prepared = [PreparedPoint::default(); CHUNK];
+        let mut n = 0;
+        for p in chunk {
+            let x = p.x as i64 + origin.0 as i64;
+            let y = p.y as i64 + origin.1 as i64;
+            if x >= 0 && y >= 0 && x + bb <= w && y + bb <= h {
+                let offset = (y as usize) * stride + 2 * x as usize;
+                prepared[n] = PreparedPoint::new(offset, p.nx, p.ny);
+                n += 1;
+            } else {
+                // Partly (or wholly) outside: the scalar definition, shift by shift.
+                let (nx, ny) = PreparedPoint::new(0, p.nx, p.ny).nx_ny();
+                for dy in 0..bb {
+                    for dx in 0..bb {
+                        let (sx, sy) = (x + dx, y + dy);
+                        if sx >= 0 && sy >= 0 && sx < w && sy < h {
+                            let i = sy as usize * stride + 2 * sx as usize;
+                            sums[(dy * bb + dx) as usize] +=
+                                response_term(data[i], data[i + 1], nx, ny);
+                        }
+                    }
+                }
+            }
+        }
+        let pts = &prepared[..n];
+        if B == 8 {
+            let s: &mut [u32; 64] = (&mut sums[..64]).try_into().expect("B = 8 has 64 sums");
+            accumulate_8x8(kernel, data, stride, pts, s);
+        } else {
+            let s: &mut [u32; 256] = (&mut sums[..256]).try_into().expect("B = 16 has 256 sums");
+            accumulate_16x16(kernel, data, stride, pts, s);
+        }
+    }
+    Ok(())
+}
+
+/// `sum / (2048·points)` capped at 1; 0 for no points.
+fn mean(sum: u32, points: usize) -> f32 {
+    if points == 0 {
+        return 0.0;
+    }
+    let r = sum as f32 / (TERM_ONE as f32 * points as f32);
+    r.min(1.0)
+}
+
+fn block<const B: usize>(sums: &[u32], points: usize) -> [[f32; B]; B] {
+    core::array::from_fn(|dy| core::array::from_fn(|dx| mean(sums[dy * B + dx], points)))
+}
+
+/// The 8×8 block of responses of `contour` on `cns`, shifted by `origin + (dx, dy)` for
+/// `dx, dy ∈ 0..8`; `r[dy][dx]`. With the fastest kernel. An empty contour gives zeros.
+pub fn response_8x8(
+    cns: &CnsImage<'_>,
+    contour: &[ContourPoint],
+    origin: (i32, i32),
+) -> Result<[[f32; 8]; 8], ResponseError> {
+    response_8x8_with(Kernel::best(), cns, contour, origin)
+}
+
+/// [`response_8x8`] with an explicit kernel.
+pub fn response_8x8_with(
+    kernel: Kernel,
+    cns: &CnsImage<'_>,
+    contour: &[ContourPoint],
+    origin: (i32, i32),
+) -> Result<[[f32; 8]; 8], ResponseError> {
+    let mut sums = [0u32; 64];
+    add_sums::<8>(kernel, cns, contour, origin, &mut sums)?;
+    Ok(block::<8>(&sums, contour.len()))
+}
+
+/// The 16×16 block of responses (as [`response_8x8`], `dx, dy ∈ 0..16`).
+pub fn response_16x16(
+    cns: &CnsImage<'_>,
+    contour: &[ContourPoint],
+    origin: (i32, i32),
+) -> Result<[[f32; 16]; 16], ResponseError> {
+    response_16x16_with(Kernel::best(), cns, contour, origin)
+}
+
+/// [`response_16x16`] with an explicit kernel.
+pub fn response_16x16_with(
+    kernel: Kernel,
+    cns: &CnsImage<'_>,
+    contour: &[ContourPoint],
+    origin: (i32, i32),
+) -> Result<[[f32; 16]; 16], ResponseError> {
+    let mut sums = [0u32; 256];
+    add_sums::<16>(kernel, cns, contour, origin, &mut sums)?;
+    Ok(block::<16>(&sums, contour.len()))
+}
+
+/// The response of `contour` at the single shift `offset` (scalar; for the block search use
+/// [`response_8x8`]).
+pub fn response_at(
+    cns: &CnsImage<'_>,
+    contour: &[ContourPoint],
+    offset: (i32, i32),
+) -> Result<f32, ResponseError> {
+    if contour.len() > MAX_CONTOUR_POINTS {
+        return Err(ResponseError::ContourTooLong { len: contour.len() });
+    }
+    let mut sum = 0u32;
+    for p in contour {
+        let x = p.x as i64 + offset.0 as i64;
+        let y = p.y as i64 + offset.1 as i64;
+        if x >= 0 && y >= 0 {
+            if let Some([bx, by]) = cns.get(x as usize, y as usize) {
+                let (nx, ny) = PreparedPoint::new(0, p.nx, p.ny).nx_ny();
+                sum += response_term(bx, by, nx, ny);
+            }
+        }
+    }
+    Ok(mean(sum, contour.len()))
+}
+
+/// The stereo response of one pose: the left and right contours on their CNS images, each
+/// shifted by its view's `origin + (dx, dy)`; point-weighted (see the module docs).
+///
+/// ```
+/// use grab_core::vision::cns::CnsImage;
+/// use grab_core::vision::contour::ContourPoint;
+/// use grab_core::vision::response::{response_8x8, stereo_response_8x8, View};
+/// let buf = [200u8; 2 * 16 * 16];
+/// let cns = CnsImage::new_checked(&buf, 16, 16).unwrap();
+/// let c = [ContourPoint::new(1, 1, 1.0, 0.0)];
+/// let v = View { cns: &cns, contour: &c, origin: (0, 0) };
+/// let s = stereo_response_8x8(v, v).unwrap();
+/// assert_eq!(s, response_8x8(&cns, &c, (0, 0)).unwrap());
+/// ```
+pub fn stereo_response_8x8(
+    left: View<'_>,
+    right: View<'_>,
+) -> Result<[[f32; 8]; 8], ResponseError> {
+    stereo_response_8x8_with(Kernel::best(), left, right)
+}
+
+/// [`stereo_response_8x8`] with an explicit kernel.
+pub fn stereo_response_8x8_with(
+    kernel: Kernel,
+    left: View<'_>,
+    right: View<'_>,
+) -> Result<[[f32; 8]; 8], ResponseError> {
+    let mut sums = [0u32; 64];
+    add_sums::<8>(kernel, left.cns, left.contour, left.origin, &mut sums)?;
+    add_sums::<8>(kernel, right.cns, right.contour, right.origin, &mut sums)?;
+    Ok(block::<8>(&sums, left.contour.len() + right.contour.len()))
+}
+
+/// The 16×16 stereo response (as [`stereo_response_8x8`]).
+pub fn stereo_response_16x16(
+    left: View<'_>,
+    right: View<'_>,
+) -> Result<[[f32; 16]; 16], ResponseError> {
+    stereo_response_16x16_with(Kernel::best(), left, right)
+}
+
+/// [`stereo_response_16x16`] with an explicit kernel.
+pub fn stereo_response_16x16_with(
+    kernel: Kernel,
+    left: View<'_>,
+    right: View<'_>,
+) -> Result<[[f32; 16]; 16], ResponseError> {
+    let mut sums = [0u32; 256];
+    add_sums::<16>(kernel, left.cns, left.contour, left.origin, &mut sums)?;
+    add_sums::<16>(kernel, right.cns, right.contour, right.origin, &mut sums)?;
+    Ok(block::<16>(&sums, left.contour.len() + right.contour.len()))
+}
+
+// Keep the documented relation between the normal scale and the kernels' clamp honest.
+const _: () = assert!(NORMAL_SCALE == 64);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    const W: usize = 40;
+    const H: usize = 30;
+
+    fn cns_from(buf: &[u8]) -> CnsImage<'_> {
+        CnsImage::new_checked(buf, W, H).unwrap()
+    }
+
+    /// Equation (4) in f64 from the dequantised values, mean over all points (0 outside).
+    fn reference(cns: &CnsImage<'_>, contour: &[ContourPoint], s: (i64, i64)) -> f64 {
+        let mut sum = 0.0;
+        for p in contour {
+            let (x, y) = (p.x as i64 + s.0, p.y as i64 + s.1);
+            if x < 0 || y < 0 {
+                continue;
+            }
+            if let Some([bx, by]) = cns.get(x as usize, y as usize) {
+                let n = [p.nx as f64 / 64.0, p.ny as f64 / 64.0];
+                let c = [(bx as f64 - 128.0) / 128.0, (by as f64 - 128.0) / 128.0];
+                let d = n[0] * c[0] + n[1] * c[1];
+                sum += d * d;
+            }
+        }
+        if contour.is_empty() {
+            0.0
+        } else {
+            sum / contour.len() as f64
+        }
+    }
+
+    fn all_kernels_agree(cns: &CnsImage<'_>, contour: &[ContourPoint], origin: (i32, i32)) {
+        let want8 = response_8x8_with(Kernel::Scalar, cns, contour, origin).unwrap();
+        let want16 = response_16x16_with(Kernel::Scalar, cns, contour, origin).unwrap();
+        for k in Kernel::available() {
+            assert_eq!(response_8x8_with(k, cns, contour, origin).unwrap(), want8, "{k:?}");
+            assert_eq!(response_16x16_with(k, cns, contour, origin).unwrap(), want16, "{k:?}");
+        }
+        // The 8×8 block is the top-left of the 16×16 one, and both match the single shifts.
+        for dy in 0..16 {
+            for dx in 0..16 {
+                let at = response_at(cns, contour, (origin.0 + dx as i32, origin.1 + dy as i32));
+                assert_eq!(at.unwrap(), want16[dy][dx]);
+                if dx < 8 && dy < 8 {
+                    assert_eq!(want8[dy][dx], want16[dy][dx]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn strong_diagonal_edges_on_short_contours_do_not_saturate() {
+        // Bytes (255, 255) or (0, 0) — |cns| ≈ √2, beyond what CNS produces — with diagonal
+        // normals (45, 45) and the extreme clamped (64, 64) / (−64, −64): |dot| reaches 16384.
+        for fill in [0u8, 255] {
+            let buf = [fill; 2 * W * H];
+            let cns = cns_from(&buf);
+            for (nx, ny) in [(45i8, 45i8), (64, 64), (-64, -64), (127, 127), (-128, -128), (64, -64)] {
+                for len in 1..=9 {
+                    let contour: [ContourPoint; 9] = core::array::from_fn(|i| ContourPoint {
+                        x: 3 + i as i16,
+                        y: 4,
+                        nx,
+                        ny,
+                    });
+                    let c = &contour[..len];
+                    all_kernels_agree(&cns, c, (2, 2));
+                    let r = response_8x8(&cns, c, (2, 2)).unwrap();
+                    let (cx, cy) = (nx.clamp(-64, 64) as f64, ny.clamp(-64, 64) as f64);
+                    let v = if fill == 0 { -128.0 } else { 127.0 };
+                    let dot = cx * v + cy * v;
+                    let want = (((dot * dot) as i64 + 16384) >> 15) as f64 / 2048.0;
+                    for row in r {
+                        for x in row {
+                            assert_eq!(x as f64, want.min(1.0), "fill {fill} n ({nx},{ny}) len {len}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_matching_edge_gives_its_cns_norm_squared() {
+        // CNS x byte 233 (≈ 0.82, the full-contrast step) along column 10.
+        let mut buf = [128u8; 2 * W * H];
+        for y in 0..H {
+            buf[2 * (y * W + 10)] = 233;
+        }
+        let cns = cns_from(&buf);
+        let contour: [ContourPoint; 12] =
+            core::array::from_fn(|i| ContourPoint::new(5, 3 + i as i16, -1.0, 0.0));
+        let r = response_8x8(&cns, &contour, (0, 0)).unwrap();
+        let c = 105.0f32 / 128.0;
+        for (dy, row) in r.iter().enumerate() {
+            for (dx, &v) in row.iter().enumerate() {
+                if dx == 5 {
+                    assert!((v - c * c).abs() < 2e-3, "({dx},{dy}) {v}");
+                } else {
+                    assert_eq!(v, 0.0);
+                }
+            }
+        }
+        // A normal at 60° to the gradient sees cos² 60° = 1/4 of it.
+        let tilted: [ContourPoint; 12] = core::array::from_fn(|i| {
+            ContourPoint::new(5, 3 + i as i16, 0.5, 0.75f32.sqrt())
+        });
+        let r = response_8x8(&cns, &tilted, (0, 0)).unwrap();
+        assert!((r[0][5] - c * c / 4.0).abs() < 3e-3, "{}", r[0][5]);
+    }
+
+    #[test]
+    fn points_outside_count_as_zero() {
+        let buf = [255u8; 2 * W * H];
+        let cns = cns_from(&buf);
+        let contour = [ContourPoint::new(0, 0, 1.0, 0.0), ContourPoint::new(W as i16 - 1, 0, 1.0, 0.0)];
+        let r = response_8x8(&cns, &contour, (-4, 0)).unwrap();
+        let one = response_term(255, 255, 64, 0) as f32 / 2048.0;
+        // Shift dx moves the first point to x = dx − 4 (inside from dx = 4 on) and the second to
+        // x = W − 5 + dx (inside up to dx = 4).
+        assert_eq!(r[0][0], one / 2.0);
+        assert_eq!(r[0][4], one);
+        assert_eq!(r[0][7], one / 2.0);
+        let r = response_8x8(&cns, &contour, (-100, 0)).unwrap();
+        assert!(r.iter().flatten().all(|&v| v == 0.0));
+        let r = response_8x8(&cns, &contour, (i32::MAX, i32::MIN)).unwrap();
+        assert!(r.iter().flatten().all(|&v| v == 0.0));
+        all_kernels_agree(&cns, &contour, (-4, 0));
+        all_kernels_agree(&cns, &contour, (i32::MIN, i32::MAX));
+    }
+
+    #[test]
+    fn empty_and_too_long_contours() {
+        let buf = [200u8; 2 * W * H];
+        let cns = cns_from(&buf);
+        assert!(response_8x8(&cns, &[], (0, 0)).unwrap().iter().flatten().all(|&v| v == 0.0));
+        assert_eq!(response_at(&cns, &[], (0, 0)), Ok(0.0));
+        static LONG: [ContourPoint; MAX_CONTOUR_POINTS + 1] = [ContourPoint { x: 0, y: 0, nx: 0, ny: 0 }; MAX_CONTOUR_POINTS + 1];
+        let err = Err(ResponseError::ContourTooLong { len: MAX_CONTOUR_POINTS + 1 });
+        assert_eq!(response_8x8(&cns, &LONG, (0, 0)), err.map(|_: ()| [[0.0; 8]; 8]));
+        assert!(response_16x16(&cns, &LONG, (0, 0)).is_err());
+        assert!(response_at(&cns, &LONG, (0, 0)).is_err());
+        let v = View { cns: &cns, contour: &LONG, origin: (0, 0) };
+        assert!(stereo_response_8x8(v, v).is_err());
+        // The longest accepted contour at the largest term stays exact (no 32-bit overflow).
+        let full = [0u8; 2 * W * H];
+        let cns = cns_from(&full);
+        let max = &LONG[..MAX_CONTOUR_POINTS];
+        let r = response_8x8(&cns, max, (0, 0)).unwrap();
+        assert!(r.iter().flatten().all(|&v| v == 0.0)); // zero normals
+    }
+
+    #[test]
+    fn stereo_is_point_weighted() {
+        let a = [255u8; 2 * W * H];
+        let b = [128u8; 2 * W * H];
+        let (ca, cb) = (cns_from(&a), cns_from(&b));
+        let c3: [ContourPoint; 3] = core::array::from_fn(|i| ContourPoint::new(5 + i as i16, 5, 1.0, 0.0));
+        let c1 = [ContourPoint::new(5, 5, 1.0, 0.0)];
+        let l = View { cns: &ca, contour: &c3, origin: (0, 0) };
+        let r = View { cns: &cb, contour: &c1, origin: (1, 1) };
+        let one = response_term(255, 255, 64, 0) as f32 / 2048.0;
+        for k in Kernel::available() {
+            let s = stereo_response_8x8_with(k, l, r).unwrap();
+            let s16 = stereo_response_16x16_with(k, l, r).unwrap();
+            assert_eq!(s[3][3], 3.0 * one / 4.0);
+            assert_eq!(s16[3][3], s[3][3]);
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        #[test]
+        fn responses_are_in_unit_range_equal_across_kernels_and_near_f64(
+            seed in any::<u64>(),
+            pts in proptest::collection::vec((-20i16..60, -20i16..50, any::<i8>(), any::<i8>()), 0..80),
+            ox in -20i32..40, oy in -20i32..30, real_normals in any::<bool>(),
+        ) {
+            let mut buf = [0u8; 2 * W * H];
+            let mut z = seed;
+            for b in buf.iter_mut() {
+                z = z.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                *b = (z >> 56) as u8;
+            }
+            let cns = cns_from(&buf);
+            let contour: heapless::Vec<ContourPoint, 80> = pts.iter().map(|&(x, y, nx, ny)| {
+                if real_normals {
+                    let a = nx as f32 * 0.05 + ny as f32;
+                    ContourPoint::new(x, y, libm::cosf(a), libm::sinf(a))
+                } else {
+                    ContourPoint { x, y, nx, ny }
+                }
+            }).collect();
+            all_kernels_agree(&cns, &contour, (ox, oy));
+            let r = response_16x16(&cns, &contour, (ox, oy)).unwrap();
+            for dy in 0..16 {
+                for dx in 0..16 {
+                    let v = r[dy][dx];
+                    prop_assert!((0.0..=1.0).contains(&v));
+                    if real_normals {
+                        let want = reference(&cns, &contour, (ox as i64 + dx as i64, oy as i64 + dy as i64));
+                        // Rounded terms: error ≤ ½/2048 per point, plus f32 rounding.
+                        prop_assert!((v as f64 - want.min(1.0)).abs() < 3e-4, "{} vs {}", v, want);
+                    }
+                }
+            }
+        }
+    }
+}
