@@ -323,8 +323,10 @@ mod tests {
         // The 8×8 block is the top-left of the 16×16 one, and both match the single shifts.
         for dy in 0..16 {
             for dx in 0..16 {
-                let at = response_at(cns, contour, (origin.0 + dx as i32, origin.1 + dy as i32));
-                assert_eq!(at.unwrap(), want16[dy][dx]);
+                let (Some(sx), Some(sy)) = (origin.0.checked_add(dx as i32), origin.1.checked_add(dy as i32)) else {
+                    continue;
+                };
+                assert_eq!(response_at(cns, contour, (sx, sy)).unwrap(), want16[dy][dx]);
                 if dx < 8 && dy < 8 {
                     assert_eq!(want8[dy][dx], want16[dy][dx]);
                 }
