@@ -115,6 +115,39 @@ fn write_png(path: &Path, data: &[u8], w: usize, h: usize, color: png::ColorType
     Ok(())
 }
 
+/// A picture of a CNS image (two bytes per pixel, x then y): hue = gradient direction
+/// (0° = right = red, 90° = down, …), brightness = |cns| (1 = full).
+pub fn cns_picture(cns: &[u8], width: usize, height: usize) -> Rgb {
+    let mut data = Vec::with_capacity(width * height * 3);
+    for px in cns[..2 * width * height].chunks_exact(2) {
+        let (x, y) = ((px[0] as f32 - 128.0) / 128.0, (px[1] as f32 - 128.0) / 128.0);
+        let value = (x * x + y * y).sqrt().min(1.0);
+        let hue = y.atan2(x).rem_euclid(std::f32::consts::TAU) / std::f32::consts::TAU * 6.0;
+        data.extend_from_slice(&hsv_to_rgb(hue, value));
+    }
+    Rgb {
+        width,
+        height,
+        data,
+    }
+}
+
+/// Fully saturated colour of hue `h` ∈ [0, 6) (sextants) and brightness `v` ∈ [0, 1].
+fn hsv_to_rgb(h: f32, v: f32) -> [u8; 3] {
+    let f = h - h.floor();
+    let (p, q, t) = (0.0, v * (1.0 - f), v * f);
+    let (r, g, b) = match h as u32 % 6 {
+        0 => (v, t, p),
+        1 => (q, v, p),
+        2 => (p, v, t),
+        3 => (p, q, v),
+        4 => (t, p, v),
+        _ => (v, p, q),
+    };
+    let c = |x: f32| (x * 255.0).round().clamp(0.0, 255.0) as u8;
+    [c(r), c(g), c(b)]
+}
+
 /// A named series of `(x, y)` points for [`line_plot_svg`].
 pub struct Series<'a> {
     /// Legend text.

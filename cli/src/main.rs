@@ -25,6 +25,8 @@ enum Command {
     Demo(cmd::demo::DemoArgs),
     /// Time every stage with its peer and its limit in one run.
     Bench(cmd::bench::BenchArgs),
+    /// The contrast-normalised Sobel image of an image, as NumPy float32 (H, W, 2).
+    Cns(cmd::cns::CnsArgs),
 }
 
 fn main() -> ExitCode {
@@ -32,6 +34,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(&args),
         Command::Bench(args) => cmd::bench::run(&args),
+        Command::Cns(args) => cmd::cns::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -193,6 +193,8 @@ pub fn cpu_name() -> String {
 /// Time every registered stage.
 pub fn run_all(bench: &mut Bench) {
     frame_loop::register(bench);
+    cns::register(bench);
 }
 
+pub mod cns;
 mod frame_loop;

@@ -1,6 +1,7 @@
 //! One module per `grab` subcommand.
 
 pub mod bench;
+pub mod cns;
 pub mod demo;
 
 /// The error type of every command: a message for the user.

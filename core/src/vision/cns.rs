@@ -490,7 +490,9 @@ mod tests {
     #[test]
     fn axis_aligned_steps_have_the_known_answer() {
         // Full-contrast step between columns 4|5: at x = 4 and x = 5 the neighbourhood is
-        // (0, 0, 255) / (0, 255, 255): cns_x = √(2/3) → round(128·0.8165) + 128 = 233.
+        // (0, 0, 255) / (0, 255, 255): cns_x = 1020·√2 / √(16·4·255² − 1020² + 256) = 0.81646,
+        // 128·c = 104.51 → 233 exactly rounded; the kernels' one-step 1/√ may land one step off
+        // (it gives 232.96 → 232), never more.
         let cfg = CnsConfig::default();
         let right = Img::from_fn(10, 6, 10, |x, _| if x >= 5 { 255 } else { 0 });
         let left = Img::from_fn(10, 6, 10, |x, _| if x >= 5 { 0 } else { 255 });
@@ -501,10 +503,13 @@ mod tests {
         for y in 1..5 {
             for x in [4, 5] {
                 let i = 2 * (y * 10 + x);
-                assert_eq!((r[i], r[i + 1]), (233, 128));
-                assert_eq!((l[i], l[i + 1]), (23, 128));
+                let near = |b: u8, want: i32| (b as i32 - want).abs() <= 1;
+                assert!(near(r[i], 233) && r[i + 1] == 128, "{:?}", &r[i..i + 2]);
+                assert!(near(l[i], 23) && l[i + 1] == 128, "{:?}", &l[i..i + 2]);
                 let j = 2 * (x * 6 + y);
-                assert_eq!((d[j], d[j + 1]), (128, 233));
+                assert!(d[j] == 128 && near(d[j + 1], 233), "{:?}", &d[j..j + 2]);
+                // Mirror symmetry is exact: right and left steps are 128 ± the same value.
+                assert_eq!(r[i] as i32 - 128, 128 - l[i] as i32);
             }
             for x in [1, 2, 3, 6, 7, 8] {
                 assert_eq!(&r[2 * (y * 10 + x)..][..2], &[128, 128]);

@@ -10,7 +10,7 @@ use core::arch::x86::*;
 #[cfg(target_arch = "x86_64")]
 use core::arch::x86_64::*;
 
-use super::scalar::{K_SCALE, RSQRT_MAGIC};
+use super::scalar::{K_SCALE, RSQRT_C, RSQRT_H, RSQRT_MAGIC};
 use super::{has_avx2, scalar, HRow, PreparedPoint, POINTS_PER_U16_GROUP};
 
 /// Horizontal pass (see [`super::hpass`]; the dispatcher checked the bounds).
@@ -77,33 +77,33 @@ pub(super) fn vpass(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
 /// `1/√d` exactly as [`scalar::rsqrt`], 8 lanes.
 #[target_feature(enable = "avx2")]
 fn rsqrt8(d: __m256) -> __m256 {
-    let h = _mm256_mul_ps(_mm256_set1_ps(0.5), d);
+    let h = _mm256_mul_ps(_mm256_set1_ps(RSQRT_H), d);
     let guess = _mm256_sub_epi32(
         _mm256_set1_epi32(RSQRT_MAGIC),
         _mm256_srli_epi32(_mm256_castps_si256(d), 1),
     );
-    let mut y = _mm256_castsi256_ps(guess);
-    let c15 = _mm256_set1_ps(1.5);
-    y = _mm256_mul_ps(y, _mm256_sub_ps(c15, _mm256_mul_ps(h, _mm256_mul_ps(y, y))));
-    y = _mm256_mul_ps(y, _mm256_sub_ps(c15, _mm256_mul_ps(h, _mm256_mul_ps(y, y))));
-    y
+    let y = _mm256_castsi256_ps(guess);
+    _mm256_mul_ps(
+        y,
+        _mm256_sub_ps(_mm256_set1_ps(RSQRT_C), _mm256_mul_ps(h, _mm256_mul_ps(y, y))),
+    )
 }
 
-/// [`scalar::quantize`] of 8 Sobel values (32-bit lanes).
+/// [`scalar::quantize`] of 8 Sobel values (32-bit lanes), before the clamp (which the
+/// saturating packs do).
 #[target_feature(enable = "avx2")]
 fn quantize8(s: __m256i, k: __m256) -> __m256i {
     let v = _mm256_add_ps(
         _mm256_mul_ps(_mm256_cvtepi32_ps(s), k),
         _mm256_set1_ps(128.5),
     );
-    let v = _mm256_min_ps(_mm256_max_ps(v, _mm256_setzero_ps()), _mm256_set1_ps(255.0));
     _mm256_cvttps_epi32(v)
 }
 
-/// 8 pixels from 16-bit `sx`, `sy`, `mx` (in the low 128 bits) and 32-bit `mx2`: the CNS bytes
-/// `x | y << 16` in 32-bit lanes.
+/// 8 pixels from 16-bit `sx`, `sy`, `mx` and 32-bit `mx2`: the unclamped x and y values in
+/// 32-bit lanes.
 #[target_feature(enable = "avx2")]
-fn cns8(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m256i, reg: __m256) -> __m256i {
+fn cns8(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m256i, reg: __m256) -> (__m256i, __m256i) {
     let mx = _mm256_cvtepi16_epi32(mx);
     let mxsq = _mm256_madd_epi16(mx, mx); // (mx, 0)·(mx, 0) = mx²
     let d = _mm256_add_ps(
@@ -111,9 +111,10 @@ fn cns8(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m256i, reg: __m256) -> __m
         reg,
     );
     let k = _mm256_mul_ps(rsqrt8(d), _mm256_set1_ps(K_SCALE));
-    let qx = quantize8(_mm256_cvtepi16_epi32(sx), k);
-    let qy = quantize8(_mm256_cvtepi16_epi32(sy), k);
-    _mm256_or_si256(qx, _mm256_slli_epi32(qy, 16))
+    (
+        quantize8(_mm256_cvtepi16_epi32(sx), k),
+        quantize8(_mm256_cvtepi16_epi32(sy), k),
+    )
 }
 
 #[target_feature(enable = "avx2")]
@@ -150,22 +151,26 @@ unsafe fn vpass_avx2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
                     )
                 }};
             }
-            let w0 = cns8(
+            let (x0, y0) = cns8(
                 _mm256_castsi256_si128(sx),
                 _mm256_castsi256_si128(sy),
                 _mm256_castsi256_si128(mx),
                 mx2!(0),
                 regv,
             );
-            let w1 = cns8(
+            let (x1, y1) = cns8(
                 _mm256_extracti128_si256(sx, 1),
                 _mm256_extracti128_si256(sy, 1),
                 _mm256_extracti128_si256(mx, 1),
                 mx2!(8),
                 regv,
             );
-            // Per-lane pack gives pixel quads [0..4, 8..12, 4..8, 12..16]; reorder them.
-            let bytes = _mm256_permute4x64_epi64(_mm256_packus_epi16(w0, w1), 0xD8);
+            // Saturating packs clamp to 0..=255. Per 128-bit lane: x = [x0..4, x8..12 | x4..8,
+            // x12..16], likewise y; unpack interleaves them, the byte pack gives pixel quads
+            // [0..4, 8..12, 4..8, 12..16], the permute puts them in order.
+            let (x, y) = (_mm256_packs_epi32(x0, x1), _mm256_packs_epi32(y0, y1));
+            let xy = _mm256_packus_epi16(_mm256_unpacklo_epi16(x, y), _mm256_unpackhi_epi16(x, y));
+            let bytes = _mm256_permute4x64_epi64(xy, 0xD8);
             _mm256_storeu_si256(out.as_mut_ptr().add(2 * i) as *mut __m256i, bytes);
         }
         i += 16;

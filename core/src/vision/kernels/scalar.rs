@@ -7,27 +7,34 @@ use super::{response_term, HRow, PreparedPoint};
 /// `128·√2`: `round(128·c)` with `c = √2·S/√D` is `S·(K·D^−½)` rounded.
 pub const K_SCALE: f32 = 181.019_34;
 
-/// Magic constant of the bit-level initial guess of `1/√d` (Lomont's).
-pub const RSQRT_MAGIC: i32 = 0x5f37_5a86;
+/// Magic constant of the bit-level initial guess of `1/√d` (Moroz et al. 2016, "InvSqrt" with
+/// a modified Newton step: maximum relative error 6.5·10⁻⁴ after one step, 2.7× better than
+/// the classic `0x5f3759df` with the plain step, at the same cost).
+pub const RSQRT_MAGIC: i32 = 0x5F1F_FFF9;
+/// The modified Newton step is `y·(RSQRT_C − (RSQRT_H·d)·y²)`.
+pub const RSQRT_H: f32 = 0.703_952_25;
+/// See [`RSQRT_H`]: `0.703952253 · 2.38924456`.
+pub const RSQRT_C: f32 = 1.681_914_1;
 
-/// `1/√d` for `d ≥ 1` from the bit-level guess and two Newton steps, using only IEEE-exact
-/// operations in a fixed order so every SIMD kernel reproduces it bit for bit (hardware
-/// `rsqrtps` differs between CPU vendors). Relative error below 5·10⁻⁶.
+/// `1/√d` for `d ≥ 1` from the bit-level guess and one modified Newton step, using only
+/// IEEE-exact operations in a fixed order so every SIMD kernel reproduces it bit for bit
+/// (hardware `rsqrtps` differs between CPU vendors). Relative error below 6.6·10⁻⁴, i.e. at most
+/// 0.085 of a CNS byte step. (A second step would make the bytes correctly rounded in all but
+/// rare ties, at 4 more float operations per 8 pixels: 13 % of the AVX2 kernel's time.)
 #[inline]
 pub fn rsqrt(d: f32) -> f32 {
-    let h = 0.5 * d;
-    let mut y = f32::from_bits((RSQRT_MAGIC - ((d.to_bits() >> 1) as i32)) as u32);
-    y = y * (1.5 - h * (y * y));
-    y = y * (1.5 - h * (y * y));
-    y
+    let h = RSQRT_H * d;
+    let y = f32::from_bits((RSQRT_MAGIC - ((d.to_bits() >> 1) as i32)) as u32);
+    y * (RSQRT_C - h * (y * y))
 }
 
-/// The quantised CNS byte of a Sobel value: `⌊S·k + 128.5⌋` clamped to 0..=255, which is
-/// `round(128·c) + 128` (ties up).
+/// The quantised CNS byte of a Sobel value: `⌊S·k + 128.5⌋` (truncated toward zero, as
+/// `cvttps2dq`) clamped to 0..=255 (as the saturating packs), which is `round(128·c) + 128`
+/// (ties up).
 #[inline]
 pub fn quantize(s: i32, k: f32) -> u8 {
     let v = (s as f32) * k + 128.5;
-    v.max(0.0).min(255.0) as u8
+    (v as i32).clamp(0, 255) as u8
 }
 
 /// The CNS of one pixel from its vertical-pass sums: `sx`, `sy` (Sobel), `mx = M∗X`,
@@ -94,7 +101,7 @@ mod tests {
         while d < 3.0e8 {
             let want = 1.0 / libm::sqrt(d as f64);
             let got = rsqrt(d) as f64;
-            assert!(((got - want) / want).abs() < 5e-6, "d={d}: {got} vs {want}");
+            assert!(((got - want) / want).abs() < 6.6e-4, "d={d}: {got} vs {want}");
             d *= 1.37;
         }
     }

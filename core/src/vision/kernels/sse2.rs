@@ -7,7 +7,7 @@ use core::arch::x86::*;
 #[cfg(target_arch = "x86_64")]
 use core::arch::x86_64::*;
 
-use super::scalar::{K_SCALE, RSQRT_MAGIC};
+use super::scalar::{K_SCALE, RSQRT_C, RSQRT_H, RSQRT_MAGIC};
 use super::{has_sse2, scalar, HRow, PreparedPoint, POINTS_PER_U16_GROUP};
 
 /// Horizontal pass (see [`super::hpass`]; the dispatcher checked the bounds).
@@ -68,36 +68,33 @@ pub(super) fn vpass(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
 /// `1/√d` exactly as [`scalar::rsqrt`], 4 lanes.
 #[target_feature(enable = "sse2")]
 fn rsqrt4(d: __m128) -> __m128 {
-    let h = _mm_mul_ps(_mm_set1_ps(0.5), d);
+    let h = _mm_mul_ps(_mm_set1_ps(RSQRT_H), d);
     let guess = _mm_sub_epi32(
         _mm_set1_epi32(RSQRT_MAGIC),
         _mm_srli_epi32(_mm_castps_si128(d), 1),
     );
-    let mut y = _mm_castsi128_ps(guess);
-    let c15 = _mm_set1_ps(1.5);
-    y = _mm_mul_ps(y, _mm_sub_ps(c15, _mm_mul_ps(h, _mm_mul_ps(y, y))));
-    y = _mm_mul_ps(y, _mm_sub_ps(c15, _mm_mul_ps(h, _mm_mul_ps(y, y))));
-    y
+    let y = _mm_castsi128_ps(guess);
+    _mm_mul_ps(y, _mm_sub_ps(_mm_set1_ps(RSQRT_C), _mm_mul_ps(h, _mm_mul_ps(y, y))))
 }
 
-/// [`scalar::quantize`] of 4 sign-extended Sobel values.
+/// [`scalar::quantize`] of 4 sign-extended Sobel values, before the clamp (which the
+/// saturating packs do).
 #[target_feature(enable = "sse2")]
 fn quantize4(s: __m128i, k: __m128) -> __m128i {
     let v = _mm_add_ps(_mm_mul_ps(_mm_cvtepi32_ps(s), k), _mm_set1_ps(128.5));
-    let v = _mm_min_ps(_mm_max_ps(v, _mm_setzero_ps()), _mm_set1_ps(255.0));
     _mm_cvttps_epi32(v)
 }
 
-/// 4 pixels: the interleaved CNS bytes `x | y << 16` in 32-bit lanes.
+/// 4 pixels: the unclamped x and y values in 32-bit lanes.
 #[target_feature(enable = "sse2")]
-fn cns4(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m128i, reg: __m128) -> __m128i {
+fn cns4(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m128i, reg: __m128) -> (__m128i, __m128i) {
     let mxsq = _mm_madd_epi16(mx, mx); // (mx, 0)·(mx, 0) = mx²
     let d = _mm_add_ps(
         _mm_cvtepi32_ps(_mm_sub_epi32(_mm_slli_epi32(mx2, 4), mxsq)),
         reg,
     );
     let k = _mm_mul_ps(rsqrt4(d), _mm_set1_ps(K_SCALE));
-    _mm_or_si128(quantize4(sx, k), _mm_slli_epi32(quantize4(sy, k), 16))
+    (quantize4(sx, k), quantize4(sy, k))
 }
 
 /// Sign-extend the low 4 lanes 16 → 32 bits: `(s, s)` pairs shifted right arithmetically by 16.
@@ -148,21 +145,23 @@ unsafe fn vpass_sse2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
                     )
                 }};
             }
-            let w_lo = cns4(
+            let (x_lo, y_lo) = cns4(
                 sext_lo(sx),
                 sext_lo(sy),
                 _mm_unpacklo_epi16(mx, zero),
                 mx2!(0),
                 regv,
             );
-            let w_hi = cns4(
+            let (x_hi, y_hi) = cns4(
                 sext_hi(sx),
                 sext_hi(sy),
                 _mm_unpackhi_epi16(mx, zero),
                 mx2!(4),
                 regv,
             );
-            let bytes = _mm_packus_epi16(w_lo, w_hi);
+            // Saturating packs clamp to 0..=255; unpack interleaves x and y.
+            let (x, y) = (_mm_packs_epi32(x_lo, x_hi), _mm_packs_epi32(y_lo, y_hi));
+            let bytes = _mm_packus_epi16(_mm_unpacklo_epi16(x, y), _mm_unpackhi_epi16(x, y));
             _mm_storeu_si128(out.as_mut_ptr().add(2 * i) as *mut __m128i, bytes);
         }
         i += 8;
