@@ -120,7 +120,10 @@ fn write_png(path: &Path, data: &[u8], w: usize, h: usize, color: png::ColorType
 pub fn cns_picture(cns: &[u8], width: usize, height: usize) -> Rgb {
     let mut data = Vec::with_capacity(width * height * 3);
     for px in cns[..2 * width * height].chunks_exact(2) {
-        let (x, y) = ((px[0] as f32 - 128.0) / 128.0, (px[1] as f32 - 128.0) / 128.0);
+        let (x, y) = (
+            (px[0] as f32 - 128.0) / 128.0,
+            (px[1] as f32 - 128.0) / 128.0,
+        );
         let value = (x * x + y * y).sqrt().min(1.0);
         let hue = y.atan2(x).rem_euclid(std::f32::consts::TAU) / std::f32::consts::TAU * 6.0;
         data.extend_from_slice(&hsv_to_rgb(hue, value));

@@ -13,7 +13,10 @@ use grab_core::image::GrayImage;
 use grab_core::vision::cns::{compute_cns_with, CnsConfig, CnsImage};
 use grab_core::vision::contour::ContourPoint;
 use grab_core::vision::kernels::Kernel;
-use grab_core::vision::response::{response_16x16_with, response_8x8_with};
+use grab_core::vision::response::{
+    response_16x16_prepared_with, response_16x16_with, response_8x8_prepared_with,
+    response_8x8_with, PreparedContour,
+};
 
 use super::{time, Bench};
 
@@ -78,7 +81,10 @@ pub fn register(b: &mut Bench) {
     let config = CnsConfig::default();
     let mut out = vec![0u8; 2 * VGA_W * VGA_H];
 
-    if kernels.iter().any(|k| b.wants(&format!("cns_vga_{}", k.name()))) {
+    if kernels
+        .iter()
+        .any(|k| b.wants(&format!("cns_vga_{}", k.name())))
+    {
         let peer_img =
             imageproc::image::GrayImage::from_raw(VGA_W as u32, VGA_H as u32, img_px.clone())
                 .expect("VGA buffer");
@@ -121,26 +127,48 @@ pub fn register(b: &mut Bench) {
     };
     let cns = CnsImage::new_checked(&cns_bytes, VGA_W, VGA_H).expect("VGA CNS view");
     let contour = cup_contour(CONTOUR_POINTS);
+    let prepared =
+        PreparedContour::<CONTOUR_POINTS>::new(&contour, VGA_W).expect("contour capacity");
     let n = contour.len() as f64;
     for &k in &kernels {
+        // The figure is the prepared contour (the search evaluates each contour at many
+        // origins); the one-shot call, which prepares the points each time, goes in `extra`.
         let name = format!("response_8x8_{}", k.name());
         if b.wants(&name) {
             let t = time(b.budget_ms, || {
+                let _ = black_box(response_8x8_prepared_with(
+                    k,
+                    black_box(&cns),
+                    &prepared,
+                    (0, 0),
+                ));
+            });
+            let once = time(b.budget_ms, || {
                 let _ = black_box(response_8x8_with(k, black_box(&cns), &contour, (0, 0)));
             });
             let best = response_8x8_with(k, &cns, &contour, (0, 0)).expect("contour length");
             b.push(&name, "ns", t.median_ns / n, t.p90_ns / n)
                 .extra("points", contour.len() as u64)
+                .extra("unprepared_ns_per_point", once.median_ns / n)
                 .extra("response_at_true_shift", best[4][4] as f64);
         }
         let name = format!("response_16x16_{}", k.name());
         if b.wants(&name) {
             let t = time(b.budget_ms, || {
+                let _ = black_box(response_16x16_prepared_with(
+                    k,
+                    black_box(&cns),
+                    &prepared,
+                    (0, 0),
+                ));
+            });
+            let once = time(b.budget_ms, || {
                 let _ = black_box(response_16x16_with(k, black_box(&cns), &contour, (0, 0)));
             });
             b.push(&name, "ns", t.median_ns / n / 4.0, t.p90_ns / n / 4.0)
                 .extra("points", contour.len() as u64)
-                .extra("ns_per_point_per_16x16_block", t.median_ns / n);
+                .extra("ns_per_point_per_16x16_block", t.median_ns / n)
+                .extra("unprepared_ns_per_point_per_8x8", once.median_ns / n / 4.0);
         }
     }
 }

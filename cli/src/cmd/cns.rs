@@ -74,3 +74,55 @@ pub fn run(args: &CnsArgs) -> CmdResult {
     println!("{v}");
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::formats::image::write_pgm;
+
+    fn args(dir: &std::path::Path, sigma: f32, kernel: Option<&str>) -> CnsArgs {
+        CnsArgs {
+            image: dir.join("in.pgm"),
+            out: dir.join("out.npy"),
+            sigma,
+            png: Some(dir.join("out.png")),
+            kernel: kernel.map(str::to_string),
+        }
+    }
+
+    #[test]
+    fn writes_the_contract_npy_and_rejects_bad_input() {
+        let dir = std::env::temp_dir().join(format!("grab-cns-{}", std::process::id()));
+        let (w, h) = (13usize, 7usize);
+        let px: Vec<u8> = (0..w * h)
+            .map(|i| if i % w > 6 { 220 } else { 30 })
+            .collect();
+        write_pgm(&dir.join("in.pgm"), &px, w, h).unwrap();
+        run(&args(&dir, 1.0, Some("scalar"))).unwrap();
+        let bytes = std::fs::read(dir.join("out.npy")).unwrap();
+        let hlen = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+        let header = std::str::from_utf8(&bytes[10..10 + hlen]).unwrap();
+        assert!(header.contains("'shape': (7, 13, 2)"), "{header}");
+        let vals: Vec<f32> = bytes[10 + hlen..]
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        assert_eq!(vals.len(), w * h * 2);
+        let at = |x: usize, y: usize, c: usize| vals[(y * w + x) * 2 + c];
+        for x in 0..w {
+            assert_eq!((at(x, 0, 0), at(x, 0, 1), at(x, h - 1, 0)), (0.0, 0.0, 0.0));
+        }
+        // The step between columns 6|7 points right (channel 0 > 0), no vertical part.
+        assert!(at(6, 3, 0) > 0.7 && at(7, 3, 0) > 0.7 && at(6, 3, 1) == 0.0);
+        assert_eq!(at(3, 3, 0), 0.0);
+        assert!(dir.join("out.png").exists());
+
+        assert!(run(&args(&dir, 0.0, None)).is_err());
+        assert!(run(&args(&dir, 1.0, Some("neon"))).is_err());
+        std::fs::write(dir.join("in.pgm"), b"P5\n2 2\n255\n\x00\x00\x00\x00").unwrap();
+        assert!(run(&args(&dir, 1.0, None)).is_err(), "2x2 is under 3x3");
+        std::fs::write(dir.join("in.pgm"), b"not an image").unwrap();
+        assert!(run(&args(&dir, 1.0, None)).is_err());
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}

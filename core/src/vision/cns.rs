@@ -209,8 +209,7 @@ impl<'a> CnsImage<'a> {
 
     /// The dequantised vector `(b − 128) / 128` at `(x, y)`, `None` outside.
     pub fn vector(&self, x: usize, y: usize) -> Option<[f32; 2]> {
-        self.get(x, y)
-            .map(|[a, b]| [dequantize(a), dequantize(b)])
+        self.get(x, y).map(|[a, b]| [dequantize(a), dequantize(b)])
     }
 }
 
@@ -317,7 +316,12 @@ pub fn compute_cns_rects_with(
 }
 
 /// Set the border pixels of a `w × h` image that lie in `[x0, x1) × [y0, y1)` to (128, 128).
-fn write_border(w: usize, h: usize, (x0, x1, y0, y1): (usize, usize, usize, usize), out: &mut [u8]) {
+fn write_border(
+    w: usize,
+    h: usize,
+    (x0, x1, y0, y1): (usize, usize, usize, usize),
+    out: &mut [u8],
+) {
     if x0 >= x1 || y0 >= y1 {
         return;
     }
@@ -399,7 +403,8 @@ mod tests {
     /// Equation (3) in f64, straight from the 3×3 masks.
     fn reference(img: &GrayImage<'_>, x: usize, y: usize, sigma: f64) -> [f64; 2] {
         let p = |dx: isize, dy: isize| {
-            img.get((x as isize + dx) as usize, (y as isize + dy) as usize).unwrap() as f64
+            img.get((x as isize + dx) as usize, (y as isize + dy) as usize)
+                .unwrap() as f64
         };
         let m = [1.0, 2.0, 1.0];
         let (mut sx, mut sy, mut mx, mut mx2) = (0.0, 0.0, 0.0, 0.0);
@@ -413,7 +418,10 @@ mod tests {
             }
         }
         let d = libm::sqrt(16.0 * mx2 - mx * mx + 256.0 * sigma * sigma);
-        [core::f64::consts::SQRT_2 * sx / d, core::f64::consts::SQRT_2 * sy / d]
+        [
+            core::f64::consts::SQRT_2 * sx / d,
+            core::f64::consts::SQRT_2 * sy / d,
+        ]
     }
 
     fn cns_of(kernel: Kernel, img: &GrayImage<'_>, cfg: &CnsConfig) -> [u8; 2 * 80 * 40] {
@@ -468,8 +476,14 @@ mod tests {
         );
         assert!(compute_cns_rect(&img, &cfg, Rect::new(1, 1, 2, 2), &mut out[..10]).is_err());
         // Zero sizes and short strides are stopped by the image view itself.
-        assert_eq!(GrayImage::new_checked(&px, 0, 8, 8), Err(ImageError::ZeroSize));
-        assert_eq!(GrayImage::new_checked(&px, 8, 8, 7), Err(ImageError::StrideTooShort));
+        assert_eq!(
+            GrayImage::new_checked(&px, 0, 8, 8),
+            Err(ImageError::ZeroSize)
+        );
+        assert_eq!(
+            GrayImage::new_checked(&px, 8, 8, 7),
+            Err(ImageError::StrideTooShort)
+        );
         assert!(CnsImage::new_checked(&out, 9, 8).is_err());
         assert!(CnsImage::new_checked(&out, usize::MAX, 3).is_err());
         for bad in [0.0, -1.0, 1e-3, 300.0, f32::INFINITY, f32::NAN] {
@@ -551,8 +565,15 @@ mod tests {
                         diff = core::f64::consts::TAU - diff;
                     }
                     let len = libm::sqrt(v[0] * v[0] + v[1] * v[1]);
-                    assert!(diff < 6f64.to_radians(), "{deg}°: at ({x},{y}) angle {}", ang.to_degrees());
-                    assert!((0.6..=1.0).contains(&len), "{deg}°: at ({x},{y}) |cns| = {len}");
+                    assert!(
+                        diff < 6f64.to_radians(),
+                        "{deg}°: at ({x},{y}) angle {}",
+                        ang.to_degrees()
+                    );
+                    assert!(
+                        (0.6..=1.0).contains(&len),
+                        "{deg}°: at ({x},{y}) |cns| = {len}"
+                    );
                     checked += 1;
                 }
             }
@@ -581,7 +602,11 @@ mod tests {
                         let r = reference(&img.view(), x, y, 1.0);
                         for c in 0..2 {
                             let q = out[2 * (y * w + x) + c] as f64 - 128.0;
-                            assert!((q - 128.0 * r[c]).abs() <= 1.0, "({x},{y}) {q} vs {}", 128.0 * r[c]);
+                            assert!(
+                                (q - 128.0 * r[c]).abs() <= 1.0,
+                                "({x},{y}) {q} vs {}",
+                                128.0 * r[c]
+                            );
                         }
                     }
                 }

@@ -63,6 +63,13 @@ pub enum ResponseError {
         /// Its length.
         len: usize,
     },
+    /// A [`PreparedContour`] was prepared for a CNS image of another width.
+    WidthMismatch {
+        /// Width it was prepared for.
+        prepared: usize,
+        /// Width of the CNS image.
+        image: usize,
+    },
 }
 
 impl core::fmt::Display for ResponseError {
@@ -71,6 +78,10 @@ impl core::fmt::Display for ResponseError {
             ResponseError::ContourTooLong { len } => write!(
                 f,
                 "contour has {len} points, at most {MAX_CONTOUR_POINTS} are supported"
+            ),
+            ResponseError::WidthMismatch { prepared, image } => write!(
+                f,
+                "contour prepared for CNS width {prepared}, image is {image} wide"
             ),
         }
     }
@@ -134,10 +145,10 @@ fn add_sums<const B: usize>(
         let pts = &prepared[..n];
         if B == 8 {
             let s: &mut [u32; 64] = (&mut sums[..64]).try_into().expect("B = 8 has 64 sums");
-            accumulate_8x8(kernel, data, stride, pts, s);
+            accumulate_8x8(kernel, data, stride, pts, 0, s);
         } else {
             let s: &mut [u32; 256] = (&mut sums[..256]).try_into().expect("B = 16 has 256 sums");
-            accumulate_16x16(kernel, data, stride, pts, s);
+            accumulate_16x16(kernel, data, stride, pts, 0, s);
         }
     }
     Ok(())
@@ -153,7 +164,13 @@ fn mean(sum: u32, points: usize) -> f32 {
 }
 
 fn block<const B: usize>(sums: &[u32], points: usize) -> [[f32; B]; B] {
-    core::array::from_fn(|dy| core::array::from_fn(|dx| mean(sums[dy * B + dx], points)))
+    let mut out = [[0.0; B]; B];
+    for (dy, row) in out.iter_mut().enumerate() {
+        for (dx, v) in row.iter_mut().enumerate() {
+            *v = mean(sums[dy * B + dx], points);
+        }
+    }
+    out
 }
 
 /// The 8×8 block of responses of `contour` on `cns`, shifted by `origin + (dx, dy)` for
@@ -276,6 +293,162 @@ pub fn stereo_response_16x16_with(
     Ok(block::<16>(&sums, left.contour.len() + right.contour.len()))
 }
 
+/// A contour prepared once for many block evaluations on CNS images of one width (the global
+/// search evaluates each contour at dozens of block origins): normals clamped and packed,
+/// positions turned into byte offsets relative to the contour's bounding box. Where the whole
+/// box plus the block lies inside the image — almost always — an evaluation is a single kernel
+/// call; otherwise it falls back to the point-by-point path (same values).
+///
+/// ```
+/// use grab_core::vision::cns::CnsImage;
+/// use grab_core::vision::contour::ContourPoint;
+/// use grab_core::vision::response::{response_8x8, response_8x8_prepared, PreparedContour};
+/// let buf: [u8; 2 * 32 * 32] = core::array::from_fn(|i| (i * 7 % 256) as u8);
+/// let cns = CnsImage::new_checked(&buf, 32, 32).unwrap();
+/// let c: [ContourPoint; 5] = core::array::from_fn(|i| ContourPoint::new(3 + i as i16, 9, 0.6, 0.8));
+/// let p = PreparedContour::<16>::new(&c, 32).unwrap();
+/// for origin in [(0, 0), (10, 4), (-5, 30)] {
+///     assert_eq!(response_8x8_prepared(&cns, &p, origin), response_8x8(&cns, &c, origin));
+/// }
+/// ```
+#[derive(Clone, Debug)]
+pub struct PreparedContour<const N: usize> {
+    points: heapless::Vec<ContourPoint, N>,
+    prepared: heapless::Vec<PreparedPoint, N>,
+    width: usize,
+    min: (i64, i64),
+    max: (i64, i64),
+}
+
+impl<const N: usize> PreparedContour<N> {
+    /// Prepare `contour` for CNS images `cns_width` pixels wide. Errors if it has more than
+    /// `N` (or [`MAX_CONTOUR_POINTS`]) points.
+    pub fn new(contour: &[ContourPoint], cns_width: usize) -> Result<Self, ResponseError> {
+        if contour.len() > N.min(MAX_CONTOUR_POINTS) {
+            return Err(ResponseError::ContourTooLong { len: contour.len() });
+        }
+        let (mut min, mut max) = ((i64::MAX, i64::MAX), (i64::MIN, i64::MIN));
+        for p in contour {
+            let (x, y) = (p.x as i64, p.y as i64);
+            min = (min.0.min(x), min.1.min(y));
+            max = (max.0.max(x), max.1.max(y));
+        }
+        let stride = cns_width.wrapping_mul(2);
+        let mut points = heapless::Vec::new();
+        let mut prepared = heapless::Vec::new();
+        for p in contour {
+            // Within the box: at most 65535 rows below its top and 2·65535 bytes right of its
+            // left edge, so the offset fits as long as the image itself fits in memory; it is
+            // only used once the whole box is known to lie inside the image.
+            let off = ((p.y as i64 - min.1) as usize)
+                .wrapping_mul(stride)
+                .wrapping_add(2 * (p.x as i64 - min.0) as usize);
+            // Capacity N ≥ len was checked above.
+            let _ = points.push(*p);
+            let _ = prepared.push(PreparedPoint::new(off, p.nx, p.ny));
+        }
+        Ok(PreparedContour {
+            points,
+            prepared,
+            width: cns_width,
+            min,
+            max,
+        })
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether there are no points.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The contour as given.
+    pub fn points(&self) -> &[ContourPoint] {
+        &self.points
+    }
+
+    /// Add the terms for the `B × B` shifts from `origin`.
+    fn add_sums<const B: usize>(
+        &self,
+        kernel: Kernel,
+        cns: &CnsImage<'_>,
+        origin: (i32, i32),
+        sums: &mut [u32],
+    ) -> Result<(), ResponseError> {
+        if cns.width() != self.width {
+            return Err(ResponseError::WidthMismatch {
+                prepared: self.width,
+                image: cns.width(),
+            });
+        }
+        if self.is_empty() {
+            return Ok(());
+        }
+        let (w, h, bb) = (cns.width() as i64, cns.height() as i64, B as i64);
+        let (x0, y0) = (self.min.0 + origin.0 as i64, self.min.1 + origin.1 as i64);
+        let (x1, y1) = (self.max.0 + origin.0 as i64, self.max.1 + origin.1 as i64);
+        if x0 < 0 || y0 < 0 || x1 + bb > w || y1 + bb > h {
+            return add_sums::<B>(kernel, cns, &self.points, origin, sums);
+        }
+        let base = y0 as usize * cns.stride() + 2 * x0 as usize;
+        let (data, stride) = (cns.data(), cns.stride());
+        if B == 8 {
+            let s: &mut [u32; 64] = (&mut sums[..64]).try_into().expect("B = 8 has 64 sums");
+            accumulate_8x8(kernel, data, stride, &self.prepared, base, s);
+        } else {
+            let s: &mut [u32; 256] = (&mut sums[..256]).try_into().expect("B = 16 has 256 sums");
+            accumulate_16x16(kernel, data, stride, &self.prepared, base, s);
+        }
+        Ok(())
+    }
+}
+
+/// [`response_8x8`] of a [`PreparedContour`] (same values), with the fastest kernel.
+pub fn response_8x8_prepared<const N: usize>(
+    cns: &CnsImage<'_>,
+    contour: &PreparedContour<N>,
+    origin: (i32, i32),
+) -> Result<[[f32; 8]; 8], ResponseError> {
+    response_8x8_prepared_with(Kernel::best(), cns, contour, origin)
+}
+
+/// [`response_8x8_prepared`] with an explicit kernel.
+pub fn response_8x8_prepared_with<const N: usize>(
+    kernel: Kernel,
+    cns: &CnsImage<'_>,
+    contour: &PreparedContour<N>,
+    origin: (i32, i32),
+) -> Result<[[f32; 8]; 8], ResponseError> {
+    let mut sums = [0u32; 64];
+    contour.add_sums::<8>(kernel, cns, origin, &mut sums)?;
+    Ok(block::<8>(&sums, contour.len()))
+}
+
+/// [`response_16x16`] of a [`PreparedContour`] (same values), with the fastest kernel.
+pub fn response_16x16_prepared<const N: usize>(
+    cns: &CnsImage<'_>,
+    contour: &PreparedContour<N>,
+    origin: (i32, i32),
+) -> Result<[[f32; 16]; 16], ResponseError> {
+    response_16x16_prepared_with(Kernel::best(), cns, contour, origin)
+}
+
+/// [`response_16x16_prepared`] with an explicit kernel.
+pub fn response_16x16_prepared_with<const N: usize>(
+    kernel: Kernel,
+    cns: &CnsImage<'_>,
+    contour: &PreparedContour<N>,
+    origin: (i32, i32),
+) -> Result<[[f32; 16]; 16], ResponseError> {
+    let mut sums = [0u32; 256];
+    contour.add_sums::<16>(kernel, cns, origin, &mut sums)?;
+    Ok(block::<16>(&sums, contour.len()))
+}
+
 // Keep the documented relation between the normal scale and the kernels' clamp honest.
 const _: () = assert!(NORMAL_SCALE == 64);
 
@@ -316,14 +489,29 @@ mod tests {
     fn all_kernels_agree(cns: &CnsImage<'_>, contour: &[ContourPoint], origin: (i32, i32)) {
         let want8 = response_8x8_with(Kernel::Scalar, cns, contour, origin).unwrap();
         let want16 = response_16x16_with(Kernel::Scalar, cns, contour, origin).unwrap();
+        let prepared = PreparedContour::<128>::new(contour, cns.width()).unwrap();
         for k in Kernel::available() {
-            assert_eq!(response_8x8_with(k, cns, contour, origin).unwrap(), want8, "{k:?}");
-            assert_eq!(response_16x16_with(k, cns, contour, origin).unwrap(), want16, "{k:?}");
+            assert_eq!(
+                response_8x8_with(k, cns, contour, origin).unwrap(),
+                want8,
+                "{k:?}"
+            );
+            assert_eq!(
+                response_16x16_with(k, cns, contour, origin).unwrap(),
+                want16,
+                "{k:?}"
+            );
+            let p8 = response_8x8_prepared_with(k, cns, &prepared, origin).unwrap();
+            let p16 = response_16x16_prepared_with(k, cns, &prepared, origin).unwrap();
+            assert_eq!((p8, p16), (want8, want16), "{k:?} prepared");
         }
         // The 8×8 block is the top-left of the 16×16 one, and both match the single shifts.
         for dy in 0..16 {
             for dx in 0..16 {
-                let (Some(sx), Some(sy)) = (origin.0.checked_add(dx as i32), origin.1.checked_add(dy as i32)) else {
+                let (Some(sx), Some(sy)) = (
+                    origin.0.checked_add(dx as i32),
+                    origin.1.checked_add(dy as i32),
+                ) else {
                     continue;
                 };
                 assert_eq!(response_at(cns, contour, (sx, sy)).unwrap(), want16[dy][dx]);
@@ -341,7 +529,14 @@ mod tests {
         for fill in [0u8, 255] {
             let buf = [fill; 2 * W * H];
             let cns = cns_from(&buf);
-            for (nx, ny) in [(45i8, 45i8), (64, 64), (-64, -64), (127, 127), (-128, -128), (64, -64)] {
+            for (nx, ny) in [
+                (45i8, 45i8),
+                (64, 64),
+                (-64, -64),
+                (127, 127),
+                (-128, -128),
+                (64, -64),
+            ] {
                 for len in 1..=9 {
                     let contour: [ContourPoint; 9] = core::array::from_fn(|i| ContourPoint {
                         x: 3 + i as i16,
@@ -358,7 +553,11 @@ mod tests {
                     let want = (((dot * dot) as i64 + 16384) >> 15) as f64 / 2048.0;
                     for row in r {
                         for x in row {
-                            assert_eq!(x as f64, want.min(1.0), "fill {fill} n ({nx},{ny}) len {len}");
+                            assert_eq!(
+                                x as f64,
+                                want.min(1.0),
+                                "fill {fill} n ({nx},{ny}) len {len}"
+                            );
                         }
                     }
                 }
@@ -388,9 +587,8 @@ mod tests {
             }
         }
         // A normal at 60° to the gradient sees cos² 60° = 1/4 of it.
-        let tilted: [ContourPoint; 12] = core::array::from_fn(|i| {
-            ContourPoint::new(5, 3 + i as i16, 0.5, 0.75f32.sqrt())
-        });
+        let tilted: [ContourPoint; 12] =
+            core::array::from_fn(|i| ContourPoint::new(5, 3 + i as i16, 0.5, 0.75f32.sqrt()));
         let r = response_8x8(&cns, &tilted, (0, 0)).unwrap();
         assert!((r[0][5] - c * c / 4.0).abs() < 3e-3, "{}", r[0][5]);
     }
@@ -399,7 +597,10 @@ mod tests {
     fn points_outside_count_as_zero() {
         let buf = [255u8; 2 * W * H];
         let cns = cns_from(&buf);
-        let contour = [ContourPoint::new(0, 0, 1.0, 0.0), ContourPoint::new(W as i16 - 1, 0, 1.0, 0.0)];
+        let contour = [
+            ContourPoint::new(0, 0, 1.0, 0.0),
+            ContourPoint::new(W as i16 - 1, 0, 1.0, 0.0),
+        ];
         let r = response_8x8(&cns, &contour, (-4, 0)).unwrap();
         let one = response_term(255, 255, 64, 0) as f32 / 2048.0;
         // Shift dx moves the first point to x = dx − 4 (inside from dx = 4 on) and the second to
@@ -419,14 +620,32 @@ mod tests {
     fn empty_and_too_long_contours() {
         let buf = [200u8; 2 * W * H];
         let cns = cns_from(&buf);
-        assert!(response_8x8(&cns, &[], (0, 0)).unwrap().iter().flatten().all(|&v| v == 0.0));
+        assert!(response_8x8(&cns, &[], (0, 0))
+            .unwrap()
+            .iter()
+            .flatten()
+            .all(|&v| v == 0.0));
         assert_eq!(response_at(&cns, &[], (0, 0)), Ok(0.0));
-        static LONG: [ContourPoint; MAX_CONTOUR_POINTS + 1] = [ContourPoint { x: 0, y: 0, nx: 0, ny: 0 }; MAX_CONTOUR_POINTS + 1];
-        let err = Err(ResponseError::ContourTooLong { len: MAX_CONTOUR_POINTS + 1 });
-        assert_eq!(response_8x8(&cns, &LONG, (0, 0)), err.map(|_: ()| [[0.0; 8]; 8]));
+        static LONG: [ContourPoint; MAX_CONTOUR_POINTS + 1] = [ContourPoint {
+            x: 0,
+            y: 0,
+            nx: 0,
+            ny: 0,
+        }; MAX_CONTOUR_POINTS + 1];
+        let err = Err(ResponseError::ContourTooLong {
+            len: MAX_CONTOUR_POINTS + 1,
+        });
+        assert_eq!(
+            response_8x8(&cns, &LONG, (0, 0)),
+            err.map(|_: ()| [[0.0; 8]; 8])
+        );
         assert!(response_16x16(&cns, &LONG, (0, 0)).is_err());
         assert!(response_at(&cns, &LONG, (0, 0)).is_err());
-        let v = View { cns: &cns, contour: &LONG, origin: (0, 0) };
+        let v = View {
+            cns: &cns,
+            contour: &LONG,
+            origin: (0, 0),
+        };
         assert!(stereo_response_8x8(v, v).is_err());
         // The longest accepted contour at the largest term stays exact (no 32-bit overflow).
         let full = [0u8; 2 * W * H];
@@ -437,14 +656,48 @@ mod tests {
     }
 
     #[test]
+    fn prepared_contours_reject_bad_sizes_and_widths() {
+        let buf = [200u8; 2 * W * H];
+        let cns = cns_from(&buf);
+        let c = [ContourPoint::new(1, 1, 1.0, 0.0); 5];
+        assert_eq!(
+            PreparedContour::<4>::new(&c, W).map(|_| ()),
+            Err(ResponseError::ContourTooLong { len: 5 })
+        );
+        let p = PreparedContour::<8>::new(&c, W + 1).unwrap();
+        assert_eq!(
+            response_8x8_prepared(&cns, &p, (0, 0)),
+            Err(ResponseError::WidthMismatch {
+                prepared: W + 1,
+                image: W
+            })
+        );
+        let empty = PreparedContour::<8>::new(&[], W).unwrap();
+        assert!(empty.is_empty());
+        assert_eq!(
+            response_16x16_prepared(&cns, &empty, (0, 0)),
+            Ok([[0.0; 16]; 16])
+        );
+    }
+
+    #[test]
     fn stereo_is_point_weighted() {
         let a = [255u8; 2 * W * H];
         let b = [128u8; 2 * W * H];
         let (ca, cb) = (cns_from(&a), cns_from(&b));
-        let c3: [ContourPoint; 3] = core::array::from_fn(|i| ContourPoint::new(5 + i as i16, 5, 1.0, 0.0));
+        let c3: [ContourPoint; 3] =
+            core::array::from_fn(|i| ContourPoint::new(5 + i as i16, 5, 1.0, 0.0));
         let c1 = [ContourPoint::new(5, 5, 1.0, 0.0)];
-        let l = View { cns: &ca, contour: &c3, origin: (0, 0) };
-        let r = View { cns: &cb, contour: &c1, origin: (1, 1) };
+        let l = View {
+            cns: &ca,
+            contour: &c3,
+            origin: (0, 0),
+        };
+        let r = View {
+            cns: &cb,
+            contour: &c1,
+            origin: (1, 1),
+        };
         let one = response_term(255, 255, 64, 0) as f32 / 2048.0;
         for k in Kernel::available() {
             let s = stereo_response_8x8_with(k, l, r).unwrap();

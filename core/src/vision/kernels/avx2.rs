@@ -85,7 +85,10 @@ fn rsqrt8(d: __m256) -> __m256 {
     let y = _mm256_castsi256_ps(guess);
     _mm256_mul_ps(
         y,
-        _mm256_sub_ps(_mm256_set1_ps(RSQRT_C), _mm256_mul_ps(h, _mm256_mul_ps(y, y))),
+        _mm256_sub_ps(
+            _mm256_set1_ps(RSQRT_C),
+            _mm256_mul_ps(h, _mm256_mul_ps(y, y)),
+        ),
     )
 }
 
@@ -181,12 +184,18 @@ unsafe fn vpass_avx2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
 }
 
 /// Add the 8×8 response terms (see [`super::accumulate_8x8`]; bounds checked there).
-pub(super) fn accumulate_8x8(data: &[u8], stride: usize, pts: &[PreparedPoint], sums: &mut [u32; 64]) {
+pub(super) fn accumulate_8x8(
+    data: &[u8],
+    stride: usize,
+    pts: &[PreparedPoint],
+    base: usize,
+    sums: &mut [u32; 64],
+) {
     if !has_avx2() {
-        return scalar::accumulate::<8>(data, stride, pts, sums);
+        return scalar::accumulate::<8>(data, stride, pts, base, sums);
     }
     // SAFETY: AVX2 is available; the dispatcher checked every point's 8×8 block is in `data`.
-    unsafe { accumulate_8x8_avx2(data, stride, pts, sums) }
+    unsafe { accumulate_8x8_avx2(data, stride, pts, base, sums) }
 }
 
 /// Add the 16×16 response terms (see [`super::accumulate_16x16`]; bounds checked there).
@@ -194,13 +203,14 @@ pub(super) fn accumulate_16x16(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    base: usize,
     sums: &mut [u32; 256],
 ) {
     if !has_avx2() {
-        return scalar::accumulate::<16>(data, stride, pts, sums);
+        return scalar::accumulate::<16>(data, stride, pts, base, sums);
     }
     // SAFETY: AVX2 is available; the dispatcher checked every point's 16×16 block is in `data`.
-    unsafe { accumulate_16x16_avx2(data, stride, pts, sums) }
+    unsafe { accumulate_16x16_avx2(data, stride, pts, base, sums) }
 }
 
 /// `(n·cns)²` terms of 16 shifts from 32 CNS bytes.
@@ -224,7 +234,13 @@ fn add_lanes(v: __m256i, sums: &mut [u32], lo_at: usize, hi_at: usize) {
 }
 
 #[target_feature(enable = "avx2")]
-unsafe fn accumulate_8x8_avx2(data: &[u8], stride: usize, pts: &[PreparedPoint], sums: &mut [u32]) {
+unsafe fn accumulate_8x8_avx2(
+    data: &[u8],
+    stride: usize,
+    pts: &[PreparedPoint],
+    base: usize,
+    sums: &mut [u32],
+) {
     let zero = _mm256_setzero_si256();
     // Register r holds rows 2r (low lane) and 2r+1 (high lane), 8 shifts each.
     let mut wide = [[zero; 2]; 4];
@@ -235,9 +251,9 @@ unsafe fn accumulate_8x8_avx2(data: &[u8], stride: usize, pts: &[PreparedPoint],
             let corr = _mm256_set1_epi16(p.correction);
             for (r, a) in acc.iter_mut().enumerate() {
                 // SAFETY: the 8×8 block of `p` lies in `data` (caller): rows 2r and 2r+1
-                // (< 8) have 16 readable bytes at `offset + row·stride`.
+                // (< 8) have 16 readable bytes at `base + offset + row·stride`.
                 let bytes = unsafe {
-                    let row = data.as_ptr().add(p.offset + 2 * r * stride);
+                    let row = data.as_ptr().add(base + p.offset + 2 * r * stride);
                     _mm256_loadu2_m128i(row.add(stride) as *const __m128i, row as *const __m128i)
                 };
                 *a = _mm256_add_epi16(*a, terms16(bytes, normal, corr));
@@ -261,6 +277,7 @@ unsafe fn accumulate_16x16_avx2(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    base: usize,
     sums: &mut [u32],
 ) {
     let zero = _mm256_setzero_si256();
@@ -272,9 +289,11 @@ unsafe fn accumulate_16x16_avx2(
             let corr = _mm256_set1_epi16(p.correction);
             for (dy, a) in acc.iter_mut().enumerate() {
                 // SAFETY: the 16×16 block of `p` lies in `data` (caller): row dy (< 16) has 32
-                // readable bytes at `offset + dy·stride`.
+                // readable bytes at `base + offset + dy·stride`.
                 let bytes = unsafe {
-                    _mm256_loadu_si256(data.as_ptr().add(p.offset + dy * stride) as *const __m256i)
+                    _mm256_loadu_si256(
+                        data.as_ptr().add(base + p.offset + dy * stride) as *const __m256i
+                    )
                 };
                 *a = _mm256_add_epi16(*a, terms16(bytes, normal, corr));
             }

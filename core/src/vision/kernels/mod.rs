@@ -228,7 +228,10 @@ impl PreparedPoint {
 
     /// The clamped normal.
     pub fn nx_ny(&self) -> (i32, i32) {
-        (self.normal as u8 as i8 as i32, (self.normal >> 8) as u8 as i8 as i32)
+        (
+            self.normal as u8 as i8 as i32,
+            (self.normal >> 8) as u8 as i8 as i32,
+        )
     }
 }
 
@@ -270,56 +273,79 @@ pub fn vpass(kernel: Kernel, rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8
     }
 }
 
-/// Check that every prepared point's `b × b` block (rows `stride` bytes apart, `2·b` bytes each)
-/// lies inside `data`. The SIMD kernels rely on it.
-fn blocks_in_bounds(data: &[u8], stride: usize, pts: &[PreparedPoint], b: usize) -> bool {
-    let span = (b - 1) * stride + 2 * b;
-    pts.iter()
-        .all(|p| p.offset.checked_add(span).is_some_and(|end| end <= data.len()))
+/// Check that every prepared point's `b × b` block (at `base + offset`, rows `stride` bytes
+/// apart, `2·b` bytes each) lies inside `data`. The SIMD kernels rely on it.
+fn blocks_in_bounds(
+    data: &[u8],
+    stride: usize,
+    pts: &[PreparedPoint],
+    base: usize,
+    b: usize,
+) -> bool {
+    let Some(span) = stride.checked_mul(b - 1).and_then(|s| s.checked_add(2 * b)) else {
+        return pts.is_empty();
+    };
+    // The largest offset decides (one pass, no early exit: it vectorises).
+    let max = pts.iter().fold(0usize, |m, p| m.max(p.offset));
+    pts.is_empty()
+        || base
+            .checked_add(max)
+            .and_then(|o| o.checked_add(span))
+            .is_some_and(|end| end <= data.len())
 }
 
-/// Add the response terms of `pts` for the 8×8 shifts to `sums[dy·8 + dx]`.
-/// Every point's block must lie inside `data` (checked; panics otherwise — a caller bug).
+/// Add the response terms of `pts` for the 8×8 shifts to `sums[dy·8 + dx]`; point `p`'s
+/// shift (0, 0) is at byte `base + p.offset` of `data`. Every point's block must lie inside
+/// `data` (checked; panics otherwise — a caller bug).
 pub fn accumulate_8x8(
     kernel: Kernel,
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    base: usize,
     sums: &mut [u32; 64],
 ) {
-    assert!(blocks_in_bounds(data, stride, pts, 8), "accumulate_8x8 bounds");
+    assert!(
+        blocks_in_bounds(data, stride, pts, base, 8),
+        "accumulate_8x8 bounds"
+    );
     match kernel.or_scalar() {
-        Kernel::Scalar => scalar::accumulate::<8>(data, stride, pts, sums),
+        Kernel::Scalar => scalar::accumulate::<8>(data, stride, pts, base, sums),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Sse2 => sse2::accumulate_8x8(data, stride, pts, sums),
+        Kernel::Sse2 => sse2::accumulate_8x8(data, stride, pts, base, sums),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Ssse3 => ssse3::accumulate_8x8(data, stride, pts, sums),
+        Kernel::Ssse3 => ssse3::accumulate_8x8(data, stride, pts, base, sums),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Avx2 => avx2::accumulate_8x8(data, stride, pts, sums),
+        Kernel::Avx2 => avx2::accumulate_8x8(data, stride, pts, base, sums),
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
-        _ => scalar::accumulate::<8>(data, stride, pts, sums),
+        _ => scalar::accumulate::<8>(data, stride, pts, base, sums),
     }
 }
 
-/// Add the response terms of `pts` for the 16×16 shifts to `sums[dy·16 + dx]`.
-/// Every point's block must lie inside `data` (checked; panics otherwise — a caller bug).
+/// Add the response terms of `pts` for the 16×16 shifts to `sums[dy·16 + dx]`; point `p`'s
+/// shift (0, 0) is at byte `base + p.offset` of `data`. Every point's block must lie inside
+/// `data` (checked; panics otherwise — a caller bug).
 pub fn accumulate_16x16(
     kernel: Kernel,
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    base: usize,
     sums: &mut [u32; 256],
 ) {
-    assert!(blocks_in_bounds(data, stride, pts, 16), "accumulate_16x16 bounds");
+    assert!(
+        blocks_in_bounds(data, stride, pts, base, 16),
+        "accumulate_16x16 bounds"
+    );
     match kernel.or_scalar() {
-        Kernel::Scalar => scalar::accumulate::<16>(data, stride, pts, sums),
+        Kernel::Scalar => scalar::accumulate::<16>(data, stride, pts, base, sums),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Sse2 => sse2::accumulate_16x16(data, stride, pts, sums),
+        Kernel::Sse2 => sse2::accumulate_16x16(data, stride, pts, base, sums),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Ssse3 => ssse3::accumulate_16x16(data, stride, pts, sums),
+        Kernel::Ssse3 => ssse3::accumulate_16x16(data, stride, pts, base, sums),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Avx2 => avx2::accumulate_16x16(data, stride, pts, sums),
+        Kernel::Avx2 => avx2::accumulate_16x16(data, stride, pts, base, sums),
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
-        _ => scalar::accumulate::<16>(data, stride, pts, sums),
+        _ => scalar::accumulate::<16>(data, stride, pts, base, sums),
     }
 }

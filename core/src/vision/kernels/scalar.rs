@@ -78,12 +78,13 @@ pub fn accumulate<const B: usize>(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    base: usize,
     sums: &mut [u32],
 ) {
     for p in pts {
         let (nx, ny) = p.nx_ny();
         for dy in 0..B {
-            let row = &data[p.offset + dy * stride..][..2 * B];
+            let row = &data[base + p.offset + dy * stride..][..2 * B];
             for dx in 0..B {
                 sums[dy * B + dx] += response_term(row[2 * dx], row[2 * dx + 1], nx, ny);
             }
@@ -101,7 +102,10 @@ mod tests {
         while d < 3.0e8 {
             let want = 1.0 / libm::sqrt(d as f64);
             let got = rsqrt(d) as f64;
-            assert!(((got - want) / want).abs() < 6.6e-4, "d={d}: {got} vs {want}");
+            assert!(
+                ((got - want) / want).abs() < 6.6e-4,
+                "d={d}: {got} vs {want}"
+            );
             d *= 1.37;
         }
     }

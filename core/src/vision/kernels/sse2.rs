@@ -74,7 +74,10 @@ fn rsqrt4(d: __m128) -> __m128 {
         _mm_srli_epi32(_mm_castps_si128(d), 1),
     );
     let y = _mm_castsi128_ps(guess);
-    _mm_mul_ps(y, _mm_sub_ps(_mm_set1_ps(RSQRT_C), _mm_mul_ps(h, _mm_mul_ps(y, y))))
+    _mm_mul_ps(
+        y,
+        _mm_sub_ps(_mm_set1_ps(RSQRT_C), _mm_mul_ps(h, _mm_mul_ps(y, y))),
+    )
 }
 
 /// [`scalar::quantize`] of 4 sign-extended Sobel values, before the clamp (which the
@@ -177,7 +180,10 @@ unsafe fn vpass_sse2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
 fn square_round(d: __m128i) -> __m128i {
     let hi = _mm_mulhi_epi16(d, d);
     let lo = _mm_mullo_epi16(d, d);
-    let carry = _mm_srli_epi16(_mm_add_epi16(_mm_srli_epi16(lo, 1), _mm_set1_epi16(1 << 13)), 14);
+    let carry = _mm_srli_epi16(
+        _mm_add_epi16(_mm_srli_epi16(lo, 1), _mm_set1_epi16(1 << 13)),
+        14,
+    );
     _mm_add_epi16(_mm_slli_epi16(hi, 1), carry)
 }
 
@@ -195,12 +201,18 @@ unsafe fn terms8(p: *const u8, normal: __m128i, corr: __m128i) -> __m128i {
 }
 
 /// Add the 8×8 response terms (see [`super::accumulate_8x8`]; bounds checked there).
-pub(super) fn accumulate_8x8(data: &[u8], stride: usize, pts: &[PreparedPoint], sums: &mut [u32; 64]) {
+pub(super) fn accumulate_8x8(
+    data: &[u8],
+    stride: usize,
+    pts: &[PreparedPoint],
+    base: usize,
+    sums: &mut [u32; 64],
+) {
     if !has_sse2() {
-        return scalar::accumulate::<8>(data, stride, pts, sums);
+        return scalar::accumulate::<8>(data, stride, pts, base, sums);
     }
     // SAFETY: SSE2 is available; the dispatcher checked that every point's 8×8 block is in `data`.
-    unsafe { accumulate_sse2::<8>(data, stride, pts, sums) }
+    unsafe { accumulate_sse2::<8>(data, stride, pts, base, sums) }
 }
 
 /// Add the 16×16 response terms (see [`super::accumulate_16x16`]; bounds checked there).
@@ -208,13 +220,14 @@ pub(super) fn accumulate_16x16(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    base: usize,
     sums: &mut [u32; 256],
 ) {
     if !has_sse2() {
-        return scalar::accumulate::<16>(data, stride, pts, sums);
+        return scalar::accumulate::<16>(data, stride, pts, base, sums);
     }
     // SAFETY: SSE2 is available; the dispatcher checked every point's 16×16 block is in `data`.
-    unsafe { accumulate_sse2::<16>(data, stride, pts, sums) }
+    unsafe { accumulate_sse2::<16>(data, stride, pts, base, sums) }
 }
 
 /// Shared by 8×8 and 16×16: `B / 8` vectors of 8 shifts per row, 16-bit accumulators for up to
@@ -224,6 +237,7 @@ unsafe fn accumulate_sse2<const B: usize>(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    base: usize,
     sums: &mut [u32],
 ) {
     let zero = _mm_setzero_si128();
@@ -237,9 +251,13 @@ unsafe fn accumulate_sse2<const B: usize>(
             for dy in 0..B {
                 for v in 0..B / 8 {
                     // SAFETY: the block of `p` lies in `data` (caller), so the 16 bytes at
-                    // `offset + dy·stride + 16v` (v < B/8, dy < B) are readable.
+                    // `base + offset + dy·stride + 16v` (v < B/8, dy < B) are readable.
                     let t = unsafe {
-                        terms8(data.as_ptr().add(p.offset + dy * stride + 16 * v), normal, corr)
+                        terms8(
+                            data.as_ptr().add(base + p.offset + dy * stride + 16 * v),
+                            normal,
+                            corr,
+                        )
                     };
                     acc[dy][v] = _mm_add_epi16(acc[dy][v], t);
                 }
@@ -247,7 +265,8 @@ unsafe fn accumulate_sse2<const B: usize>(
         }
         for dy in 0..B {
             for v in 0..B / 8 {
-                wide[dy][2 * v] = _mm_add_epi32(wide[dy][2 * v], _mm_unpacklo_epi16(acc[dy][v], zero));
+                wide[dy][2 * v] =
+                    _mm_add_epi32(wide[dy][2 * v], _mm_unpacklo_epi16(acc[dy][v], zero));
                 wide[dy][2 * v + 1] =
                     _mm_add_epi32(wide[dy][2 * v + 1], _mm_unpackhi_epi16(acc[dy][v], zero));
             }

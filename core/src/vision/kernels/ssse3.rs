@@ -12,12 +12,18 @@ use core::arch::x86_64::*;
 use super::{has_ssse3, scalar, PreparedPoint, POINTS_PER_U16_GROUP};
 
 /// Add the 8×8 response terms (see [`super::accumulate_8x8`]; bounds checked there).
-pub(super) fn accumulate_8x8(data: &[u8], stride: usize, pts: &[PreparedPoint], sums: &mut [u32; 64]) {
+pub(super) fn accumulate_8x8(
+    data: &[u8],
+    stride: usize,
+    pts: &[PreparedPoint],
+    base: usize,
+    sums: &mut [u32; 64],
+) {
     if !has_ssse3() {
-        return scalar::accumulate::<8>(data, stride, pts, sums);
+        return scalar::accumulate::<8>(data, stride, pts, base, sums);
     }
     // SAFETY: SSSE3 is available; the dispatcher checked every point's 8×8 block is in `data`.
-    unsafe { accumulate_ssse3::<8>(data, stride, pts, sums) }
+    unsafe { accumulate_ssse3::<8>(data, stride, pts, base, sums) }
 }
 
 /// Add the 16×16 response terms (see [`super::accumulate_16x16`]; bounds checked there).
@@ -25,13 +31,14 @@ pub(super) fn accumulate_16x16(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    base: usize,
     sums: &mut [u32; 256],
 ) {
     if !has_ssse3() {
-        return scalar::accumulate::<16>(data, stride, pts, sums);
+        return scalar::accumulate::<16>(data, stride, pts, base, sums);
     }
     // SAFETY: SSSE3 is available; the dispatcher checked every point's 16×16 block is in `data`.
-    unsafe { accumulate_ssse3::<16>(data, stride, pts, sums) }
+    unsafe { accumulate_ssse3::<16>(data, stride, pts, base, sums) }
 }
 
 #[target_feature(enable = "ssse3")]
@@ -39,6 +46,7 @@ unsafe fn accumulate_ssse3<const B: usize>(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    base: usize,
     sums: &mut [u32],
 ) {
     let zero = _mm_setzero_si128();
@@ -51,11 +59,10 @@ unsafe fn accumulate_ssse3<const B: usize>(
             for dy in 0..B {
                 for v in 0..B / 8 {
                     // SAFETY: the block of `p` lies in `data` (caller), so the 16 bytes at
-                    // `offset + dy·stride + 16v` (v < B/8, dy < B) are readable.
+                    // `base + offset + dy·stride + 16v` (v < B/8, dy < B) are readable.
                     let bytes = unsafe {
-                        _mm_loadu_si128(
-                            data.as_ptr().add(p.offset + dy * stride + 16 * v) as *const __m128i
-                        )
+                        _mm_loadu_si128(data.as_ptr().add(base + p.offset + dy * stride + 16 * v)
+                            as *const __m128i)
                     };
                     // |nx|, |ny| ≤ 64: the pair sum stays within ±32640, no saturation.
                     let d = _mm_sub_epi16(_mm_maddubs_epi16(bytes, normal), corr);
@@ -65,7 +72,8 @@ unsafe fn accumulate_ssse3<const B: usize>(
         }
         for dy in 0..B {
             for v in 0..B / 8 {
-                wide[dy][2 * v] = _mm_add_epi32(wide[dy][2 * v], _mm_unpacklo_epi16(acc[dy][v], zero));
+                wide[dy][2 * v] =
+                    _mm_add_epi32(wide[dy][2 * v], _mm_unpacklo_epi16(acc[dy][v], zero));
                 wide[dy][2 * v + 1] =
                     _mm_add_epi32(wide[dy][2 * v + 1], _mm_unpackhi_epi16(acc[dy][v], zero));
             }
