@@ -360,7 +360,7 @@ fn fill_interior(
         let n = (x1 - sx).min(STRIP);
         for r in y0 - 1..=y1 {
             hpass(kernel, img.row(r), sx, n, &mut ring[r % 3]);
-            if r >= y0 + 1 {
+            if r > y0 {
                 let y = r - 1;
                 let rows = [&ring[(r + 1) % 3], &ring[y % 3], &ring[r % 3]];
                 let start = 2 * (y * w + sx);

@@ -349,3 +349,79 @@ pub fn accumulate_16x16(
         _ => scalar::accumulate::<16>(data, stride, pts, base, sums),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_the_best_kernel_is_available() {
+        for k in Kernel::ALL {
+            assert_eq!(Kernel::from_name(k.name()), Some(k));
+            assert!(k.or_scalar().is_available());
+        }
+        assert_eq!(Kernel::from_name("neon"), None);
+        let avail = Kernel::available();
+        assert_eq!(avail[0], Kernel::Scalar);
+        assert!(avail.contains(&Kernel::best()));
+        if cfg!(feature = "scalar") {
+            assert_eq!(Kernel::best(), Kernel::Scalar);
+        } else {
+            assert_eq!(Kernel::best(), *avail.last().unwrap());
+        }
+    }
+
+    /// The compile-time features are honoured, so a CI run with `-C target-feature=+ssse3`
+    /// really exercises that kernel.
+    #[test]
+    fn compile_time_features_make_kernels_available() {
+        let x86 = cfg!(any(target_arch = "x86", target_arch = "x86_64"));
+        if x86 && cfg!(target_feature = "sse2") {
+            assert!(Kernel::Sse2.is_available());
+        }
+        if x86 && cfg!(target_feature = "ssse3") {
+            assert!(Kernel::Ssse3.is_available());
+        }
+        if x86 && cfg!(target_feature = "avx2") {
+            assert!(Kernel::Avx2.is_available());
+        }
+        if !x86 {
+            assert_eq!(Kernel::available().len(), 1);
+        }
+    }
+
+    #[cfg(all(feature = "std", any(target_arch = "x86", target_arch = "x86_64")))]
+    #[test]
+    fn run_time_detection_matches_the_cpu() {
+        assert_eq!(
+            Kernel::Sse2.is_available(),
+            std::is_x86_feature_detected!("sse2")
+        );
+        assert_eq!(
+            Kernel::Ssse3.is_available(),
+            std::is_x86_feature_detected!("ssse3")
+        );
+        assert_eq!(
+            Kernel::Avx2.is_available(),
+            std::is_x86_feature_detected!("avx2")
+        );
+    }
+
+    #[test]
+    fn prepared_points_clamp_normals_and_pack_them() {
+        let p = PreparedPoint::new(10, -128, 127);
+        assert_eq!(p.nx_ny(), (-64, 64));
+        assert_eq!(p.correction, 0);
+        let p = PreparedPoint::new(0, 45, -20);
+        assert_eq!(p.nx_ny(), (45, -20));
+        assert_eq!(p.normal, 45 | ((-20i8 as u8 as u16) << 8));
+        assert_eq!(p.correction, 128 * 25);
+        // The extremes of the term.
+        assert_eq!(response_term(0, 0, 64, 64), 8192);
+        assert_eq!(response_term(128, 128, 64, 64), 0);
+        assert_eq!(
+            response_term(255, 128, 64, 0),
+            ((8128 * 8128 + 16384) >> 15) as u32
+        );
+    }
+}
