@@ -247,8 +247,9 @@ unsafe fn accumulate_8x8_avx2(
     for group in pts.chunks(POINTS_PER_U16_GROUP) {
         let mut acc = [zero; 4];
         for p in group {
-            let normal = _mm256_set1_epi16(p.normal as i16);
-            let corr = _mm256_set1_epi16(p.correction);
+            // 32-bit broadcasts from memory: pure loads, no shuffle port.
+            let normal = _mm256_set1_epi32(p.normal as i32);
+            let corr = _mm256_set1_epi32(p.correction as i32);
             for (r, a) in acc.iter_mut().enumerate() {
                 // SAFETY: the 8×8 block of `p` lies in `data` (caller): rows 2r and 2r+1
                 // (< 8) have 16 readable bytes at `base + offset + row·stride`.
@@ -285,8 +286,9 @@ unsafe fn accumulate_16x16_avx2(
     for group in pts.chunks(POINTS_PER_U16_GROUP) {
         let mut acc = [zero; 16];
         for p in group {
-            let normal = _mm256_set1_epi16(p.normal as i16);
-            let corr = _mm256_set1_epi16(p.correction);
+            // 32-bit broadcasts from memory: pure loads, no shuffle port.
+            let normal = _mm256_set1_epi32(p.normal as i32);
+            let corr = _mm256_set1_epi32(p.correction as i32);
             for (dy, a) in acc.iter_mut().enumerate() {
                 // SAFETY: the 16×16 block of `p` lies in `data` (caller): row dy (< 16) has 32
                 // readable bytes at `base + offset + dy·stride`.

@@ -207,10 +207,12 @@ impl HRow {
 pub struct PreparedPoint {
     /// Byte offset of the point's shift-(0, 0) pixel in the CNS data.
     pub offset: usize,
-    /// `nx` in the low byte, `ny` in the high byte (each in −64..=64).
-    pub normal: u16,
-    /// `128·(nx + ny)`, what `pmaddubsw` adds because the CNS bytes carry +128.
-    pub correction: i16,
+    /// The bytes `nx, ny, nx, ny` (each in −64..=64), little-endian: a 32-bit broadcast from
+    /// memory (a pure load on x86) gives the `pmaddubsw` operand.
+    pub normal: u32,
+    /// `128·(nx + ny)` in both 16-bit halves: what `pmaddubsw` adds because the CNS bytes carry
+    /// +128.
+    pub correction: u32,
 }
 
 impl PreparedPoint {
@@ -221,8 +223,8 @@ impl PreparedPoint {
         let ny = ny.clamp(-64, 64);
         PreparedPoint {
             offset,
-            normal: (nx as u8 as u16) | ((ny as u8 as u16) << 8),
-            correction: 128 * (nx as i16 + ny as i16),
+            normal: u32::from_le_bytes([nx as u8, ny as u8, nx as u8, ny as u8]),
+            correction: ((128 * (nx as i16 + ny as i16)) as u16 as u32) * 0x0001_0001,
         }
     }
 
@@ -412,10 +414,11 @@ mod tests {
         let p = PreparedPoint::new(10, -128, 127);
         assert_eq!(p.nx_ny(), (-64, 64));
         assert_eq!(p.correction, 0);
+        assert_eq!(p.normal.to_le_bytes(), [192, 64, 192, 64]);
         let p = PreparedPoint::new(0, 45, -20);
         assert_eq!(p.nx_ny(), (45, -20));
-        assert_eq!(p.normal, 45 | ((-20i8 as u8 as u16) << 8));
-        assert_eq!(p.correction, 128 * 25);
+        assert_eq!(p.normal.to_le_bytes(), [45, 236, 45, 236]);
+        assert_eq!(p.correction, 3200 * 0x0001_0001);
         // The extremes of the term.
         assert_eq!(response_term(0, 0, 64, 64), 8192);
         assert_eq!(response_term(128, 128, 64, 64), 0);

@@ -247,7 +247,7 @@ unsafe fn accumulate_sse2<const B: usize>(
         for p in group {
             let (nx, ny) = p.nx_ny();
             let normal = _mm_set1_epi32((ny << 16) | (nx & 0xffff));
-            let corr = _mm_set1_epi16(p.correction);
+            let corr = _mm_set1_epi32(p.correction as i32);
             for dy in 0..B {
                 for v in 0..B / 8 {
                     // SAFETY: the block of `p` lies in `data` (caller), so the 16 bytes at

@@ -54,8 +54,8 @@ unsafe fn accumulate_ssse3<const B: usize>(
     for group in pts.chunks(POINTS_PER_U16_GROUP) {
         let mut acc = [[_mm_setzero_si128(); 2]; 16];
         for p in group {
-            let normal = _mm_set1_epi16(p.normal as i16);
-            let corr = _mm_set1_epi16(p.correction);
+            let normal = _mm_set1_epi32(p.normal as i32);
+            let corr = _mm_set1_epi32(p.correction as i32);
             for dy in 0..B {
                 for v in 0..B / 8 {
                     // SAFETY: the block of `p` lies in `data` (caller), so the 16 bytes at
