@@ -14,7 +14,8 @@
 //! Implementation (the paper's section II.D): separable filters in 16 bits — one horizontal
 //! `(1 2 1)` / `(−1 0 1)` pass per row whose `(1 2 1)` result serves both `Sy` and `M∗X`, then a
 //! vertical pass; `X²` needs 32 bits (`M∗X² ≤ 16·255²`). Only the reciprocal square root is in
-//! float, computed by a fixed sequence of IEEE operations so every kernel gives the same bytes.
+//! float (one modified Newton step from a bit-level guess), computed by a fixed sequence of IEEE
+//! operations so every kernel gives the same bytes.
 //! The image is processed in column strips of [`STRIP`](super::kernels::STRIP) pixels with three
 //! rows of intermediates on the stack: no allocation, no scratch buffer from the caller.
 //!
@@ -506,7 +507,7 @@ mod tests {
         // Full-contrast step between columns 4|5: at x = 4 and x = 5 the neighbourhood is
         // (0, 0, 255) / (0, 255, 255): cns_x = 1020·√2 / √(16·4·255² − 1020² + 256) = 0.81646,
         // 128·c = 104.51 → 233 exactly rounded; the kernels' one-step 1/√ may land one step off
-        // (it gives 232.96 → 232), never more.
+        // (it gives 104.46 → 232), never more.
         let cfg = CnsConfig::default();
         let right = Img::from_fn(10, 6, 10, |x, _| if x >= 5 { 255 } else { 0 });
         let left = Img::from_fn(10, 6, 10, |x, _| if x >= 5 { 0 } else { 255 });

@@ -10,7 +10,7 @@ use core::arch::x86::*;
 #[cfg(target_arch = "x86_64")]
 use core::arch::x86_64::*;
 
-use super::scalar::{K_SCALE, RSQRT_C, RSQRT_H, RSQRT_MAGIC};
+use super::scalar::{RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
 use super::{has_avx2, scalar, HRow, PreparedPoint, POINTS_PER_U16_GROUP};
 
 /// Horizontal pass (see [`super::hpass`]; the dispatcher checked the bounds).
@@ -74,10 +74,10 @@ pub(super) fn vpass(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
     unsafe { vpass_avx2(rows, n, reg, out) }
 }
 
-/// `1/√d` exactly as [`scalar::rsqrt`], 8 lanes.
+/// `128·√2/√d` exactly as [`scalar::scaled_rsqrt`], 8 lanes.
 #[target_feature(enable = "avx2")]
-fn rsqrt8(d: __m256) -> __m256 {
-    let h = _mm256_mul_ps(_mm256_set1_ps(RSQRT_H), d);
+fn scaled_rsqrt8(d: __m256) -> __m256 {
+    let h = _mm256_mul_ps(_mm256_set1_ps(RSQRT_KH), d);
     let guess = _mm256_sub_epi32(
         _mm256_set1_epi32(RSQRT_MAGIC),
         _mm256_srli_epi32(_mm256_castps_si256(d), 1),
@@ -86,25 +86,21 @@ fn rsqrt8(d: __m256) -> __m256 {
     _mm256_mul_ps(
         y,
         _mm256_sub_ps(
-            _mm256_set1_ps(RSQRT_C),
+            _mm256_set1_ps(RSQRT_KC),
             _mm256_mul_ps(h, _mm256_mul_ps(y, y)),
         ),
     )
 }
 
-/// [`scalar::quantize`] of 8 Sobel values (32-bit lanes), before the clamp (which the
-/// saturating packs do).
+/// `round(s·k)` of 8 Sobel values (ties to even, `cvtps2dq`), as [`scalar::quantize`] before
+/// the +128 and the clamp (done on 16-bit lanes after the saturating pack).
 #[target_feature(enable = "avx2")]
 fn quantize8(s: __m256i, k: __m256) -> __m256i {
-    let v = _mm256_add_ps(
-        _mm256_mul_ps(_mm256_cvtepi32_ps(s), k),
-        _mm256_set1_ps(128.5),
-    );
-    _mm256_cvttps_epi32(v)
+    _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_cvtepi32_ps(s), k))
 }
 
-/// 8 pixels from 16-bit `sx`, `sy`, `mx` and 32-bit `mx2`: the unclamped x and y values in
-/// 32-bit lanes.
+/// 8 pixels from 16-bit `sx`, `sy`, `mx` and 32-bit `mx2`: `round(128·c)` of x and y in 32-bit
+/// lanes (before +128 and the clamp).
 #[target_feature(enable = "avx2")]
 fn cns8(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m256i, reg: __m256) -> (__m256i, __m256i) {
     let mx = _mm256_cvtepi16_epi32(mx);
@@ -113,7 +109,7 @@ fn cns8(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m256i, reg: __m256) -> (__
         _mm256_cvtepi32_ps(_mm256_sub_epi32(_mm256_slli_epi32(mx2, 4), mxsq)),
         reg,
     );
-    let k = _mm256_mul_ps(rsqrt8(d), _mm256_set1_ps(K_SCALE));
+    let k = scaled_rsqrt8(d);
     (
         quantize8(_mm256_cvtepi16_epi32(sx), k),
         quantize8(_mm256_cvtepi16_epi32(sy), k),
@@ -168,10 +164,12 @@ unsafe fn vpass_avx2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
                 mx2!(8),
                 regv,
             );
-            // Saturating packs clamp to 0..=255. Per 128-bit lane: x = [x0..4, x8..12 | x4..8,
+            // +128, then the saturating byte pack clamps to 0..=255. Per 128-bit lane: x = [x0..4, x8..12 | x4..8,
             // x12..16], likewise y; unpack interleaves them, the byte pack gives pixel quads
             // [0..4, 8..12, 4..8, 12..16], the permute puts them in order.
-            let (x, y) = (_mm256_packs_epi32(x0, x1), _mm256_packs_epi32(y0, y1));
+            let c128 = _mm256_set1_epi16(128);
+            let x = _mm256_add_epi16(_mm256_packs_epi32(x0, x1), c128);
+            let y = _mm256_add_epi16(_mm256_packs_epi32(y0, y1), c128);
             let xy = _mm256_packus_epi16(_mm256_unpacklo_epi16(x, y), _mm256_unpackhi_epi16(x, y));
             let bytes = _mm256_permute4x64_epi64(xy, 0xD8);
             _mm256_storeu_si256(out.as_mut_ptr().add(2 * i) as *mut __m256i, bytes);

@@ -16,25 +16,46 @@ pub const RSQRT_H: f32 = 0.703_952_25;
 /// See [`RSQRT_H`]: `0.703952253 · 2.38924456`.
 pub const RSQRT_C: f32 = 1.681_914_1;
 
-/// `1/√d` for `d ≥ 1` from the bit-level guess and one modified Newton step, using only
-/// IEEE-exact operations in a fixed order so every SIMD kernel reproduces it bit for bit
-/// (hardware `rsqrtps` differs between CPU vendors). Relative error below 6.6·10⁻⁴, i.e. at most
-/// 0.085 of a CNS byte step. (A second step would make the bytes correctly rounded in all but
-/// rare ties, at 4 more float operations per 8 pixels: 13 % of the AVX2 kernel's time.)
+/// [`K_SCALE`]` · `[`RSQRT_H`]: the Newton step's constants with the scale folded in.
+pub const RSQRT_KH: f32 = K_SCALE * RSQRT_H;
+/// [`K_SCALE`]` · `[`RSQRT_C`].
+pub const RSQRT_KC: f32 = K_SCALE * RSQRT_C;
+
+/// `128·√2 / √d` for `d ≥ 1` from the bit-level guess of `1/√d` and one modified Newton step
+/// with the scale folded into its constants, using only IEEE-exact operations in a fixed order
+/// so every SIMD kernel reproduces it bit for bit (hardware `rsqrtps` differs between CPU
+/// vendors). Relative error below 6.6·10⁻⁴, i.e. at most 0.085 of a CNS byte step. (A second
+/// step would make the bytes correctly rounded in all but rare cases, at 4 more float operations
+/// per 8 pixels: 13 % of the AVX2 kernel's time.)
 #[inline]
-pub fn rsqrt(d: f32) -> f32 {
-    let h = RSQRT_H * d;
+pub fn scaled_rsqrt(d: f32) -> f32 {
+    let h = RSQRT_KH * d;
     let y = f32::from_bits((RSQRT_MAGIC - ((d.to_bits() >> 1) as i32)) as u32);
-    y * (RSQRT_C - h * (y * y))
+    y * (RSQRT_KC - h * (y * y))
 }
 
-/// The quantised CNS byte of a Sobel value: `⌊S·k + 128.5⌋` (truncated toward zero, as
-/// `cvttps2dq`) clamped to 0..=255 (as the saturating packs), which is `round(128·c) + 128`
-/// (ties up).
+/// Round to the nearest integer, ties to even — what `cvtps2dq` does in the default rounding
+/// mode — with integer steps only, so x87 (i586) extended precision cannot change it.
+/// For `|v| < 2³¹`.
+#[inline]
+pub fn round_ties_even(v: f32) -> i32 {
+    let t = v as i32; // toward zero
+    let f = v - t as f32; // exact
+    let odd = t & 1 != 0;
+    if f > 0.5 || (f == 0.5 && odd) {
+        t + 1
+    } else if f < -0.5 || (f == -0.5 && odd) {
+        t - 1
+    } else {
+        t
+    }
+}
+
+/// The quantised CNS byte of a Sobel value `s` with `k =` [`scaled_rsqrt`]`(D)`:
+/// `round(s·k) + 128` (ties to even), clamped to 0..=255 as the saturating packs do.
 #[inline]
 pub fn quantize(s: i32, k: f32) -> u8 {
-    let v = (s as f32) * k + 128.5;
-    (v as i32).clamp(0, 255) as u8
+    (round_ties_even((s as f32) * k) + 128).clamp(0, 255) as u8
 }
 
 /// The CNS of one pixel from its vertical-pass sums: `sx`, `sy` (Sobel), `mx = M∗X`,
@@ -43,7 +64,7 @@ pub fn quantize(s: i32, k: f32) -> u8 {
 pub fn cns_pixel(sx: i32, sy: i32, mx: i32, mx2: i32, reg: f32) -> [u8; 2] {
     // 16·(M∗X²) − (M∗X)² is 256× a weighted variance: ≥ 0 and below 2²⁴, exact in i32 and f32.
     let d = (16 * mx2 - mx * mx) as f32 + reg;
-    let k = rsqrt(d) * K_SCALE;
+    let k = scaled_rsqrt(d);
     [quantize(sx, k), quantize(sy, k)]
 }
 
@@ -97,11 +118,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn rsqrt_is_accurate_over_the_cns_range() {
+    fn scaled_rsqrt_is_accurate_over_the_cns_range() {
         let mut d = 1.0f32;
         while d < 3.0e8 {
-            let want = 1.0 / libm::sqrt(d as f64);
-            let got = rsqrt(d) as f64;
+            let want = 128.0 * core::f64::consts::SQRT_2 / libm::sqrt(d as f64);
+            let got = scaled_rsqrt(d) as f64;
             assert!(
                 ((got - want) / want).abs() < 6.6e-4,
                 "d={d}: {got} vs {want}"
@@ -120,7 +141,31 @@ mod tests {
         assert_eq!(quantize(0, 1.0), 128);
         assert_eq!(quantize(10, 0.5), 133);
         assert_eq!(quantize(-10, 0.5), 123);
+        assert_eq!(quantize(5, 0.5), 130); // 2.5 → 2
+        assert_eq!(quantize(7, 0.5), 132); // 3.5 → 4
+        assert_eq!(quantize(-7, 0.5), 124);
         assert_eq!(quantize(1000, 1.0), 255);
         assert_eq!(quantize(-1000, 1.0), 0);
+    }
+
+    #[test]
+    fn round_ties_even_matches_the_definition() {
+        for (v, r) in [
+            (0.0, 0),
+            (0.49, 0),
+            (0.5, 0),
+            (0.51, 1),
+            (1.5, 2),
+            (2.5, 2),
+            (-0.5, 0),
+            (-1.5, -2),
+            (-2.5, -2),
+            (-2.51, -3),
+            (127.5, 128),
+            (-128.5, -128),
+            (1e6 + 0.5, 1_000_000),
+        ] {
+            assert_eq!(round_ties_even(v), r, "{v}");
+        }
     }
 }

@@ -7,7 +7,7 @@ use core::arch::x86::*;
 #[cfg(target_arch = "x86_64")]
 use core::arch::x86_64::*;
 
-use super::scalar::{K_SCALE, RSQRT_C, RSQRT_H, RSQRT_MAGIC};
+use super::scalar::{RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
 use super::{has_sse2, scalar, HRow, PreparedPoint, POINTS_PER_U16_GROUP};
 
 /// Horizontal pass (see [`super::hpass`]; the dispatcher checked the bounds).
@@ -65,10 +65,10 @@ pub(super) fn vpass(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
     unsafe { vpass_sse2(rows, n, reg, out) }
 }
 
-/// `1/√d` exactly as [`scalar::rsqrt`], 4 lanes.
+/// `128·√2/√d` exactly as [`scalar::scaled_rsqrt`], 4 lanes.
 #[target_feature(enable = "sse2")]
-fn rsqrt4(d: __m128) -> __m128 {
-    let h = _mm_mul_ps(_mm_set1_ps(RSQRT_H), d);
+fn scaled_rsqrt4(d: __m128) -> __m128 {
+    let h = _mm_mul_ps(_mm_set1_ps(RSQRT_KH), d);
     let guess = _mm_sub_epi32(
         _mm_set1_epi32(RSQRT_MAGIC),
         _mm_srli_epi32(_mm_castps_si128(d), 1),
@@ -76,19 +76,18 @@ fn rsqrt4(d: __m128) -> __m128 {
     let y = _mm_castsi128_ps(guess);
     _mm_mul_ps(
         y,
-        _mm_sub_ps(_mm_set1_ps(RSQRT_C), _mm_mul_ps(h, _mm_mul_ps(y, y))),
+        _mm_sub_ps(_mm_set1_ps(RSQRT_KC), _mm_mul_ps(h, _mm_mul_ps(y, y))),
     )
 }
 
-/// [`scalar::quantize`] of 4 sign-extended Sobel values, before the clamp (which the
-/// saturating packs do).
+/// `round(s·k)` of 4 Sobel values (ties to even, `cvtps2dq`), as [`scalar::quantize`] before
+/// the +128 and the clamp (done on 16-bit lanes after the saturating pack).
 #[target_feature(enable = "sse2")]
 fn quantize4(s: __m128i, k: __m128) -> __m128i {
-    let v = _mm_add_ps(_mm_mul_ps(_mm_cvtepi32_ps(s), k), _mm_set1_ps(128.5));
-    _mm_cvttps_epi32(v)
+    _mm_cvtps_epi32(_mm_mul_ps(_mm_cvtepi32_ps(s), k))
 }
 
-/// 4 pixels: the unclamped x and y values in 32-bit lanes.
+/// 4 pixels: `round(128·c)` of x and y in 32-bit lanes (before +128 and the clamp).
 #[target_feature(enable = "sse2")]
 fn cns4(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m128i, reg: __m128) -> (__m128i, __m128i) {
     let mxsq = _mm_madd_epi16(mx, mx); // (mx, 0)·(mx, 0) = mx²
@@ -96,7 +95,7 @@ fn cns4(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m128i, reg: __m128) -> (__
         _mm_cvtepi32_ps(_mm_sub_epi32(_mm_slli_epi32(mx2, 4), mxsq)),
         reg,
     );
-    let k = _mm_mul_ps(rsqrt4(d), _mm_set1_ps(K_SCALE));
+    let k = scaled_rsqrt4(d);
     (quantize4(sx, k), quantize4(sy, k))
 }
 
@@ -162,8 +161,10 @@ unsafe fn vpass_sse2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
                 mx2!(4),
                 regv,
             );
-            // Saturating packs clamp to 0..=255; unpack interleaves x and y.
-            let (x, y) = (_mm_packs_epi32(x_lo, x_hi), _mm_packs_epi32(y_lo, y_hi));
+            // +128, then the saturating byte pack clamps to 0..=255; unpack interleaves x and y.
+            let c128 = _mm_set1_epi16(128);
+            let x = _mm_add_epi16(_mm_packs_epi32(x_lo, x_hi), c128);
+            let y = _mm_add_epi16(_mm_packs_epi32(y_lo, y_hi), c128);
             let bytes = _mm_packus_epi16(_mm_unpacklo_epi16(x, y), _mm_unpackhi_epi16(x, y));
             _mm_storeu_si128(out.as_mut_ptr().add(2 * i) as *mut __m128i, bytes);
         }
