@@ -9,7 +9,9 @@ use grab_cli::bench::cns::{cup_contour, vga_scene, CONTOUR_POINTS, VGA_H, VGA_W}
 use grab_core::image::GrayImage;
 use grab_core::vision::cns::{compute_cns_with, CnsConfig, CnsImage};
 use grab_core::vision::kernels::Kernel;
-use grab_core::vision::response::{response_16x16_with, response_8x8_with};
+use grab_core::vision::response::{
+    response_16x16_prepared_with, response_8x8_prepared_with, response_8x8_with, PreparedContour,
+};
 
 fn cns(c: &mut Criterion) {
     let px = vga_scene();
@@ -53,17 +55,35 @@ fn response(c: &mut Criterion) {
     compute_cns_with(Kernel::best(), &img, &CnsConfig::default(), &mut buf).expect("CNS");
     let cns = CnsImage::new_checked(&buf, VGA_W, VGA_H).expect("CNS view");
     let contour = cup_contour(CONTOUR_POINTS);
+    let prepared = PreparedContour::<CONTOUR_POINTS>::new(&contour, VGA_W).expect("capacity");
     let mut g = c.benchmark_group("response");
     // Elements = contour points × 8×8 blocks, so criterion's time per element is the figure of
-    // `grab bench`.
+    // `grab bench` (the prepared contour; `8x8_unprepared_*` prepares it in every call).
     for k in Kernel::available() {
         g.throughput(Throughput::Elements(contour.len() as u64));
         g.bench_function(format!("8x8_{}", k.name()), |b| {
+            b.iter(|| {
+                black_box(response_8x8_prepared_with(
+                    k,
+                    black_box(&cns),
+                    &prepared,
+                    (0, 0),
+                ))
+            })
+        });
+        g.bench_function(format!("8x8_unprepared_{}", k.name()), |b| {
             b.iter(|| black_box(response_8x8_with(k, black_box(&cns), &contour, (0, 0))))
         });
         g.throughput(Throughput::Elements(4 * contour.len() as u64));
         g.bench_function(format!("16x16_{}", k.name()), |b| {
-            b.iter(|| black_box(response_16x16_with(k, black_box(&cns), &contour, (0, 0))))
+            b.iter(|| {
+                black_box(response_16x16_prepared_with(
+                    k,
+                    black_box(&cns),
+                    &prepared,
+                    (0, 0),
+                ))
+            })
         });
     }
     g.finish();
