@@ -16,7 +16,7 @@
 //! vertical pass; `X²` needs 32 bits (`M∗X² ≤ 16·255²`). Only the reciprocal square root is in
 //! float (one modified Newton step from a bit-level guess), computed by a fixed sequence of IEEE
 //! operations so every kernel gives the same bytes.
-//! The image is processed in column strips of [`STRIP`](super::kernels::STRIP) pixels with three
+//! The image is processed in column strips of [`super::kernels::STRIP`] pixels with three
 //! rows of intermediates on the stack: no allocation, no scratch buffer from the caller.
 //!
 //! ```

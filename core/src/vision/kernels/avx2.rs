@@ -1,8 +1,11 @@
 //! AVX2 kernels (development machines): CNS 16 pixels per step (16-bit lanes, two 8-lane float
 //! halves), response 16 shifts per instruction (8×8: two rows per register; 16×16: one row).
 //!
-//! AVX2's pack/unpack work within 128-bit lanes; the stored intermediates are kept in natural
-//! column order (a permute per step) so the overlapping last chunk of a row stays consistent.
+//! AVX2's pack/unpack work within 128-bit lanes. Rather than permuting back to column order
+//! (the shuffle port is the bottleneck), the horizontal pass stores each 16-column chunk in its
+//! own slot in unpack order, the vertical pass widens in the same order, and the 32 → 16 packs
+//! restore column order for free. The last chunk of a row overlaps its neighbour in the image
+//! but has its own slot.
 #![allow(unsafe_code)]
 
 #[cfg(target_arch = "x86")]
@@ -23,15 +26,20 @@ pub(super) fn hpass(src: &[u8], x0: usize, n: usize, out: &mut HRow) {
     unsafe { hpass_avx2(src, x0, n, out) }
 }
 
+/// Chunk `c` of a strip row of `n ≥ 16` columns: slot `16c` of the [`HRow`] arrays, image
+/// columns `x0 + min(16c, n − 16)` onwards (the last chunk overlaps its neighbour instead of
+/// running past the row). Both passes walk the same chunks, so the slots stay consistent.
+fn chunk_pos(c: usize, n: usize) -> usize {
+    (16 * c).min(n - 16)
+}
+
 #[target_feature(enable = "avx2")]
 unsafe fn hpass_avx2(src: &[u8], x0: usize, n: usize, out: &mut HRow) {
-    let mut i = 0;
-    loop {
-        if i + 16 > n {
-            i = n - 16;
-        }
+    for c in 0..n.div_ceil(16) {
+        let (i, slot) = (chunk_pos(c, n), 16 * c);
         // SAFETY: reads bytes `x0+i−1 .. x0+i+17`; `x0 ≥ 1` and `x0 + i + 16 ≤ x0 + n < src.len()`.
-        // Stores 16 lanes at `i` with `i + 16 ≤ n ≤ STRIP`, the length of every `HRow` array.
+        // Stores 16 lanes at `slot = 16c < n + 15`, and `slot + 16 ≤ STRIP` since STRIP is a
+        // multiple of 16 and `n ≤ STRIP`.
         unsafe {
             let p = src.as_ptr().add(x0 + i - 1);
             let a = _mm256_cvtepu8_epi16(_mm_loadu_si128(p as *const __m128i));
@@ -41,7 +49,8 @@ unsafe fn hpass_avx2(src: &[u8], x0: usize, n: usize, out: &mut HRow) {
             let hdiff = _mm256_sub_epi16(c, a);
             let (ab_lo, ab_hi) = (_mm256_unpacklo_epi16(a, b), _mm256_unpackhi_epi16(a, b));
             let (bc_lo, bc_hi) = (_mm256_unpacklo_epi16(b, c), _mm256_unpackhi_epi16(b, c));
-            // Columns [0..4 | 8..12] and [4..8 | 12..16].
+            // Columns [0..4 | 8..12] and [4..8 | 12..16] of the chunk: stored in this unpack
+            // order, which is the order the vertical pass widens its 16-bit sums in.
             let sq_lo = _mm256_add_epi32(
                 _mm256_madd_epi16(ab_lo, ab_lo),
                 _mm256_madd_epi16(bc_lo, bc_lo),
@@ -50,16 +59,10 @@ unsafe fn hpass_avx2(src: &[u8], x0: usize, n: usize, out: &mut HRow) {
                 _mm256_madd_epi16(ab_hi, ab_hi),
                 _mm256_madd_epi16(bc_hi, bc_hi),
             );
-            let sq_0 = _mm256_permute2x128_si256(sq_lo, sq_hi, 0x20);
-            let sq_8 = _mm256_permute2x128_si256(sq_lo, sq_hi, 0x31);
-            _mm256_storeu_si256(out.h121.as_mut_ptr().add(i) as *mut __m256i, h121);
-            _mm256_storeu_si256(out.hdiff.as_mut_ptr().add(i) as *mut __m256i, hdiff);
-            _mm256_storeu_si256(out.hsq.as_mut_ptr().add(i) as *mut __m256i, sq_0);
-            _mm256_storeu_si256(out.hsq.as_mut_ptr().add(i + 8) as *mut __m256i, sq_8);
-        }
-        i += 16;
-        if i >= n {
-            break;
+            _mm256_storeu_si256(out.h121.as_mut_ptr().add(slot) as *mut __m256i, h121);
+            _mm256_storeu_si256(out.hdiff.as_mut_ptr().add(slot) as *mut __m256i, hdiff);
+            _mm256_storeu_si256(out.hsq.as_mut_ptr().add(slot) as *mut __m256i, sq_lo);
+            _mm256_storeu_si256(out.hsq.as_mut_ptr().add(slot + 8) as *mut __m256i, sq_hi);
         }
     }
 }
@@ -99,41 +102,48 @@ fn quantize8(s: __m256i, k: __m256) -> __m256i {
     _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_cvtepi32_ps(s), k))
 }
 
-/// 8 pixels from 16-bit `sx`, `sy`, `mx` and 32-bit `mx2`: `round(128·c)` of x and y in 32-bit
-/// lanes (before +128 and the clamp).
+/// 8 pixels from 32-bit `sx`, `sy`, `mx` and `mx2`: `round(128·c)` of x and y in 32-bit lanes
+/// (before +128 and the clamp).
 #[target_feature(enable = "avx2")]
-fn cns8(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m256i, reg: __m256) -> (__m256i, __m256i) {
-    let mx = _mm256_cvtepi16_epi32(mx);
+fn cns8(sx: __m256i, sy: __m256i, mx: __m256i, mx2: __m256i, reg: __m256) -> (__m256i, __m256i) {
     let mxsq = _mm256_madd_epi16(mx, mx); // (mx, 0)·(mx, 0) = mx²
     let d = _mm256_add_ps(
         _mm256_cvtepi32_ps(_mm256_sub_epi32(_mm256_slli_epi32(mx2, 4), mxsq)),
         reg,
     );
     let k = scaled_rsqrt8(d);
-    (
-        quantize8(_mm256_cvtepi16_epi32(sx), k),
-        quantize8(_mm256_cvtepi16_epi32(sy), k),
-    )
+    (quantize8(sx, k), quantize8(sy, k))
+}
+
+/// Sign-extend 16 → 32 bits in unpack order: `(s, s)` pairs shifted right arithmetically.
+#[target_feature(enable = "avx2")]
+fn sext_lo(v: __m256i) -> __m256i {
+    _mm256_srai_epi32(_mm256_unpacklo_epi16(v, v), 16)
+}
+
+/// See [`sext_lo`].
+#[target_feature(enable = "avx2")]
+fn sext_hi(v: __m256i) -> __m256i {
+    _mm256_srai_epi32(_mm256_unpackhi_epi16(v, v), 16)
 }
 
 #[target_feature(enable = "avx2")]
 unsafe fn vpass_avx2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
     let [r0, r1, r2] = rows;
     let regv = _mm256_set1_ps(reg);
-    let mut i = 0;
-    loop {
-        if i + 16 > n {
-            i = n - 16;
-        }
-        // SAFETY: loads 16 lanes at `i` with `i + 16 ≤ n ≤ STRIP` (the row arrays' length) and
+    let zero = _mm256_setzero_si256();
+    let c128 = _mm256_set1_epi16(128);
+    for c in 0..n.div_ceil(16) {
+        let (i, slot) = (chunk_pos(c, n), 16 * c);
+        // SAFETY: loads 16 lanes at `slot` with `slot + 16 ≤ STRIP` (see `hpass_avx2`) and
         // stores 32 bytes at `2i` with `2i + 32 ≤ 2n ≤ out.len()`.
         unsafe {
             macro_rules! ld {
                 ($a:expr) => {
-                    _mm256_loadu_si256($a.as_ptr().add(i) as *const __m256i)
+                    _mm256_loadu_si256($a.as_ptr().add(slot) as *const __m256i)
                 };
                 ($a:expr, $j:expr) => {
-                    _mm256_loadu_si256($a.as_ptr().add(i + $j) as *const __m256i)
+                    _mm256_loadu_si256($a.as_ptr().add(slot + $j) as *const __m256i)
                 };
             }
             let (h0, h1, h2) = (ld!(r0.h121), ld!(r1.h121), ld!(r2.h121));
@@ -150,33 +160,28 @@ unsafe fn vpass_avx2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
                     )
                 }};
             }
-            let (x0, y0) = cns8(
-                _mm256_castsi256_si128(sx),
-                _mm256_castsi256_si128(sy),
-                _mm256_castsi256_si128(mx),
+            // Unpack order: columns [0..4 | 8..12] and [4..8 | 12..16], as `hsq` is stored.
+            let (x_lo, y_lo) = cns8(
+                sext_lo(sx),
+                sext_lo(sy),
+                _mm256_unpacklo_epi16(mx, zero),
                 mx2!(0),
                 regv,
             );
-            let (x1, y1) = cns8(
-                _mm256_extracti128_si256(sx, 1),
-                _mm256_extracti128_si256(sy, 1),
-                _mm256_extracti128_si256(mx, 1),
+            let (x_hi, y_hi) = cns8(
+                sext_hi(sx),
+                sext_hi(sy),
+                _mm256_unpackhi_epi16(mx, zero),
                 mx2!(8),
                 regv,
             );
-            // +128, then the saturating byte pack clamps to 0..=255. Per 128-bit lane: x = [x0..4, x8..12 | x4..8,
-            // x12..16], likewise y; unpack interleaves them, the byte pack gives pixel quads
-            // [0..4, 8..12, 4..8, 12..16], the permute puts them in order.
-            let c128 = _mm256_set1_epi16(128);
-            let x = _mm256_add_epi16(_mm256_packs_epi32(x0, x1), c128);
-            let y = _mm256_add_epi16(_mm256_packs_epi32(y0, y1), c128);
-            let xy = _mm256_packus_epi16(_mm256_unpacklo_epi16(x, y), _mm256_unpackhi_epi16(x, y));
-            let bytes = _mm256_permute4x64_epi64(xy, 0xD8);
+            // The 32 → 16 packs restore column order; +128; unpack interleaves x and y per
+            // lane; the saturating byte pack clamps to 0..=255 and keeps the order.
+            let x = _mm256_add_epi16(_mm256_packs_epi32(x_lo, x_hi), c128);
+            let y = _mm256_add_epi16(_mm256_packs_epi32(y_lo, y_hi), c128);
+            let bytes =
+                _mm256_packus_epi16(_mm256_unpacklo_epi16(x, y), _mm256_unpackhi_epi16(x, y));
             _mm256_storeu_si256(out.as_mut_ptr().add(2 * i) as *mut __m256i, bytes);
-        }
-        i += 16;
-        if i >= n {
-            break;
         }
     }
 }

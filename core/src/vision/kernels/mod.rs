@@ -41,6 +41,10 @@ pub const POINTS_PER_U16_GROUP: usize = 7;
 /// Column strip width of the CNS driver: 3 rows × 256 columns × 8 bytes of intermediates = 6 KiB
 /// of stack, which stays in L1.
 pub const STRIP: usize = 256;
+const _: () = assert!(
+    STRIP % 16 == 0,
+    "the AVX2 chunk slots need a multiple of 16"
+);
 
 /// One implementation of the CNS and response kernels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -180,8 +184,10 @@ fn has_avx2() -> bool {
 
 /// One row of horizontal-pass results of the CNS filter, for the columns of one strip.
 ///
-/// Index `i` belongs to image column `x0 + i` of the strip. Stored in natural column order by
-/// every kernel, so the SIMD kernels may recompute an overlapping last chunk.
+/// The layout belongs to the kernel that wrote it (both passes of a strip use the same one): the
+/// scalar and SSE2 kernels store column `x0 + i` at index `i` (natural order, so an overlapping
+/// last chunk rewrites the same values); AVX2 stores 16-column chunks in slots of 16 (see its
+/// module).
 pub struct HRow {
     /// `X[x−1] + 2·X[x] + X[x+1]` (≤ 1020).
     pub h121: [i16; STRIP],
