@@ -39,6 +39,8 @@ enum Command {
     Model(cmd::model::ModelArgs),
     /// Render stereo scenes with ground truth from the simulated cameras.
     Dataset(cmd::dataset::DatasetArgs),
+    /// The contrast-normalised Sobel image of an image, as NumPy float32 (H, W, 2).
+    Cns(cmd::cns::CnsArgs),
 }
 
 fn main() -> ExitCode {
@@ -52,6 +54,7 @@ fn main() -> ExitCode {
         Command::Reach(args) => cmd::reach::run(&args),
         Command::Model(args) => cmd::model::run(&args),
         Command::Dataset(args) => cmd::dataset::run(&args),
+        Command::Cns(args) => cmd::cns::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -196,8 +196,10 @@ pub fn run_all(bench: &mut Bench) {
     lola::register(bench);
     reach::register(bench);
     model::register(bench);
+    cns::register(bench);
 }
 
+pub mod cns;
 mod frame_loop;
 mod lola;
 mod model;

@@ -1,6 +1,7 @@
 //! One module per `grab` subcommand.
 
 pub mod bench;
+pub mod cns;
 pub mod dataset;
 pub mod demo;
 pub mod kin;
