@@ -259,6 +259,7 @@ struct Inner {
     seq: u64,
     latest: LolaState,
     latest_time: Instant,
+    latest_received: Option<std::time::Instant>,
     last_good: Option<JointCommand>,
     pending: Option<Pending>,
     bad_since_read: Option<DecodeError>,
@@ -346,6 +347,7 @@ impl LolaBus {
                 seq: 0,
                 latest: LolaState::zeroed(),
                 latest_time: Instant::ZERO,
+                latest_received: None,
                 last_good: None,
                 pending: None,
                 bad_since_read: None,
@@ -442,7 +444,7 @@ impl JointBus for LolaBus {
         loop {
             if g.seq > self.handed_seq {
                 self.handed_seq = g.seq;
-                self.handed_received = g.pending.map(|p| p.received);
+                self.handed_received = g.latest_received;
                 g.stats.handed += 1;
                 // A rejected message since the last read is reported in the stats and the log;
                 // the newer good state wins.
@@ -716,6 +718,7 @@ fn serve(
                     }
                     std::mem::swap(&mut g.latest, decoded);
                     g.latest_time = at;
+                    g.latest_received = Some(arrived);
                     g.seq += 1;
                     g.stats.states += 1;
                     let joints = g.latest.joint_state(at);

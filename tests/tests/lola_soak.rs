@@ -69,6 +69,8 @@ fn ten_thousand_cycles_time_scaled_without_a_missed_answer() {
                 }
                 | LolaEvent::LateCommand { .. }
                 | LolaEvent::Skipped { .. }
+                // The simulator closes the socket after its last state.
+                | LolaEvent::Disconnected { .. }
         )),
         "{events:?}"
     );
