@@ -19,10 +19,10 @@ fn socket(name: &str) -> PathBuf {
 #[test]
 fn ten_thousand_cycles_time_scaled_without_a_missed_answer() {
     const CYCLES: u64 = 10_000;
-    // A state every 3 ms: four times the robot's rate, with room for the scheduling hiccups of a
-    // loaded 2-core machine (at 1–2 ms a busy neighbour now and then makes an answer cross the
-    // next state). 10 000 cycles take 30 s.
-    const SCALE: f64 = 4.0;
+    // A state every 4 ms: three times the robot's rate, with room for the scheduling hiccups of
+    // a 2-core machine shared with other builds (at 1–3 ms a busy neighbour now and then makes
+    // an answer cross the next state). 10 000 cycles take 40 s.
+    const SCALE: f64 = 3.0;
     let path = socket("soak");
     let sim = LolaSim::spawn(LolaSimConfig {
         max_states: Some(CYCLES),

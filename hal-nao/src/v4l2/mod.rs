@@ -340,11 +340,12 @@ impl<D: CaptureDevice> Camera<D> {
         }
         let now = self.device.now_us();
         let Some(d) = newest else {
-            result?;
+            // A device that keeps failing is reset too, not only one that falls silent.
             if now.saturating_sub(self.last_frame_or_start_us) > self.config.reset_after_us {
                 self.reset();
                 return Err(ErrorKind::Timeout);
             }
+            result?;
             return Ok(false);
         };
         self.last_frame_or_start_us = now;
@@ -657,6 +658,13 @@ mod tests {
         assert_eq!((cam.device_mut().starts, cam.device_mut().stops), (2, 1));
         // The clock restarts at the reset: no second reset right away.
         assert_eq!(cam.poll(), Ok(false));
+        // A device that fails (not streaming: dequeue errors) is reset after a second as well.
+        cam.device_mut().stop().unwrap();
+        assert_eq!(cam.poll(), Err(ErrorKind::Device));
+        cam.device_mut().now_us = 2_000_002;
+        assert_eq!(cam.poll(), Err(ErrorKind::Timeout));
+        assert!(cam.device_mut().streaming());
+        assert_eq!(cam.stats().resets, 2);
         cam.device_mut().capture(1_000_100, |_, _| 1);
         assert_eq!(cam.poll(), Ok(true));
     }
