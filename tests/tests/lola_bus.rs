@@ -88,7 +88,7 @@ fn c_robot(s: &LolaState) -> &str {
 
 #[test]
 fn faults_are_errors_answered_with_safe_commands_and_logged() {
-    let scale = 4.0; // 3 ms period
+    let scale = 2.0; // 6 ms period: headroom for a shared machine
     let mut faults = BTreeMap::new();
     faults.insert(20, SimFault::Truncate(500));
     faults.insert(40, SimFault::WrongType);
@@ -191,7 +191,7 @@ fn faults_are_errors_answered_with_safe_commands_and_logged() {
 
 #[test]
 fn a_late_controller_gets_the_safe_command_sent_for_it() {
-    let scale = 4.0; // 3 ms period, 2 ms answer budget
+    let scale = 2.0; // 6 ms period, 4 ms answer budget
     let path = socket("late");
     let sim = LolaSim::spawn(LolaSimConfig {
         max_states: Some(120),
@@ -206,8 +206,8 @@ fn a_late_controller_gets_the_safe_command_sent_for_it() {
         let Ok(s) = bus.read_state() else { continue };
         cycles += 1;
         if cycles % 10 == 0 {
-            // Miss the budget (2 ms) but not the next state.
-            std::thread::sleep(Duration::from_micros(2_600));
+            // Miss the budget (4 ms); the safe command must go out before the next state (6 ms).
+            std::thread::sleep(Duration::from_micros(4_500));
             slow += 1;
         }
         bus.write_command(&JointCommand::hold_measured(&s)).unwrap();

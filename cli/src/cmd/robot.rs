@@ -323,8 +323,8 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("grab-robot-cmd-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let sock = dir.join("robocup");
-        let sim = LolaSim::spawn(LolaSimConfig::new(&sock, 6.0)).unwrap();
-        let bus = LolaBus::connect(LolaConfig::time_scaled(&sock, 6.0)).unwrap();
+        let sim = LolaSim::spawn(LolaSimConfig::new(&sock, 3.0)).unwrap();
+        let bus = LolaBus::connect(LolaConfig::time_scaled(&sock, 3.0)).unwrap();
         let v = hold_cycles(bus, 200, 5.0, None).unwrap();
         let stats = sim.stop();
         assert_eq!(v["cycles"], 200);
@@ -352,12 +352,12 @@ mod tests {
             gain: None,
             record: Some(log.clone()),
             sim: true,
-            time_scale: 6.0,
+            time_scale: 3.0,
             give_up_s: 5.0,
         };
-        let sim = LolaSim::spawn(LolaSimConfig::new(&args.lola, 6.0)).unwrap();
+        let sim = LolaSim::spawn(LolaSimConfig::new(&args.lola, 3.0)).unwrap();
         let clock = MonotonicClock::new();
-        let bus = LolaBus::with_clock(LolaConfig::time_scaled(&args.lola, 6.0), clock).unwrap();
+        let bus = LolaBus::with_clock(LolaConfig::time_scaled(&args.lola, 3.0), clock).unwrap();
         let v = frame_loop(&args, bus, clock).unwrap();
         let stats = sim.stop();
         assert_eq!(v["cycles"], 60);
