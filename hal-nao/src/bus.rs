@@ -55,6 +55,9 @@ pub const DEFAULT_SOCKET: &str = "/tmp/robocup";
 pub struct LolaConfig {
     /// The Unix socket.
     pub socket: PathBuf,
+    /// The robot's period between states (12 ms); used to notice cycles the client was too late
+    /// for ([`LolaStats::overdue`]).
+    pub period: Duration,
     /// How long after a state arrives the controller may take to answer before the safe command
     /// goes out instead. Must be below the robot's period (12 ms).
     pub answer_budget: Duration,
@@ -77,6 +80,7 @@ impl Default for LolaConfig {
     fn default() -> Self {
         LolaConfig {
             socket: PathBuf::from(DEFAULT_SOCKET),
+            period: Duration::from_millis(12),
             answer_budget: Duration::from_micros(8_000),
             read_timeout: Duration::from_millis(100),
             partial_timeout: Duration::from_micros(2_000),
@@ -100,6 +104,7 @@ impl LolaConfig {
         };
         LolaConfig {
             socket: socket.into(),
+            period: d.period.div_f64(s),
             answer_budget: d.answer_budget.div_f64(s),
             partial_timeout: d.partial_timeout.div_f64(s),
             ..d
@@ -185,6 +190,11 @@ pub struct LolaStats {
     pub commands: u64,
     /// Safe commands sent because the controller was late.
     pub late: u64,
+    /// Cycles the client itself was too late for: a state read more than 1.5 periods after the
+    /// previous one, or an answer written more than a period after its state arrived. On a loaded
+    /// machine (or a robot whose client lacks real-time priority) these are the cycles whose
+    /// answer may have reached the robot after the next state.
+    pub overdue: u64,
     /// Controller commands dropped because the safe command had gone out.
     pub late_commands: u64,
     /// Messages rejected (truncated, malformed, wrong type, missing key, ...).
@@ -260,6 +270,7 @@ struct Inner {
     latest: LolaState,
     latest_time: Instant,
     latest_received: Option<std::time::Instant>,
+    period: Duration,
     last_good: Option<JointCommand>,
     pending: Option<Pending>,
     bad_since_read: Option<DecodeError>,
@@ -297,8 +308,22 @@ impl Inner {
         }
     }
 
-    fn send_safe(&mut self, hold: &JointCommand, reason: SafeReason, at: Instant) {
+    /// Count an answer written more than a period after its state arrived.
+    fn note_answer(&mut self, received: Option<std::time::Instant>) {
+        if received.is_some_and(|r| r.elapsed() > self.period) {
+            self.stats.overdue += 1;
+        }
+    }
+
+    fn send_safe(
+        &mut self,
+        hold: &JointCommand,
+        reason: SafeReason,
+        at: Instant,
+        received: Option<std::time::Instant>,
+    ) {
         if self.send(hold).is_ok() {
+            self.note_answer(received);
             match reason {
                 SafeReason::Late => self.stats.late += 1,
                 SafeReason::BadMessage => self.stats.bad_message_answers += 1,
@@ -348,6 +373,7 @@ impl LolaBus {
                 latest: LolaState::zeroed(),
                 latest_time: Instant::ZERO,
                 latest_received: None,
+                period: config.period,
                 last_good: None,
                 pending: None,
                 bad_since_read: None,
@@ -494,6 +520,7 @@ impl JointBus for LolaBus {
             };
         };
         g.send(command)?;
+        g.note_answer(Some(p.received));
         let latency = p.received.elapsed().as_micros() as u64;
         g.pending = None;
         g.last_latency_us = Some(latency);
@@ -653,7 +680,7 @@ fn serve(
             if arrived >= p.received + config.answer_budget {
                 g.pending = None;
                 let at = clock.now().unwrap_or(Instant::ZERO);
-                g.send_safe(&p.hold, SafeReason::Late, at);
+                g.send_safe(&p.hold, SafeReason::Late, at, Some(p.received));
             }
         }
         // A partial message that stayed partial was cut short by the sender.
@@ -714,7 +741,12 @@ fn serve(
                 Ok(()) => {
                     // The previous state is still unanswered and a newer one is here: answer it.
                     if let Some(p) = g.pending.take() {
-                        g.send_safe(&p.hold, SafeReason::Late, at);
+                        g.send_safe(&p.hold, SafeReason::Late, at, Some(p.received));
+                    }
+                    if g.latest_received
+                        .is_some_and(|prev| arrived.duration_since(prev) > g.period.mul_f64(1.5))
+                    {
+                        g.stats.overdue += 1;
                     }
                     std::mem::swap(&mut g.latest, decoded);
                     g.latest_time = at;
@@ -779,8 +811,14 @@ fn reject(g: &mut Inner, clock: &mut MonotonicClock, error: DecodeError, bytes: 
     g.bad_since_read = Some(error);
     g.log(LolaEvent::BadMessage { at, error, bytes });
     // The robot sent a state and waits for an answer; an older unanswered one is answered too.
-    let hold = g.pending.take().map(|p| p.hold).or(g.last_good);
+    let pending = g.pending.take();
+    let hold = pending.map(|p| p.hold).or(g.last_good);
     if let Some(hold) = hold {
-        g.send_safe(&hold, SafeReason::BadMessage, at);
+        g.send_safe(
+            &hold,
+            SafeReason::BadMessage,
+            at,
+            pending.map(|p| p.received),
+        );
     }
 }
