@@ -143,53 +143,72 @@ fn committed_maps_are_complete_for_random_configurations() {
 }
 
 #[test]
-fn coarse_map_is_sound() {
-    // Sampled set bits are realised: IK for points of the cell and the bin's direction finds a
-    // configuration whose palm is in the cell and whose lower arm is nearest to the bin.
-    let (g, blob) = coarse_left();
-    let map = ReachMap::<DEFAULT_CAPACITY>::parse(blob).unwrap();
-    let geo: MapGeometry = g.geometry;
+fn coarse_map_is_sound_and_complete_against_a_naive_grid_search() {
+    // An independent grid search at the generator's joint grid: the core's f32 forward kinematics
+    // and nearest-direction lookup for every configuration, no incremental tricks. Every set bit of
+    // the fast generator must be realised by one of these configurations, and vice versa — exactly,
+    // except where f32 and f64 disagree about a point on a cell face or a bin edge.
+    let step = 3f64.to_radians();
+    let fast = generate(&GenConfig {
+        arm: Arm::Left,
+        step,
+        cell_size: 0.04,
+        progress: false,
+        threads: Some(2),
+    })
+    .unwrap();
+    let geo = fast.geometry;
+    let l = arm_limits(Arm::Left);
+    let grid = |k: usize| -> Vec<f32> {
+        let n = fast.samples[k];
+        (0..n)
+            .map(|i| (l[k].0 as f64 + (l[k].1 - l[k].0) as f64 * i as f64 / (n - 1) as f64) as f32)
+            .collect()
+    };
     let shoulder = shoulder_in_torso(Arm::Left);
-    let mut bits = Vec::new();
-    for (c, set) in g.cells.iter().enumerate() {
-        for b in set.iter() {
-            bits.push((c, b));
-        }
-    }
-    assert!(bits.len() > 5000, "the coarse map holds {} bits", bits.len());
-    let mut rng = Rng(3);
-    let samples = 150;
-    let mut realised = 0;
-    for _ in 0..samples {
-        let (c, b) = bits[(rng.next() * bits.len() as f32) as usize % bits.len()];
-        let cell: CellIndex = geo.cell_at(c).unwrap();
-        assert!(map.cell(cell).contains(b));
-        let corner = geo.origin + Vec3::new(cell.i as f32, cell.j as f32, cell.k as f32) * geo.cell_size;
-        let mut found = false;
-        'search: for a in 0..6 {
-            for e in 0..6 {
-                for f in 0..6 {
-                    let t = Vec3::new(a as f32 + 0.5, e as f32 + 0.5, f as f32 + 0.5) / 6.0;
-                    let p = shoulder + corner + t * geo.cell_size;
-                    let mut req = IkRequest::new(p, DIRECTIONS[b]);
-                    req.max_dir_error = 0.5;
-                    for s in inverse(Arm::Left, &req).unwrap() {
-                        let pose = forward(Arm::Left, &s.joints).unwrap();
-                        if geo.cell_of(pose.palm - shoulder) == Some(cell)
-                            && nearest(pose.lower_arm_dir) == Some(b)
-                        {
-                            found = true;
-                            break 'search;
-                        }
-                    }
+    let mut naive = vec![grab_core::reach::DirectionSet::EMPTY; geo.cell_count()];
+    for &sp in &grid(0) {
+        for &sr in &grid(1) {
+            for &ey in &grid(2) {
+                for &er in &grid(3) {
+                    let pose = forward(Arm::Left, &[sp, sr, ey, er, 0.0]).unwrap();
+                    let c = geo.cell_of(pose.palm - shoulder).unwrap();
+                    naive[geo.linear(c).unwrap()].insert(nearest(pose.lower_arm_dir).unwrap());
                 }
             }
         }
-        realised += usize::from(found);
     }
-    // A few bits are set by a configuration that grazes a cell corner or a bin edge, which a
-    // 6×6×6 search of nearest-direction IK may miss.
-    assert!(realised * 100 >= samples * 95, "only {realised}/{samples} set bits realised");
+    let (mut same, mut total) = (0usize, 0usize);
+    for c in 0..geo.cell_count() {
+        let (f, n) = (fast.cells[c], naive[c]);
+        same += (0..512).filter(|&b| f.contains(b) && n.contains(b)).count();
+        total += f.len().max(n.len());
+        // A bit in only one of them must be next to one the other has: a neighbouring cell (face
+        // contact) or a neighbouring bin (within 12° of the bin's direction).
+        let cell = geo.cell_at(c).unwrap();
+        for (a, other) in [(&f, &naive), (&n, &fast.cells)] {
+            for b in a.iter() {
+                let near = (-1i32..=1).any(|dx| {
+                    (-1i32..=1).any(|dy| {
+                        (-1i32..=1).any(|dz| {
+                            let idx = CellIndex {
+                                i: (cell.i as i32 + dx).max(0) as u32,
+                                j: (cell.j as i32 + dy).max(0) as u32,
+                                k: (cell.k as i32 + dz).max(0) as u32,
+                            };
+                            geo.linear(idx).is_some_and(|o| {
+                                other[o].iter().any(|x| DIRECTIONS[x].dot(DIRECTIONS[b]) > 0.978)
+                            })
+                        })
+                    })
+                });
+                assert!(near, "cell {cell:?} bin {b} set in one search only, nothing near in the other");
+            }
+        }
+    }
+    eprintln!("fast vs naive grid search: {same} of {total} bits agree exactly");
+    assert!(total > 5000);
+    assert!(same * 1000 >= total * 995, "only {same} of {total} bits agree exactly");
 }
 
 #[test]

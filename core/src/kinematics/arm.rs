@@ -223,7 +223,7 @@ pub struct IkSolution {
 pub type IkSolutions = heapless::Vec<IkSolution, 2>;
 
 /// Samples of ElbowYaw over its range before refinement.
-const EY_SAMPLES: usize = 48;
+const EY_SAMPLES: usize = 64;
 /// Golden-section iterations per refined minimum (shrinks a 2-sample bracket to ~1e-7 rad).
 const REFINE_ITERATIONS: usize = 32;
 
@@ -425,30 +425,111 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
         return Ok(out);
     }
 
-    // Coarse scan of ElbowYaw per branch, keeping the best sample of each branch.
+    // Samples of ElbowYaw: an even grid, plus the ElbowYaw values at which ElbowRoll reaches a
+    // limit (a branch can be valid on an interval narrower than the grid spacing there).
     let (ey_lo, ey_hi) = limits[2];
     let step = (ey_hi - ey_lo) / (EY_SAMPLES - 1) as f32;
-    let mut best = [(f32::INFINITY, 0usize); 4];
+    let mut samples = [0.0f32; EY_SAMPLES + 12];
+    let mut count = 0;
     for i in 0..EY_SAMPLES {
-        let ey = ey_lo + step * i as f32;
-        for (branch, b) in best.iter_mut().enumerate() {
-            let c = branch_cost(p, d, ey, branch, &limits);
-            if c < b.0 {
-                *b = (c, i);
+        samples[count] = ey_lo + step * i as f32;
+        count += 1;
+    }
+    let k0 = A * A + B * B + L * L + H * H;
+    for er in [limits[3].0, limits[3].1] {
+        let (s_er, c_er) = libm::sincosf(er);
+        // |p|² − k0 − 2aL·cos er = 2bL·sin er·cos ey − 2bh·sin ey.
+        let c = p.length_squared() - k0 - 2.0 * A * L * c_er;
+        for sign in [-1.0, 1.0] {
+            if let Some(ey) = solve_trig(2.0 * B * L * s_er, -2.0 * B * H, c, sign) {
+                for nudge in [-1e-3, 0.0, 1e-3] {
+                    let x = ey + nudge;
+                    if x > ey_lo && x < ey_hi && count < samples.len() {
+                        samples[count] = x;
+                        count += 1;
+                    }
+                }
             }
         }
     }
-
-    let mut candidates: heapless::Vec<IkSolution, 4> = heapless::Vec::new();
-    for (branch, &(c, i)) in best.iter().enumerate() {
-        if !c.is_finite() {
-            continue;
+    let samples = &mut samples[..count];
+    // Insertion sort (at most 76 values).
+    for i in 1..samples.len() {
+        let mut j = i;
+        while j > 0 && samples[j] < samples[j - 1] {
+            samples.swap(j, j - 1);
+            j -= 1;
         }
-        let lo = (ey_lo + step * (i as f32 - 1.0)).max(ey_lo);
-        let hi = (ey_lo + step * (i as f32 + 1.0)).min(ey_hi);
+    }
+    // Costs of every sample on every branch.
+    let mut costs = [[f32::INFINITY; EY_SAMPLES + 12]; 4];
+    for (i, &ey) in samples.iter().enumerate() {
+        for (branch, row) in costs.iter_mut().enumerate() {
+            row[i] = branch_cost(p, d, ey, branch, &limits);
+        }
+    }
+    // Brackets to refine, per branch: around its two best sampled local minima (a branch's cost
+    // can have more than one valley), and between each limit boundary (found by bisection where
+    // the branch becomes valid or invalid between two samples) and the valid neighbour — near a
+    // joint limit the valid stretch can be narrower than the sample spacing.
+    let mut brackets: heapless::Vec<(usize, f32, f32, f32), 16> = heapless::Vec::new();
+    let ns = samples.len();
+    for (branch, row) in costs.iter().enumerate() {
+        let mut top = [(f32::INFINITY, usize::MAX); 2];
+        for i in 0..ns {
+            let c = row[i];
+            let left = if i > 0 { row[i - 1] } else { f32::INFINITY };
+            let right = if i + 1 < ns { row[i + 1] } else { f32::INFINITY };
+            if c.is_finite() && c <= left && c <= right {
+                if c < top[0].0 {
+                    top[1] = top[0];
+                    top[0] = (c, i);
+                } else if c < top[1].0 {
+                    top[1] = (c, i);
+                }
+            }
+        }
+        for (c, i) in top {
+            if c.is_finite() {
+                let lo = samples[i.saturating_sub(1)];
+                let hi = samples[(i + 1).min(ns - 1)];
+                let _ = brackets.push((branch, lo, hi, samples[i]));
+            }
+        }
+        for i in 0..ns.saturating_sub(1) {
+            let (a, b) = (row[i].is_finite(), row[i + 1].is_finite());
+            if a == b {
+                continue;
+            }
+            // Bisect for the boundary, keeping `valid` on the valid side.
+            let (mut valid, mut invalid) = if a {
+                (samples[i], samples[i + 1])
+            } else {
+                (samples[i + 1], samples[i])
+            };
+            for _ in 0..24 {
+                let mid = 0.5 * (valid + invalid);
+                if branch_cost(p, d, mid, branch, &limits).is_finite() {
+                    valid = mid;
+                } else {
+                    invalid = mid;
+                }
+            }
+            let other = if a { samples[i] } else { samples[i + 1] };
+            let (lo, hi) = if valid < other {
+                (valid, other)
+            } else {
+                (other, valid)
+            };
+            let _ = brackets.push((branch, lo, hi, valid));
+        }
+    }
+
+    let mut candidates: heapless::Vec<IkSolution, 16> = heapless::Vec::new();
+    for &(branch, lo, hi, fallback) in brackets.iter() {
         let mut ey = refine(p, d, branch, &limits, lo, hi);
-        if branch_cost(p, d, ey, branch, &limits) > c {
-            ey = ey_lo + step * i as f32;
+        if branch_cost(p, d, ey, branch, &limits) > branch_cost(p, d, fallback, branch, &limits) {
+            ey = fallback;
         }
         let Some(q4) = palm_branch(p, ey, branch, &limits) else {
             continue;
@@ -482,7 +563,7 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
             }
         }
     }
-    // Best direction first (insertion sort of at most four).
+    // Best direction first (insertion sort of at most sixteen).
     for i in 1..candidates.len() {
         let mut j = i;
         while j > 0 && candidates[j].dir_error < candidates[j - 1].dir_error {
