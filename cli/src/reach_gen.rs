@@ -344,7 +344,7 @@ fn sweep_pitch(
             cell = ci + nx * (j + ny * ck);
             changed = true;
         }
-        if !(dot(vb, d) > cb) {
+        if dot(vb, d) <= cb {
             let b = bins.lookup(d);
             if b != bin || cb > 1.0 {
                 bin = b;
@@ -428,7 +428,11 @@ fn generate_in_pool(cfg: &GenConfig, geometry: MapGeometry) -> CmdResult<Generat
                     let dl = [c_er, c_ey * s_er, s_ey * s_er];
                     // ShoulderRoll about z.
                     let w = [c_sr * q[0] - s_sr * q[1], s_sr * q[0] + c_sr * q[1], q[2]];
-                    let u = [c_sr * dl[0] - s_sr * dl[1], s_sr * dl[0] + c_sr * dl[1], dl[2]];
+                    let u = [
+                        c_sr * dl[0] - s_sr * dl[1],
+                        s_sr * dl[0] + c_sr * dl[1],
+                        dl[2],
+                    ];
                     let (wy, uy) = (ys * w[1], ys * u[1]);
                     let Some(j) = grid.cell(1, wy) else {
                         continue;
@@ -493,7 +497,12 @@ mod tests {
             assert!(bins.margin(other, unit) <= 0.0);
         }
         // Face edges and corners.
-        for d in [[1.0, 1.0, 0.0], [1.0, 1.0, 1.0], [0.0, -1.0, 1.0], [0.0, 0.0, -1.0]] {
+        for d in [
+            [1.0, 1.0, 0.0],
+            [1.0, 1.0, 1.0],
+            [0.0, -1.0, 1.0],
+            [0.0, 0.0, -1.0],
+        ] {
             let brute = (0..DIRECTION_COUNT)
                 .max_by(|&i, &j| {
                     dot(DIRECTIONS_F64[i], d)

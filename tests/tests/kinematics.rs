@@ -160,7 +160,10 @@ fn head_chain_matches_the_reference() {
             &mul(&trans(0.0, 0.0, 0.1265), &rot('z', yaw)),
             &rot('y', pitch),
         );
-        for (pose, s) in [(cams.left_cam_in_torso, 1.0), (cams.right_cam_in_torso, -1.0)] {
+        for (pose, s) in [
+            (cams.left_cam_in_torso, 1.0),
+            (cams.right_cam_in_torso, -1.0),
+        ] {
             let m = mul(&mul(&head, &trans(0.056, s * 0.030, 0.045)), &cv);
             assert!(close(pose.translation, point(&m), 1e-6));
             for c in 0..3 {

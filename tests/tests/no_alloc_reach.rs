@@ -4,8 +4,8 @@
 use glam::Vec3;
 use grab_core::joints::Arm;
 use grab_core::kinematics::{forward, head_cameras, inverse, EyeMount, IkRequest};
-use grab_core::reach::spiral::nearest;
 use grab_core::reach::map::DEFAULT_CAPACITY;
+use grab_core::reach::spiral::nearest;
 use grab_core::reach::{ReachMap, ShoulderPosition};
 use grab_tests::{count_allocations, CountingAllocator};
 
@@ -28,7 +28,13 @@ fn kinematics_and_map_queries_do_not_allocate() {
         let map = ReachMap::<DEFAULT_CAPACITY>::parse(LEFT_MAP).unwrap();
         for k in 0..200 {
             let t = k as f32 / 200.0;
-            let q = [-1.0 + 2.0 * t, 0.1 + t, -1.5 + 3.0 * t, -1.4 + 1.3 * t, 0.5 - t];
+            let q = [
+                -1.0 + 2.0 * t,
+                0.1 + t,
+                -1.5 + 3.0 * t,
+                -1.4 + 1.3 * t,
+                0.5 - t,
+            ];
             let pose = forward(Arm::Left, &q).unwrap();
             let sols = inverse(Arm::Left, &IkRequest::new(pose.palm, pose.lower_arm_dir)).unwrap();
             reached += sols.len();

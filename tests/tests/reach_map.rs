@@ -10,10 +10,10 @@ use glam::Vec3;
 use grab_cli::reach_gen::{generate, GenConfig, Generated};
 use grab_core::joints::Arm;
 use grab_core::kinematics::arm::{arm_limits, shoulder_in_torso};
-use grab_core::kinematics::{forward, inverse, IkRequest};
-use grab_core::reach::spiral::{nearest, DIRECTIONS};
+use grab_core::kinematics::forward;
 use grab_core::reach::map::DEFAULT_CAPACITY;
-use grab_core::reach::{BlobError, CellIndex, MapGeometry, ReachMap, ShoulderPosition};
+use grab_core::reach::spiral::{nearest, DIRECTIONS};
+use grab_core::reach::{BlobError, CellIndex, ReachMap, ShoulderPosition};
 use proptest::prelude::*;
 
 static LEFT: &[u8] = include_bytes!("../../cli/assets/reach/left_20mm.reach");
@@ -59,12 +59,21 @@ impl Rng {
 
 /// Whether some (cell, bin) near `(p, d)` is set: the cells of `p` moved by up to `tol_m` along
 /// each axis, and every bin whose direction is within `tol_rad` more than the nearest.
-fn lands_on_set_bits(map: &ReachMap<'_>, arm: Arm, p: Vec3, d: Vec3, tol_m: f32, tol_rad: f32) -> bool {
+fn lands_on_set_bits(
+    map: &ReachMap<'_>,
+    arm: Arm,
+    p: Vec3,
+    d: Vec3,
+    tol_m: f32,
+    tol_rad: f32,
+) -> bool {
     let g = map.geometry();
     let p = p - shoulder_in_torso(arm);
     let best = DIRECTIONS[nearest(d).unwrap()].dot(d);
     let limit = (best.clamp(-1.0, 1.0).acos() + tol_rad).cos();
-    let bins: Vec<usize> = (0..512).filter(|&i| DIRECTIONS[i].dot(d) >= limit).collect();
+    let bins: Vec<usize> = (0..512)
+        .filter(|&i| DIRECTIONS[i].dot(d) >= limit)
+        .collect();
     for dx in [-tol_m, 0.0, tol_m] {
         for dy in [-tol_m, 0.0, tol_m] {
             for dz in [-tol_m, 0.0, tol_m] {
@@ -138,7 +147,10 @@ fn committed_maps_are_complete_for_random_configurations() {
             }
         }
         // Almost all land exactly on their own (cell, bin).
-        assert!(exact * 100 >= total * 97, "{arm:?}: only {exact}/{total} exact");
+        assert!(
+            exact * 100 >= total * 97,
+            "{arm:?}: only {exact}/{total} exact"
+        );
     }
 }
 
@@ -197,18 +209,26 @@ fn coarse_map_is_sound_and_complete_against_a_naive_grid_search() {
                                 k: (cell.k as i32 + dz).max(0) as u32,
                             };
                             geo.linear(idx).is_some_and(|o| {
-                                other[o].iter().any(|x| DIRECTIONS[x].dot(DIRECTIONS[b]) > 0.978)
+                                other[o]
+                                    .iter()
+                                    .any(|x| DIRECTIONS[x].dot(DIRECTIONS[b]) > 0.978)
                             })
                         })
                     })
                 });
-                assert!(near, "cell {cell:?} bin {b} set in one search only, nothing near in the other");
+                assert!(
+                    near,
+                    "cell {cell:?} bin {b} set in one search only, nothing near in the other"
+                );
             }
         }
     }
     eprintln!("fast vs naive grid search: {same} of {total} bits agree exactly");
     assert!(total > 5000);
-    assert!(same * 1000 >= total * 995, "only {same} of {total} bits agree exactly");
+    assert!(
+        same * 1000 >= total * 995,
+        "only {same} of {total} bits agree exactly"
+    );
 }
 
 #[test]
@@ -230,7 +250,10 @@ fn shoulder_positions_extend_the_workspace() {
             only_sit += usize::from(r[1] && !r[0]);
         }
     }
-    assert!(stand > 100 && only_sit > 20 && union > stand + 20, "{stand} {only_sit} {union}");
+    assert!(
+        stand > 100 && only_sit > 20 && union > stand + 20,
+        "{stand} {only_sit} {union}"
+    );
 }
 
 #[test]

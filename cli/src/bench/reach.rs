@@ -11,8 +11,8 @@ use grab_core::joints::Arm;
 use grab_core::kinematics::arm::arm_limits;
 use grab_core::kinematics::arm::forward_unchecked;
 use grab_core::kinematics::{forward, inverse, IkRequest};
-use grab_core::reach::spiral::{nearest, nearest_brute_force};
 use grab_core::reach::map::DEFAULT_CAPACITY;
+use grab_core::reach::spiral::{nearest, nearest_brute_force};
 use grab_core::reach::{DirectionSet, MapGeometry, ReachMap, ShoulderPosition};
 
 use super::{time, Bench, Timing};

@@ -111,7 +111,9 @@ pub fn run_ik(args: &IkArgs) -> CmdResult {
         req.hand_up = Some(parse_vec3("--up", up)?);
     }
     if !(args.max_dir_error_deg.is_finite() && args.max_dir_error_deg >= 0.0) {
-        return Err(cli_err!("--max-dir-error-deg must be a non-negative number"));
+        return Err(cli_err!(
+            "--max-dir-error-deg must be a non-negative number"
+        ));
     }
     req.max_dir_error = args.max_dir_error_deg.to_radians();
     let sols = inverse(args.arm.arm(), &req).map_err(|e| cli_err!("ik: {e}"))?;
@@ -137,7 +139,10 @@ mod tests {
 
     #[test]
     fn numbers_parse_and_bad_ones_are_rejected() {
-        assert_eq!(parse_numbers::<3>("x", "1, -2,3.5").unwrap(), [1.0, -2.0, 3.5]);
+        assert_eq!(
+            parse_numbers::<3>("x", "1, -2,3.5").unwrap(),
+            [1.0, -2.0, 3.5]
+        );
         assert!(parse_numbers::<3>("x", "1,2").is_err());
         assert!(parse_numbers::<3>("x", "1,2,3,4").is_err());
         assert!(parse_numbers::<3>("x", "1,a,3").is_err());

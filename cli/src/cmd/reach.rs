@@ -138,8 +138,7 @@ fn build(a: &BuildArgs) -> CmdResult {
                 .map_err(|e| cli_err!("cannot create {}: {e}", dir.display()))?;
         }
     }
-    std::fs::write(&a.out, &blob)
-        .map_err(|e| cli_err!("cannot write {}: {e}", a.out.display()))?;
+    std::fs::write(&a.out, &blob).map_err(|e| cli_err!("cannot write {}: {e}", a.out.display()))?;
     let nonempty = g.cells.iter().filter(|c| !c.is_empty()).count();
     let set_bits: usize = g.cells.iter().map(|c| c.len()).sum();
     let v = json!({
@@ -161,8 +160,7 @@ fn build(a: &BuildArgs) -> CmdResult {
 
 /// Read a map file, validated.
 pub fn read_map(path: &Path) -> CmdResult<Vec<u8>> {
-    let bytes =
-        std::fs::read(path).map_err(|e| cli_err!("cannot read {}: {e}", path.display()))?;
+    let bytes = std::fs::read(path).map_err(|e| cli_err!("cannot read {}: {e}", path.display()))?;
     ReachMap::<{ usize::MAX }>::parse(&bytes).map_err(|e| cli_err!("{}: {e}", path.display()))?;
     Ok(bytes)
 }

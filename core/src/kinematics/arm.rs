@@ -40,11 +40,7 @@ pub const HAND_OFFSET_X: f32 = 0.05775;
 /// Palm offset below the lower-arm axis, metres.
 pub const HAND_OFFSET_Z: f32 = -0.01231;
 /// The palm point in the (left) forearm frame, whose origin is the elbow.
-pub const PALM_IN_FOREARM: Vec3 = Vec3::new(
-    LOWER_ARM_LENGTH + HAND_OFFSET_X,
-    0.0,
-    HAND_OFFSET_Z,
-);
+pub const PALM_IN_FOREARM: Vec3 = Vec3::new(LOWER_ARM_LENGTH + HAND_OFFSET_X, 0.0, HAND_OFFSET_Z);
 /// The elbow in the (left) upper-arm frame, whose origin is the shoulder.
 pub const ELBOW_IN_UPPER_ARM: Vec3 = Vec3::new(UPPER_ARM_LENGTH, ELBOW_OFFSET_Y, 0.0);
 
@@ -253,11 +249,11 @@ fn within(x: f32, (lo, hi): (f32, f32)) -> bool {
 #[inline]
 fn solve_trig(a: f32, b: f32, c: f32, sign: f32) -> Option<f32> {
     let r = libm::hypotf(a, b);
-    if !(r > 1e-12) {
+    if r.is_nan() || r <= 1e-12 {
         return None;
     }
     let x = c / r;
-    if !(x.abs() <= 1.0 + 1e-5) {
+    if x.is_nan() || x.abs() > 1.0 + 1e-5 {
         return None;
     }
     let delta = libm::acosf(x.clamp(-1.0, 1.0));
@@ -287,12 +283,7 @@ fn palm_branch(p: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> Opt
         L * s_ey * s_er + H * c_ey,
     );
     // ShoulderPitch keeps y: (Rz(sr)·pl).y = p.y.
-    let sr = solve_trig(
-        pl.y,
-        pl.x,
-        p.y,
-        if branch & 2 == 0 { 1.0 } else { -1.0 },
-    )?;
+    let sr = solve_trig(pl.y, pl.x, p.y, if branch & 2 == 0 { 1.0 } else { -1.0 })?;
     if !within(sr, limits[1]) {
         return None;
     }
@@ -408,7 +399,7 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
         return Err(KinematicsError::NonFinite);
     }
     let n = req.lower_arm_dir.length();
-    if !(n > 1e-9) {
+    if n.is_nan() || n <= 1e-9 {
         return Err(KinematicsError::ZeroDirection);
     }
     // Solve for the left arm in its shoulder frame; mirror in and out for the right one.
@@ -479,7 +470,11 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
         for i in 0..ns {
             let c = row[i];
             let left = if i > 0 { row[i - 1] } else { f32::INFINITY };
-            let right = if i + 1 < ns { row[i + 1] } else { f32::INFINITY };
+            let right = if i + 1 < ns {
+                row[i + 1]
+            } else {
+                f32::INFINITY
+            };
             if c.is_finite() && c <= left && c <= right {
                 if c < top[0].0 {
                     top[1] = top[0];
@@ -586,9 +581,15 @@ mod tests {
     fn zero_palm_matches_nao_md() {
         // NAO.md's check value is for all angles zero (ElbowRoll's limit excludes zero, so unchecked).
         let p = forward_unchecked(Arm::Left, &[0.0; 5]).palm;
-        assert!((p - Vec3::new(0.2187, 0.113, 0.08769)).length() < 1e-6, "{p}");
+        assert!(
+            (p - Vec3::new(0.2187, 0.113, 0.08769)).length() < 1e-6,
+            "{p}"
+        );
         let r = forward_unchecked(Arm::Right, &[0.0; 5]).palm;
-        assert!((r - Vec3::new(0.2187, -0.113, 0.08769)).length() < 1e-6, "{r}");
+        assert!(
+            (r - Vec3::new(0.2187, -0.113, 0.08769)).length() < 1e-6,
+            "{r}"
+        );
     }
 
     #[test]
@@ -617,12 +618,21 @@ mod tests {
     fn bad_ik_input_is_an_error() {
         let mut r = IkRequest::new(Vec3::new(0.15, 0.1, 0.1), Vec3::X);
         r.lower_arm_dir = Vec3::ZERO;
-        assert_eq!(inverse(Arm::Left, &r).err(), Some(KinematicsError::ZeroDirection));
+        assert_eq!(
+            inverse(Arm::Left, &r).err(),
+            Some(KinematicsError::ZeroDirection)
+        );
         r.lower_arm_dir = Vec3::new(f32::NAN, 0.0, 0.0);
-        assert_eq!(inverse(Arm::Left, &r).err(), Some(KinematicsError::NonFinite));
+        assert_eq!(
+            inverse(Arm::Left, &r).err(),
+            Some(KinematicsError::NonFinite)
+        );
         let mut r = IkRequest::new(Vec3::new(0.15, 0.1, 0.1), Vec3::X);
         r.hand_up = Some(Vec3::splat(f32::INFINITY));
-        assert_eq!(inverse(Arm::Right, &r).err(), Some(KinematicsError::NonFinite));
+        assert_eq!(
+            inverse(Arm::Right, &r).err(),
+            Some(KinematicsError::NonFinite)
+        );
     }
 
     #[test]

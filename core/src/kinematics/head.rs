@@ -136,7 +136,10 @@ mod tests {
     #[test]
     fn bad_head_input_is_an_error() {
         let m = EyeMount::DEFAULT;
-        assert_eq!(head_cameras(f32::NAN, 0.0, &m).err(), Some(KinematicsError::NonFinite));
+        assert_eq!(
+            head_cameras(f32::NAN, 0.0, &m).err(),
+            Some(KinematicsError::NonFinite)
+        );
         assert_eq!(
             head_cameras(0.0, 1.0, &m).err(),
             Some(KinematicsError::OutOfLimits { index: 1 })

@@ -50,6 +50,9 @@ mod tests {
     fn incremental_equals_whole() {
         let data: [u8; 100] = core::array::from_fn(|i| (i * 7 + 3) as u8);
         assert_eq!(update(crc32(&data[..37]), &data[37..]), crc32(&data));
-        assert_eq!(crc32(b"The quick brown fox jumps over the lazy dog"), 0x414F_A339);
+        assert_eq!(
+            crc32(b"The quick brown fox jumps over the lazy dog"),
+            0x414F_A339
+        );
     }
 }

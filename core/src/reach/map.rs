@@ -411,7 +411,9 @@ impl<'a, const CAP: usize> ReachMap<'a, CAP> {
             });
         }
         let cells = [u32_at(bytes, 16), u32_at(bytes, 20), u32_at(bytes, 24)];
-        let count = cells.iter().try_fold(1u64, |acc, &c| acc.checked_mul(c as u64));
+        let count = cells
+            .iter()
+            .try_fold(1u64, |acc, &c| acc.checked_mul(c as u64));
         let count = match count {
             Some(c) if c > 0 => c,
             _ => return Err(BlobError::BadHeader { field: "cells" }),
@@ -639,7 +641,10 @@ mod tests {
         g.write_blob(&cells, &mut blob).unwrap();
         let parse = |b: &[u8]| ReachMap::<27>::parse(b).err();
         assert_eq!(parse(&blob[..10]), Some(BlobError::TooShort { len: 10 }));
-        assert!(matches!(parse(&blob[..blob.len() - 1]), Some(BlobError::BadLength { .. })));
+        assert!(matches!(
+            parse(&blob[..blob.len() - 1]),
+            Some(BlobError::BadLength { .. })
+        ));
         let mut b = blob;
         b[0] = b'X';
         assert_eq!(parse(&b), Some(BlobError::BadMagic));

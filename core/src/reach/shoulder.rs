@@ -70,10 +70,7 @@ impl ShoulderPosition {
     pub fn standing_from_torso(self) -> Pose {
         let about_hip = |r: Mat3, drop: f32| {
             // Rotate about the hip centre, then lower.
-            Pose::new(
-                r,
-                HIP_CENTRE - r * HIP_CENTRE - Vec3::new(0.0, 0.0, drop),
-            )
+            Pose::new(r, HIP_CENTRE - r * HIP_CENTRE - Vec3::new(0.0, 0.0, drop))
         };
         match self {
             ShoulderPosition::Stand => Pose::IDENTITY,

@@ -199,7 +199,10 @@ mod tests {
             if k == 0 || k == N - 1 {
                 phi = 0.0;
             } else {
-                phi = libm::fmod(phi + 3.6 / libm::sqrt(N as f64) / libm::sqrt(1.0 - h * h), TAU);
+                phi = libm::fmod(
+                    phi + 3.6 / libm::sqrt(N as f64) / libm::sqrt(1.0 - h * h),
+                    TAU,
+                );
             }
             let want = [
                 libm::sin(theta) * libm::cos(phi),
@@ -224,7 +227,10 @@ mod tests {
                 }
             }
             let deg = libm::acosf(best.min(1.0)).to_degrees();
-            assert!((5.0..12.0).contains(&deg), "point {i}: nearest neighbour {deg}°");
+            assert!(
+                (5.0..12.0).contains(&deg),
+                "point {i}: nearest neighbour {deg}°"
+            );
         }
     }
 
