@@ -67,7 +67,7 @@ struct BuildArgs {
     /// Joint-angle step of the four position joints, degrees.
     #[arg(long, default_value_t = 0.5)]
     step_deg: f64,
-    /// Cell edge, millimetres.
+    /// Cell edge, millimetres (at least 5).
     #[arg(long, default_value_t = 20.0)]
     cell_mm: f32,
     /// Worker threads (default: all cores). The bytes do not depend on it.
@@ -118,8 +118,9 @@ fn arm_name(arm: Arm) -> &'static str {
 }
 
 fn build(a: &BuildArgs) -> CmdResult {
-    if !(a.cell_mm.is_finite() && a.cell_mm >= 1.0) {
-        return Err(cli_err!("--cell-mm must be at least 1"));
+    // Below 5 mm the map (and each worker's copy) grows past ~50 MB.
+    if !(a.cell_mm.is_finite() && a.cell_mm >= 5.0) {
+        return Err(cli_err!("--cell-mm must be at least 5"));
     }
     if !(a.step_deg.is_finite() && a.step_deg >= 0.01 && a.step_deg <= 20.0) {
         return Err(cli_err!("--step-deg must be between 0.01 and 20"));
