@@ -23,6 +23,8 @@ struct Cli {
 enum Command {
     /// Run the main job on the simulated NAO and write pictures of what happened.
     Demo(cmd::demo::DemoArgs),
+    /// Find a model (OBJ mesh or model blob) in a stereo pair: its 6D pose in the left camera.
+    Detect(cmd::detect::DetectArgs),
     /// Time every stage with its peer and its limit in one run.
     Bench(cmd::bench::BenchArgs),
     /// Run on the NAO through LoLA and V4L2 (`--no-camera --cycles N`: hold the posture for N
@@ -47,6 +49,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(&args),
+        Command::Detect(args) => cmd::detect::run(&args),
         Command::Bench(args) => cmd::bench::run(&args),
         Command::Robot(args) => cmd::robot::run(&args),
         Command::Fk(args) => cmd::kin::run_fk(&args),

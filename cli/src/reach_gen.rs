@@ -344,7 +344,7 @@ fn sweep_pitch(
             cell = ci + nx * (j + ny * ck);
             changed = true;
         }
-        if !(dot(vb, d) > cb) {
+        if dot(vb, d) <= cb {
             let b = bins.lookup(d);
             if b != bin || cb > 1.0 {
                 bin = b;

@@ -4,6 +4,7 @@ pub mod bench;
 pub mod cns;
 pub mod dataset;
 pub mod demo;
+pub mod detect;
 pub mod kin;
 pub mod model;
 pub mod reach;

@@ -9,6 +9,7 @@
 
 pub mod global;
 pub mod local;
+pub mod model_scorer;
 pub mod pose_ops;
 pub mod tracker;
 
