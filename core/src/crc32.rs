@@ -73,6 +73,18 @@ pub fn crc32(bytes: &[u8]) -> u32 {
     c.finish()
 }
 
+/// Continue a CRC-32 over more bytes: `update(crc32(a), b) == crc32(a ++ b)`.
+///
+/// ```
+/// use grab_core::crc32::{crc32, update};
+/// assert_eq!(update(crc32(b"1234"), b"56789"), crc32(b"123456789"));
+/// ```
+pub fn update(crc: u32, bytes: &[u8]) -> u32 {
+    let mut c = Crc32 { state: !crc };
+    c.update(bytes);
+    c.finish()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -109,16 +121,4 @@ mod tests {
             proptest::prop_assert_eq!(crc32(&bytes), slow(&bytes));
         }
     }
-}
-
-/// Continue a CRC-32 over more bytes: `update(crc32(a), b) == crc32(a ++ b)`.
-///
-/// ```
-/// use grab_core::crc32::{crc32, update};
-/// assert_eq!(update(crc32(b"1234"), b"56789"), crc32(b"123456789"));
-/// ```
-pub fn update(crc: u32, bytes: &[u8]) -> u32 {
-    let mut c = Crc32 { state: !crc };
-    c.update(bytes);
-    c.finish()
 }
