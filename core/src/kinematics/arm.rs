@@ -219,9 +219,9 @@ pub struct IkSolution {
 pub type IkSolutions = heapless::Vec<IkSolution, 2>;
 
 /// Samples of ElbowYaw over its range before refinement.
-const EY_SAMPLES: usize = 64;
+const EY_SAMPLES: usize = 256;
 /// Golden-section iterations per refined minimum (shrinks a 2-sample bracket to ~1e-7 rad).
-const REFINE_ITERATIONS: usize = 32;
+const REFINE_ITERATIONS: usize = 48;
 
 const A: f32 = UPPER_ARM_LENGTH;
 const B: f32 = ELBOW_OFFSET_Y;
