@@ -41,6 +41,9 @@ fn ten_thousand_cycles_time_scaled_without_a_missed_answer() {
         let s = match bus.read_state() {
             Ok(s) => s,
             Err(_) if sim.is_finished() => break,
+            // The simulator closes the socket right after its last state's answer; the client can
+            // see the close before `is_finished` turns true: give the simulator a moment to say so.
+            Err(_) if sim.wait(Duration::from_secs(2)) => break,
             Err(e) => panic!("cycle {cycles}: {e}"),
         };
         decoded.push(bus.latest_state());
