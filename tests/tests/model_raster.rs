@@ -96,13 +96,15 @@ proptest! {
             let d = pb - pa;
             if !(K.contains(m) && d.length_squared() > 1e-12) { skipped += 1; continue; }
             let nrm = Vec2::new(-d.y, d.x).normalize();
-            expect.push(ContourPoint::new(m.x.round() as i16, m.y.round() as i16, nrm.x, nrm.y));
+            expect.push((ContourPoint::new(m.x.round() as i16, m.y.round() as i16, nrm.x, nrm.y), m));
         }
         prop_assert_eq!(n.skipped, skipped);
         prop_assert_eq!(n.written, expect.len());
-        for (g, w) in out[..n.written].iter().zip(&expect) {
-            prop_assert_eq!(g.x, w.x);
-            prop_assert_eq!(g.y, w.y);
+        for (g, (w, m)) in out[..n.written].iter().zip(&expect) {
+            // The rasterizer rounds ties to even, `f32::round` away from zero: an exact .5 may differ by one.
+            let tie = |v: f32| (v.fract().abs() - 0.5).abs() < 1e-3;
+            prop_assert!(g.x == w.x || (tie(m.x) && (g.x - w.x).abs() == 1), "x {} vs {} at {}", g.x, w.x, m.x);
+            prop_assert!(g.y == w.y || (tie(m.y) && (g.y - w.y).abs() == 1), "y {} vs {} at {}", g.y, w.y, m.y);
             prop_assert!((g.nx as i32 - w.nx as i32).abs() <= 1 && (g.ny as i32 - w.ny as i32).abs() <= 1, "{:?} vs {:?}", g, w);
             prop_assert!(g.x >= 0 && g.y >= 0 && (g.x as u32) < K.width && (g.y as u32) < K.height);
             let len = ((g.nx as f32).powi(2) + (g.ny as f32).powi(2)).sqrt();
