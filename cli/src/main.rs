@@ -25,6 +25,9 @@ enum Command {
     Demo(cmd::demo::DemoArgs),
     /// Find a model (OBJ mesh or model blob) in a stereo pair: its 6D pose in the left camera.
     Detect(cmd::detect::DetectArgs),
+    /// Evaluate the detector on a folder of scenes: detection rate, pose errors, precision–recall
+    /// (Fig. 8) and convergence of refinement (Fig. 9), with pictures.
+    Eval(cmd::eval::EvalArgs),
     /// Time every stage with its peer and its limit in one run.
     Bench(cmd::bench::BenchArgs),
     /// Run on the NAO through LoLA and V4L2 (`--no-camera --cycles N`: hold the posture for N
@@ -50,6 +53,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(&args),
         Command::Detect(args) => cmd::detect::run(&args),
+        Command::Eval(args) => cmd::eval::run(&args),
         Command::Bench(args) => cmd::bench::run(&args),
         Command::Robot(args) => cmd::robot::run(&args),
         Command::Fk(args) => cmd::kin::run_fk(&args),

@@ -245,6 +245,7 @@ pub struct StereoView {
     pub left_from_world: Pose,
 }
 
+#[derive(Clone)]
 struct WorldTri {
     p: [Vec3; 3],
     object: u32,
@@ -274,12 +275,14 @@ const NEAR: f32 = 0.005;
 
 /// Render one camera into `out` (`k.width·k.height` bytes) without noise: the noiseless
 /// radiance in grey levels as f32 (for tests and the stereo renderer).
-fn render_radiance(
-    scene: &Scene,
+/// Z-buffer pass: per pixel the nearest triangle's index (`u32::MAX`: none), its 1/z, and the
+/// triangles in camera coordinates with their plane normal and offset.
+#[allow(clippy::type_complexity)]
+fn rasterize_ids(
     tris: &[WorldTri],
     k: &Intrinsics,
     cam_from_world: &Pose,
-) -> Vec<f32> {
+) -> (Vec<f32>, Vec<u32>, Vec<([Vec3; 3], Vec3, f32)>) {
     let (w, h) = (k.width as usize, k.height as usize);
     let mut zbuf = vec![0f32; w * h];
     let mut ids = vec![u32::MAX; w * h];
@@ -322,6 +325,18 @@ fn render_radiance(
             );
         }
     }
+    (zbuf, ids, cam_tris)
+}
+
+fn render_radiance(
+    scene: &Scene,
+    tris: &[WorldTri],
+    k: &Intrinsics,
+    cam_from_world: &Pose,
+) -> Vec<f32> {
+    let (w, h) = (k.width as usize, k.height as usize);
+    let (zbuf, ids, cam_tris) = rasterize_ids(tris, k, cam_from_world);
+    let r = cam_from_world.rotation;
     let light = (r * scene.light).normalize_or_zero();
     let inv = cam_from_world.inverse();
     let object_from_world: Vec<Pose> = scene
@@ -495,6 +510,17 @@ pub fn look_along(eye: Vec3, forward: Vec3, roll: f32) -> Pose {
     let y = z.cross(x);
     let rot = Mat3::from_cols(x, y, z).transpose();
     Pose::new(rot, -(rot * eye))
+}
+
+/// How much of an object two cameras see.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Visibility {
+    /// Fraction of the object's pixels in the left image that no other object hides.
+    pub left: f32,
+    /// The same in the right image.
+    pub right: f32,
+    /// Whether the whole object projects inside both images.
+    pub in_view: bool,
 }
 
 /// A seeded cluttered scene with (or, for negatives, without) the object.
@@ -703,6 +729,54 @@ impl RandomScene {
     pub fn model_in_left(&self) -> Option<Pose> {
         self.world_from_model
             .map(|w| self.view.left_from_world.compose(&w))
+    }
+
+    /// How much of the object each camera sees (`None` for a negative scene).
+    pub fn object_visibility(&self) -> Option<Visibility> {
+        self.world_from_model?;
+        // The object is the last one drawn.
+        let oi = self.scene.objects.len().checked_sub(1)? as u32;
+        let all = world_triangles(&self.scene);
+        let alone: Vec<WorldTri> = all.iter().filter(|t| t.object == oi).cloned().collect();
+        let mesh = &self.scene.objects[oi as usize].mesh;
+        let model = self.model_in_left()?;
+        let right_from_world = self.rig.right_from_left.compose(&self.view.left_from_world);
+        let mut out = [0.0f32; 2];
+        let mut in_view = true;
+        for (c, (k, pose)) in [
+            (&self.rig.left, &self.view.left_from_world),
+            (&self.rig.right, &right_from_world),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let (_, ids_all, _) = rasterize_ids(&all, k, pose);
+            let (_, ids_alone, _) = rasterize_ids(&alone, k, pose);
+            let shown = ids_alone.iter().filter(|&&i| i != u32::MAX).count();
+            let seen = ids_all
+                .iter()
+                .filter(|&&i| i != u32::MAX && all[i as usize].object == oi)
+                .count();
+            out[c] = if shown == 0 {
+                0.0
+            } else {
+                seen as f32 / shown as f32
+            };
+            let in_cam = if c == 0 {
+                model
+            } else {
+                self.rig.right_from_left.compose(&model)
+            };
+            in_view &= mesh.vertices.iter().all(|&v| {
+                k.project(in_cam.transform_point(v))
+                    .is_some_and(|p| k.contains(p))
+            });
+        }
+        Some(Visibility {
+            left: out[0],
+            right: out[1],
+            in_view,
+        })
     }
 
     /// Render frame `frame` (the noise sub-stream) into two `640·480` buffers.

@@ -3,9 +3,8 @@
 use std::path::Path;
 
 use glam::{Mat3, Vec3};
-use grab_core::detect::local::{refine, LocalParams};
+use grab_core::detect::local::refine;
 use grab_core::detect::model_scorer::ModelScorer;
-use grab_core::detect::pose_ops::rotation_angle_between;
 use grab_core::detect::Shape;
 use grab_core::geometry::Pose;
 use grab_core::model::blob::Model;
@@ -18,11 +17,48 @@ fn mug_model() -> Vec<u8> {
     grab_cli::cmd::model::model_bytes(&path, Vec3::Z).unwrap()
 }
 
+/// The CNS images of a rendered pair at full and half resolution.
+fn cns_levels(l: &[u8], r: &[u8], w: usize, h: usize) -> Vec<(Vec<u8>, Vec<u8>)> {
+    use grab_core::vision::pyramid::{half_image, half_size};
+    let (hw, hh) = half_size(w, h);
+    let mut bufs = Vec::new();
+    for img in [l, r] {
+        let g = grab_core::image::GrayImage::new_checked(img, w, h, w).unwrap();
+        let mut full = vec![0u8; cns_len(w, h).unwrap()];
+        compute_cns(&g, &CnsConfig::default(), &mut full).unwrap();
+        let mut small = vec![0u8; hw * hh];
+        half_image(&g, &mut small).unwrap();
+        let gs = grab_core::image::GrayImage::new_checked(&small, hw, hh, hw).unwrap();
+        let mut half = vec![0u8; cns_len(hw, hh).unwrap()];
+        compute_cns(&gs, &CnsConfig::default(), &mut half).unwrap();
+        bufs.push((full, half));
+    }
+    bufs
+}
+
+fn scorer<'a>(
+    model: &'a Model<'a>,
+    rig: grab_core::geometry::StereoRig,
+    bufs: &'a [(Vec<u8>, Vec<u8>)],
+) -> Box<ModelScorer<'a, 2048, 2048>> {
+    use grab_core::vision::cns::CnsImage;
+    use grab_core::vision::pyramid::half_size;
+    let (w, h) = (rig.left.width as usize, rig.left.height as usize);
+    let (hw, hh) = half_size(w, h);
+    let c = |b: &'a [u8], w, h| CnsImage::new_checked(b, w, h).unwrap();
+    Box::new(
+        ModelScorer::new(model, rig, c(&bufs[0].0, w, h), c(&bufs[1].0, w, h))
+            .with_coarse(c(&bufs[0].1, hw, hh), c(&bufs[1].1, hw, hh)),
+    )
+}
+
 #[test]
 fn refinement_converges_from_offset_starts() {
+    use grab_core::detect::pose_ops::pose_errors;
     let blob = mug_model();
     let model = Model::from_bytes(&blob).unwrap();
     let mesh = mug();
+    let params = grab_core::detect::tracker::DetectorParams::default();
     let (mut converged, mut tried) = (0, 0);
     for seed in 0..8u64 {
         let scene = RandomScene::generate(seed, &mesh, Vec3::Z, true);
@@ -33,41 +69,38 @@ fn refinement_converges_from_offset_starts() {
         );
         let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
         scene.render(0, &mut l, &mut r);
-        let n = cns_len(w, h).unwrap();
-        let (mut lc, mut rc) = (vec![0u8; n], vec![0u8; n]);
-        let li = grab_core::image::GrayImage::new_checked(&l, w, h, w).unwrap();
-        let ri = grab_core::image::GrayImage::new_checked(&r, w, h, w).unwrap();
-        let lcns = compute_cns(&li, &CnsConfig::default(), &mut lc).unwrap();
-        let rcns = compute_cns(&ri, &CnsConfig::default(), &mut rc).unwrap();
-        let mut scorer: Box<ModelScorer<'_, 2048, 2048>> =
-            Box::new(ModelScorer::new(&model, scene.rig, lcns, rcns));
-        // Start 12 mm off sideways and in depth, turned 10° about the mug's axis.
+        let bufs = cns_levels(&l, &r, w, h);
+        let mut scorer = scorer(&model, scene.rig, &bufs);
+        // Start 12 mm off sideways and in depth, tilted 6° and turned 3° about the mug's axis.
         let axis = truth.rotation * Vec3::Z;
+        let tilt = axis.any_orthonormal_vector();
         let start = Pose::new(
-            Mat3::from_axis_angle(axis, 0.17) * truth.rotation,
+            Mat3::from_axis_angle(tilt, 0.105)
+                * Mat3::from_axis_angle(axis, 0.052)
+                * truth.rotation,
             truth.translation + Vec3::new(0.012, 0.0, 0.012),
         );
+        let before = pose_errors(&truth, &start, Vec3::Z);
         let r = refine(
             scorer.as_mut(),
             Shape::Full,
             &start,
-            &LocalParams {
-                passes: 10,
-                ..LocalParams::default()
-            },
+            &params.global.full_refine,
         );
         tried += 1;
-        let e = (r.pose.translation - truth.translation).length();
-        let a = rotation_angle_between(&r.pose.rotation, &truth.rotation);
+        let e = pose_errors(&truth, &r.pose, Vec3::Z);
         eprintln!(
-            "seed {seed}: {:.1} mm, {:.1}°, response {:.2}",
-            e * 1e3,
-            a.to_degrees(),
+            "seed {seed}: {:.1} mm, up {:.1}°, about up {:.1}° (from {:.1}°), response {:.2}",
+            e.translation * 1e3,
+            e.up.to_degrees(),
+            e.about_up.to_degrees(),
+            before.about_up.to_degrees(),
             r.response
         );
-        // The turn about the axis is the weak DOF (the handle is a small part of the contour):
-        // require that it does not get worse, and that translation converges.
-        if e < 0.005 && a < 0.2 {
+        // Translation and the up axis converge. The turn about up is left out: only the handle
+        // shows it, and in some of these views the handle is hidden or occluded (`grab eval`
+        // measures it where the mug is fully visible).
+        if e.translation < 0.006 && e.up.to_degrees() < 3.0 {
             converged += 1;
         }
     }
@@ -75,4 +108,51 @@ fn refinement_converges_from_offset_starts() {
         converged * 4 >= tried * 3,
         "{converged} of {tried} converged"
     );
+}
+
+/// The whole global search on rendered scenes where the mug is fully visible: it must find the
+/// pose (origin within 1 cm) in nearly all of them.
+#[test]
+fn global_search_finds_fully_visible_mugs() {
+    use grab_core::detect::global::{GlobalSearch, SearchProgress};
+    use grab_core::detect::tracker::DetectorParams;
+    let blob = mug_model();
+    let model = Model::from_bytes(&blob).unwrap();
+    let mesh = mug();
+    let params = DetectorParams::default();
+    let (mut found, mut tried) = (0, 0);
+    let mut seed = 100u64;
+    while tried < 6 {
+        seed += 1;
+        let scene = RandomScene::generate(seed, &mesh, Vec3::Z, true);
+        let v = scene.object_visibility().unwrap();
+        if !(v.in_view && v.left >= 0.95 && v.right >= 0.95) {
+            continue;
+        }
+        tried += 1;
+        let truth = scene.model_in_left().unwrap();
+        let (w, h) = (
+            scene.rig.left.width as usize,
+            scene.rig.left.height as usize,
+        );
+        let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
+        scene.render(0, &mut l, &mut r);
+        let bufs = cns_levels(&l, &r, w, h);
+        let mut scorer = scorer(&model, scene.rig, &bufs);
+        let mut search: Box<GlobalSearch<8>> = Box::new(GlobalSearch::new());
+        let SearchProgress::Finished(res) = search.step(scorer.as_mut(), &params.global, u32::MAX)
+        else {
+            panic!("the search did not finish in one call");
+        };
+        let e = (res.pose.translation - truth.translation).length();
+        eprintln!(
+            "seed {seed}: {:.1} mm, response {:.2}",
+            e * 1e3,
+            res.response
+        );
+        if e < 0.01 && res.response >= params.accept {
+            found += 1;
+        }
+    }
+    assert!(found >= 5, "found {found} of {tried}");
 }

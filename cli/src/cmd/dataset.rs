@@ -2,7 +2,9 @@
 //!
 //! Each scene `DIR/NNN/` holds `left.pgm`, `right.pgm`, `calib.json` (the contract's calibration
 //! format) and `truth.json` (`{"found":true,"model_in_left":{...}}` like `grab detect`'s output,
-//! or `{"found":false}` for negatives). With `--overlay`, also `overlay.png`: the pair with the
+//! or `{"found":false}` for negatives). A positive's truth also says how much of the object each
+//! camera sees: `"visible": {"left": 0.93, "right": 1.0, "in_view": true}` (the unhidden fraction
+//! of its pixels, and whether all of it projects inside both images). With `--overlay`, also `overlay.png`: the pair with the
 //! true pose's rasterized contour drawn over it.
 
 use std::path::PathBuf;
@@ -86,9 +88,14 @@ pub fn run(a: &DatasetArgs) -> CmdResult {
             &dir.join("calib.json"),
             &serde_json::to_string_pretty(&calibration_json(&s.rig)).expect("JSON"),
         )?;
-        let truth = match s.model_in_left() {
-            Some(p) => json!({"found": true, "model_in_left": pose_json(&p), "seed": seed}),
-            None => json!({"found": false, "seed": seed}),
+        let truth = match (s.model_in_left(), s.object_visibility()) {
+            (Some(p), Some(v)) => json!({
+                "found": true,
+                "model_in_left": pose_json(&p),
+                "seed": seed,
+                "visible": {"left": v.left, "right": v.right, "in_view": v.in_view},
+            }),
+            _ => json!({"found": false, "seed": seed}),
         };
         write_text(
             &dir.join("truth.json"),

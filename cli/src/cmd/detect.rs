@@ -4,12 +4,15 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
-use grab_core::detect::global::{GlobalSearch, SearchProgress};
+use grab_core::detect::global::{Candidate, GlobalSearch, SearchProgress};
 use grab_core::detect::model_scorer::ModelScorer;
 use grab_core::detect::tracker::DetectorParams;
 use grab_core::detect::Shape;
+use grab_core::geometry::{Pose, StereoRig};
+use grab_core::image::GrayImage;
 use grab_core::model::blob::Model;
-use grab_core::vision::cns::{cns_len, compute_cns, CnsConfig};
+use grab_core::vision::cns::{cns_len, compute_cns, CnsConfig, CnsImage};
+use grab_core::vision::pyramid::{half_image, half_size};
 use serde_json::json;
 
 use super::model::model_bytes;
@@ -17,7 +20,7 @@ use super::CmdResult;
 use crate::cli_err;
 use crate::figures::{draw_contour, Rgb};
 use crate::formats::calib::{pose_json, read_calibration};
-use crate::formats::image::read_gray;
+use crate::formats::image::{read_gray, GrayBuf};
 use crate::model_build::parse_up_axis;
 
 /// Arguments of `grab detect`.
@@ -44,6 +47,10 @@ pub struct DetectArgs {
     /// Also write a picture of the detected contour over both images.
     #[arg(long)]
     figure: Option<PathBuf>,
+    /// Print the global search's candidates (before and after their depth sweep and refinement)
+    /// to stderr.
+    #[arg(long)]
+    verbose: bool,
 }
 
 /// Contour points per camera the scorer holds.
@@ -51,16 +58,89 @@ pub const MAX_POINTS: usize = 2048;
 /// Projected vertices per view cell the rasterizer holds.
 pub const MAX_VERTICES: usize = 2048;
 
-/// Run `grab detect`.
-pub fn run(a: &DetectArgs) -> CmdResult {
-    let up = parse_up_axis(&a.up_axis).map_err(|e| cli_err!("--up-axis: {e}"))?;
-    let t0 = Instant::now();
-    let bytes = model_bytes(&a.model, up)?;
-    let model = Model::from_bytes(&bytes).map_err(|e| cli_err!("{}: {e}", a.model.display()))?;
-    let t_model = t0.elapsed();
-    let rig = read_calibration(&a.calib)?;
-    let (l, r) = (read_gray(&a.left)?, read_gray(&a.right)?);
-    for (img, name) in [(&l, &a.left), (&r, &a.right)] {
+/// Search candidates kept by `grab detect`.
+pub const CANDIDATES: usize = 8;
+
+/// What one detection on a stereo pair found.
+#[derive(Clone, Debug)]
+pub struct PairDetection {
+    /// The best pose (model in left camera), whether or not it passed the threshold.
+    pub pose: Pose,
+    /// Its stereo response.
+    pub response: f32,
+    /// Blocks of 8×8 shifts scored.
+    pub blocks: u32,
+    /// Time of both CNS images, µs.
+    pub cns_us: f64,
+    /// Time of the global search with its refinement, µs.
+    pub search_us: f64,
+    /// The search's candidates, each with its result after the depth sweep and refinement.
+    pub candidates: Vec<(Candidate, Option<Candidate>)>,
+}
+
+/// The CNS images of a pair at full and at half resolution (the detector's two levels).
+pub struct CnsLevels {
+    size: (usize, usize),
+    half: (usize, usize),
+    fine: [Vec<u8>; 2],
+    coarse: [Vec<u8>; 2],
+}
+
+impl CnsLevels {
+    /// CNS of both images, and of both halved with [`half_image`].
+    pub fn compute(left: &GrayBuf, right: &GrayBuf) -> CmdResult<Self> {
+        let (w, h) = (left.width, left.height);
+        let n = cns_len(w, h).ok_or_else(|| cli_err!("image too large"))?;
+        let (hw, hh) = half_size(w, h);
+        let hn = cns_len(hw, hh).ok_or_else(|| cli_err!("image too large"))?;
+        let config = CnsConfig::default();
+        let mut fine = [vec![0u8; n], vec![0u8; n]];
+        let mut coarse = [vec![0u8; hn], vec![0u8; hn]];
+        let mut small = vec![0u8; hw * hh];
+        for (i, (img, name)) in [(left, "left"), (right, "right")].into_iter().enumerate() {
+            compute_cns(&img.view(), &config, &mut fine[i])
+                .map_err(|e| cli_err!("{name} image: {e}"))?;
+            half_image(&img.view(), &mut small).map_err(|e| cli_err!("{name} image: {e}"))?;
+            let half = GrayImage::new_checked(&small, hw, hh, hw)
+                .map_err(|e| cli_err!("{name} image: {e}"))?;
+            compute_cns(&half, &config, &mut coarse[i])
+                .map_err(|e| cli_err!("{name} image (half resolution): {e}"))?;
+        }
+        Ok(CnsLevels {
+            size: (w, h),
+            half: (hw, hh),
+            fine,
+            coarse,
+        })
+    }
+
+    /// A scorer of `model` on these images (both levels).
+    pub fn scorer<'a>(
+        &'a self,
+        model: &'a Model<'a>,
+        rig: StereoRig,
+    ) -> CmdResult<Box<ModelScorer<'a, MAX_VERTICES, MAX_POINTS>>> {
+        let cns = |b: &'a [u8], (w, h): (usize, usize)| {
+            CnsImage::new_checked(b, w, h).map_err(|e| cli_err!("{e}"))
+        };
+        Ok(Box::new(
+            ModelScorer::new(
+                model,
+                rig,
+                cns(&self.fine[0], self.size)?,
+                cns(&self.fine[1], self.size)?,
+            )
+            .with_coarse(
+                cns(&self.coarse[0], self.half)?,
+                cns(&self.coarse[1], self.half)?,
+            ),
+        ))
+    }
+}
+
+/// Check that both images match the calibration's size.
+pub fn check_sizes(rig: &StereoRig, images: [(&GrayBuf, &std::path::Path); 2]) -> CmdResult {
+    for (img, name) in images {
         if img.width != rig.left.width as usize || img.height != rig.left.height as usize {
             return Err(cli_err!(
                 "{} is {}x{}, the calibration says {}x{}",
@@ -72,47 +152,113 @@ pub fn run(a: &DetectArgs) -> CmdResult {
             ));
         }
     }
-    let n = cns_len(l.width, l.height).ok_or_else(|| cli_err!("image too large"))?;
-    let (mut lc, mut rc) = (vec![0u8; n], vec![0u8; n]);
+    Ok(())
+}
+
+/// Run the whole detector (CNS of both images, global search, refinement) on one pair.
+pub fn detect_pair(
+    model: &Model<'_>,
+    rig: StereoRig,
+    left: &GrayBuf,
+    right: &GrayBuf,
+    params: &DetectorParams,
+) -> CmdResult<PairDetection> {
     let t1 = Instant::now();
-    let config = CnsConfig::default();
-    let lcns = compute_cns(&l.view(), &config, &mut lc)
-        .map_err(|e| cli_err!("{}: {e}", a.left.display()))?;
-    let rcns = compute_cns(&r.view(), &config, &mut rc)
-        .map_err(|e| cli_err!("{}: {e}", a.right.display()))?;
-    let t_cns = t1.elapsed();
-    let mut scorer: Box<ModelScorer<'_, MAX_VERTICES, MAX_POINTS>> =
-        Box::new(ModelScorer::new(&model, rig, lcns, rcns));
-    let params = DetectorParams::default();
-    let mut search: GlobalSearch<4> = GlobalSearch::new();
+    let levels = CnsLevels::compute(left, right)?;
+    let cns_us = t1.elapsed().as_secs_f64() * 1e6;
+    let mut scorer = levels.scorer(model, rig)?;
+    let mut search: Box<GlobalSearch<CANDIDATES>> = Box::new(GlobalSearch::new());
     let t2 = Instant::now();
     let SearchProgress::Finished(result) = search.step(scorer.as_mut(), &params.global, u32::MAX)
     else {
         return Err(cli_err!("the search did not finish"));
     };
-    let t_search = t2.elapsed();
-    let found = result.response >= a.threshold;
-    if let Some(path) = &a.figure {
-        let mut left = Rgb::from_gray(&l.data, l.width, l.height);
-        let mut right = Rgb::from_gray(&r.data, r.width, r.height);
-        let color = if found { [40, 220, 40] } else { [230, 60, 40] };
-        if let Some((lp, rp)) = scorer.contours(Shape::Full, &result.pose) {
-            draw_contour(&mut left, lp, 0.0, color);
-            draw_contour(&mut right, rp, 0.0, color);
+    let search_us = t2.elapsed().as_secs_f64() * 1e6;
+    let candidates = search
+        .candidates()
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (*c, search.refined_candidates().get(i).copied()))
+        .collect();
+    Ok(PairDetection {
+        pose: result.pose,
+        response: result.response,
+        blocks: result.blocks,
+        cns_us,
+        search_us,
+        candidates,
+    })
+}
+
+/// Write `path`: both images side by side with the full model's contour at `pose` (green when
+/// `found`, red otherwise).
+pub fn draw_detection(
+    model: &Model<'_>,
+    rig: StereoRig,
+    images: (&GrayBuf, &GrayBuf),
+    pose: &Pose,
+    found: bool,
+    path: &std::path::Path,
+) -> CmdResult {
+    let (l, r) = images;
+    let n = cns_len(l.width, l.height).ok_or_else(|| cli_err!("image too large"))?;
+    let (lc, rc) = (vec![128u8; n], vec![128u8; n]);
+    let cns = |b| CnsImage::new_checked(b, l.width, l.height).map_err(|e| cli_err!("{e}"));
+    // Only the contours are drawn: flat CNS images will do.
+    let mut scorer: Box<ModelScorer<'_, MAX_VERTICES, MAX_POINTS>> =
+        Box::new(ModelScorer::new(model, rig, cns(&lc[..])?, cns(&rc[..])?));
+    let mut left = Rgb::from_gray(&l.data, l.width, l.height);
+    let mut right = Rgb::from_gray(&r.data, r.width, r.height);
+    let color = if found { [40, 220, 40] } else { [230, 60, 40] };
+    if let Some((lp, rp)) = scorer.contours(Shape::Full, pose) {
+        draw_contour(&mut left, lp, 0.0, color);
+        draw_contour(&mut right, rp, 0.0, color);
+    }
+    Rgb::side_by_side(&left, &right, 8).write_png(path)
+}
+
+/// Run `grab detect`.
+pub fn run(a: &DetectArgs) -> CmdResult {
+    let up = parse_up_axis(&a.up_axis).map_err(|e| cli_err!("--up-axis: {e}"))?;
+    let t0 = Instant::now();
+    let bytes = model_bytes(&a.model, up)?;
+    let model = Model::from_bytes(&bytes).map_err(|e| cli_err!("{}: {e}", a.model.display()))?;
+    let t_model = t0.elapsed();
+    let rig = read_calibration(&a.calib)?;
+    let (l, r) = (read_gray(&a.left)?, read_gray(&a.right)?);
+    check_sizes(&rig, [(&l, &a.left), (&r, &a.right)])?;
+    let params = DetectorParams::default();
+    let d = detect_pair(&model, rig, &l, &r, &params)?;
+    let found = d.response >= a.threshold;
+    if a.verbose {
+        for (i, (c, r)) in d.candidates.iter().enumerate() {
+            eprintln!(
+                "candidate {i}: pixel ({:.0}, {:.0}) depth {:.3} m response {:.3} -> pixel ({:.0}, {:.0}) depth {:.3} m response {:.3}",
+                c.pixel.x,
+                c.pixel.y,
+                c.pose.translation.length(),
+                c.response,
+                r.map_or(f32::NAN, |r| r.pixel.x),
+                r.map_or(f32::NAN, |r| r.pixel.y),
+                r.map_or(f32::NAN, |r| r.pose.translation.length()),
+                r.map_or(f32::NAN, |r| r.response),
+            );
         }
-        Rgb::side_by_side(&left, &right, 8).write_png(path)?;
+    }
+    if let Some(path) = &a.figure {
+        draw_detection(&model, rig, (&l, &r), &d.pose, found, path)?;
         eprintln!("grab detect: wrote {}", path.display());
     }
     let v = json!({
         "found": found,
-        "response": result.response,
-        "model_in_left": pose_json(&result.pose),
+        "response": d.response,
+        "model_in_left": pose_json(&d.pose),
         "timings_us": {
             "model": t_model.as_secs_f64() * 1e6,
-            "cns_both": t_cns.as_secs_f64() * 1e6,
-            "search_and_refine": t_search.as_secs_f64() * 1e6,
+            "cns_both": d.cns_us,
+            "search_and_refine": d.search_us,
         },
-        "blocks": result.blocks,
+        "blocks": d.blocks,
     });
     println!("{v}");
     Ok(())

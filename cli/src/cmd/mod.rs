@@ -5,6 +5,7 @@ pub mod cns;
 pub mod dataset;
 pub mod demo;
 pub mod detect;
+pub mod eval;
 pub mod kin;
 pub mod model;
 pub mod reach;

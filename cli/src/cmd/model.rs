@@ -112,6 +112,17 @@ pub fn model_bytes(path: &Path, up: Vec3) -> CmdResult<Vec<u8>> {
     Ok(bytes)
 }
 
+/// The model blob of the built-in mug (`grab_hal_mock::mug::mug()`, up = +z), built in memory.
+pub fn builtin_mug_model() -> CmdResult<Vec<u8>> {
+    let opts = BuildOptions {
+        up: Vec3::Z,
+        ..BuildOptions::default()
+    };
+    Ok(build_model(&grab_hal_mock::mug::mug(), &opts)
+        .map_err(|e| cli_err!("built-in mug: {e}"))?
+        .blob)
+}
+
 fn build(a: &BuildArgs) -> CmdResult {
     let up = parse_up_axis(&a.up_axis).map_err(|e| cli_err!("--up-axis: {e}"))?;
     let mesh = read_mesh(&a.mesh)?;

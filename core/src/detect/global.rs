@@ -12,11 +12,11 @@ use heapless::Vec;
 
 use super::local::{refine, LocalParams, Refined};
 use super::pose_ops::{object_axes, rotate_about_origin, shift_in_image, upright_pose};
-use super::{Shape, StereoScorer, BLOCK};
+use super::{block_max, evidence, Scan, Shape, StereoScorer, BLOCK};
 use crate::geometry::Pose;
 
 /// Largest number of search distances.
-pub const MAX_DEPTHS: usize = 8;
+pub const MAX_DEPTHS: usize = 16;
 
 /// Settings of the global search.
 #[derive(Clone, Debug, PartialEq)]
@@ -35,29 +35,54 @@ pub struct GlobalParams {
     pub full_refine: LocalParams,
     /// Smallest distance between two kept candidates, pixels.
     pub candidate_separation_px: f32,
+    /// Score the patch scan in the left image alone (see [`Scan::left_only`]), by its
+    /// orientation contrast ([`Scan::orientation_contrast`]).
+    pub scan_left_only: bool,
+    /// Contour points per camera in the patch scan (thinned evenly).
+    pub scan_points: usize,
+    /// Depth sweep of each candidate: the distance along the candidate's viewing ray (of the
+    /// left and of the right camera) is scanned from `1/(1+f)` to `1+f` times its own.
+    pub sweep_fraction: f32,
+    /// Disparity change between two sweep samples, pixels.
+    pub sweep_step_px: f32,
+    /// The best turns about up that are refined with the full model.
+    pub yaw_keep: u32,
 }
 
 impl Default for GlobalParams {
-    /// 64×48 patches, distances 0.17–0.40 m, 16 turns.
+    /// 64×48 patches, 16 distances 0.15–0.47 m scored in the left image with 48 points, a ±30 % depth sweep in 3 px disparity steps, 36 turns
+    /// of which the best 3 are refined.
     fn default() -> Self {
         let mut depths = Vec::new();
-        for d in [0.17, 0.21, 0.26, 0.32, 0.39] {
-            let _ = depths.push(d);
+        // 16 distances from 0.15 m to 0.47 m, evenly spaced in 1/distance: the outline's size,
+        // like the disparity, goes with 1/distance, so each step moves it equally — about 4 px
+        // at the rim of a mug, within reach of the half-resolution scan.
+        let (near, far) = (0.15f32, 0.47f32);
+        for i in 0..MAX_DEPTHS {
+            let t = i as f32 / (MAX_DEPTHS - 1) as f32;
+            let _ = depths.push(1.0 / (1.0 / near + t * (1.0 / far - 1.0 / near)));
         }
         GlobalParams {
             patch_width: 64,
             patch_height: 48,
             depths,
             proxy_refine: LocalParams {
-                passes: 3,
+                coarse_passes: 3,
+                passes: 1,
                 ..LocalParams::default()
             },
-            yaw_samples: 16,
+            yaw_samples: 180,
             full_refine: LocalParams {
-                passes: 6,
+                coarse_passes: 2,
+                passes: 4,
                 ..LocalParams::default()
             },
             candidate_separation_px: 16.0,
+            scan_left_only: true,
+            scan_points: 48,
+            sweep_fraction: 0.3,
+            sweep_step_px: 3.0,
+            yaw_keep: 3,
         }
     }
 }
@@ -87,11 +112,41 @@ pub enum SearchProgress {
     Finished(Refined),
 }
 
+/// Keep `c` among the `K` best, best first, with non-maximum suppression: of two candidates
+/// closer than `separation` pixels only the better stays.
+fn keep<const K: usize>(best: &mut Vec<Candidate, K>, c: Candidate, separation: f32) {
+    if !c.response.is_finite() || c.response <= 0.0 {
+        return;
+    }
+    // Non-maximum suppression: a nearby better candidate wins.
+    if let Some(i) = best
+        .iter()
+        .position(|b| (b.pixel - c.pixel).length() < separation)
+    {
+        if best[i].response >= c.response {
+            return;
+        }
+        best.remove(i);
+    }
+    let pos = best
+        .iter()
+        .position(|b| b.response < c.response)
+        .unwrap_or(best.len());
+    if pos >= K {
+        return;
+    }
+    if best.is_full() {
+        best.pop();
+    }
+    let _ = best.insert(pos, c);
+}
+
 /// A resumable global search keeping the `K` best proxy positions.
 #[derive(Clone, Debug)]
 pub struct GlobalSearch<const K: usize> {
     next_patch: u32,
     best: Vec<Candidate, K>,
+    refined: Vec<Candidate, K>,
     blocks: u32,
 }
 
@@ -107,6 +162,7 @@ impl<const K: usize> GlobalSearch<K> {
         GlobalSearch {
             next_patch: 0,
             best: Vec::new(),
+            refined: Vec::new(),
             blocks: 0,
         }
     }
@@ -115,6 +171,7 @@ impl<const K: usize> GlobalSearch<K> {
     pub fn reset(&mut self) {
         self.next_patch = 0;
         self.best.clear();
+        self.refined.clear();
         self.blocks = 0;
     }
 
@@ -123,44 +180,24 @@ impl<const K: usize> GlobalSearch<K> {
         &self.best
     }
 
+    /// After the search finished: each candidate after its depth sweep and proxy refinement, in
+    /// the order of [`GlobalSearch::candidates`] (for diagnostics).
+    pub fn refined_candidates(&self) -> &[Candidate] {
+        &self.refined
+    }
+
     /// Blocks scored since the start.
     pub fn blocks(&self) -> u32 {
         self.blocks
     }
 
-    fn patches<S: StereoScorer>(scorer: &S, params: &GlobalParams) -> (u32, u32) {
+    fn patches<S: StereoScorer>(scorer: &S, params: &GlobalParams, level: u32) -> (u32, u32) {
         let k = scorer.rig().left;
-        let (pw, ph) = (params.patch_width.max(8), params.patch_height.max(8));
+        let (pw, ph) = (
+            params.patch_width.max(16) >> level,
+            params.patch_height.max(16) >> level,
+        );
         (k.width.div_ceil(pw), k.height.div_ceil(ph))
-    }
-
-    fn keep(&mut self, c: Candidate, separation: f32) {
-        if !c.response.is_finite() || c.response <= 0.0 {
-            return;
-        }
-        // Non-maximum suppression: a nearby better candidate wins.
-        if let Some(i) = self
-            .best
-            .iter()
-            .position(|b| (b.pixel - c.pixel).length() < separation)
-        {
-            if self.best[i].response >= c.response {
-                return;
-            }
-            self.best.remove(i);
-        }
-        let pos = self
-            .best
-            .iter()
-            .position(|b| b.response < c.response)
-            .unwrap_or(self.best.len());
-        if pos >= K {
-            return;
-        }
-        if self.best.is_full() {
-            self.best.pop();
-        }
-        let _ = self.best.insert(pos, c);
     }
 
     /// Score up to `max_patches` more patches (`u32::MAX` for all), then, once every patch is done,
@@ -171,18 +208,21 @@ impl<const K: usize> GlobalSearch<K> {
         params: &GlobalParams,
         max_patches: u32,
     ) -> SearchProgress {
-        let (cols, rows) = Self::patches(scorer, params);
+        // The scan runs on the coarsest level the scorer has (patch sizes are full-resolution
+        // pixels).
+        let level = scorer.levels().clamp(1, 2) - 1;
+        scorer.set_level(level);
+        let (cols, rows) = Self::patches(scorer, params, level);
         let total = cols * rows;
         let k = scorer.rig().left;
         let up_model = scorer.up_in_model();
         let up_cam = scorer.rig().up_in_left;
         let (pw, ph) = (
-            params.patch_width.max(8) as i32,
-            params.patch_height.max(8) as i32,
+            (params.patch_width.max(16) >> level) as i32,
+            (params.patch_height.max(16) >> level) as i32,
         );
         let (bx, by) = ((pw as usize).div_ceil(BLOCK), (ph as usize).div_ceil(BLOCK));
         let mut scored = 0;
-        let mut grid = [0.0f32; BLOCK * BLOCK];
         while self.next_patch < total && scored < max_patches {
             let (col, row) = (self.next_patch % cols, self.next_patch / cols);
             let centre = Vec2::new(
@@ -192,57 +232,85 @@ impl<const K: usize> GlobalSearch<K> {
             let ray = k.ray(centre);
             for &depth in params.depths.iter() {
                 let pose = upright_pose(up_model, up_cam, ray * depth, 0.0);
-                for j in 0..by {
-                    for i in 0..bx {
-                        let (ox, oy) = (-pw / 2 + (i * BLOCK) as i32, -ph / 2 + (j * BLOCK) as i32);
-                        scorer.block(Shape::Proxy, &pose, ox, oy, &mut grid);
-                        self.blocks += 1;
-                        let (bi, bv) =
-                            grid.iter().enumerate().fold((0, f32::MIN), |acc, (i, v)| {
-                                if *v > acc.1 {
-                                    (i, *v)
-                                } else {
-                                    acc
-                                }
-                            });
+                let best = &mut self.best;
+                let sep = params.candidate_separation_px;
+                let scale = (1u32 << level) as f32;
+                scorer.window(
+                    Shape::Proxy,
+                    &pose,
+                    (-pw / 2, -ph / 2),
+                    (bx as u32, by as u32),
+                    Scan {
+                        left_only: params.scan_left_only,
+                        max_points: params.scan_points,
+                        orientation_contrast: params.scan_left_only,
+                    },
+                    |ox, oy, grid| {
+                        let (bi, bv) = block_max(grid);
                         let (dx, dy) = (
                             (ox + (bi % BLOCK) as i32) as f32,
                             (oy + (bi / BLOCK) as i32) as f32,
                         );
                         let shifted = shift_in_image(&pose, &k, dx, dy);
-                        let pixel = k.project(shifted.translation).unwrap_or(centre);
-                        self.keep(
+                        // In full-resolution pixels (see `half_intrinsics`).
+                        let pixel = k.project(shifted.translation).unwrap_or(centre) * scale
+                            + glam::Vec2::splat(0.5 * (scale - 1.0));
+                        keep(
+                            best,
                             Candidate {
                                 pose: shifted,
                                 response: bv,
                                 pixel,
                             },
-                            params.candidate_separation_px,
+                            sep,
                         );
-                    }
-                }
+                    },
+                );
+                self.blocks += (bx * by) as u32;
             }
             self.next_patch += 1;
             scored += 1;
         }
         if self.next_patch < total {
+            scorer.set_level(0);
             return SearchProgress::Scanning {
                 done: self.next_patch,
                 total,
             };
         }
-        SearchProgress::Finished(self.finish(scorer, params))
+        let r = self.finish(scorer, params, level);
+        scorer.set_level(0);
+        SearchProgress::Finished(r)
     }
 
-    fn finish<S: StereoScorer>(&mut self, scorer: &mut S, params: &GlobalParams) -> Refined {
+    fn finish<S: StereoScorer>(
+        &mut self,
+        scorer: &mut S,
+        params: &GlobalParams,
+        level: u32,
+    ) -> Refined {
         let up = scorer.up_in_model();
         let mut blocks = self.blocks;
-        // 1. Refine the best proxy positions; keep the best.
+        // 1. Sweep each candidate's depth (the patch scan's few depths leave a disparity error that
+        //    refinement cannot climb out of), refine it as the proxy; keep the best.
         let mut best: Option<Refined> = None;
+        let tau = params.proxy_refine.evidence_threshold;
+        self.refined.clear();
         for c in self.best.iter() {
-            let r = refine(scorer, Shape::Proxy, &c.pose, &params.proxy_refine);
+            scorer.set_level(level);
+            let (swept, n) = depth_sweep(scorer, &c.pose, params);
+            blocks += n;
+            let r = refine(scorer, Shape::Proxy, &swept, &params.proxy_refine);
             blocks += r.blocks;
-            if best.is_none_or(|b| r.response > b.response) {
+            let k = scorer.rig().left;
+            let _ = self.refined.push(Candidate {
+                pose: r.pose,
+                response: r.response,
+                pixel: k.project(r.pose.translation).unwrap_or(c.pixel),
+            });
+            if best.is_none_or(|b| {
+                evidence(r.response, r.points, tau) > evidence(b.response, b.points, tau)
+            }) {
                 best = Some(r);
             }
         }
@@ -251,38 +319,114 @@ impl<const K: usize> GlobalSearch<K> {
                 pose: Pose::IDENTITY,
                 response: 0.0,
                 blocks,
+                points: 0,
             };
         };
-        // 2. The turn about up, from the full model at several angles (best over an 8×8 shift block).
-        let [axis, _, _] = object_axes(&proxy.pose, up);
-        let n = params.yaw_samples.max(1);
+        // 2. The turn about up from the full model at several angles (best over an 8×8 shift
+        //    block); the best few distinct turns are refined in full, the best result wins.
+        scorer.set_level(0);
         let k = scorer.rig().left;
+        let [axis, _, _] = object_axes(&proxy.pose, up);
+        let n = params.yaw_samples.clamp(1, MAX_YAW_SAMPLES as u32) as usize;
+        let half = (BLOCK / 2) as i32;
+        let mut turns = [(proxy.pose, f32::MIN); MAX_YAW_SAMPLES];
         let mut grid = [0.0f32; BLOCK * BLOCK];
-        let mut best_yaw = (proxy.pose, f32::MIN);
-        for s in 0..n {
+        for (s, slot) in turns.iter_mut().enumerate().take(n) {
             let yaw = core::f32::consts::TAU * s as f32 / n as f32;
             let pose = rotate_about_origin(&proxy.pose, axis, yaw);
-            let half = (BLOCK / 2) as i32;
-            scorer.block(Shape::Full, &pose, -half, -half, &mut grid);
+            let points = scorer.block(Shape::Full, &pose, -half, -half, &mut grid);
             blocks += 1;
-            let (bi, bv) =
-                grid.iter().enumerate().fold(
-                    (0, f32::MIN),
-                    |acc, (i, v)| if *v > acc.1 { (i, *v) } else { acc },
-                );
-            if bv > best_yaw.1 {
-                let (dx, dy) = (
-                    ((bi % BLOCK) as i32 - half) as f32,
-                    ((bi / BLOCK) as i32 - half) as f32,
-                );
-                best_yaw = (shift_in_image(&pose, &k, dx, dy), bv);
+            let (bi, bv) = block_max(&grid);
+            let (dx, dy) = (
+                ((bi % BLOCK) as i32 - half) as f32,
+                ((bi / BLOCK) as i32 - half) as f32,
+            );
+            // By evidence: a turn that hides the handle must not win over one that shows it.
+            let e = evidence(bv, points, params.full_refine.evidence_threshold);
+            *slot = (shift_in_image(&pose, &k, dx, dy), e);
+        }
+        let mut result: Option<Refined> = None;
+        for _ in 0..params.yaw_keep.max(1) {
+            // The best turn left that is a local maximum over its neighbours (distinct turns).
+            let mut pick: Option<usize> = None;
+            for i in 0..n {
+                let v = turns[i].1;
+                let (a, b) = (turns[(i + n - 1) % n].1, turns[(i + 1) % n].1);
+                if v > f32::MIN && v >= a && v >= b && pick.is_none_or(|p| v > turns[p].1) {
+                    pick = Some(i);
+                }
+            }
+            let Some(i) = pick else { break };
+            let start = turns[i].0;
+            turns[i].1 = f32::MIN;
+            let r = refine(scorer, Shape::Full, &start, &params.full_refine);
+            blocks += r.blocks;
+            let tau = params.full_refine.evidence_threshold;
+            if result.is_none_or(|b| {
+                evidence(r.response, r.points, tau) > evidence(b.response, b.points, tau)
+            }) {
+                result = Some(r);
             }
         }
-        // 3. Refine the full model.
-        let r = refine(scorer, Shape::Full, &best_yaw.0, &params.full_refine);
+        let r = result.unwrap_or(proxy);
         Refined {
             blocks: blocks + r.blocks,
             ..r
         }
     }
+}
+
+/// Most turns about up the search tries.
+pub const MAX_YAW_SAMPLES: usize = 360;
+
+/// Scan the distance of `pose` along the viewing ray of the left and of the right camera (which
+/// keeps the object's image in that camera and changes its disparity) in steps of about
+/// `sweep_step_px` of disparity; returns the best pose (with its best 8×8 shift) and the blocks scored.
+fn depth_sweep<S: StereoScorer>(scorer: &mut S, pose: &Pose, params: &GlobalParams) -> (Pose, u32) {
+    let rig = *scorer.rig();
+    let k = rig.left;
+    let baseline = rig.right_from_left.translation.length().max(1e-3);
+    let fb = k.fx.max(1.0) * baseline;
+    let f = params.sweep_fraction.clamp(0.0, 4.0);
+    let step = params.sweep_step_px.max(0.25);
+    let half = (BLOCK / 2) as i32;
+    let mut grid = [0.0f32; BLOCK * BLOCK];
+    let mut best = (*pose, f32::MIN);
+    let mut blocks = 0;
+    let left_from_right = rig.right_from_left.inverse();
+    for camera in 0..2 {
+        // The pose in the camera whose ray is followed.
+        let in_cam = if camera == 0 {
+            *pose
+        } else {
+            rig.right_from_left.compose(pose)
+        };
+        let d0 = in_cam.translation.length();
+        if !(d0 > 1e-3) {
+            continue;
+        }
+        // Uniform in disparity (∝ 1/z) between d0/(1+f) and d0·(1+f).
+        let (inv_near, inv_far) = ((1.0 + f) / d0, 1.0 / (d0 * (1.0 + f)));
+        let samples = ((fb * (inv_near - inv_far) / step) as u32).clamp(1, 512);
+        for s in 0..=samples {
+            let inv = inv_near + (inv_far - inv_near) * s as f32 / samples as f32;
+            let moved = Pose::new(in_cam.rotation, in_cam.translation * (1.0 / (inv * d0)));
+            let candidate = if camera == 0 {
+                moved
+            } else {
+                left_from_right.compose(&moved)
+            };
+            let _ = scorer.block(Shape::Proxy, &candidate, -half, -half, &mut grid);
+            blocks += 1;
+            let (bi, bv) = block_max(&grid);
+            if bv > best.1 {
+                let (dx, dy) = (
+                    ((bi % BLOCK) as i32 - half) as f32,
+                    ((bi / BLOCK) as i32 - half) as f32,
+                );
+                best = (shift_in_image(&candidate, &k, dx, dy), bv);
+            }
+        }
+    }
+    (best.0, blocks)
 }

@@ -9,7 +9,7 @@
 //! the maximum lies at a step.
 
 use super::pose_ops::{move_along_ray, object_axes, rotate_about_origin, shift_in_image};
-use super::{Shape, StereoScorer, BLOCK};
+use super::{evidence, Shape, StereoScorer, BLOCK};
 use crate::geometry::Pose;
 
 /// Settings of the local search.
@@ -19,8 +19,14 @@ pub struct LocalParams {
     pub step_px: f32,
     /// Smallest step as a fraction of the initial step.
     pub min_step_fraction: f32,
-    /// Round-robin passes over all DOFs.
+    /// Round-robin passes over all DOFs at full resolution.
     pub passes: u32,
+    /// Passes at half resolution before those, where the scorer has that level (a wider basin
+    /// of convergence: a pixel there covers two).
+    pub coarse_passes: u32,
+    /// Poses that show different numbers of contour points are compared by their
+    /// [`evidence`](super::evidence) above this response, not by their mean.
+    pub evidence_threshold: f32,
 }
 
 impl Default for LocalParams {
@@ -30,9 +36,15 @@ impl Default for LocalParams {
             step_px: 3.0,
             min_step_fraction: 0.125,
             passes: 4,
+            coarse_passes: 0,
+            evidence_threshold: EVIDENCE_THRESHOLD,
         }
     }
 }
+
+/// The default response above which a contour point counts as evidence (between the response
+/// of clutter, ≈0.1, and of a matched edge, ≈0.8).
+pub const EVIDENCE_THRESHOLD: f32 = 0.3;
 
 /// What a refinement did.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,6 +55,8 @@ pub struct Refined {
     pub response: f32,
     /// Blocks scored.
     pub blocks: u32,
+    /// Contour points at the refined pose (both cameras), for [`evidence`](super::evidence).
+    pub points: u32,
 }
 
 /// The DOFs of a shape, in round-robin order.
@@ -80,19 +94,44 @@ fn parabola_peak(a: f32, b: f32, c: f32) -> f32 {
     }
 }
 
-/// The response at the pose itself (shift 0, 0).
-pub fn score<S: StereoScorer>(scorer: &mut S, shape: Shape, pose: &Pose) -> f32 {
+/// The response at the pose itself (shift 0, 0) and the number of contour points it is a mean over.
+pub fn score<S: StereoScorer>(scorer: &mut S, shape: Shape, pose: &Pose) -> (f32, u32) {
     let mut out = [0.0; BLOCK * BLOCK];
-    scorer.block(shape, pose, 0, 0, &mut out);
-    out[0]
+    let n = scorer.block(shape, pose, 0, 0, &mut out);
+    (out[0], n)
 }
 
-/// Refine `pose` for `shape`.
+/// Refine `pose` for `shape`: `coarse_passes` at half resolution (if the scorer has it), then
+/// `passes` at full resolution. Leaves the scorer at full resolution.
 pub fn refine<S: StereoScorer>(
     scorer: &mut S,
     shape: Shape,
     pose: &Pose,
     params: &LocalParams,
+) -> Refined {
+    let mut pose = *pose;
+    let mut blocks = 0;
+    if params.coarse_passes > 0 && scorer.levels() > 1 {
+        scorer.set_level(1);
+        let r = refine_at(scorer, shape, &pose, params, params.coarse_passes);
+        pose = r.pose;
+        blocks += r.blocks;
+    }
+    scorer.set_level(0);
+    let r = refine_at(scorer, shape, &pose, params, params.passes);
+    Refined {
+        blocks: blocks + r.blocks,
+        ..r
+    }
+}
+
+/// [`refine`] at the scorer's current level with `passes` passes.
+fn refine_at<S: StereoScorer>(
+    scorer: &mut S,
+    shape: Shape,
+    pose: &Pose,
+    params: &LocalParams,
+    passes: u32,
 ) -> Refined {
     let k = scorer.rig().left;
     let up = scorer.up_in_model();
@@ -119,13 +158,25 @@ pub fn refine<S: StereoScorer>(
     let mut blocks = 0;
     let half = (BLOCK / 2) as i32;
     let mut grids = [[0.0f32; BLOCK * BLOCK]; 3];
-    for _ in 0..params.passes.max(1) {
+    for _ in 0..passes.max(1) {
         for (di, &dof) in dofs.iter().enumerate() {
             let step = steps[di];
-            for (g, s) in grids.iter_mut().zip([-1.0f32, 0.0, 1.0]) {
+            let mut counts = [0u32; 3];
+            for ((g, s), n) in grids
+                .iter_mut()
+                .zip([-1.0f32, 0.0, 1.0])
+                .zip(counts.iter_mut())
+            {
                 let candidate = apply(&pose, dof, s * step, up);
-                scorer.block(shape, &candidate, -half, -half, g);
+                *n = scorer.block(shape, &candidate, -half, -half, g);
                 blocks += 1;
+            }
+            // Compare the three poses by evidence (they may show different numbers of points).
+            let tau = params.evidence_threshold;
+            for (g, n) in grids.iter_mut().zip(counts) {
+                for v in g.iter_mut() {
+                    *v = evidence(*v, n, tau);
+                }
             }
             // Arg-max over 3×8×8.
             let (mut bk, mut bi) = (1usize, 0usize);
@@ -161,7 +212,7 @@ pub fn refine<S: StereoScorer>(
             };
             let moved = apply(&pose, dof, sk * step, up);
             pose = shift_in_image(&moved, &k, (ix - half) as f32 + sx, (iy - half) as f32 + sy);
-            best = bv;
+            best = bv / counts[bk].max(1) as f32 + tau;
             // Adapt: the centre won → finer; a step won → back toward the initial size.
             let min = initial(dof) * params.min_step_fraction;
             steps[di] = if bk == 1 {
@@ -171,12 +222,13 @@ pub fn refine<S: StereoScorer>(
             };
         }
     }
-    let response = score(scorer, shape, &pose);
+    let (response, points) = score(scorer, shape, &pose);
     blocks += 1;
     Refined {
         pose,
         response: if response.is_finite() { response } else { best },
         blocks,
+        points,
     }
 }
 
@@ -204,7 +256,14 @@ pub(crate) mod tests {
         fn radius(&self) -> f32 {
             0.045
         }
-        fn block(&mut self, shape: Shape, pose: &Pose, ox: i32, oy: i32, out: &mut [f32; 64]) {
+        fn block(
+            &mut self,
+            shape: Shape,
+            pose: &Pose,
+            ox: i32,
+            oy: i32,
+            out: &mut [f32; 64],
+        ) -> u32 {
             let k = self.rig.left;
             let kr = self.rig.right;
             let rl = self.rig.right_from_left;
@@ -227,6 +286,7 @@ pub(crate) mod tests {
                     out[(j * 8 + i) as usize] = libm::expf(-d2 / (2.0 * 6.0 * 6.0 * n as f32));
                 }
             }
+            2 * n as u32
         }
     }
 

@@ -3,13 +3,13 @@
 
 use glam::Vec3;
 
-use super::{Shape, StereoScorer, BLOCK};
+use super::{Scan, Shape, StereoScorer, BLOCK};
 use crate::geometry::{Pose, StereoRig};
 use crate::model::blob::{Model, Part};
 use crate::model::raster::Rasterizer;
 use crate::vision::cns::CnsImage;
 use crate::vision::contour::ContourPoint;
-use crate::vision::response::{stereo_response_8x8, View};
+use crate::vision::response::{response_8x8_prepared, PreparedContour};
 
 /// Scores poses of one model on one stereo pair. `V` bounds the projected vertices of a view
 /// cell, `P` the contour points per camera. Holds only borrowed data and fixed scratch.
@@ -23,7 +23,26 @@ pub struct ModelScorer<'a, const V: usize, const P: usize> {
     right_pts: [ContourPoint; P],
     radius: f32,
     rasterizations: u32,
+    /// Edges of the last rasterization skipped in both cameras (midpoint off the image).
+    skipped: usize,
+    /// The levels: `[full resolution, half resolution]`, each its rig and CNS pair.
+    levels: [Option<Level<'a>>; 2],
+    level: u32,
+    prep_left: PreparedContour<P>,
+    prep_right: PreparedContour<P>,
+    /// `prep_right` holds the left contour with turned normals, to be subtracted on the left image.
+    contrast: bool,
 }
+
+#[derive(Clone, Copy)]
+struct Level<'a> {
+    rig: StereoRig,
+    left: CnsImage<'a>,
+    right: CnsImage<'a>,
+}
+
+/// Fewest contour points (both cameras) that say anything about a pose.
+pub const MIN_POINTS: usize = 8;
 
 impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
     /// A scorer for `model` on the CNS images of a pair taken with `rig`.
@@ -56,13 +75,43 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
             right_pts: [ContourPoint::default(); P],
             radius,
             rasterizations: 0,
+            skipped: 0,
+            levels: [Some(Level { rig, left, right }), None],
+            level: 0,
+            prep_left: PreparedContour::new(&[], 0).expect("empty fits"),
+            prep_right: PreparedContour::new(&[], 0).expect("empty fits"),
+            contrast: false,
         }
     }
 
-    /// Replace the images (the next stereo pair), keeping the scratch.
+    /// Also score at half resolution, on the CNS images of the halved pair
+    /// ([`half_image`](crate::vision::pyramid::half_image)); the rig is halved to match.
+    pub fn with_coarse(mut self, left: CnsImage<'a>, right: CnsImage<'a>) -> Self {
+        self.set_coarse_images(left, right);
+        self
+    }
+
+    /// Replace the images (the next stereo pair), keeping the scratch; the coarse level is
+    /// dropped until [`ModelScorer::set_coarse_images`] gives the new one.
     pub fn set_images(&mut self, left: CnsImage<'a>, right: CnsImage<'a>) {
-        self.left = left;
-        self.right = right;
+        if let Some(l) = self.levels[0].as_mut() {
+            l.left = left;
+            l.right = right;
+        }
+        self.levels[1] = None;
+        self.set_level(0);
+    }
+
+    /// Replace the half-resolution images.
+    pub fn set_coarse_images(&mut self, left: CnsImage<'a>, right: CnsImage<'a>) {
+        let Some(full) = self.levels[0] else { return };
+        self.levels[1] = Some(Level {
+            rig: crate::vision::pyramid::half_rig(&full.rig),
+            left,
+            right,
+        });
+        let level = self.level;
+        self.set_level(level);
     }
 
     /// Stereo rasterizations so far.
@@ -93,13 +142,146 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
             )
             .ok()?;
         self.rasterizations += 1;
+        self.skipped = l.skipped + r.skipped;
         Some((&self.left_pts[..l.written], &self.right_pts[..r.written]))
+    }
+
+    /// Rasterize and prepare both contours (into `prep_left`/`prep_right`); `None` when there
+    /// is nothing to score. Returns the number of contour points in all, including those off the
+    /// images: the response is a mean over *all* of them, so a pose mostly outside the images
+    /// cannot score high on the few points that remain.
+    fn prepared(&mut self, shape: Shape, pose: &Pose) -> Option<usize> {
+        let width = self.left.width();
+        let part = self.model.part(match shape {
+            Shape::Full => Part::Full,
+            Shape::Proxy => Part::Proxy,
+        });
+        let (l, r) = self
+            .raster
+            .rasterize_stereo(
+                part,
+                self.model.table(),
+                &self.rig,
+                pose,
+                &mut self.left_pts,
+                &mut self.right_pts,
+            )
+            .ok()?;
+        self.rasterizations += 1;
+        self.skipped = l.skipped + r.skipped;
+        self.contrast = false;
+        if l.written + r.written < MIN_POINTS {
+            return None;
+        }
+        self.prep_left
+            .prepare(&self.left_pts[..l.written], width)
+            .ok()?;
+        self.prep_right
+            .prepare(&self.right_pts[..r.written], width)
+            .ok()?;
+        Some(l.written + r.written + self.skipped)
+    }
+
+    /// The left contour alone, thinned to at most `max_points`; the right slot is empty, or with
+    /// `contrast` the same points with normals turned by 90°. Returns the point total
+    /// (off-image points thinned alike).
+    fn prepared_left(
+        &mut self,
+        shape: Shape,
+        pose: &Pose,
+        max_points: usize,
+        contrast: bool,
+    ) -> Option<usize> {
+        let part = self.model.part(match shape {
+            Shape::Full => Part::Full,
+            Shape::Proxy => Part::Proxy,
+        });
+        let k = self.rig.left;
+        let c = self
+            .raster
+            .rasterize(part, self.model.table(), pose, &k, &mut self.left_pts)
+            .ok()?;
+        self.rasterizations += 1;
+        let stride = c.written.div_ceil(max_points.max(1)).max(1);
+        let mut kept = 0;
+        for i in (0..c.written).step_by(stride) {
+            self.left_pts[kept] = self.left_pts[i];
+            kept += 1;
+        }
+        if kept < MIN_POINTS / 2 {
+            return None;
+        }
+        let width = self.left.width();
+        self.prep_left.prepare(&self.left_pts[..kept], width).ok()?;
+        self.contrast = contrast;
+        if contrast {
+            for p in self.left_pts[..kept].iter_mut() {
+                (p.nx, p.ny) = (p.ny.saturating_neg(), p.nx);
+            }
+            self.prep_right
+                .prepare(&self.left_pts[..kept], width)
+                .ok()?;
+        } else {
+            self.prep_right.prepare(&[], width).ok()?;
+        }
+        Some(kept + c.skipped / stride)
+    }
+
+    /// The responses of the prepared contours for the 8×8 shifts from `origin`, as a mean over
+    /// `total` points.
+    fn score_prepared(&self, total: usize, origin: (i32, i32), out: &mut [f32; BLOCK * BLOCK]) {
+        let (l, r) = (&self.prep_left, &self.prep_right);
+        let a = if l.is_empty() {
+            Ok([[0.0; 8]; 8])
+        } else {
+            response_8x8_prepared(&self.left, l, origin)
+        };
+        let b = if r.is_empty() {
+            Ok([[0.0; 8]; 8])
+        } else if self.contrast {
+            response_8x8_prepared(&self.left, r, origin)
+        } else {
+            response_8x8_prepared(&self.right, r, origin)
+        };
+        let (Ok(a), Ok(b)) = (a, b) else {
+            *out = [0.0; BLOCK * BLOCK];
+            return;
+        };
+        let (wl, wr) = if self.contrast {
+            (l.len() as f32, -(r.len() as f32))
+        } else {
+            (l.len() as f32, r.len() as f32)
+        };
+        let inv = 1.0 / total.max(1) as f32;
+        for j in 0..BLOCK {
+            for i in 0..BLOCK {
+                out[j * BLOCK + i] = (a[j][i] * wl + b[j][i] * wr) * inv;
+            }
+        }
     }
 }
 
 impl<const V: usize, const P: usize> StereoScorer for ModelScorer<'_, V, P> {
     fn rig(&self) -> &StereoRig {
         &self.rig
+    }
+
+    fn levels(&self) -> u32 {
+        if self.levels[1].is_some() {
+            2
+        } else {
+            1
+        }
+    }
+
+    fn set_level(&mut self, level: u32) {
+        let i = (level.min(self.levels() - 1)) as usize;
+        if let Some(l) = self.levels[i] {
+            self.rig = l.rig;
+            self.left = l.left;
+            self.right = l.right;
+            self.level = i as u32;
+        }
     }
 
     fn up_in_model(&self) -> Vec3 {
@@ -117,31 +299,47 @@ impl<const V: usize, const P: usize> StereoScorer for ModelScorer<'_, V, P> {
         ox: i32,
         oy: i32,
         out: &mut [f32; BLOCK * BLOCK],
-    ) {
-        *out = [0.0; BLOCK * BLOCK];
-        let (left, right) = (self.left, self.right);
-        let Some((lc, rc)) = self.contours(shape, model_in_left) else {
-            return;
-        };
-        // Too few points say nothing about a pose (an object almost outside both images).
-        if lc.len() + rc.len() < 8 {
-            return;
+    ) -> u32 {
+        match self.prepared(shape, model_in_left) {
+            Some(n) => {
+                self.score_prepared(n, (ox, oy), out);
+                n as u32
+            }
+            None => {
+                *out = [0.0; BLOCK * BLOCK];
+                0
+            }
         }
-        let views = (
-            View {
-                cns: &left,
-                contour: lc,
-                origin: (ox, oy),
-            },
-            View {
-                cns: &right,
-                contour: rc,
-                origin: (ox, oy),
-            },
-        );
-        if let Ok(r) = stereo_response_8x8(views.0, views.1) {
-            for (j, row) in r.iter().enumerate() {
-                out[j * BLOCK..(j + 1) * BLOCK].copy_from_slice(row);
+    }
+
+    fn window<F: FnMut(i32, i32, &[f32; BLOCK * BLOCK])>(
+        &mut self,
+        shape: Shape,
+        model_in_left: &Pose,
+        origin: (i32, i32),
+        blocks: (u32, u32),
+        scan: Scan,
+        mut visit: F,
+    ) {
+        let mut grid = [0.0f32; BLOCK * BLOCK];
+        let prepared = if scan.left_only {
+            self.prepared_left(
+                shape,
+                model_in_left,
+                scan.max_points,
+                scan.orientation_contrast,
+            )
+        } else {
+            self.prepared(shape, model_in_left)
+        };
+        for r in 0..blocks.1 as i32 {
+            for c in 0..blocks.0 as i32 {
+                let (x, y) = (origin.0 + c * BLOCK as i32, origin.1 + r * BLOCK as i32);
+                match prepared {
+                    Some(n) => self.score_prepared(n, (x, y), &mut grid),
+                    None => grid = [0.0; BLOCK * BLOCK],
+                }
+                visit(x, y, &grid);
             }
         }
     }

@@ -77,6 +77,52 @@ pub fn rotation_angle_between(a: &Mat3, b: &Mat3) -> f32 {
     libm::acosf(c)
 }
 
+/// How far an estimated pose is from the true one, split as a grasp cares about it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseErrors {
+    /// Distance between the two origins, m.
+    pub translation: f32,
+    /// Angle between the two up axes, rad.
+    pub up: f32,
+    /// Turn about the true up axis between the two (the model's x axes projected on the plane
+    /// perpendicular to up), rad in −π..π.
+    pub about_up: f32,
+}
+
+/// The errors of `estimate` against `truth` for an object whose up axis is `up_in_model`.
+///
+/// ```
+/// use grab_core::detect::pose_ops::{pose_errors, upright_pose};
+/// use glam::Vec3;
+/// let up = Vec3::new(0.0, -1.0, 0.0);
+/// let a = upright_pose(Vec3::Z, up, Vec3::new(0.0, 0.0, 0.3), 0.0);
+/// let b = upright_pose(Vec3::Z, up, Vec3::new(0.003, 0.0, 0.3), 0.2);
+/// let e = pose_errors(&a, &b, Vec3::Z);
+/// assert!((e.translation - 0.003).abs() < 1e-6);
+/// assert!(e.up < 1e-3);
+/// assert!((e.about_up.abs() - 0.2).abs() < 1e-4);
+/// ```
+pub fn pose_errors(truth: &Pose, estimate: &Pose, up_in_model: Vec3) -> PoseErrors {
+    let up_m = up_in_model.normalize_or(Vec3::Z);
+    let (ut, ue) = (truth.rotation * up_m, estimate.rotation * up_m);
+    let up = libm::acosf(ut.dot(ue).clamp(-1.0, 1.0));
+    // A model axis perpendicular to up, projected on the true up's plane in both poses.
+    let side = up_m.any_orthonormal_vector();
+    let side = if up_m.dot(Vec3::X).abs() < 0.9 {
+        (Vec3::X - up_m * up_m.dot(Vec3::X)).normalize()
+    } else {
+        side
+    };
+    let (xt, xe) = (truth.rotation * side, estimate.rotation * side);
+    let (pt, pe) = (xt - ut * xt.dot(ut), xe - ut * xe.dot(ut));
+    let about_up = libm::atan2f(pt.cross(pe).dot(ut), pt.dot(pe));
+    PoseErrors {
+        translation: (truth.translation - estimate.translation).length(),
+        up,
+        about_up,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

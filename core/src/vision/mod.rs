@@ -3,6 +3,7 @@
 //! * [`cns`] — the contrast-normalised Sobel image of both camera images (once per frame),
 //! * [`contour`] — rasterized contour points with quantised normals,
 //! * [`response`] — how much a CNS image supports a contour, for 8×8 or 16×16 shifts at once,
+//! * [`pyramid`] — the half-resolution level the detector searches first,
 //! * [`kernels`] — the scalar reference and the SSE2 / SSSE3 / AVX2 kernels behind both.
 //!
 //! Only the SIMD modules inside [`kernels`] contain `unsafe` code.
@@ -11,4 +12,5 @@
 pub mod cns;
 pub mod contour;
 pub mod kernels;
+pub mod pyramid;
 pub mod response;

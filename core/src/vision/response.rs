@@ -324,6 +324,28 @@ impl<const N: usize> PreparedContour<N> {
     /// Prepare `contour` for CNS images `cns_width` pixels wide. Errors if it has more than
     /// `N` (or [`MAX_CONTOUR_POINTS`]) points.
     pub fn new(contour: &[ContourPoint], cns_width: usize) -> Result<Self, ResponseError> {
+        let mut p = PreparedContour {
+            points: heapless::Vec::new(),
+            prepared: heapless::Vec::new(),
+            width: cns_width,
+            min: (0, 0),
+            max: (0, 0),
+        };
+        p.prepare(contour, cns_width)?;
+        Ok(p)
+    }
+
+    /// Prepare `contour` in place (as [`PreparedContour::new`], reusing this storage: a
+    /// prepared contour of a few thousand points is tens of kilobytes, not worth moving).
+    /// On error the contour is left empty.
+    pub fn prepare(
+        &mut self,
+        contour: &[ContourPoint],
+        cns_width: usize,
+    ) -> Result<(), ResponseError> {
+        self.points.clear();
+        self.prepared.clear();
+        self.width = cns_width;
         if contour.len() > N.min(MAX_CONTOUR_POINTS) {
             return Err(ResponseError::ContourTooLong { len: contour.len() });
         }
@@ -334,8 +356,6 @@ impl<const N: usize> PreparedContour<N> {
             max = (max.0.max(x), max.1.max(y));
         }
         let stride = cns_width.wrapping_mul(2);
-        let mut points = heapless::Vec::new();
-        let mut prepared = heapless::Vec::new();
         for p in contour {
             // Within the box: at most 65535 rows below its top and 2·65535 bytes right of its
             // left edge, so the offset fits as long as the image itself fits in memory; it is
@@ -344,16 +364,12 @@ impl<const N: usize> PreparedContour<N> {
                 .wrapping_mul(stride)
                 .wrapping_add(2 * (p.x as i64 - min.0) as usize);
             // Capacity N ≥ len was checked above.
-            let _ = points.push(*p);
-            let _ = prepared.push(PreparedPoint::new(off, p.nx, p.ny));
+            let _ = self.points.push(*p);
+            let _ = self.prepared.push(PreparedPoint::new(off, p.nx, p.ny));
         }
-        Ok(PreparedContour {
-            points,
-            prepared,
-            width: cns_width,
-            min,
-            max,
-        })
+        self.min = min;
+        self.max = max;
+        Ok(())
     }
 
     /// Number of points.

@@ -1,0 +1,551 @@
+//! `grab eval --dataset DIR`: the detector's evaluation (paper V.A) on scenes written by
+//! `grab dataset` (or any folder of scenes in that layout).
+//!
+//! Each scene `DIR/NNN/` holds `left.pgm`, `right.pgm` (or `.png`), `calib.json` and
+//! `truth.json` (`{"found":true,"model_in_left":{...}}`, or `{"found":false}` for a scene without
+//! the object; an optional `"visible":{"left":f,"right":f,"in_view":b}` says how much of the object
+//! each camera sees). A detection is *correct* when it passes the response threshold and its
+//! origin lies within `--max-error-mm` of the truth. Reports (JSON on stdout):
+//! - the detection rate over the scenes where the object is fully visible (in view in both images,
+//!   at least `--min-visible` of its pixels unhidden; scenes without `visible` count as fully
+//!   visible) and over all scenes with the object;
+//! - median and 90th percentile of the translation, up-axis and rotation-about-up errors of the
+//!   detections of fully visible scenes;
+//! - precision and recall over the response threshold (fully visible positives against the
+//!   negatives: the paper's Fig. 8), written as an SVG;
+//! - the probability that refinement converges from start poses offset by Δangle and
+//!   Δtranslation (the paper's Fig. 9), written as an SVG table.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::Args;
+use glam::{Mat3, Vec3};
+use grab_core::detect::local::{refine, LocalParams};
+use grab_core::detect::pose_ops::pose_errors;
+use grab_core::detect::tracker::DetectorParams;
+use grab_core::detect::Shape;
+use grab_core::geometry::{Pose, StereoRig};
+use grab_core::model::blob::Model;
+use serde_json::{json, Value};
+
+use super::detect::{check_sizes, detect_pair, draw_detection, CnsLevels};
+use super::model::model_bytes;
+use super::CmdResult;
+use crate::cli_err;
+use crate::figures::{line_plot_svg, write_text, xml, Series};
+use crate::formats::calib::{parse_pose, read_calibration};
+use crate::formats::image::{read_gray, GrayBuf};
+use crate::model_build::parse_up_axis;
+
+/// Arguments of `grab eval`.
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// Folder of scenes (`DIR/NNN/{left.pgm,right.pgm,calib.json,truth.json}`), positives and
+    /// negatives mixed as their `truth.json` says.
+    #[arg(long)]
+    dataset: PathBuf,
+    /// Another folder of scenes, typically negatives from `grab dataset --negatives`.
+    #[arg(long)]
+    negatives: Option<PathBuf>,
+    /// The object: OBJ mesh or model blob; default: the built-in mug.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// The mesh axis that points up when the object stands (OBJ input only).
+    #[arg(long, default_value = "z")]
+    up_axis: String,
+    /// Response threshold of a detection (the operating point).
+    #[arg(long, default_value_t = 0.65)]
+    threshold: f32,
+    /// Largest origin error of a correct detection, mm.
+    #[arg(long, default_value_t = 10.0)]
+    max_error_mm: f32,
+    /// Smallest unhidden fraction of the object in each image for "fully visible".
+    #[arg(long, default_value_t = 0.95)]
+    min_visible: f32,
+    /// Folder for the pictures (PR curve, convergence, per-scene detections).
+    #[arg(long, default_value = "out/eval")]
+    out: PathBuf,
+    /// Refinement starts per cell of the convergence table and scene (0: skip the table).
+    #[arg(long, default_value_t = 10)]
+    convergence_tries: u32,
+    /// Fully visible scenes used for the convergence table.
+    #[arg(long, default_value_t = 10)]
+    convergence_scenes: usize,
+    /// Also write `OUT/scenes/NNN.png`, each detection over its pair.
+    #[arg(long)]
+    pictures: bool,
+}
+
+struct Scene {
+    rig: StereoRig,
+    left: GrayBuf,
+    right: GrayBuf,
+    truth: Option<Pose>,
+    fully_visible: bool,
+}
+
+fn read_scene(dir: &Path, min_visible: f32) -> CmdResult<Scene> {
+    let rig = read_calibration(&dir.join("calib.json"))?;
+    let image = |name: &str| -> CmdResult<GrayBuf> {
+        let pgm = dir.join(format!("{name}.pgm"));
+        if pgm.exists() {
+            read_gray(&pgm)
+        } else {
+            read_gray(&dir.join(format!("{name}.png")))
+        }
+    };
+    let (left, right) = (image("left")?, image("right")?);
+    check_sizes(&rig, [(&left, dir), (&right, dir)])?;
+    let path = dir.join("truth.json");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| cli_err!("cannot read {}: {e}", path.display()))?;
+    let v: Value = serde_json::from_str(&text).map_err(|e| cli_err!("{}: {e}", path.display()))?;
+    let found = v
+        .get("found")
+        .and_then(Value::as_bool)
+        .ok_or_else(|| cli_err!("{}: no boolean \"found\"", path.display()))?;
+    let truth = if found {
+        let p = v
+            .get("model_in_left")
+            .ok_or_else(|| cli_err!("{}: \"found\" without \"model_in_left\"", path.display()))?;
+        Some(parse_pose(p).map_err(|e| cli_err!("{}: model_in_left: {e}", path.display()))?)
+    } else {
+        None
+    };
+    let fully_visible = match v.get("visible") {
+        None => true,
+        Some(vis) => {
+            let f = |k: &str| vis.get(k).and_then(Value::as_f64).unwrap_or(1.0) as f32;
+            let in_view = vis.get("in_view").and_then(Value::as_bool).unwrap_or(true);
+            in_view && f("left") >= min_visible && f("right") >= min_visible
+        }
+    };
+    Ok(Scene {
+        rig,
+        left,
+        right,
+        truth,
+        fully_visible,
+    })
+}
+
+/// The scene folders of `root` (sub-folders holding a `truth.json`), sorted by name.
+fn scene_dirs(root: &Path) -> CmdResult<Vec<PathBuf>> {
+    let entries =
+        std::fs::read_dir(root).map_err(|e| cli_err!("cannot read {}: {e}", root.display()))?;
+    let mut dirs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("truth.json").is_file())
+        .collect();
+    dirs.sort();
+    if dirs.is_empty() {
+        return Err(cli_err!(
+            "{}: no scenes (sub-folders with truth.json; `grab dataset` writes them)",
+            root.display()
+        ));
+    }
+    Ok(dirs)
+}
+
+/// Median and 90th percentile (nearest rank) of `v`; `null`s when empty.
+fn stats(v: &[f64]) -> Value {
+    if v.is_empty() {
+        return json!({"median": null, "p90": null, "n": 0});
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let q = |p: f64| s[((p * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
+    json!({"median": q(0.5), "p90": q(0.9), "n": s.len()})
+}
+
+struct Outcome {
+    response: f32,
+    correct: bool,
+    fully_visible: bool,
+    positive: bool,
+}
+
+/// Precision and recall at every distinct threshold (fully visible positives and negatives).
+fn pr_curve(outcomes: &[Outcome]) -> Vec<(f32, f64, f64)> {
+    let relevant: Vec<&Outcome> = outcomes
+        .iter()
+        .filter(|o| !o.positive || o.fully_visible)
+        .collect();
+    let positives = relevant.iter().filter(|o| o.positive).count();
+    let mut thresholds: Vec<f32> = relevant.iter().map(|o| o.response).collect();
+    thresholds.sort_by(f32::total_cmp);
+    thresholds.dedup();
+    thresholds
+        .iter()
+        .map(|&t| {
+            let above: Vec<&&Outcome> = relevant.iter().filter(|o| o.response >= t).collect();
+            let tp = above.iter().filter(|o| o.positive && o.correct).count();
+            let precision = if above.is_empty() {
+                1.0
+            } else {
+                tp as f64 / above.len() as f64
+            };
+            let recall = if positives == 0 {
+                0.0
+            } else {
+                tp as f64 / positives as f64
+            };
+            (t, precision, recall)
+        })
+        .collect()
+}
+
+/// A random unit vector from a small deterministic generator.
+fn unit(state: &mut u64) -> Vec3 {
+    loop {
+        let mut c = [0.0f32; 3];
+        for x in c.iter_mut() {
+            *state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            *x = ((*state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0;
+        }
+        let v = Vec3::from_array(c);
+        let l = v.length();
+        if l > 0.05 && l <= 1.0 {
+            return v / l;
+        }
+    }
+}
+
+/// Δangle (deg) and Δtranslation (mm) of the convergence table.
+const ANGLES_DEG: [f32; 6] = [0.0, 5.0, 10.0, 20.0, 30.0, 45.0];
+const OFFSETS_MM: [f32; 7] = [0.0, 5.0, 10.0, 20.0, 30.0, 40.0, 50.0];
+/// A refinement has converged when it ends this close to the truth.
+const CONVERGED_MM: f32 = 5.0;
+const CONVERGED_UP_DEG: f32 = 5.0;
+
+/// Success counts `[angle][offset]` of refinements started around the truth of `scene`.
+fn convergence(
+    model: &Model<'_>,
+    scene: &Scene,
+    tries: u32,
+    refine_params: &LocalParams,
+    seed: u64,
+) -> CmdResult<Vec<Vec<u32>>> {
+    let truth = scene.truth.expect("positives only");
+    let levels = CnsLevels::compute(&scene.left, &scene.right)?;
+    let mut scorer = levels.scorer(model, scene.rig)?;
+    let mut state = seed;
+    let mut table = vec![vec![0u32; OFFSETS_MM.len()]; ANGLES_DEG.len()];
+    for (ai, a) in ANGLES_DEG.iter().enumerate() {
+        for (oi, o) in OFFSETS_MM.iter().enumerate() {
+            for _ in 0..tries {
+                let axis = unit(&mut state);
+                let dir = unit(&mut state);
+                let rot = Mat3::from_axis_angle(axis, a.to_radians());
+                let start = Pose::new(rot * truth.rotation, truth.translation + dir * (o / 1000.0));
+                let got = refine(scorer.as_mut(), Shape::Full, &start, refine_params);
+                let e = pose_errors(&truth, &got.pose, model.up());
+                if e.translation * 1000.0 <= CONVERGED_MM && e.up.to_degrees() <= CONVERGED_UP_DEG {
+                    table[ai][oi] += 1;
+                }
+            }
+        }
+    }
+    Ok(table)
+}
+
+/// The convergence table as an SVG: one coloured cell per (Δangle, Δtranslation).
+fn convergence_svg(prob: &[Vec<f64>], tries: u32, scenes: usize) -> String {
+    let (cw, ch, ml, mt) = (70.0, 36.0, 90.0, 60.0);
+    let (w, h) = (
+        ml + cw * OFFSETS_MM.len() as f64 + 20.0,
+        mt + ch * ANGLES_DEG.len() as f64 + 50.0,
+    );
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"10\" y=\"22\" font-size=\"15\">{}</text>\n",
+        xml(&format!(
+            "Refinement converges (≤{CONVERGED_MM} mm, up ≤{CONVERGED_UP_DEG}°): {tries} starts × {scenes} scenes per cell"
+        ))
+    );
+    for (oi, o) in OFFSETS_MM.iter().enumerate() {
+        s += &format!(
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{o} mm</text>\n",
+            ml + cw * (oi as f64 + 0.5),
+            mt - 8.0
+        );
+    }
+    for (ai, a) in ANGLES_DEG.iter().enumerate() {
+        let y = mt + ch * ai as f64;
+        s += &format!(
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{a}°</text>\n",
+            ml - 8.0,
+            y + ch * 0.6
+        );
+        for (oi, p) in prob[ai].iter().enumerate() {
+            let x = ml + cw * oi as f64;
+            let g = (255.0 * p) as u8;
+            let r = (255.0 * (1.0 - p)) as u8;
+            s += &format!(
+                "<rect x=\"{x}\" y=\"{y}\" width=\"{cw}\" height=\"{ch}\" fill=\"rgb({r},{g},80)\" stroke=\"white\"/>\n<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{:.0}%</text>\n",
+                x + cw * 0.5,
+                y + ch * 0.6,
+                p * 100.0
+            );
+        }
+    }
+    s += &format!(
+        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">start offset: translation (columns), rotation about a random axis (rows)</text>\n</svg>\n",
+        w / 2.0,
+        h - 15.0
+    );
+    s
+}
+
+/// Run `grab eval`.
+pub fn run(a: &EvalArgs) -> CmdResult {
+    let up = parse_up_axis(&a.up_axis).map_err(|e| cli_err!("--up-axis: {e}"))?;
+    let bytes = match &a.model {
+        Some(p) => model_bytes(p, up)?,
+        None => super::model::builtin_mug_model()?,
+    };
+    let model = Model::from_bytes(&bytes).map_err(|e| cli_err!("model: {e}"))?;
+    let mut dirs = scene_dirs(&a.dataset)?;
+    if let Some(n) = &a.negatives {
+        dirs.extend(scene_dirs(n)?);
+    }
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| cli_err!("cannot create {}: {e}", a.out.display()))?;
+    if a.pictures {
+        std::fs::create_dir_all(a.out.join("scenes"))?;
+    }
+    let params = DetectorParams::default();
+    let mut outcomes = Vec::new();
+    let mut per_scene = Vec::new();
+    let (mut et, mut eu, mut ey) = (Vec::new(), Vec::new(), Vec::new());
+    let mut search_us = Vec::new();
+    let mut convergence_pool = Vec::new();
+    for (i, dir) in dirs.iter().enumerate() {
+        let scene = read_scene(dir, a.min_visible)?;
+        let d = detect_pair(&model, scene.rig, &scene.left, &scene.right, &params)?;
+        search_us.push(d.search_us);
+        let found = d.response >= a.threshold;
+        let mut entry = json!({
+            "scene": dir.display().to_string(),
+            "response": d.response,
+            "found": found,
+            "search_us": d.search_us,
+        });
+        let mut correct = false;
+        if let Some(truth) = scene.truth {
+            let e = pose_errors(&truth, &d.pose, model.up());
+            correct = found && e.translation * 1000.0 <= a.max_error_mm;
+            entry["fully_visible"] = json!(scene.fully_visible);
+            entry["correct"] = json!(correct);
+            entry["translation_error_mm"] = json!(e.translation * 1000.0);
+            entry["up_error_deg"] = json!(e.up.to_degrees());
+            entry["about_up_error_deg"] = json!(e.about_up.to_degrees());
+            if found && scene.fully_visible {
+                et.push((e.translation * 1000.0) as f64);
+                eu.push(e.up.to_degrees() as f64);
+                ey.push(e.about_up.to_degrees().abs() as f64);
+            }
+        }
+        if a.pictures {
+            let path = a.out.join("scenes").join(format!("{i:03}.png"));
+            draw_detection(
+                &model,
+                scene.rig,
+                (&scene.left, &scene.right),
+                &d.pose,
+                found,
+                &path,
+            )?;
+        }
+        outcomes.push(Outcome {
+            response: d.response,
+            correct,
+            fully_visible: scene.fully_visible,
+            positive: scene.truth.is_some(),
+        });
+        per_scene.push(entry);
+        if scene.truth.is_some()
+            && scene.fully_visible
+            && convergence_pool.len() < a.convergence_scenes
+        {
+            convergence_pool.push(scene);
+        }
+        eprint!("\rgrab eval: {}/{} scenes", i + 1, dirs.len());
+    }
+    eprintln!();
+    let count = |f: &dyn Fn(&Outcome) -> bool| outcomes.iter().filter(|o| f(o)).count();
+    let positives = count(&|o| o.positive);
+    let fully = count(&|o| o.positive && o.fully_visible);
+    let negatives = count(&|o| !o.positive);
+    let rate = |hit: usize, n: usize| {
+        if n == 0 {
+            Value::Null
+        } else {
+            json!(hit as f64 / n as f64)
+        }
+    };
+    let hits_fully = count(&|o| o.positive && o.fully_visible && o.correct);
+    let hits_all = count(&|o| o.positive && o.correct);
+    let false_alarms = count(&|o| o.response >= a.threshold && !o.correct);
+    let above = count(&|o| o.response >= a.threshold && (!o.positive || o.fully_visible));
+    let fp_relevant =
+        count(&|o| o.response >= a.threshold && !o.correct && (!o.positive || o.fully_visible));
+    let precision = if above == 0 {
+        Value::Null
+    } else {
+        json!(1.0 - fp_relevant as f64 / above as f64)
+    };
+
+    // Fig. 8: precision over recall.
+    let curve = pr_curve(&outcomes);
+    let pr_path = a.out.join("precision_recall.svg");
+    let points: Vec<(f64, f64)> = curve.iter().map(|&(_, p, r)| (r, p)).collect();
+    write_text(
+        &pr_path,
+        &line_plot_svg(
+            &format!(
+                "Precision over recall ({fully} fully visible scenes, {negatives} without the object)"
+            ),
+            "recall",
+            "precision",
+            &[Series {
+                name: "threshold sweep",
+                color: "#1f77b4",
+                points,
+            }],
+        ),
+    )?;
+
+    // Fig. 9: convergence of refinement.
+    let mut conv = Value::Null;
+    if a.convergence_tries > 0 && !convergence_pool.is_empty() {
+        let t = Instant::now();
+        let refine_params = params.global.full_refine;
+        let mut sum = vec![vec![0u32; OFFSETS_MM.len()]; ANGLES_DEG.len()];
+        for (si, scene) in convergence_pool.iter().enumerate() {
+            let table = convergence(
+                &model,
+                scene,
+                a.convergence_tries,
+                &refine_params,
+                0x9E37_79B9 ^ si as u64,
+            )?;
+            for (row, trow) in sum.iter_mut().zip(table) {
+                for (c, tc) in row.iter_mut().zip(trow) {
+                    *c += tc;
+                }
+            }
+            eprint!(
+                "\rgrab eval: convergence {}/{} scenes",
+                si + 1,
+                convergence_pool.len()
+            );
+        }
+        eprintln!();
+        let total = (a.convergence_tries as usize * convergence_pool.len()) as f64;
+        let prob: Vec<Vec<f64>> = sum
+            .iter()
+            .map(|r| r.iter().map(|&c| c as f64 / total).collect())
+            .collect();
+        let path = a.out.join("convergence.svg");
+        write_text(
+            &path,
+            &convergence_svg(&prob, a.convergence_tries, convergence_pool.len()),
+        )?;
+        conv = json!({
+            "angles_deg": ANGLES_DEG,
+            "offsets_mm": OFFSETS_MM,
+            "probability": prob,
+            "scenes": convergence_pool.len(),
+            "tries_per_cell_and_scene": a.convergence_tries,
+            "converged_if": {"translation_mm": CONVERGED_MM, "up_deg": CONVERGED_UP_DEG},
+            "figure": path.display().to_string(),
+            "seconds": t.elapsed().as_secs_f64(),
+        });
+    }
+    let v = json!({
+        "scenes": dirs.len(),
+        "positives": positives,
+        "fully_visible": fully,
+        "negatives": negatives,
+        "threshold": a.threshold,
+        "correct_if_error_mm_below": a.max_error_mm,
+        "detection_rate_fully_visible": rate(hits_fully, fully),
+        "detection_rate_all_positives": rate(hits_all, positives),
+        "false_alarms": false_alarms,
+        "precision_at_threshold": precision,
+        "errors_fully_visible": {
+            "translation_mm": stats(&et),
+            "up_deg": stats(&eu),
+            "about_up_deg": stats(&ey),
+        },
+        "search_us": stats(&search_us),
+        "precision_recall": {
+            "figure": pr_path.display().to_string(),
+            "points": curve.iter().map(|&(t, p, r)| json!({"threshold": t, "precision": p, "recall": r})).collect::<Vec<_>>(),
+        },
+        "convergence": conv,
+        "per_scene": per_scene,
+    });
+    println!("{v}");
+    eprintln!(
+        "grab eval: wrote {} and {}",
+        pr_path.display(),
+        a.out.join("convergence.svg").display()
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stats_of_known_values() {
+        let v: Vec<f64> = (1..=10).map(f64::from).collect();
+        let s = stats(&v);
+        assert_eq!(s["median"], json!(5.0));
+        assert_eq!(s["p90"], json!(9.0));
+        assert_eq!(stats(&[])["median"], Value::Null);
+    }
+
+    #[test]
+    fn pr_curve_counts_false_alarms_and_misses() {
+        let o = |response, correct, positive| Outcome {
+            response,
+            correct,
+            fully_visible: true,
+            positive,
+        };
+        let outcomes = [
+            o(0.9, true, true),
+            o(0.8, false, false),
+            o(0.7, true, true),
+            o(0.3, false, true),
+        ];
+        let c = pr_curve(&outcomes);
+        // Threshold 0.9: one true positive, precision 1, recall 1/3.
+        let at = |t: f32| c.iter().find(|p| p.0 == t).copied().unwrap();
+        assert_eq!(at(0.9), (0.9, 1.0, 1.0 / 3.0));
+        assert_eq!(at(0.8), (0.8, 0.5, 1.0 / 3.0));
+        assert_eq!(at(0.7), (0.7, 2.0 / 3.0, 2.0 / 3.0));
+        assert_eq!(at(0.3), (0.3, 0.5, 2.0 / 3.0));
+    }
+
+    #[test]
+    fn bad_dataset_folders_are_errors() {
+        let dir = std::env::temp_dir().join(format!("grab-eval-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let e = scene_dirs(&dir).err().unwrap();
+        assert!(e.0.contains("no scenes"), "{e}");
+        let scene = dir.join("000");
+        std::fs::create_dir_all(&scene).unwrap();
+        std::fs::write(scene.join("truth.json"), "{\"found\": 3}").unwrap();
+        let e = read_scene(&scene, 0.95).err().unwrap();
+        assert!(e.0.contains("calib.json"), "{e}");
+        assert!(scene_dirs(&dir.join("missing")).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
