@@ -197,9 +197,11 @@ pub fn run_all(bench: &mut Bench) {
     reach::register(bench);
     model::register(bench);
     cns::register(bench);
+    detect::register(bench);
 }
 
 pub mod cns;
+mod detect;
 mod frame_loop;
 mod lola;
 mod model;

@@ -162,6 +162,7 @@ pub fn run(args: &DemoArgs) -> CmdResult {
     );
     let motion_svg = args.out.join("arm_motion.svg");
     write_text(&motion_svg, &svg)?;
+    let det = detect_in_rendered_scene(args.seed, &args.out)?;
 
     if args.json {
         let v = serde_json::json!({
@@ -175,7 +176,17 @@ pub fn run(args: &DemoArgs) -> CmdResult {
             "camera_skew": stats.camera_skew,
             "limited_cycles": stats.limited,
             "phases": lines.iter().map(|(n, c, f, s)| serde_json::json!({"phase": n, "cycles": c, "frames": f, "seconds": s})).collect::<Vec<_>>(),
-            "pictures": [stereo_png.display().to_string(), motion_svg.display().to_string()],
+            "detection": {
+                "scene_seed": det.scene_seed,
+                "found": det.found,
+                "response": det.response,
+                "model_in_left": crate::formats::calib::pose_json(&det.pose),
+                "translation_error_mm": det.errors.translation * 1e3,
+                "up_error_deg": det.errors.up.to_degrees(),
+                "about_up_error_deg": det.errors.about_up.to_degrees(),
+                "search_ms": det.search_ms,
+            },
+            "pictures": [stereo_png.display().to_string(), motion_svg.display().to_string(), det.picture.display().to_string()],
             "compute_ms": compute.as_secs_f64() * 1e3,
         });
         println!("{v}");
@@ -189,8 +200,25 @@ pub fn run(args: &DemoArgs) -> CmdResult {
         1e6 / config.bus_period_us as f64,
         if args.faults { "; faults injected" } else { "" }
     );
-    println!("  This build drives the arm through a fixed script to check the robot link;");
-    println!("  detection and grasp planning plug into the same frame loop.");
+    println!("  The arm runs a fixed script to check the robot link; the closed grasp loop");
+    println!("  (detection → planning → motion in one controller) is issue #9.");
+    let t = det.pose.translation;
+    println!(
+        "  detection (rendered scene {}): {} the mug at ({:.3}, {:.3}, {:.3}) m in the left camera, response {:.2}, in {:.1} ms",
+        det.scene_seed,
+        if det.found { "found" } else { "did not find" },
+        t.x,
+        t.y,
+        t.z,
+        det.response,
+        det.search_ms
+    );
+    println!(
+        "    error against the truth: {:.1} mm, up axis {:.1}°, turn about up {:.1}°",
+        det.errors.translation * 1e3,
+        det.errors.up.to_degrees(),
+        det.errors.about_up.to_degrees()
+    );
     for (name, c, f, s) in &lines {
         println!("  phase {name:<26} {c:>4} bus cycles, {f:>3} stereo frames, {s:5.2} s");
     }
@@ -217,7 +245,69 @@ pub fn run(args: &DemoArgs) -> CmdResult {
     );
     println!("  pictures: {} (first stereo pair)", stereo_png.display());
     println!("            {} (arm motion)", motion_svg.display());
+    println!(
+        "            {} (detected contour over both images)",
+        det.picture.display()
+    );
     Ok(())
+}
+
+/// What the demo's detection step found.
+struct DemoDetection {
+    scene_seed: u64,
+    found: bool,
+    response: f32,
+    pose: grab_core::geometry::Pose,
+    errors: grab_core::detect::pose_ops::PoseErrors,
+    search_ms: f64,
+    picture: PathBuf,
+}
+
+/// Render a cluttered scene with the mug fully in view of both cameras (the first such scene
+/// from `seed` on), run the detector on it and draw the result into `out/detection.png`.
+fn detect_in_rendered_scene(seed: u64, out: &std::path::Path) -> CmdResult<DemoDetection> {
+    use grab_core::detect::pose_ops::pose_errors;
+    use grab_core::detect::tracker::DetectorParams;
+    use grab_core::model::blob::Model;
+    use grab_hal_mock::render::RandomScene;
+    let mesh = grab_hal_mock::mug::mug();
+    let blob = super::model::builtin_mug_model()?;
+    let model = Model::from_bytes(&blob).map_err(|e| cli_err!("built-in mug: {e}"))?;
+    let mut scene_seed = seed.wrapping_mul(7919);
+    let scene = loop {
+        let s = RandomScene::generate(scene_seed, &mesh, glam::Vec3::Z, true);
+        match s.object_visibility() {
+            Some(v) if v.in_view && v.left >= 0.95 && v.right >= 0.95 => break s,
+            _ => scene_seed = scene_seed.wrapping_add(1),
+        }
+    };
+    let (w, h) = (
+        scene.rig.left.width as usize,
+        scene.rig.left.height as usize,
+    );
+    let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
+    scene.render(0, &mut l, &mut r);
+    let gray = |data| crate::formats::image::GrayBuf {
+        data,
+        width: w,
+        height: h,
+    };
+    let (l, r) = (gray(l), gray(r));
+    let params = DetectorParams::default();
+    let d = super::detect::detect_pair(&model, scene.rig, &l, &r, &params)?;
+    let truth = scene.model_in_left().expect("a scene with the mug");
+    let found = d.response >= params.accept;
+    let picture = out.join("detection.png");
+    super::detect::draw_detection(&model, scene.rig, (&l, &r), &d.pose, found, &picture)?;
+    Ok(DemoDetection {
+        scene_seed,
+        found,
+        response: d.response,
+        pose: d.pose,
+        errors: pose_errors(&truth, &d.pose, model.up()),
+        search_ms: d.search_us * 1e-3,
+        picture,
+    })
 }
 
 fn phase_index(p: PosturePhase) -> Option<usize> {

@@ -1,0 +1,126 @@
+//! Detector stages on rendered VGA scenes where the mug is fully visible: the image work of a
+//! frame (half-resolution images and CNS of both levels, both cameras), a whole global search in
+//! one frame (paper: ≈320 ms on its Atom; target ≤ 10 ms here), and one tracking frame
+//! (refinement from the last pose; paper: 1.8 ms; target ≤ 0.1 ms).
+
+use glam::Vec3;
+use grab_core::detect::global::{GlobalSearch, SearchProgress};
+use grab_core::detect::local::refine;
+use grab_core::detect::tracker::DetectorParams;
+use grab_core::detect::Shape;
+use grab_core::geometry::Pose;
+use grab_core::model::blob::Model;
+use grab_hal_mock::render::RandomScene;
+
+use super::{time, Bench};
+use crate::cmd::detect::CnsLevels;
+use crate::formats::image::GrayBuf;
+
+/// Fully visible scenes, each its pair and the true pose.
+fn scenes(n: usize) -> Vec<(RandomScene, GrayBuf, GrayBuf, Pose)> {
+    let mesh = grab_hal_mock::mug::mug();
+    let mut out = Vec::new();
+    let mut seed = 500u64;
+    while out.len() < n {
+        seed += 1;
+        let s = RandomScene::generate(seed, &mesh, Vec3::Z, true);
+        let v = s.object_visibility().expect("a positive scene");
+        if !(v.in_view && v.left >= 0.95 && v.right >= 0.95) {
+            continue;
+        }
+        let (w, h) = (s.rig.left.width as usize, s.rig.left.height as usize);
+        let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
+        s.render(0, &mut l, &mut r);
+        let truth = s.model_in_left().expect("a positive scene");
+        out.push((
+            s,
+            GrayBuf {
+                data: l,
+                width: w,
+                height: h,
+            },
+            GrayBuf {
+                data: r,
+                width: w,
+                height: h,
+            },
+            truth,
+        ));
+    }
+    out
+}
+
+/// Register the detector stages.
+pub fn register(b: &mut Bench) {
+    let names = [
+        "detect_cns_both_levels_stereo",
+        "detect_global_search_vga",
+        "detect_track_frame",
+    ];
+    if !names.iter().any(|n| b.wants(n)) {
+        return;
+    }
+    let blob = crate::cmd::model::builtin_mug_model().expect("the mug builds");
+    let model = Model::from_bytes(&blob).expect("valid blob");
+    let set = scenes(4);
+    let params = DetectorParams::default();
+    if b.wants(names[0]) {
+        let (_, l, r, _) = &set[0];
+        let t = time(b.budget_ms, || {
+            std::hint::black_box(CnsLevels::compute(l, r).expect("VGA"));
+        });
+        b.push_us(names[0], t).extra(
+            "what",
+            "half images + CNS at full and half resolution, both cameras",
+        );
+    }
+    let levels: Vec<CnsLevels> = set
+        .iter()
+        .map(|(_, l, r, _)| CnsLevels::compute(l, r).expect("VGA"))
+        .collect();
+    // One scorer per scene, made before timing (on the robot it lives across frames).
+    let mut scorers: Vec<_> = set
+        .iter()
+        .zip(&levels)
+        .map(|((s, _, _, _), lv)| lv.scorer(&model, s.rig).expect("scorer"))
+        .collect();
+    if b.wants(names[1]) {
+        let mut i = 0;
+        let mut blocks = 0u64;
+        let mut runs = 0u64;
+        let t = time(b.budget_ms.max(3000), || {
+            let scorer = &mut scorers[i % set.len()];
+            let mut search: Box<GlobalSearch<8>> = Box::new(GlobalSearch::new());
+            if let SearchProgress::Finished(r) =
+                search.step(scorer.as_mut(), &params.global, u32::MAX)
+            {
+                blocks += r.blocks as u64;
+            }
+            runs += 1;
+            i += 1;
+        });
+        b.push_us(names[1], t)
+            .extra("target_us", 10_000.0)
+            .extra("paper_atom_us", 320_000.0)
+            .extra("blocks_per_search", blocks as f64 / runs.max(1) as f64)
+            .extra("scenes", set.len());
+    }
+    if b.wants(names[2]) {
+        let mut i = 0;
+        let t = time(b.budget_ms, || {
+            let (_, _, _, truth) = &set[i % set.len()];
+            let scorer = &mut scorers[i % set.len()];
+            // Tracking from last frame's pose, 3 mm off.
+            let start = Pose::new(
+                truth.rotation,
+                truth.translation + Vec3::new(0.003, -0.002, 0.002),
+            );
+            std::hint::black_box(refine(scorer.as_mut(), Shape::Full, &start, &params.track));
+            i += 1;
+        });
+        b.push_us(names[2], t)
+            .extra("target_us", 100.0)
+            .extra("paper_atom_us", 1800.0)
+            .extra("passes", params.track.passes);
+    }
+}
