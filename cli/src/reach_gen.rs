@@ -67,18 +67,25 @@ impl Generated {
     }
 }
 
-/// The angles `lo, …, hi` evenly spaced, at most `step` apart, as `(sin, cos)`.
-pub fn joint_samples(lo: f64, hi: f64, step: f64) -> Vec<(f64, f64)> {
+/// The angles `lo, …, hi` evenly spaced, at most `step` apart.
+pub fn joint_angles(lo: f64, hi: f64, step: f64) -> Vec<f64> {
     let n = (((hi - lo) / step) - 1e-9).ceil().max(0.0) as usize + 1;
     (0..n)
         .map(|i| {
-            let a = if n == 1 {
+            if n == 1 {
                 lo
             } else {
                 lo + (hi - lo) * i as f64 / (n - 1) as f64
-            };
-            (libm::sin(a), libm::cos(a))
+            }
         })
+        .collect()
+}
+
+/// [`joint_angles`] as `(sin, cos)`.
+pub fn joint_samples(lo: f64, hi: f64, step: f64) -> Vec<(f64, f64)> {
+    joint_angles(lo, hi, step)
+        .into_iter()
+        .map(|a| (libm::sin(a), libm::cos(a)))
         .collect()
 }
 
@@ -264,6 +271,158 @@ const PI: f64 = std::f64::consts::PI;
 /// Cube-map resolution of the generator's direction bins.
 pub const BIN_TABLE_SIZE: usize = 128;
 
+const TAU: f64 = std::f64::consts::TAU;
+
+/// Latitude rows of the generator's [`LatitudeBins`].
+pub const LATITUDE_ROWS: usize = 1024;
+/// Longitude buckets per row of the generator's [`LatitudeBins`] (a power of two).
+pub const LONGITUDE_BUCKETS: usize = 2048;
+
+/// How far (rad) the latitude or longitude the sweep computes for a direction may be from the true
+/// one: rounding is ~1e-15, this leaves six orders of magnitude to spare.
+const ANGLE_SLACK: f64 = 1e-9;
+
+/// Direction → nearest spiral index for the ShoulderPitch sweep, without a search. ShoulderPitch
+/// turns the lower arm about the torso's y axis, so along a sweep its y component (latitude) is
+/// fixed and its longitude about y is the sweep's start plus the pitch angle. The table has
+/// latitude rows (even in angle) × longitude buckets; a bucket holds the one direction that is
+/// nearest to every point of the bucket — proven by the bucket lying inside that direction's
+/// Voronoi cell with a margin — or, for buckets on a Voronoi edge, the few candidates that can be
+/// nearest, which the sweep compares exactly as [`DirectionBins::lookup`] does. So a sweep looks
+/// up one row once and then per sample only adds its angle and reads a bucket.
+pub struct LatitudeBins {
+    rows: usize,
+    cols: usize,
+    /// Per bucket (row-major): a spiral index, or [`AMBIGUOUS`] | candidate offset << 8 | count.
+    entries: Vec<u32>,
+    candidates: Vec<u16>,
+}
+
+impl LatitudeBins {
+    /// Build the table: `rows` latitude rows, `cols` longitude buckets per row (a power of two).
+    pub fn new(rows: usize, cols: usize, bins: &DirectionBins) -> Self {
+        assert!(rows > 0 && cols.is_power_of_two(), "table shape");
+        let dphi = PI / rows as f64;
+        let dlam = TAU / cols as f64;
+        let buckets: Vec<(u32, Vec<u16>)> = (0..rows * cols)
+            .into_par_iter()
+            .map(|e| {
+                let (r, q) = (e / cols, e % cols);
+                let phi0 = -0.5 * PI + dphi * r as f64;
+                let phi1 = phi0 + dphi;
+                let phim = phi0 + 0.5 * dphi;
+                let lam = dlam * (q as f64 + 0.5);
+                // Radius (chord) of a ball around the centre that holds the bucket widened by the
+                // slack: half its longitude span on the widest parallel plus half its meridian arc.
+                let (lo, hi) = (phi0 - ANGLE_SLACK, phi1 + ANGLE_SLACK);
+                let rho_max = if lo <= 0.0 && hi >= 0.0 {
+                    1.0
+                } else {
+                    libm::cos(lo).max(libm::cos(hi))
+                };
+                let radius = rho_max * (0.5 * dlam + ANGLE_SLACK) + 0.5 * dphi + ANGLE_SLACK;
+                let c = [
+                    libm::cos(phim) * libm::sin(lam),
+                    libm::sin(phim),
+                    libm::cos(phim) * libm::cos(lam),
+                ];
+                let b = bins.lookup(c);
+                if bins.margin(b, c) > radius + 1e-9 {
+                    return (b as u32, Vec::new());
+                }
+                // Every direction that can be nearest to a point within `theta` of the centre.
+                let theta = 2.0 * libm::asin((0.5 * radius).min(1.0));
+                let best = libm::acos(dot(DIRECTIONS_F64[b], c).min(1.0));
+                let limit = libm::cos((best + 2.0 * theta + 1e-6).min(PI));
+                let cands = (0..DIRECTION_COUNT)
+                    .filter(|&i| dot(DIRECTIONS_F64[i], c) >= limit)
+                    .map(|i| i as u16)
+                    .collect();
+                (AMBIGUOUS, cands)
+            })
+            .collect();
+        let mut entries = Vec::with_capacity(buckets.len());
+        let mut candidates = Vec::new();
+        for (e, c) in buckets {
+            if e == AMBIGUOUS {
+                assert!(c.len() < 256 && candidates.len() < 1 << 23, "candidate lists");
+                entries.push(AMBIGUOUS | ((candidates.len() as u32) << 8) | c.len() as u32);
+                candidates.extend_from_slice(&c);
+            } else {
+                entries.push(e);
+            }
+        }
+        LatitudeBins {
+            rows,
+            cols,
+            entries,
+            candidates,
+        }
+    }
+
+    /// The row of directions whose y component is `y` (clamped to ±1).
+    #[inline]
+    pub fn row_of(&self, y: f64) -> usize {
+        let phi = libm::asin(y.clamp(-1.0, 1.0));
+        (((phi + 0.5 * PI) * (self.rows as f64 / PI)) as usize).min(self.rows - 1)
+    }
+
+    /// The buckets of row `r`.
+    #[inline]
+    fn row(&self, r: usize) -> &[u32] {
+        &self.entries[r * self.cols..(r + 1) * self.cols]
+    }
+
+    /// Buckets per radian of longitude.
+    #[inline]
+    fn col_scale(&self) -> f64 {
+        self.cols as f64 / TAU
+    }
+
+    /// The nearest direction to `d` for an ambiguous entry: the largest dot product among the
+    /// candidates (increasing index, so ties go to the lower), exactly as [`DirectionBins::lookup`].
+    #[inline]
+    fn resolve(&self, e: u32, d: [f64; 3]) -> usize {
+        let off = ((e & !AMBIGUOUS) >> 8) as usize;
+        let n = (e & 0xFF) as usize;
+        let mut best = 0usize;
+        let mut best_dot = f64::NEG_INFINITY;
+        for &i in &self.candidates[off..off + n] {
+            let x = dot(DIRECTIONS_F64[i as usize], d);
+            if x > best_dot {
+                best_dot = x;
+                best = i as usize;
+            }
+        }
+        best
+    }
+
+    /// The nearest spiral index to a non-zero `d` of (about) unit length, through the table (what
+    /// the sweep does, with the longitude from `atan2`); ties go to the lower index.
+    pub fn lookup(&self, d: [f64; 3]) -> usize {
+        let row = self.row(self.row_of(d[1]));
+        let lam = libm::atan2(d[0], d[2]) + 2.0 * TAU;
+        let e = row[(lam * self.col_scale()) as usize & (self.cols - 1)];
+        if e & AMBIGUOUS == 0 {
+            e as usize
+        } else {
+            self.resolve(e, d)
+        }
+    }
+
+    /// Fraction of buckets that need a comparison.
+    pub fn ambiguous_fraction(&self) -> f64 {
+        self.entries.iter().filter(|&&e| e & AMBIGUOUS != 0).count() as f64
+            / self.entries.len() as f64
+    }
+
+    /// Mean number of candidates of the ambiguous buckets.
+    pub fn mean_candidates(&self) -> f64 {
+        let n = self.entries.iter().filter(|&&e| e & AMBIGUOUS != 0).count();
+        self.candidates.len() as f64 / n.max(1) as f64
+    }
+}
+
 /// Cell boundaries of the cube along each axis (f64, from the f32 geometry). A coordinate `x`
 /// is in slab `i` when `b[i] ≤ x < b[i + 1]`.
 struct Grid {
@@ -304,17 +463,83 @@ impl Grid {
     }
 }
 
+/// The samples of the innermost joint, ShoulderPitch.
+struct PitchSamples {
+    /// `(sin, cos)` per sample.
+    sc: Vec<(f64, f64)>,
+    /// The angle per sample in longitude buckets of [`LatitudeBins`] (`angle · cols / 2π`).
+    buckets: Vec<f64>,
+}
+
 /// The innermost loop: ShoulderPitch turns the palm `w` and the lower arm `u` (both as they are
-/// before ShoulderPitch) about y, through the samples `sp`. The cell's y slab `j` is fixed. The
-/// cell is only recomputed when the palm leaves the current cell's x/z slabs, and the direction
-/// bin only when the lower arm leaves the disc around the bin's direction in which that bin is
-/// certainly the nearest (one dot product). Every sample is evaluated, branches stay predictable
-/// (consecutive samples are 0.5° apart), and the result equals a full nearest-direction search at
-/// every sample.
+/// before ShoulderPitch) about y, through the samples of `sp`; every sample's (cell, direction) is
+/// marked. The cell's y slab `j` is fixed, and so is the lower arm's latitude, so the direction
+/// comes from one row of `lat` indexed by the sample's longitude: the start longitude of `u` plus
+/// the pitch angle, one addition. The cell is only recomputed when the palm leaves the current
+/// cell's x/z slabs, and a bit is only written when the cell or the direction changed. The result
+/// equals [`sweep_pitch_per_sample`] exactly (the palm, the cell and, in buckets that need it,
+/// the direction's dot products are computed with the same f64 operations).
 #[inline(never)]
 fn sweep_pitch(
     bits: &mut [u64],
-    sp: &[(f64, f64)],
+    sp: &PitchSamples,
+    w: [f64; 3],
+    u: [f64; 3],
+    j: usize,
+    grid: &Grid,
+    lat: &LatitudeBins,
+) {
+    let [nx, ny, _] = grid.n;
+    let (bx, bz) = (&grid.bounds[0], &grid.bounds[2]);
+    let row = lat.row(lat.row_of(u[1]));
+    let mask = lat.cols - 1;
+    // Longitude about y (x = ρ·sin λ, z = ρ·cos λ) grows with the pitch angle; shifted by 2 turns
+    // so that start plus angle is positive.
+    let base = (libm::atan2(u[0], u[2]) + 2.0 * TAU) * lat.col_scale();
+    // Current cell's slab bounds (empty: recompute at the first sample).
+    let (mut xlo, mut xhi, mut zlo, mut zhi) = (1.0, 0.0, 1.0, 0.0);
+    let mut cell = 0usize;
+    // Not a direction: the first sample always sets its bin.
+    let mut bin = u32::MAX;
+    for (&(s, c), &t) in sp.sc.iter().zip(&sp.buckets) {
+        let px = c * w[0] + s * w[2];
+        let pz = c * w[2] - s * w[0];
+        let mut changed = false;
+        if !(px >= xlo && px < xhi && pz >= zlo && pz < zhi) {
+            let (Some(ci), Some(ck)) = (grid.cell(0, px), grid.cell(2, pz)) else {
+                (xlo, xhi) = (1.0, 0.0);
+                continue;
+            };
+            (xlo, xhi, zlo, zhi) = (bx[ci], bx[ci + 1], bz[ck], bz[ck + 1]);
+            cell = ci + nx * (j + ny * ck);
+            changed = true;
+        }
+        let e = row[(base + t) as usize & mask];
+        if e != bin {
+            let b = if e & AMBIGUOUS == 0 {
+                e
+            } else {
+                let d = [c * u[0] + s * u[2], u[1], c * u[2] - s * u[0]];
+                lat.resolve(e, d) as u32
+            };
+            if b != bin {
+                bin = b;
+                changed = true;
+            }
+        }
+        if changed {
+            bits[cell * 8 + (bin >> 6) as usize] |= 1u64 << (bin & 63);
+        }
+    }
+}
+
+/// The per-sample sweep (the previous generator, kept as the reference of [`sweep_pitch`]): the
+/// direction bin from [`DirectionBins::lookup`] whenever the lower arm leaves the disc around the
+/// current bin's direction in which that bin is certainly the nearest.
+#[inline(never)]
+fn sweep_pitch_per_sample(
+    bits: &mut [u64],
+    sp: &PitchSamples,
     w: [f64; 3],
     u: [f64; 3],
     j: usize,
@@ -330,7 +555,7 @@ fn sweep_pitch(
     let mut vb = [0.0f64; 3];
     // A dot product above 1: the first sample always looks the bin up.
     let mut cb = 2.0;
-    for &(s, c) in sp {
+    for &(s, c) in &sp.sc {
         let px = c * w[0] + s * w[2];
         let pz = c * w[2] - s * w[0];
         let d = [c * u[0] + s * u[2], u[1], c * u[2] - s * u[0]];
@@ -359,8 +584,24 @@ fn sweep_pitch(
     }
 }
 
+/// Which innermost loop a generation runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Sweep {
+    Fast,
+    PerSample,
+}
+
 /// Generate a map.
 pub fn generate(cfg: &GenConfig) -> CmdResult<Generated> {
+    generate_with(cfg, Sweep::Fast)
+}
+
+/// Generate a map with the per-sample reference sweep (slower; the same bytes as [`generate`]).
+pub fn generate_per_sample(cfg: &GenConfig) -> CmdResult<Generated> {
+    generate_with(cfg, Sweep::PerSample)
+}
+
+fn generate_with(cfg: &GenConfig, sweep: Sweep) -> CmdResult<Generated> {
     if !(cfg.step.is_finite() && cfg.step >= 1e-4 && cfg.step <= 0.5) {
         return Err(cli_err!(
             "step must be between 0.0057° and 28.6°, got {} rad",
@@ -369,7 +610,7 @@ pub fn generate(cfg: &GenConfig) -> CmdResult<Generated> {
     }
     let geometry = MapGeometry::around_shoulder(cfg.arm, cfg.cell_size, cfg.step as f32)
         .ok_or_else(|| cli_err!("cell size must be at least 1 mm, got {} m", cfg.cell_size))?;
-    let run = || generate_in_pool(cfg, geometry);
+    let run = || generate_in_pool(cfg, geometry, sweep);
     match cfg.threads {
         Some(n) => rayon::ThreadPoolBuilder::new()
             .num_threads(n.max(1))
@@ -380,14 +621,24 @@ pub fn generate(cfg: &GenConfig) -> CmdResult<Generated> {
     }
 }
 
-fn generate_in_pool(cfg: &GenConfig, geometry: MapGeometry) -> CmdResult<Generated> {
+fn generate_in_pool(cfg: &GenConfig, geometry: MapGeometry, sweep: Sweep) -> CmdResult<Generated> {
     let start = Instant::now();
     let lim = arm_limits(Arm::Left).map(|(lo, hi)| (lo as f64, hi as f64));
-    let sp = joint_samples(lim[0].0, lim[0].1, cfg.step);
+    let sp_angles = joint_angles(lim[0].0, lim[0].1, cfg.step);
     let sr = joint_samples(lim[1].0, lim[1].1, cfg.step);
     let ey = joint_samples(lim[2].0, lim[2].1, cfg.step);
     let er = joint_samples(lim[3].0, lim[3].1, cfg.step);
     let bins = DirectionBins::new(BIN_TABLE_SIZE);
+    let lat = (sweep == Sweep::Fast)
+        .then(|| LatitudeBins::new(LATITUDE_ROWS, LONGITUDE_BUCKETS, &bins));
+    let col_scale = lat.as_ref().map_or(0.0, |t| t.col_scale());
+    let sp = PitchSamples {
+        sc: sp_angles
+            .iter()
+            .map(|&a| (libm::sin(a), libm::cos(a)))
+            .collect(),
+        buckets: sp_angles.iter().map(|&a| a * col_scale).collect(),
+    };
     // The right arm is the mirror image of the left one: y → −y.
     let ys = match cfg.arm {
         Arm::Left => 1.0,
@@ -437,7 +688,11 @@ fn generate_in_pool(cfg: &GenConfig, geometry: MapGeometry) -> CmdResult<Generat
                     let Some(j) = grid.cell(1, wy) else {
                         continue;
                     };
-                    sweep_pitch(&mut bits, &sp, w, [u[0], uy, u[2]], j, &grid, &bins);
+                    let u = [u[0], uy, u[2]];
+                    match &lat {
+                        Some(lat) => sweep_pitch(&mut bits, &sp, w, u, j, &grid, lat),
+                        None => sweep_pitch_per_sample(&mut bits, &sp, w, u, j, &grid, &bins),
+                    }
                 }
                 pb.inc(1);
                 bits
@@ -460,8 +715,8 @@ fn generate_in_pool(cfg: &GenConfig, geometry: MapGeometry) -> CmdResult<Generat
     Ok(Generated {
         geometry,
         cells,
-        configurations: (sp.len() * sr.len() * ey.len() * er.len()) as u64,
-        samples: [sp.len(), sr.len(), ey.len(), er.len()],
+        configurations: (sp.sc.len() * sr.len() * ey.len() * er.len()) as u64,
+        samples: [sp.sc.len(), sr.len(), ey.len(), er.len()],
         seconds: start.elapsed().as_secs_f64(),
     })
 }
