@@ -293,10 +293,15 @@ const ANGLE_SLACK: f64 = 1e-9;
 pub struct LatitudeBins {
     rows: usize,
     cols: usize,
-    /// Per bucket (row-major): a spiral index, or [`AMBIGUOUS`] | candidate offset << 8 | count.
+    /// Per bucket (row-major): a spiral index, or [`AMBIGUOUS`] | index into `candidates`.
     entries: Vec<u32>,
-    candidates: Vec<u16>,
+    /// The candidates of an ambiguous bucket, increasing, padded with the last.
+    candidates: Vec<[u16; MAX_CANDIDATES]>,
 }
+
+/// Most directions that can be nearest within one bucket of [`LatitudeBins`] (at the table sizes
+/// used, at most four meet near a bucket).
+const MAX_CANDIDATES: usize = 4;
 
 impl LatitudeBins {
     /// Build the table: `rows` latitude rows, `cols` longitude buckets per row (a power of two).
@@ -345,9 +350,13 @@ impl LatitudeBins {
         let mut candidates = Vec::new();
         for (e, c) in buckets {
             if e == AMBIGUOUS {
-                assert!(c.len() < 256 && candidates.len() < 1 << 23, "candidate lists");
-                entries.push(AMBIGUOUS | ((candidates.len() as u32) << 8) | c.len() as u32);
-                candidates.extend_from_slice(&c);
+                assert!(
+                    (2..=MAX_CANDIDATES).contains(&c.len()),
+                    "a bucket with {} candidates: make the table finer",
+                    c.len()
+                );
+                entries.push(AMBIGUOUS | candidates.len() as u32);
+                candidates.push(core::array::from_fn(|k| c[k.min(c.len() - 1)]));
             } else {
                 entries.push(e);
             }
@@ -382,19 +391,18 @@ impl LatitudeBins {
     /// The nearest direction to `d` for an ambiguous entry: the largest dot product among the
     /// candidates (increasing index, so ties go to the lower), exactly as [`DirectionBins::lookup`].
     #[inline]
-    fn resolve(&self, e: u32, d: [f64; 3]) -> usize {
-        let off = ((e & !AMBIGUOUS) >> 8) as usize;
-        let n = (e & 0xFF) as usize;
-        let mut best = 0usize;
-        let mut best_dot = f64::NEG_INFINITY;
-        for &i in &self.candidates[off..off + n] {
+    fn resolve(&self, e: u32, d: [f64; 3]) -> u32 {
+        let cands = &self.candidates[(e & !AMBIGUOUS) as usize];
+        let mut best = cands[0];
+        let mut best_dot = dot(DIRECTIONS_F64[best as usize], d);
+        for &i in &cands[1..] {
             let x = dot(DIRECTIONS_F64[i as usize], d);
             if x > best_dot {
                 best_dot = x;
-                best = i as usize;
+                best = i;
             }
         }
-        best
+        best as u32
     }
 
     /// The nearest spiral index to a non-zero `d` of (about) unit length, through the table (what
@@ -402,11 +410,11 @@ impl LatitudeBins {
     pub fn lookup(&self, d: [f64; 3]) -> usize {
         let row = self.row(self.row_of(d[1]));
         let lam = libm::atan2(d[0], d[2]) + 2.0 * TAU;
-        let e = row[(lam * self.col_scale()) as usize & (self.cols - 1)];
+        let e = row[bucket(lam * self.col_scale() - 0.5) & (self.cols - 1)];
         if e & AMBIGUOUS == 0 {
             e as usize
         } else {
-            self.resolve(e, d)
+            self.resolve(e, d) as usize
         }
     }
 
@@ -418,9 +426,19 @@ impl LatitudeBins {
 
     /// Mean number of candidates of the ambiguous buckets.
     pub fn mean_candidates(&self) -> f64 {
-        let n = self.entries.iter().filter(|&&e| e & AMBIGUOUS != 0).count();
-        self.candidates.len() as f64 / n.max(1) as f64
+        let distinct = |c: &[u16; MAX_CANDIDATES]| 1 + c.windows(2).filter(|w| w[0] != w[1]).count();
+        self.candidates.iter().map(distinct).sum::<usize>() as f64
+            / self.candidates.len().max(1) as f64
     }
+}
+
+/// `x + 0.5` rounded to an integer, for `−0.5 ≤ x < 2⁵¹`, without a saturating conversion: adding
+/// 2⁵² leaves the integer in the low mantissa bits. Within rounding (far below the table slack)
+/// this is ⌊x + 0.5⌋; callers pass `x − 0.5` to get ⌊x⌋.
+#[inline(always)]
+fn bucket(x: f64) -> usize {
+    const MAGIC: f64 = 4_503_599_627_370_496.0; // 2⁵²
+    ((x + MAGIC).to_bits() - MAGIC.to_bits()) as usize
 }
 
 /// Cell boundaries of the cube along each axis (f64, from the f32 geometry). A coordinate `x`
@@ -446,7 +464,7 @@ impl Grid {
     }
 
     /// The slab of `x` along `axis`, `None` outside.
-    #[inline]
+    #[inline(always)]
     fn cell(&self, axis: usize, x: f64) -> Option<usize> {
         let b = &self.bounds[axis];
         if !(x >= b[0] && x < b[self.n[axis]]) {
@@ -465,10 +483,27 @@ impl Grid {
 
 /// The samples of the innermost joint, ShoulderPitch.
 struct PitchSamples {
-    /// `(sin, cos)` per sample.
+    /// `(sin, cos, angle · cols / 2π)` per sample: the last is the angle in longitude buckets of
+    /// [`LatitudeBins`].
+    samples: Vec<[f64; 3]>,
+    /// `(sin, cos)` per sample (for the per-sample reference).
     sc: Vec<(f64, f64)>,
-    /// The angle per sample in longitude buckets of [`LatitudeBins`] (`angle · cols / 2π`).
-    buckets: Vec<f64>,
+}
+
+/// The slab of `x` among the increasing bounds `b` (`b[i] ≤ x < b[i + 1]`), walking from slab
+/// `i`; `None` outside all of them. The same slab as [`Grid::cell`].
+#[inline(always)]
+fn walk(b: &[f64], mut i: usize, x: f64) -> Option<usize> {
+    if !(x >= b[0] && x < b[b.len() - 1]) {
+        return None;
+    }
+    while x < b[i] {
+        i -= 1;
+    }
+    while x >= b[i + 1] {
+        i += 1;
+    }
+    Some(i)
 }
 
 /// The innermost loop: ShoulderPitch turns the palm `w` and the lower arm `u` (both as they are
@@ -494,33 +529,42 @@ fn sweep_pitch(
     let row = lat.row(lat.row_of(u[1]));
     let mask = lat.cols - 1;
     // Longitude about y (x = ρ·sin λ, z = ρ·cos λ) grows with the pitch angle; shifted by 2 turns
-    // so that start plus angle is positive.
-    let base = (libm::atan2(u[0], u[2]) + 2.0 * TAU) * lat.col_scale();
+    // so that start plus angle is positive, and by half a bucket for [`bucket`].
+    let base = (libm::atan2(u[0], u[2]) + 2.0 * TAU) * lat.col_scale() - 0.5;
     // Current cell's slab bounds (empty: recompute at the first sample).
     let (mut xlo, mut xhi, mut zlo, mut zhi) = (1.0, 0.0, 1.0, 0.0);
     let mut cell = 0usize;
     // Not a direction: the first sample always sets its bin.
     let mut bin = u32::MAX;
-    for (&(s, c), &t) in sp.sc.iter().zip(&sp.buckets) {
+    // The current slabs along x and z (valid when `xlo ≤ xhi`).
+    let (mut ci, mut ck) = (0usize, 0usize);
+    for &[s, c, t] in &sp.samples {
         let px = c * w[0] + s * w[2];
         let pz = c * w[2] - s * w[0];
         let mut changed = false;
         if !(px >= xlo && px < xhi && pz >= zlo && pz < zhi) {
-            let (Some(ci), Some(ck)) = (grid.cell(0, px), grid.cell(2, pz)) else {
+            // A sample moves the palm far less than a cell: walk from the current slabs.
+            let next = if xlo <= xhi {
+                walk(bx, ci, px).zip(walk(bz, ck, pz))
+            } else {
+                grid.cell(0, px).zip(grid.cell(2, pz))
+            };
+            let Some((i, k)) = next else {
                 (xlo, xhi) = (1.0, 0.0);
                 continue;
             };
+            (ci, ck) = (i, k);
             (xlo, xhi, zlo, zhi) = (bx[ci], bx[ci + 1], bz[ck], bz[ck + 1]);
             cell = ci + nx * (j + ny * ck);
             changed = true;
         }
-        let e = row[(base + t) as usize & mask];
+        let e = row[bucket(base + t) & mask];
         if e != bin {
             let b = if e & AMBIGUOUS == 0 {
                 e
             } else {
                 let d = [c * u[0] + s * u[2], u[1], c * u[2] - s * u[0]];
-                lat.resolve(e, d) as u32
+                lat.resolve(e, d)
             };
             if b != bin {
                 bin = b;
@@ -632,12 +676,17 @@ fn generate_in_pool(cfg: &GenConfig, geometry: MapGeometry, sweep: Sweep) -> Cmd
     let lat = (sweep == Sweep::Fast)
         .then(|| LatitudeBins::new(LATITUDE_ROWS, LONGITUDE_BUCKETS, &bins));
     let col_scale = lat.as_ref().map_or(0.0, |t| t.col_scale());
+    let sc: Vec<(f64, f64)> = sp_angles
+        .iter()
+        .map(|&a| (libm::sin(a), libm::cos(a)))
+        .collect();
     let sp = PitchSamples {
-        sc: sp_angles
+        samples: sp_angles
             .iter()
-            .map(|&a| (libm::sin(a), libm::cos(a)))
+            .zip(&sc)
+            .map(|(&a, &(s, c))| [s, c, a * col_scale])
             .collect(),
-        buckets: sp_angles.iter().map(|&a| a * col_scale).collect(),
+        sc,
     };
     // The right arm is the mirror image of the left one: y → −y.
     let ys = match cfg.arm {
