@@ -14,9 +14,10 @@
 //! Implementation (the paper's section II.D): separable filters in 16 bits — one horizontal
 //! `(1 2 1)` / `(−1 0 1)` pass per row whose `(1 2 1)` result serves both `Sy` and `M∗X`, then a
 //! vertical pass; `X²` needs 32 bits (`M∗X² ≤ 16·255²`). Only the reciprocal square root is in
-//! float (one modified Newton step from a bit-level guess), computed by a fixed sequence of IEEE
-//! operations so every kernel gives the same bytes.
-//! The image is processed in column strips of [`super::kernels::STRIP`] pixels with three
+//! float (one modified Newton step from a bit-level guess, truncated to 13 significant bits so
+//! `S·k` is exact), computed by a fixed sequence of IEEE operations so every kernel gives the
+//! same bytes (see [`super::kernels::scalar`]).
+//! The image is processed in column strips of [`super::kernels::STRIP`] pixels with a few
 //! rows of intermediates on the stack: no allocation, no scratch buffer from the caller.
 //!
 //! ```
@@ -39,7 +40,7 @@
 
 use crate::image::{GrayImage, ImageError};
 
-use super::kernels::{hpass, vpass, HRow, Kernel, STRIP};
+use super::kernels::{cns_interior, Kernel};
 
 /// Parameters of the CNS image.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -341,8 +342,8 @@ fn write_border(
     }
 }
 
-/// Compute the CNS pixels of `[x0, x1) × [y0, y1)`, a part of the interior `[1, w−1) × [1, h−1)`,
-/// strip by strip: per strip, each input row's horizontal pass once into a 3-row ring.
+/// Compute the CNS pixels of `[x0, x1) × [y0, y1)`, a part of the interior `[1, w−1) × [1, h−1)`
+/// (nothing when empty).
 fn fill_interior(
     kernel: Kernel,
     img: &GrayImage<'_>,
@@ -350,25 +351,8 @@ fn fill_interior(
     (x0, x1, y0, y1): (usize, usize, usize, usize),
     out: &mut [u8],
 ) {
-    if x0 >= x1 || y0 >= y1 {
-        return;
-    }
-    let w = img.width();
-    let kernel = kernel.or_scalar();
-    let mut ring = [HRow::ZERO, HRow::ZERO, HRow::ZERO];
-    let mut sx = x0;
-    while sx < x1 {
-        let n = (x1 - sx).min(STRIP);
-        for r in y0 - 1..=y1 {
-            hpass(kernel, img.row(r), sx, n, &mut ring[r % 3]);
-            if r > y0 {
-                let y = r - 1;
-                let rows = [&ring[(r + 1) % 3], &ring[y % 3], &ring[r % 3]];
-                let start = 2 * (y * w + sx);
-                vpass(kernel, rows, n, reg, &mut out[start..start + 2 * n]);
-            }
-        }
-        sx += n;
+    if x0 < x1 && y0 < y1 {
+        cns_interior(kernel, img, reg, (x0, x1, y0, y1), out);
     }
 }
 

@@ -1,11 +1,24 @@
-//! AVX2 kernels (development machines): CNS 16 pixels per step (16-bit lanes, two 8-lane float
-//! halves), response 16 shifts per instruction (8×8: two rows per register; 16×16: one row).
+//! AVX2 kernels (development machines): CNS 16 pixels per step, two output rows per pass;
+//! response 16 shifts per instruction (8×8: two rows per register; 16×16: one row).
 //!
-//! AVX2's pack/unpack work within 128-bit lanes. Rather than permuting back to column order
-//! (the shuffle port is the bottleneck), the horizontal pass stores each 16-column chunk in its
-//! own slot in unpack order, the vertical pass widens in the same order, and the 32 → 16 packs
-//! restore column order for free. The last chunk of a row overlaps its neighbour in the image
-//! but has its own slot.
+//! **CNS.** One fused pass per strip of columns does both filter passes and the normalisation,
+//! keeping only a 4-row ring of horizontal results in L1 (`8 KiB` of stack):
+//!
+//! * each input row is widened once to 16 bits (`Z`) and to `4·Z`; three unaligned loads of
+//!   those at columns `x−1, x, x+1` give every horizontal sum without a shuffle;
+//! * `X²` sums use `pmaddwd` of the *same* loads: a 32-bit lane of the load at `x−1` is the pair
+//!   `(X[x−1], X[x])`, so `madd(A,A) + madd(B,B)` is `X[x−1]² + 2X[x]² + X[x+1]²` for the even
+//!   pixels of a chunk and `madd(B,B) + madd(C,C)` for the odd ones. The 32-bit part of the
+//!   filter therefore lives in an even/odd lane order; the 16-bit Sobel sums are moved into it
+//!   with one `pmaddwd` by `(1, 0)` or `(0, 1)` each (which also sign-extends them);
+//! * two output rows share their vertical sums (rows `y` and `y+1` both add rows `y` and `y+1`);
+//! * the normaliser is [`scalar::normaliser`] in 8 lanes; because it is truncated, `S·k` is exact
+//!   and one fused multiply-add with `1.5·2²³ + 128` leaves `round(S·k) + 128` in the low bits of
+//!   the float: a blend puts x and y side by side, an unpack restores pixel order and the
+//!   saturating pack clamps — no float-to-int conversion.
+//!
+//! Without FMA (an AVX2 CPU that lacks it) the same body runs with a multiply and an add, which
+//! gives the same floats because the product is exact.
 #![allow(unsafe_code)]
 
 #[cfg(target_arch = "x86")]
@@ -13,176 +26,407 @@ use core::arch::x86::*;
 #[cfg(target_arch = "x86_64")]
 use core::arch::x86_64::*;
 
-use super::scalar::{RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
-use super::{has_avx2, scalar, HRow, PreparedPoint, POINTS_PER_U16_GROUP};
+use crate::image::GrayImage;
 
-/// Horizontal pass (see [`super::hpass`]; the dispatcher checked the bounds).
-pub(super) fn hpass(src: &[u8], x0: usize, n: usize, out: &mut HRow) {
-    if n < 16 || !has_avx2() {
-        return scalar::hpass(src, x0, n, out);
+use super::scalar::{NORMALISER_MASK, RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
+use super::{has_avx2, scalar, HRow, Interior, Kernel, PreparedPoint, POINTS_PER_U16_GROUP, STRIP};
+
+#[cfg(feature = "std")]
+extern crate std;
+
+/// Whether the CPU has FMA (compile time, or run time with `std`).
+fn has_fma() -> bool {
+    #[cfg(feature = "std")]
+    {
+        cfg!(target_feature = "fma") || std::is_x86_feature_detected!("fma")
     }
-    // SAFETY: AVX2 is available (checked above). Bounds: the dispatcher asserted `x0 ≥ 1`,
-    // `x0 + n < src.len()` and `n ≤ STRIP`, which `hpass_avx2` relies on.
-    unsafe { hpass_avx2(src, x0, n, out) }
+    #[cfg(not(feature = "std"))]
+    {
+        cfg!(target_feature = "fma")
+    }
 }
 
-/// Chunk `c` of a strip row of `n ≥ 16` columns: slot `16c` of the [`HRow`] arrays, image
-/// columns `x0 + min(16c, n − 16)` onwards (the last chunk overlaps its neighbour instead of
-/// running past the row). Both passes walk the same chunks, so the slots stay consistent.
+/// One input row widened to 16 bits, `z[j] = X[x0 − 1 + j]`, and four times that (so the
+/// `pmaddwd` squares come out as `16·X²`, the scale `16·(M∗X²)` needs).
+#[repr(C, align(32))]
+struct Widened {
+    z: [i16; STRIP + 16],
+    z4: [i16; STRIP + 16],
+}
+
+/// The fused kernel's scratch: the 4-row ring and two widened rows (≈ 10 KiB, all in L1).
+struct Scratch {
+    ring: [HRow; 4],
+    wide: [Widened; 2],
+}
+
+/// The CNS bytes of the interior region (see [`super::cns_interior`], which checked it).
+pub(super) fn cns_interior(img: &GrayImage<'_>, reg: f32, region: Interior, out: &mut [u8]) {
+    if !has_avx2() {
+        return super::per_row_passes(Kernel::Scalar, img, reg, region, out);
+    }
+    let (x0, x1, y0, y1) = region;
+    let fma = has_fma();
+    let mut scratch = Scratch {
+        ring: [HRow::ZERO, HRow::ZERO, HRow::ZERO, HRow::ZERO],
+        wide: [
+            Widened {
+                z: [0; STRIP + 16],
+                z4: [0; STRIP + 16],
+            },
+            Widened {
+                z: [0; STRIP + 16],
+                z4: [0; STRIP + 16],
+            },
+        ],
+    };
+    let mut sx = x0;
+    while sx < x1 {
+        let n = (x1 - sx).min(STRIP);
+        if n < 16 {
+            // Too narrow for one chunk (small tracking rectangles): SSE2 gives the same bytes.
+            super::per_row_passes(Kernel::Sse2, img, reg, (sx, sx + n, y0, y1), out);
+        } else {
+            let strip = Strip { sx, n, y0, y1 };
+            // SAFETY: AVX2 (and FMA for the first branch) are available. `cns_interior` checked
+            // `1 ≤ x0 < x1 ≤ w − 1`, `1 ≤ y0 < y1 ≤ h − 1` and `out.len() ≥ 2·w·h`, so the strip
+            // `[sx, sx + n) × [y0, y1)` with `16 ≤ n ≤ STRIP` is interior, as `strip_body` needs.
+            unsafe {
+                if fma {
+                    strip_fma(img, reg, strip, out, &mut scratch);
+                } else {
+                    strip_mul_add(img, reg, strip, out, &mut scratch);
+                }
+            }
+        }
+        sx += n;
+    }
+}
+
+/// Columns `[sx, sx + n)` and rows `[y0, y1)` of the interior, `16 ≤ n ≤ STRIP`.
+#[derive(Clone, Copy)]
+struct Strip {
+    sx: usize,
+    n: usize,
+    y0: usize,
+    y1: usize,
+}
+
+#[target_feature(enable = "avx2,fma")]
+unsafe fn strip_fma(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: &mut Scratch) {
+    // SAFETY: forwarded from the caller (same contract).
+    unsafe { strip_body::<true>(img, reg, s, out, b) }
+}
+
+#[target_feature(enable = "avx2")]
+unsafe fn strip_mul_add(
+    img: &GrayImage<'_>,
+    reg: f32,
+    s: Strip,
+    out: &mut [u8],
+    b: &mut Scratch,
+) {
+    // SAFETY: forwarded from the caller (same contract).
+    unsafe { strip_body::<false>(img, reg, s, out, b) }
+}
+
+/// Chunk `c` of a strip of `n ≥ 16` columns starts at column `min(16c, n − 16)` (the last one
+/// overlaps its neighbour instead of running past the strip) and owns slot `16c` of the ring
+/// rows (`16c + 16 ≤ STRIP` because STRIP is a multiple of 16).
+#[inline(always)]
 fn chunk_pos(c: usize, n: usize) -> usize {
     (16 * c).min(n - 16)
 }
 
-#[target_feature(enable = "avx2")]
-unsafe fn hpass_avx2(src: &[u8], x0: usize, n: usize, out: &mut HRow) {
-    for c in 0..n.div_ceil(16) {
-        let (i, slot) = (chunk_pos(c, n), 16 * c);
-        // SAFETY: reads bytes `x0+i−1 .. x0+i+17`; `x0 ≥ 1` and `x0 + i + 16 ≤ x0 + n < src.len()`.
-        // Stores 16 lanes at `slot = 16c < n + 15`, and `slot + 16 ≤ STRIP` since STRIP is a
-        // multiple of 16 and `n ≤ STRIP`.
-        unsafe {
-            let p = src.as_ptr().add(x0 + i - 1);
-            let a = _mm256_cvtepu8_epi16(_mm_loadu_si128(p as *const __m128i));
-            let b = _mm256_cvtepu8_epi16(_mm_loadu_si128(p.add(1) as *const __m128i));
-            let c = _mm256_cvtepu8_epi16(_mm_loadu_si128(p.add(2) as *const __m128i));
-            let h121 = _mm256_add_epi16(_mm256_add_epi16(a, c), _mm256_add_epi16(b, b));
-            let hdiff = _mm256_sub_epi16(c, a);
-            let (ab_lo, ab_hi) = (_mm256_unpacklo_epi16(a, b), _mm256_unpackhi_epi16(a, b));
-            let (bc_lo, bc_hi) = (_mm256_unpacklo_epi16(b, c), _mm256_unpackhi_epi16(b, c));
-            // Columns [0..4 | 8..12] and [4..8 | 12..16] of the chunk: stored in this unpack
-            // order, which is the order the vertical pass widens its 16-bit sums in.
-            let sq_lo = _mm256_add_epi32(
-                _mm256_madd_epi16(ab_lo, ab_lo),
-                _mm256_madd_epi16(bc_lo, bc_lo),
-            );
-            let sq_hi = _mm256_add_epi32(
-                _mm256_madd_epi16(ab_hi, ab_hi),
-                _mm256_madd_epi16(bc_hi, bc_hi),
-            );
-            _mm256_storeu_si256(out.h121.as_mut_ptr().add(slot) as *mut __m256i, h121);
-            _mm256_storeu_si256(out.hdiff.as_mut_ptr().add(slot) as *mut __m256i, hdiff);
-            _mm256_storeu_si256(out.hsq.as_mut_ptr().add(slot) as *mut __m256i, sq_lo);
-            _mm256_storeu_si256(out.hsq.as_mut_ptr().add(slot + 8) as *mut __m256i, sq_hi);
-        }
-    }
-}
-
-/// Vertical pass (see [`super::vpass`]; the dispatcher checked the bounds).
-pub(super) fn vpass(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
-    if n < 16 || !has_avx2() {
-        return scalar::vpass(rows, n, reg, out);
-    }
-    // SAFETY: AVX2 is available (checked above); the dispatcher asserted `n ≤ STRIP` and
-    // `out.len() ≥ 2n`, which `vpass_avx2` relies on.
-    unsafe { vpass_avx2(rows, n, reg, out) }
-}
-
-/// `128·√2/√d` exactly as [`scalar::scaled_rsqrt`], 8 lanes.
-#[target_feature(enable = "avx2")]
-fn scaled_rsqrt8(d: __m256) -> __m256 {
-    let h = _mm256_mul_ps(_mm256_set1_ps(RSQRT_KH), d);
-    let guess = _mm256_sub_epi32(
-        _mm256_set1_epi32(RSQRT_MAGIC),
-        _mm256_srli_epi32(_mm256_castps_si256(d), 1),
-    );
-    let y = _mm256_castsi256_ps(guess);
-    _mm256_mul_ps(
-        y,
-        _mm256_sub_ps(
-            _mm256_set1_ps(RSQRT_KC),
-            _mm256_mul_ps(h, _mm256_mul_ps(y, y)),
-        ),
-    )
-}
-
-/// `round(s·k)` of 8 Sobel values (ties to even, `cvtps2dq`), as [`scalar::quantize`] before
-/// the +128 and the clamp (done on 16-bit lanes after the saturating pack).
-#[target_feature(enable = "avx2")]
-fn quantize8(s: __m256i, k: __m256) -> __m256i {
-    _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_cvtepi32_ps(s), k))
-}
-
-/// 8 pixels from 32-bit `sx`, `sy`, `mx` and `mx2`: `round(128·c)` of x and y in 32-bit lanes
-/// (before +128 and the clamp).
-#[target_feature(enable = "avx2")]
-fn cns8(sx: __m256i, sy: __m256i, mx: __m256i, mx2: __m256i, reg: __m256) -> (__m256i, __m256i) {
-    let mxsq = _mm256_madd_epi16(mx, mx); // (mx, 0)·(mx, 0) = mx²
-    let d = _mm256_add_ps(
-        _mm256_cvtepi32_ps(_mm256_sub_epi32(_mm256_slli_epi32(mx2, 4), mxsq)),
-        reg,
-    );
-    let k = scaled_rsqrt8(d);
-    (quantize8(sx, k), quantize8(sy, k))
-}
-
-/// Sign-extend 16 → 32 bits in unpack order: `(s, s)` pairs shifted right arithmetically.
-#[target_feature(enable = "avx2")]
-fn sext_lo(v: __m256i) -> __m256i {
-    _mm256_srai_epi32(_mm256_unpacklo_epi16(v, v), 16)
-}
-
-/// See [`sext_lo`].
-#[target_feature(enable = "avx2")]
-fn sext_hi(v: __m256i) -> __m256i {
-    _mm256_srai_epi32(_mm256_unpackhi_epi16(v, v), 16)
-}
-
-#[target_feature(enable = "avx2")]
-unsafe fn vpass_avx2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
-    let [r0, r1, r2] = rows;
+/// The fused strip. Contract: AVX2 (and FMA if `FMA`) available; `s` is interior with
+/// `16 ≤ n ≤ STRIP`; `out` holds `2·w·h` bytes.
+#[inline(always)]
+unsafe fn strip_body<const FMA: bool>(
+    img: &GrayImage<'_>,
+    reg: f32,
+    s: Strip,
+    out: &mut [u8],
+    b: &mut Scratch,
+) {
+    let w = img.width();
+    let chunks = s.n.div_ceil(16);
     let regv = _mm256_set1_ps(reg);
-    let zero = _mm256_setzero_si256();
-    let c128 = _mm256_set1_epi16(128);
-    for c in 0..n.div_ceil(16) {
-        let (i, slot) = (chunk_pos(c, n), 16 * c);
-        // SAFETY: loads 16 lanes at `slot` with `slot + 16 ≤ STRIP` (see `hpass_avx2`) and
-        // stores 32 bytes at `2i` with `2i + 32 ≤ 2n ≤ out.len()`.
-        unsafe {
-            macro_rules! ld {
-                ($a:expr) => {
-                    _mm256_loadu_si256($a.as_ptr().add(slot) as *const __m256i)
-                };
-                ($a:expr, $j:expr) => {
-                    _mm256_loadu_si256($a.as_ptr().add(slot + $j) as *const __m256i)
-                };
-            }
-            let (h0, h1, h2) = (ld!(r0.h121), ld!(r1.h121), ld!(r2.h121));
-            let (d0, d1, d2) = (ld!(r0.hdiff), ld!(r1.hdiff), ld!(r2.hdiff));
-            let sx = _mm256_add_epi16(_mm256_add_epi16(d0, d2), _mm256_add_epi16(d1, d1));
-            let sy = _mm256_sub_epi16(h2, h0);
-            let mx = _mm256_add_epi16(_mm256_add_epi16(h0, h2), _mm256_add_epi16(h1, h1));
-            macro_rules! mx2 {
-                ($j:expr) => {{
-                    let q1 = ld!(r1.hsq, $j);
-                    _mm256_add_epi32(
-                        _mm256_add_epi32(ld!(r0.hsq, $j), ld!(r2.hsq, $j)),
-                        _mm256_add_epi32(q1, q1),
-                    )
-                }};
-            }
-            // Unpack order: columns [0..4 | 8..12] and [4..8 | 12..16], as `hsq` is stored.
-            let (x_lo, y_lo) = cns8(
-                sext_lo(sx),
-                sext_lo(sy),
-                _mm256_unpacklo_epi16(mx, zero),
-                mx2!(0),
-                regv,
-            );
-            let (x_hi, y_hi) = cns8(
-                sext_hi(sx),
-                sext_hi(sy),
-                _mm256_unpackhi_epi16(mx, zero),
-                mx2!(8),
-                regv,
-            );
-            // The 32 → 16 packs restore column order; +128; unpack interleaves x and y per
-            // lane; the saturating byte pack clamps to 0..=255 and keeps the order.
-            let x = _mm256_add_epi16(_mm256_packs_epi32(x_lo, x_hi), c128);
-            let y = _mm256_add_epi16(_mm256_packs_epi32(y_lo, y_hi), c128);
-            let bytes =
-                _mm256_packus_epi16(_mm256_unpacklo_epi16(x, y), _mm256_unpackhi_epi16(x, y));
-            _mm256_storeu_si256(out.as_mut_ptr().add(2 * i) as *mut __m256i, bytes);
+    let ring = b.ring.as_mut_ptr();
+    let [w0, w1] = &mut b.wide;
+    // SAFETY (whole body): rows `y0 − 1 ..= y1` exist (`y0 ≥ 1`, `y1 ≤ h − 1`); `widen` reads
+    // `sx − 1 .. sx + n + 1` of a row, inside it since `sx ≥ 1` and `sx + n ≤ w − 1`. Chunk
+    // loads of the widened rows read `z[i .. i + 18]` with `i + 18 ≤ n + 2`, and ring slots
+    // `16c .. 16c + 16 ≤ STRIP`. Output stores write 32 bytes at `2·(y·w + sx + i)` with
+    // `i + 16 ≤ n`, inside row `y < h` of `out`. The four ring rows are distinct, so the shared
+    // and mutable references made from `ring` never alias.
+    unsafe {
+        widen(img.row(s.y0 - 1), s.sx, s.n, w0);
+        for c in 0..chunks {
+            let (i, slot) = (chunk_pos(c, s.n), 16 * c);
+            store_h(&mut *ring, slot, hpass16(w0, i));
         }
+        widen(img.row(s.y0), s.sx, s.n, w0);
+        for c in 0..chunks {
+            let (i, slot) = (chunk_pos(c, s.n), 16 * c);
+            store_h(&mut *ring.add(1), slot, hpass16(w0, i));
+        }
+        // Rows above (a, b) and the two new ones (c, e) of each pair of output rows.
+        let (mut ra, mut rb, mut rc, mut re) = (0, 1, 2, 3);
+        let mut y = s.y0;
+        while y + 1 < s.y1 {
+            widen(img.row(y + 1), s.sx, s.n, w0);
+            widen(img.row(y + 2), s.sx, s.n, w1);
+            let (a, bb) = (&*ring.add(ra), &*ring.add(rb));
+            let (c_row, e_row) = (&mut *ring.add(rc), &mut *ring.add(re));
+            for c in 0..chunks {
+                let (i, slot) = (chunk_pos(c, s.n), 16 * c);
+                let hc = hpass16(w0, i);
+                let he = hpass16(w1, i);
+                store_h(c_row, slot, hc);
+                store_h(e_row, slot, he);
+                let ha = load_h(a, slot);
+                let hb = load_h(bb, slot);
+                let mid = shared(&hb, &hc);
+                let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
+                let top = vertical(&mid, &ha, &hb, &ha, &hc);
+                _mm256_storeu_si256(o as *mut __m256i, finish::<FMA>(top, regv));
+                let bottom = vertical(&mid, &hc, &he, &hb, &he);
+                _mm256_storeu_si256(o.add(2 * w) as *mut __m256i, finish::<FMA>(bottom, regv));
+            }
+            (ra, rb, rc, re) = (rc, re, ra, rb);
+            y += 2;
+        }
+        if y < s.y1 {
+            // The last output row of an odd count.
+            widen(img.row(y + 1), s.sx, s.n, w0);
+            let (a, bb) = (&*ring.add(ra), &*ring.add(rb));
+            for c in 0..chunks {
+                let (i, slot) = (chunk_pos(c, s.n), 16 * c);
+                let hc = hpass16(w0, i);
+                let (ha, hb) = (load_h(a, slot), load_h(bb, slot));
+                let mid = shared(&hb, &hc);
+                let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
+                let v = vertical(&mid, &ha, &hb, &ha, &hc);
+                _mm256_storeu_si256(o as *mut __m256i, finish::<FMA>(v, regv));
+            }
+        }
+    }
+}
+
+/// Widen `row[sx − 1 .. sx + n + 1]` into `dst` (16 values at a time, the last block overlapping).
+/// Needs `sx ≥ 1`, `sx + n < row.len()`, `16 ≤ n ≤ STRIP`, AVX2.
+#[inline(always)]
+unsafe fn widen(row: &[u8], sx: usize, n: usize, dst: &mut Widened) {
+    let len = n + 2;
+    let src = row.as_ptr().add(sx - 1);
+    let mut p = 0;
+    loop {
+        let q = p.min(len - 16);
+        // SAFETY: reads `src[q .. q + 16]` with `q + 16 ≤ n + 2`, i.e. row bytes up to `sx + n`;
+        // writes `dst.z[q .. q + 16]` and `dst.z4[..]`, `q + 16 ≤ STRIP + 2 ≤ STRIP + 16`.
+        unsafe {
+            let v = _mm256_cvtepu8_epi16(_mm_loadu_si128(src.add(q) as *const __m128i));
+            _mm256_storeu_si256(dst.z.as_mut_ptr().add(q) as *mut __m256i, v);
+            _mm256_storeu_si256(
+                dst.z4.as_mut_ptr().add(q) as *mut __m256i,
+                _mm256_slli_epi16(v, 2),
+            );
+        }
+        p += 16;
+        if p >= len {
+            break;
+        }
+    }
+}
+
+/// Horizontal results of 16 columns: `(1 2 1)` and `(−1 0 1)` in pixel order (16 bits), the
+/// `16·(1 2 1)` of squares in even/odd order (32 bits).
+#[derive(Clone, Copy)]
+struct H {
+    h121: __m256i,
+    hdiff: __m256i,
+    sq_even: __m256i,
+    sq_odd: __m256i,
+}
+
+/// The horizontal pass of the chunk at widened column `i` (`i + 18 ≤ n + 2`).
+#[inline(always)]
+unsafe fn hpass16(src: &Widened, i: usize) -> H {
+    // SAFETY: the caller guarantees `z[i .. i + 18]` (and `z4`) are initialised and in bounds.
+    unsafe {
+        let ld = |p: *const i16| _mm256_loadu_si256(p as *const __m256i);
+        let (z, z4) = (src.z.as_ptr().add(i), src.z4.as_ptr().add(i));
+        let (a, b, c) = (ld(z), ld(z.add(1)), ld(z.add(2)));
+        let (a4, b4, c4) = (ld(z4), ld(z4.add(1)), ld(z4.add(2)));
+        let mb = _mm256_madd_epi16(b4, b4);
+        H {
+            h121: _mm256_add_epi16(_mm256_add_epi16(a, c), _mm256_add_epi16(b, b)),
+            hdiff: _mm256_sub_epi16(c, a),
+            sq_even: _mm256_add_epi32(_mm256_madd_epi16(a4, a4), mb),
+            sq_odd: _mm256_add_epi32(mb, _mm256_madd_epi16(c4, c4)),
+        }
+    }
+}
+
+/// Store a chunk's horizontal results in ring row `r` at `slot` (`slot + 16 ≤ STRIP`).
+#[inline(always)]
+unsafe fn store_h(r: &mut HRow, slot: usize, h: H) {
+    // SAFETY: `slot + 16 ≤ STRIP`, the length of every array of `r`.
+    unsafe {
+        _mm256_storeu_si256(r.h121.as_mut_ptr().add(slot) as *mut __m256i, h.h121);
+        _mm256_storeu_si256(r.hdiff.as_mut_ptr().add(slot) as *mut __m256i, h.hdiff);
+        _mm256_storeu_si256(r.hsq.as_mut_ptr().add(slot) as *mut __m256i, h.sq_even);
+        _mm256_storeu_si256(r.hsq.as_mut_ptr().add(slot + 8) as *mut __m256i, h.sq_odd);
+    }
+}
+
+/// Load what [`store_h`] stored.
+#[inline(always)]
+unsafe fn load_h(r: &HRow, slot: usize) -> H {
+    // SAFETY: `slot + 16 ≤ STRIP`, the length of every array of `r`.
+    unsafe {
+        H {
+            h121: _mm256_loadu_si256(r.h121.as_ptr().add(slot) as *const __m256i),
+            hdiff: _mm256_loadu_si256(r.hdiff.as_ptr().add(slot) as *const __m256i),
+            sq_even: _mm256_loadu_si256(r.hsq.as_ptr().add(slot) as *const __m256i),
+            sq_odd: _mm256_loadu_si256(r.hsq.as_ptr().add(slot + 8) as *const __m256i),
+        }
+    }
+}
+
+/// The vertical sums of one output row: `Sx`, `Sy`, `M∗X` (16 bits) and `16·(M∗X²)` (32 bits,
+/// even/odd).
+#[derive(Clone, Copy)]
+struct V {
+    sx: __m256i,
+    sy: __m256i,
+    mx: __m256i,
+    mx2_even: __m256i,
+    mx2_odd: __m256i,
+}
+
+/// The vertical `(1 2 1)` sums `mid + p + q` (the caller makes them `up + 2·at + down`) and
+/// `Sy = down − up`. A pair of output rows `y, y+1` over input rows `a, b, c, e` shares
+/// `mid = b + c`: row `y` is `(a, b)` with up/down `a`/`c`, row `y+1` is `(c, e)` with `b`/`e`.
+#[inline(always)]
+unsafe fn vertical(mid: &H, p: &H, q: &H, up: &H, down: &H) -> V {
+    // SAFETY: AVX2 is available (the caller's contract).
+    unsafe {
+        V {
+            sx: _mm256_add_epi16(mid.hdiff, _mm256_add_epi16(p.hdiff, q.hdiff)),
+            sy: _mm256_sub_epi16(down.h121, up.h121),
+            mx: _mm256_add_epi16(mid.h121, _mm256_add_epi16(p.h121, q.h121)),
+            mx2_even: _mm256_add_epi32(mid.sq_even, _mm256_add_epi32(p.sq_even, q.sq_even)),
+            mx2_odd: _mm256_add_epi32(mid.sq_odd, _mm256_add_epi32(p.sq_odd, q.sq_odd)),
+        }
+    }
+}
+
+/// `mid = b + c` of [`vertical`].
+#[inline(always)]
+unsafe fn shared(b: &H, c: &H) -> H {
+    // SAFETY: AVX2 is available (the caller's contract).
+    unsafe {
+        H {
+            h121: _mm256_add_epi16(b.h121, c.h121),
+            hdiff: _mm256_add_epi16(b.hdiff, c.hdiff),
+            sq_even: _mm256_add_epi32(b.sq_even, c.sq_even),
+            sq_odd: _mm256_add_epi32(b.sq_odd, c.sq_odd),
+        }
+    }
+}
+
+/// `1.5·2²³ + 128`: added to `S·k` (|S·k| < 2²²), the float rounds to an integer (ties to even,
+/// like `cvtps2dq`) and its low 16 bits are `round(S·k) + 128` as a signed 16-bit value.
+const ROUND_MAGIC: f32 = 12_583_040.0;
+
+/// [`scalar::normaliser`] in 8 lanes, the same IEEE operations in the same order.
+#[inline(always)]
+unsafe fn normaliser8(d: __m256) -> __m256 {
+    // SAFETY: AVX2 is available (the caller's contract).
+    unsafe {
+        let h = _mm256_mul_ps(_mm256_set1_ps(RSQRT_KH), d);
+        let guess = _mm256_sub_epi32(
+            _mm256_set1_epi32(RSQRT_MAGIC),
+            _mm256_srli_epi32(_mm256_castps_si256(d), 1),
+        );
+        let y = _mm256_castsi256_ps(guess);
+        let k = _mm256_mul_ps(
+            y,
+            _mm256_sub_ps(
+                _mm256_set1_ps(RSQRT_KC),
+                _mm256_mul_ps(h, _mm256_mul_ps(y, y)),
+            ),
+        );
+        _mm256_and_ps(k, _mm256_castsi256_ps(_mm256_set1_epi32(NORMALISER_MASK as i32)))
+    }
+}
+
+/// `a·b + c`; exact-product inputs make the fused and the two-step form agree.
+#[inline(always)]
+unsafe fn mul_add<const FMA: bool>(a: __m256, b: __m256, c: __m256) -> __m256 {
+    // SAFETY: AVX2, and FMA when `FMA` (the caller's contract).
+    unsafe {
+        if FMA {
+            _mm256_fmadd_ps(a, b, c)
+        } else {
+            _mm256_add_ps(_mm256_mul_ps(a, b), c)
+        }
+    }
+}
+
+/// 8 pixels (the even or the odd ones of a chunk): each 32-bit lane becomes the 16-bit pair
+/// `(round(Sx·k) + 128, round(Sy·k) + 128)` before clamping.
+#[inline(always)]
+unsafe fn half<const FMA: bool>(
+    mx2: __m256i,
+    mxsq: __m256i,
+    sx: __m256i,
+    sy: __m256i,
+    reg: __m256,
+) -> __m256i {
+    // SAFETY: AVX2 (and FMA when `FMA`) are available (the caller's contract).
+    unsafe {
+        // 16·(M∗X²) − (M∗X)² < 2²⁴: exact in f32, as in `scalar::cns_pixel`.
+        let d = _mm256_add_ps(_mm256_cvtepi32_ps(_mm256_sub_epi32(mx2, mxsq)), reg);
+        let k = normaliser8(d);
+        let magic = _mm256_set1_ps(ROUND_MAGIC);
+        let x = _mm256_castps_si256(mul_add::<FMA>(_mm256_cvtepi32_ps(sx), k, magic));
+        let y = _mm256_castps_si256(mul_add::<FMA>(_mm256_cvtepi32_ps(sy), k, magic));
+        _mm256_blend_epi16(x, _mm256_slli_epi32(y, 16), 0xAA)
+    }
+}
+
+/// The 32 CNS bytes (x, y per pixel, pixel order) of a chunk's vertical sums.
+#[inline(always)]
+unsafe fn finish<const FMA: bool>(v: V, reg: __m256) -> __m256i {
+    // SAFETY: AVX2 (and FMA when `FMA`) are available (the caller's contract).
+    unsafe {
+        let low = _mm256_set1_epi32(0xFFFF);
+        // `pmaddwd` by the 16-bit pairs (1, 0) / (0, 1): the even / odd lane of each pair,
+        // sign-extended to 32 bits.
+        let (even, odd) = (_mm256_set1_epi32(1), _mm256_set1_epi32(0x1_0000));
+        // (M∗X)² of the even / odd pixels: M∗X times itself with the other half masked off.
+        let mxsq_even = _mm256_madd_epi16(v.mx, _mm256_and_si256(v.mx, low));
+        let mxsq_odd = _mm256_madd_epi16(v.mx, _mm256_andnot_si256(low, v.mx));
+        let e = half::<FMA>(
+            v.mx2_even,
+            mxsq_even,
+            _mm256_madd_epi16(v.sx, even),
+            _mm256_madd_epi16(v.sy, even),
+            reg,
+        );
+        let o = half::<FMA>(
+            v.mx2_odd,
+            mxsq_odd,
+            _mm256_madd_epi16(v.sx, odd),
+            _mm256_madd_epi16(v.sy, odd),
+            reg,
+        );
+        // e = pixels [0 2 4 6 | 8 10 12 14], o = the odd ones: the 32-bit unpacks give
+        // [0 1 2 3 | 8 9 10 11] and [4 5 6 7 | 12 13 14 15], which the in-lane pack puts in
+        // order while clamping to 0..=255.
+        _mm256_packus_epi16(_mm256_unpacklo_epi32(e, o), _mm256_unpackhi_epi32(e, o))
     }
 }
 

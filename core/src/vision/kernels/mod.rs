@@ -38,13 +38,68 @@ mod ssse3;
 /// one point adds at most `(16384² + 2¹⁴) >> 15 = 8192`, and `7·8192 = 57344 ≤ 65535`.
 pub const POINTS_PER_U16_GROUP: usize = 7;
 
-/// Column strip width of the CNS driver: 3 rows × 256 columns × 8 bytes of intermediates = 6 KiB
-/// of stack, which stays in L1.
+/// Column strip width of the CNS drivers: at most 4 rows × 256 columns × 8 bytes of
+/// intermediates (8 KiB) of stack, which stays in L1.
 pub const STRIP: usize = 256;
 const _: () = assert!(
     STRIP % 16 == 0,
     "the AVX2 chunk slots need a multiple of 16"
 );
+
+/// Interior pixels `[x0, x1) × [y0, y1)` of a CNS computation, as `(x0, x1, y0, y1)`.
+pub(crate) type Interior = (usize, usize, usize, usize);
+
+/// The CNS bytes of the non-empty interior region `[x0, x1) × [y0, y1)` (`1 ≤ x0 < x1 ≤ w − 1`,
+/// `1 ≤ y0 < y1 ≤ h − 1`) of `img` into `out` (`2·w·h` bytes, rows `2·w` apart); `reg` = 256·σ².
+/// Panics on a region or buffer that breaks this (a caller bug).
+pub(crate) fn cns_interior(
+    kernel: Kernel,
+    img: &crate::image::GrayImage<'_>,
+    reg: f32,
+    region: Interior,
+    out: &mut [u8],
+) {
+    let (x0, x1, y0, y1) = region;
+    let (w, h) = (img.width(), img.height());
+    assert!(
+        1 <= x0 && x0 < x1 && x1 < w && 1 <= y0 && y0 < y1 && y1 < h,
+        "cns_interior region"
+    );
+    assert!(out.len() >= 2 * w * h, "cns_interior output");
+    match kernel.or_scalar() {
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Avx2 => avx2::cns_interior(img, reg, region, out),
+        k => per_row_passes(k, img, reg, region, out),
+    }
+}
+
+/// The CNS driver of the row-pass kernels (scalar, SSE2): strip by strip, each input row's
+/// horizontal pass once into a 3-row ring, then the vertical pass of the row above it.
+/// Same contract as [`cns_interior`] (checked there).
+pub(crate) fn per_row_passes(
+    kernel: Kernel,
+    img: &crate::image::GrayImage<'_>,
+    reg: f32,
+    (x0, x1, y0, y1): Interior,
+    out: &mut [u8],
+) {
+    let w = img.width();
+    let mut ring = [HRow::ZERO, HRow::ZERO, HRow::ZERO];
+    let mut sx = x0;
+    while sx < x1 {
+        let n = (x1 - sx).min(STRIP);
+        for r in y0 - 1..=y1 {
+            hpass(kernel, img.row(r), sx, n, &mut ring[r % 3]);
+            if r > y0 {
+                let y = r - 1;
+                let rows = [&ring[(r + 1) % 3], &ring[y % 3], &ring[r % 3]];
+                let start = 2 * (y * w + sx);
+                vpass(kernel, rows, n, reg, &mut out[start..start + 2 * n]);
+            }
+        }
+        sx += n;
+    }
+}
 
 /// One implementation of the CNS and response kernels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -184,10 +239,11 @@ fn has_avx2() -> bool {
 
 /// One row of horizontal-pass results of the CNS filter, for the columns of one strip.
 ///
-/// The layout belongs to the kernel that wrote it (both passes of a strip use the same one): the
-/// scalar and SSE2 kernels store column `x0 + i` at index `i` (natural order, so an overlapping
-/// last chunk rewrites the same values); AVX2 stores 16-column chunks in slots of 16 (see its
+/// The layout belongs to the kernel that wrote it: the scalar and SSE2 row passes store column
+/// `x0 + i` at index `i` (natural order, so an overlapping last chunk rewrites the same values);
+/// the fused AVX2 kernel stores 16-column chunks in slots of 16, `hsq` in even/odd order (see its
 /// module).
+#[repr(C, align(32))]
 pub struct HRow {
     /// `X[x−1] + 2·X[x] + X[x+1]` (≤ 1020).
     pub h121: [i16; STRIP],
@@ -252,30 +308,28 @@ pub fn response_term(bx: u8, by: u8, nx: i32, ny: i32) -> u32 {
 }
 
 /// Horizontal pass of one strip row: columns `x0 .. x0 + n` of `src` into `out[0 .. n]`.
-/// Needs `1 ≤ x0`, `x0 + n < src.len()`, `n ≤ STRIP`.
+/// Needs `1 ≤ x0`, `x0 + n < src.len()`, `n ≤ STRIP`. (The AVX2 kernel fuses both passes in
+/// [`cns_interior`]; asked for a single row pass it uses SSE2, which gives the same values.)
 pub fn hpass(kernel: Kernel, src: &[u8], x0: usize, n: usize, out: &mut HRow) {
     assert!(x0 >= 1 && x0 + n < src.len() && n <= STRIP, "hpass bounds");
     match kernel.or_scalar() {
         Kernel::Scalar => scalar::hpass(src, x0, n, out),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Sse2 | Kernel::Ssse3 => sse2::hpass(src, x0, n, out),
-        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Avx2 => avx2::hpass(src, x0, n, out),
+        Kernel::Sse2 | Kernel::Ssse3 | Kernel::Avx2 => sse2::hpass(src, x0, n, out),
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
         _ => scalar::hpass(src, x0, n, out),
     }
 }
 
 /// Vertical pass and normalisation of one strip row from the horizontal results of the rows
-/// above, at and below it: `n` CNS pixels (2·n bytes) into `out`. `reg` = 256·σ².
+/// above, at and below it: `n` CNS pixels (2·n bytes) into `out`. `reg` = 256·σ². (AVX2: as
+/// [`hpass`].)
 pub fn vpass(kernel: Kernel, rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
     assert!(n <= STRIP && out.len() >= 2 * n, "vpass bounds");
     match kernel.or_scalar() {
         Kernel::Scalar => scalar::vpass(rows, n, reg, out),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Sse2 | Kernel::Ssse3 => sse2::vpass(rows, n, reg, out),
-        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Avx2 => avx2::vpass(rows, n, reg, out),
+        Kernel::Sse2 | Kernel::Ssse3 | Kernel::Avx2 => sse2::vpass(rows, n, reg, out),
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
         _ => scalar::vpass(rows, n, reg, out),
     }
