@@ -62,11 +62,15 @@ struct Scratch {
 
 /// The CNS bytes of the interior region (see [`super::cns_interior`], which checked it).
 pub(super) fn cns_interior(img: &GrayImage<'_>, reg: f32, region: Interior, out: &mut [u8]) {
+    interior(img, reg, region, out, has_fma());
+}
+
+/// [`cns_interior`] with the multiply-add form chosen by the caller (`fma` only if the CPU has it).
+fn interior(img: &GrayImage<'_>, reg: f32, region: Interior, out: &mut [u8], fma: bool) {
     if !has_avx2() {
         return super::per_row_passes(Kernel::Scalar, img, reg, region, out);
     }
     let (x0, x1, y0, y1) = region;
-    let fma = has_fma();
     let mut scratch = Scratch {
         ring: [HRow::ZERO, HRow::ZERO, HRow::ZERO, HRow::ZERO],
         wide: [
@@ -556,5 +560,41 @@ unsafe fn accumulate_16x16_avx2(
         // unpacklo: shifts [0..4 | 8..12]; unpackhi: [4..8 | 12..16].
         add_lanes(wide[dy][0], sums, 16 * dy, 16 * dy + 8);
         add_lanes(wide[dy][1], sums, 16 * dy + 4, 16 * dy + 12);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The FMA and the multiply-add bodies agree with the scalar reference (this CPU runs the
+    /// first; the second is what an AVX2 CPU without FMA runs).
+    #[test]
+    fn both_multiply_add_forms_give_the_reference_bytes() {
+        if !has_avx2() {
+            return;
+        }
+        let (w, h) = (75, 9);
+        let mut z = 0x1234_5678_9ABC_DEF1u64;
+        let px: [u8; 75 * 9] = core::array::from_fn(|i| {
+            z ^= z << 13;
+            z ^= z >> 7;
+            z ^= z << 17;
+            if i % 3 == 0 {
+                (z >> 24) as u8
+            } else {
+                ((i % w) * 3) as u8
+            }
+        });
+        let img = GrayImage::new_checked(&px, w, h, w).unwrap();
+        for reg in [16.0, 256.0, 2304.5] {
+            let mut want = [0u8; 2 * 75 * 9];
+            super::super::per_row_passes(Kernel::Scalar, &img, reg, (1, w - 1, 1, h - 1), &mut want);
+            for fma in [false, has_fma()] {
+                let mut got = [0u8; 2 * 75 * 9];
+                interior(&img, reg, (1, w - 1, 1, h - 1), &mut got, fma);
+                assert!(got == want, "fma = {fma}, reg = {reg}");
+            }
+        }
     }
 }
