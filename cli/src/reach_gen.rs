@@ -426,7 +426,8 @@ impl LatitudeBins {
 
     /// Mean number of candidates of the ambiguous buckets.
     pub fn mean_candidates(&self) -> f64 {
-        let distinct = |c: &[u16; MAX_CANDIDATES]| 1 + c.windows(2).filter(|w| w[0] != w[1]).count();
+        let distinct =
+            |c: &[u16; MAX_CANDIDATES]| 1 + c.windows(2).filter(|w| w[0] != w[1]).count();
         self.candidates.iter().map(distinct).sum::<usize>() as f64
             / self.candidates.len().max(1) as f64
     }
@@ -673,8 +674,8 @@ fn generate_in_pool(cfg: &GenConfig, geometry: MapGeometry, sweep: Sweep) -> Cmd
     let ey = joint_samples(lim[2].0, lim[2].1, cfg.step);
     let er = joint_samples(lim[3].0, lim[3].1, cfg.step);
     let bins = DirectionBins::new(BIN_TABLE_SIZE);
-    let lat = (sweep == Sweep::Fast)
-        .then(|| LatitudeBins::new(LATITUDE_ROWS, LONGITUDE_BUCKETS, &bins));
+    let lat =
+        (sweep == Sweep::Fast).then(|| LatitudeBins::new(LATITUDE_ROWS, LONGITUDE_BUCKETS, &bins));
     let col_scale = lat.as_ref().map_or(0.0, |t| t.col_scale());
     let sc: Vec<(f64, f64)> = sp_angles
         .iter()

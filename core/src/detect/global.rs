@@ -402,7 +402,7 @@ fn depth_sweep<S: StereoScorer>(scorer: &mut S, pose: &Pose, params: &GlobalPara
             rig.right_from_left.compose(pose)
         };
         let d0 = in_cam.translation.length();
-        if !(d0 > 1e-3) {
+        if d0.is_nan() || d0 <= 1e-3 {
             continue;
         }
         // Uniform in disparity (∝ 1/z) between d0/(1+f) and d0·(1+f).

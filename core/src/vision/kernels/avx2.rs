@@ -123,13 +123,7 @@ unsafe fn strip_fma(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: 
 }
 
 #[target_feature(enable = "avx2")]
-unsafe fn strip_mul_add(
-    img: &GrayImage<'_>,
-    reg: f32,
-    s: Strip,
-    out: &mut [u8],
-    b: &mut Scratch,
-) {
+unsafe fn strip_mul_add(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: &mut Scratch) {
     // SAFETY: forwarded from the caller (same contract).
     unsafe { strip_body::<false>(img, reg, s, out, b) }
 }
@@ -362,7 +356,10 @@ unsafe fn normaliser8(d: __m256) -> __m256 {
                 _mm256_mul_ps(h, _mm256_mul_ps(y, y)),
             ),
         );
-        _mm256_and_ps(k, _mm256_castsi256_ps(_mm256_set1_epi32(NORMALISER_MASK as i32)))
+        _mm256_and_ps(
+            k,
+            _mm256_castsi256_ps(_mm256_set1_epi32(NORMALISER_MASK as i32)),
+        )
     }
 }
 
@@ -589,7 +586,13 @@ mod tests {
         let img = GrayImage::new_checked(&px, w, h, w).unwrap();
         for reg in [16.0, 256.0, 2304.5] {
             let mut want = [0u8; 2 * 75 * 9];
-            super::super::per_row_passes(Kernel::Scalar, &img, reg, (1, w - 1, 1, h - 1), &mut want);
+            super::super::per_row_passes(
+                Kernel::Scalar,
+                &img,
+                reg,
+                (1, w - 1, 1, h - 1),
+                &mut want,
+            );
             for fma in [false, has_fma()] {
                 let mut got = [0u8; 2 * 75 * 9];
                 interior(&img, reg, (1, w - 1, 1, h - 1), &mut got, fma);
