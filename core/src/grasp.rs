@@ -16,8 +16,10 @@
 use glam::Vec3;
 
 use crate::geometry::Pose;
-use crate::kinematics::arm::shoulder_in_torso;
-use crate::plan::astar::CellSpace;
+use crate::kinematics::arm::{inverse, shoulder_in_torso, IkRequest};
+use crate::plan::astar::{CellSpace, HandModel};
+use crate::plan::collision::Cylinder;
+use crate::plan::realise::{realise_at, ArmContext, Realised, RealiseParams};
 use crate::reach::map::{CellIndex, ReachMap};
 use crate::reach::shoulder::ShoulderPosition;
 use crate::reach::spiral::DIRECTIONS;
@@ -35,29 +37,46 @@ pub struct GraspRule {
     pub hand_up: Vec3,
 }
 
-/// The default rules of our mug (z up, origin at the bottom centre, handle along +x, handle centre
-/// about 52 mm out and 50 mm up): the palm at the handle, the forearm coming from outside the
-/// handle toward the mug — level, or from slightly above or below.
-pub const MUG_RULES: [GraspRule; 3] = [
+/// The default rules of our mug (z up, origin at the bottom centre, handle along +x: a "C" in the
+/// xz-plane from the wall out to x ≈ 62 mm, z 20–80 mm, handle centre 50 mm up).
+///
+/// The open NAO hand holds a bar between its two fingers (wrist z ≈ −3 mm) and its thumb (wrist
+/// z ≈ −26 mm), just ahead of the palm point. So the hand comes along the handle's outer bar's
+/// tangent (±y), the fingers through the handle's loop and the thumb outside it: the palm 20 mm
+/// before the handle's plane at the bar (x = 62 mm), the forearm level or coming from 25° above,
+/// the wrist's z axis pointing at the mug (−x). Every rule keeps the open fingers clear of the
+/// mug's body (radius 37.5 mm): a forearm pointing at the body (radially) would put the
+/// fingertips inside it. Two sides, so that any handle orientation has a rule for either arm.
+pub const MUG_RULES: [GraspRule; 4] = [
     GraspRule {
-        point: Vec3::new(0.056, 0.0, 0.050),
-        direction: Vec3::new(-1.0, 0.0, 0.0),
-        max_angle: 0.6,
-        hand_up: Vec3::Z,
+        point: Vec3::new(0.062, 0.020, 0.050),
+        direction: Vec3::new(0.0, -1.0, 0.0),
+        max_angle: 0.5,
+        hand_up: Vec3::new(-1.0, 0.0, 0.0),
     },
     GraspRule {
-        point: Vec3::new(0.056, 0.0, 0.050),
-        direction: Vec3::new(-0.906, 0.0, -0.423),
+        point: Vec3::new(0.062, -0.020, 0.050),
+        direction: Vec3::new(0.0, 1.0, 0.0),
         max_angle: 0.5,
-        hand_up: Vec3::Z,
+        hand_up: Vec3::new(-1.0, 0.0, 0.0),
     },
     GraspRule {
-        point: Vec3::new(0.056, 0.0, 0.050),
-        direction: Vec3::new(-0.906, 0.0, 0.423),
-        max_angle: 0.5,
-        hand_up: Vec3::Z,
+        point: Vec3::new(0.062, 0.020, 0.050),
+        direction: Vec3::new(0.0, -0.906_307_8, -0.422_618_3),
+        max_angle: 0.4,
+        hand_up: Vec3::new(-1.0, 0.0, 0.0),
+    },
+    GraspRule {
+        point: Vec3::new(0.062, -0.020, 0.050),
+        direction: Vec3::new(0.0, 0.906_307_8, -0.422_618_3),
+        max_angle: 0.4,
+        hand_up: Vec3::new(-1.0, 0.0, 0.0),
     },
 ];
+
+/// The mug's body as an upright cylinder (model frame: from the origin up `z`), for
+/// [`object_obstacle`]: 95 mm tall, 37.5 mm in radius.
+pub const MUG_BODY: (f32, f32) = (0.095, 0.0375);
 
 /// Penalty of moving the torso away from standing, rad-equivalent.
 pub const POSTURE_PENALTY: f32 = 0.15;
@@ -83,7 +102,59 @@ pub struct GraspChoice {
     pub hand_up: Vec3,
 }
 
-/// Choose the best grasp for an object at `object_in_torso` (standing torso frame).
+/// The map's best match for one rule at one shoulder position (see the module docs for the
+/// score), or `None` if the map's cell of the grasp point holds no direction in the rule's cone.
+pub fn match_rule<const CAP: usize>(
+    map: &ReachMap<'_, CAP>,
+    rule_index: usize,
+    rule: &GraspRule,
+    object_in_torso: &Pose,
+    shoulder: ShoulderPosition,
+) -> Option<GraspChoice> {
+    let palm = object_in_torso.transform_point(rule.point);
+    let wanted = object_in_torso
+        .transform_vector(rule.direction)
+        .normalize_or_zero();
+    if !palm.is_finite() || wanted == Vec3::ZERO || rule.max_angle.is_nan() {
+        return None;
+    }
+    let cos_max = libm::cosf(rule.max_angle);
+    let (_, set) = map.directions_at(palm, shoulder)?;
+    let w = map.dir_to_shoulder(wanted, shoulder);
+    let mut matches = 0u32;
+    let mut top: Option<(usize, f32)> = None;
+    for i in set.iter() {
+        let c = DIRECTIONS[i].dot(w);
+        if c >= cos_max {
+            matches += 1;
+            if top.is_none_or(|(_, b)| c > b) {
+                top = Some((i, c));
+            }
+        }
+    }
+    let (index, c) = top?;
+    let angle = libm::acosf(c.clamp(-1.0, 1.0));
+    let penalty = if shoulder == ShoulderPosition::Stand {
+        0.0
+    } else {
+        POSTURE_PENALTY
+    };
+    Some(GraspChoice {
+        rule: rule_index,
+        shoulder,
+        palm,
+        direction: map.direction_in_standing(index, shoulder),
+        angle,
+        matches,
+        score: angle + penalty - 0.001 * matches as f32,
+        hand_up: object_in_torso
+            .transform_vector(rule.hand_up)
+            .normalize_or(Vec3::Z),
+    })
+}
+
+/// Choose the best grasp for an object at `object_in_torso` (standing torso frame), judged by the
+/// map alone (no inverse kinematics; see [`select_reachable_grasp`] for the checked choice).
 ///
 /// Returns `None` when no rule matches at any of the given shoulder positions.
 pub fn select_grasp<const CAP: usize>(
@@ -94,55 +165,215 @@ pub fn select_grasp<const CAP: usize>(
 ) -> Option<GraspChoice> {
     let mut best: Option<GraspChoice> = None;
     for (ri, rule) in rules.iter().enumerate() {
-        let palm = object_in_torso.transform_point(rule.point);
-        let wanted = object_in_torso
-            .transform_vector(rule.direction)
-            .normalize_or_zero();
-        if !palm.is_finite() || wanted == Vec3::ZERO {
-            continue;
-        }
-        let cos_max = libm::cosf(rule.max_angle);
         for &shoulder in shoulders {
-            let Some((_, set)) = map.directions_at(palm, shoulder) else {
-                continue;
-            };
-            let w = map.dir_to_shoulder(wanted, shoulder);
-            let mut matches = 0u32;
-            let mut top: Option<(usize, f32)> = None;
-            for i in set.iter() {
-                let c = DIRECTIONS[i].dot(w);
-                if c >= cos_max {
-                    matches += 1;
-                    if top.is_none_or(|(_, b)| c > b) {
-                        top = Some((i, c));
-                    }
+            if let Some(c) = match_rule(map, ri, rule, object_in_torso, shoulder) {
+                if best.is_none_or(|b| c.score < b.score) {
+                    best = Some(c);
                 }
-            }
-            let Some((index, c)) = top else { continue };
-            let angle = libm::acosf(c.clamp(-1.0, 1.0));
-            let penalty = if shoulder == ShoulderPosition::Stand {
-                0.0
-            } else {
-                POSTURE_PENALTY
-            };
-            let score = angle + penalty - 0.001 * matches as f32;
-            if best.is_none_or(|b| score < b.score) {
-                best = Some(GraspChoice {
-                    rule: ri,
-                    shoulder,
-                    palm,
-                    direction: map.direction_in_standing(index, shoulder),
-                    angle,
-                    matches,
-                    score,
-                    hand_up: object_in_torso
-                        .transform_vector(rule.hand_up)
-                        .normalize_or(Vec3::Z),
-                });
             }
         }
     }
     best
+}
+
+/// Rules [`select_reachable_grasp`] looks at (further ones are ignored).
+pub const MAX_RULES: usize = 16;
+
+/// A grasp the arm can take: checked by inverse kinematics at the exact grasp point, with the open
+/// hand clear of every obstacle, and with a straight final approach along the lower arm.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReachableGrasp {
+    /// The choice; its `direction` is the lower-arm direction the joints realise and `angle` its
+    /// angle to the rule's preferred direction.
+    pub choice: GraspChoice,
+    /// Arm joints at the grasp, in the torso frame of the choice's shoulder position.
+    pub joints: [f32; 5],
+    /// The approach: the pre-grasp pose [`GraspCheck::approach`] back along the lower arm, then
+    /// the pose halfway to the grasp, both realised (equal to the grasp without an approach).
+    pub approach: [Realised; 2],
+}
+
+/// What [`select_reachable_grasp`] checks besides reachability.
+#[derive(Clone, Copy, Debug)]
+pub struct GraspCheck<'a> {
+    /// The open hand.
+    pub hand_model: &'a HandModel,
+    /// Obstacles, standing torso frame.
+    pub obstacles: &'a [Cylinder],
+    /// Length of the straight final approach, m: the hand slides the last stretch into the grasp
+    /// along its lower arm, fingers first (through the handle's loop), so the fingers sweep
+    /// nothing but where they end. 0: no approach.
+    pub approach: f32,
+    /// Tolerances for the approach poses.
+    pub realise: RealiseParams,
+    /// The wrist's yaw now: the grasp's wrist yaw is chosen continuous with it (see
+    /// [`wrist_yaw_toward`]).
+    pub wrist_yaw: f32,
+}
+
+/// Why [`select_reachable_grasp`] found no grasp.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NoGrasp {
+    /// No rule's point and cone match the map at the shoulder position.
+    NotInMap,
+    /// The map matched, but inverse kinematics puts the palm on no matching rule's point with the
+    /// lower arm inside its cone (the map's cells are 20 mm wide: a cell is marked when any point
+    /// of it is reachable).
+    OutOfReach,
+    /// Reachable, but the open hand there touches an obstacle.
+    Collides,
+    /// Reachable and clear, but the straight approach into it is not.
+    NoApproach,
+}
+
+/// The posture's torso frame from the standing torso frame.
+fn torso_from_standing(shoulder: ShoulderPosition) -> Pose {
+    shoulder.standing_from_torso().inverse()
+}
+
+/// WristYaw that turns the hand's z axis as close to `up` (the arm's torso frame) as the limits
+/// allow, for the position joints `q` (the same formula for both arms: the hand frame is the forearm
+/// frame turned about its x axis by WristYaw). The ideal angle is taken modulo 2π nearest to
+/// `near` before it is clamped, so that a wanted orientation beyond the limits (the NAO's wrist
+/// turns ±104°) does not flip the wrist from one limit to the other as it passes ±180°.
+pub fn wrist_yaw_toward(arm: crate::joints::Arm, q: &[f32; 5], up: Vec3, near: f32) -> f32 {
+    let (lo, hi) = arm.joints()[4].limits();
+    let forearm = crate::kinematics::arm::forward_unchecked(arm, &[q[0], q[1], q[2], q[3], 0.0])
+        .hand
+        .rotation;
+    let local = forearm.transpose() * up;
+    if !local.is_finite() || libm::hypotf(local.y, local.z) < 1e-6 {
+        return 0.0f32.clamp(lo, hi);
+    }
+    let ideal = libm::atan2f(-local.y, local.z);
+    let near = if near.is_finite() { near } else { 0.0 };
+    let tau = core::f32::consts::TAU;
+    let k = libm::roundf((near - ideal) / tau);
+    (ideal + k * tau).clamp(lo, hi)
+}
+
+/// Whether the open hand of the arm at `joints` (torso frame of `shoulder`) touches one of the
+/// `obstacles` (standing torso frame), by forward kinematics.
+pub fn hand_collides(
+    arm: crate::joints::Arm,
+    joints: &[f32; 5],
+    shoulder: ShoulderPosition,
+    hand_model: &HandModel,
+    obstacles: &[Cylinder],
+) -> bool {
+    let fk = crate::kinematics::arm::forward_unchecked(arm, joints);
+    let hand = shoulder.standing_from_torso().compose(&fk.hand);
+    hand_model.collides_at(&hand, obstacles)
+}
+
+/// Choose the best grasp the arm can really take at the current shoulder position `shoulder`.
+///
+/// The map ranks the rules cheaply ([`match_rule`]); then, best score first, inverse kinematics
+/// puts the palm exactly on the rule's point with the lower arm as close to the rule's preferred
+/// direction as the arm allows (within the cone), and the open hand, its wrist turned toward the
+/// rule's hand "up", must be clear of the obstacles (standing torso frame), at the grasp and at the
+/// two approach poses. The first that passes wins. At most [`MAX_RULES`] rules; up to six inverse
+/// kinematics calls (~0.1 ms each) per candidate tried.
+pub fn select_reachable_grasp<const CAP: usize>(
+    map: &ReachMap<'_, CAP>,
+    rules: &[GraspRule],
+    object_in_torso: &Pose,
+    shoulder: ShoulderPosition,
+    check: &GraspCheck<'_>,
+) -> Result<ReachableGrasp, NoGrasp> {
+    let (hand_model, obstacles) = (check.hand_model, check.obstacles);
+    let mut candidates: heapless::Vec<GraspChoice, MAX_RULES> = heapless::Vec::new();
+    for (ri, rule) in rules.iter().enumerate().take(MAX_RULES) {
+        if let Some(c) = match_rule(map, ri, rule, object_in_torso, shoulder) {
+            let _ = candidates.push(c);
+        }
+    }
+    // Best score first (insertion sort of at most MAX_RULES).
+    for i in 1..candidates.len() {
+        let mut j = i;
+        while j > 0 && candidates[j].score < candidates[j - 1].score {
+            candidates.swap(j, j - 1);
+            j -= 1;
+        }
+    }
+    if candidates.is_empty() {
+        return Err(NoGrasp::NotInMap);
+    }
+    let arm = map.arm();
+    let to_torso = torso_from_standing(shoulder);
+    let mut reason = NoGrasp::OutOfReach;
+    for c in candidates.iter() {
+        let rule = &rules[c.rule];
+        let wanted = object_in_torso.transform_vector(rule.direction);
+        let up = to_torso.transform_vector(c.hand_up);
+        let req = IkRequest {
+            max_dir_error: rule.max_angle,
+            ..IkRequest::new(to_torso.transform_point(c.palm), to_torso.transform_vector(wanted))
+        };
+        let Ok(sols) = inverse(arm, &req) else {
+            continue;
+        };
+        for s in sols.iter() {
+            let mut s = *s;
+            s.joints[4] = wrist_yaw_toward(arm, &s.joints, up, check.wrist_yaw);
+            if hand_collides(arm, &s.joints, shoulder, hand_model, obstacles) {
+                reason = NoGrasp::Collides;
+                continue;
+            }
+            let fk = crate::kinematics::arm::forward_unchecked(arm, &s.joints);
+            let standing_from_torso = shoulder.standing_from_torso();
+            let direction = standing_from_torso.transform_vector(fk.lower_arm_dir);
+            let at_grasp = Realised {
+                waypoint: crate::plan::spline::Waypoint {
+                    palm: c.palm,
+                    dir: direction,
+                },
+                joints: s.joints,
+            };
+            let mut approach = [at_grasp; 2];
+            if check.approach > 0.0 {
+                let ctx = ArmContext {
+                    arm,
+                    shoulder,
+                    hand_up: c.hand_up,
+                    wrist_ref: s.joints[4],
+                    hand_model,
+                    obstacles,
+                };
+                // From the grasp back: halfway, then the pre-grasp pose.
+                let mut prev = s.joints;
+                let mut ok = true;
+                for (k, back) in [(1, 0.5 * check.approach), (0, check.approach)] {
+                    match realise_at(&ctx, c.palm - direction * back, direction, &prev, &check.realise) {
+                        Some(r) => {
+                            approach[k] = r;
+                            prev = r.joints;
+                        }
+                        None => {
+                            ok = false;
+                            break;
+                        }
+                    }
+                }
+                if !ok {
+                    reason = NoGrasp::NoApproach;
+                    continue;
+                }
+            }
+            let penalty = c.score - c.angle + 0.001 * c.matches as f32;
+            return Ok(ReachableGrasp {
+                choice: GraspChoice {
+                    direction,
+                    angle: s.dir_error,
+                    score: s.dir_error + penalty - 0.001 * c.matches as f32,
+                    ..*c
+                },
+                joints: s.joints,
+                approach,
+            });
+        }
+    }
+    Err(reason)
 }
 
 /// The reachability map at one shoulder position as the planner's cell space (standing torso frame).

@@ -1,20 +1,17 @@
-//! From a selected grasp to a followed trajectory: plan from the hand to the grasp, spline the
-//! waypoints, follow them with IK at the motion rate — every sample within joint and speed limits.
-//!
-//! Ignored for now (issue #7): waypoints at cell centres with the map's directions are not always
-//! realisable by IK, so following fails midway for many poses. Run with `--ignored` while fixing.
+//! From a selected grasp to a followed trajectory through the re-planning session: select a
+//! reachable grasp, plan from the hand to the grasp, realise the waypoints, spline them, follow with
+//! IK at the motion rate — every waypoint and every sample within joint limits and speed limits,
+//! with the open hand clear of the obstacles, the spline through its waypoints with continuous
+//! velocity.
 
 use glam::{Mat3, Vec3};
 use grab_core::geometry::Pose;
-use grab_core::grasp::{
-    leg_obstacles, object_obstacle, select_grasp, MapSpace, NaoArmSolver, MUG_RULES,
-};
+use grab_core::grasp::{leg_obstacles, object_obstacle, wrist_yaw_toward, MUG_BODY, MUG_RULES};
 use grab_core::joints::Arm;
-use grab_core::kinematics::arm::{arm_limits, forward};
-use grab_core::plan::astar::{HandModel, PlanRequest, PlanStatus, Planner, PlannerParams};
+use grab_core::kinematics::arm::{arm_limits, forward, inverse, IkRequest};
+use grab_core::plan::astar::HandModel;
 use grab_core::plan::collision::Cylinder;
-use grab_core::plan::spline::{BezierPath, Waypoint};
-use grab_core::plan::trajectory::{MotionLimits, TrajectoryFollower};
+use grab_core::plan::session::{GraspScene, MapPlanSession, ReplanError, SessionConfig};
 use grab_core::reach::{ReachMap, ShoulderPosition};
 use proptest::prelude::*;
 
@@ -23,118 +20,162 @@ static LEFT: &[u8] = include_bytes!("../../cli/assets/reach/left_20mm.reach");
 /// The arm hanging at the side, as the simulated NAO starts.
 const REST: [f32; 5] = [1.5, 0.15, -1.2, -0.5, 0.0];
 
-type MapPlanner = Planner<13824, 216, 8192>;
+fn obstacles(object: &Pose) -> Vec<Cylinder> {
+    let mut o = leg_obstacles().to_vec();
+    o.push(object_obstacle(object, Vec3::Z, MUG_BODY.0, MUG_BODY.1));
+    o
+}
 
-fn plan_and_follow(object: Pose) -> Option<(u32, usize)> {
+/// Whether the open hand of the left arm at `q` (standing) touches an obstacle, straight from
+/// forward kinematics.
+fn touches(q: &[f32; 5], obstacles: &[Cylinder]) -> bool {
+    let fk = forward(Arm::Left, q).unwrap();
+    HandModel::nao_open().collides_at(&fk.hand, obstacles)
+}
+
+fn check_joints(q: &[f32; 5], prev: &[f32; 5]) {
+    for (k, (lo, hi)) in arm_limits(Arm::Left).iter().enumerate() {
+        assert!(
+            q[k] >= *lo - 1e-4 && q[k] <= *hi + 1e-4,
+            "joint {k} = {} outside limits",
+            q[k]
+        );
+        let lim = Arm::Left.joints()[k].max_speed() * 0.5 * 0.012;
+        assert!(
+            (q[k] - prev[k]).abs() <= lim + 1e-5,
+            "joint {k} too fast: {} > {lim}",
+            (q[k] - prev[k]).abs()
+        );
+    }
+}
+
+/// Plan once and follow to the end, checking everything on the way. `None` when no reachable
+/// grasp exists; `Some(Err)` when planning failed; otherwise the number of samples.
+fn plan_and_follow(object: Pose) -> Option<Result<usize, ReplanError>> {
     let map = ReachMap::<13824>::parse(LEFT).unwrap();
-    let grasp = select_grasp(&map, &MUG_RULES, &object, &[ShoulderPosition::Stand])?;
-    let space = MapSpace::new(&map, grasp.shoulder);
-    let hand_now = forward(Arm::Left, &REST).unwrap();
-    let mut obstacles: Vec<Cylinder> = leg_obstacles().to_vec();
-    obstacles.push(object_obstacle(&object, Vec3::Z, 0.095, 0.0375));
-    let hand = HandModel::nao_open();
-    let params = PlannerParams {
-        hand_up: grasp.hand_up,
-        ..PlannerParams::default()
-    };
-    let req = PlanRequest {
-        grasp: Waypoint {
-            palm: grasp.palm,
-            dir: grasp.direction,
-        },
-        hand: Waypoint {
-            palm: hand_now.palm,
-            dir: hand_now.lower_arm_dir,
-        },
+    let obstacles = obstacles(&object);
+    let mut session = Box::new(MapPlanSession::new(Arm::Left, SessionConfig::default()));
+    let scene = GraspScene {
+        object_in_torso: object,
+        rules: &MUG_RULES,
+        shoulder: ShoulderPosition::Stand,
+        joints: REST,
         obstacles: &obstacles,
-        hand_model: &hand,
-        params: &params,
     };
-    let mut planner = Box::new(MapPlanner::new());
-    let mut path = heapless::Vec::<Waypoint, 128>::new();
-    let report = planner.plan(&space, &req, &mut path).unwrap();
-    let PlanStatus::Found { .. } = report.status else {
-        return None;
+    let report = match session.replan(&map, &scene) {
+        Ok(r) => r,
+        Err(ReplanError::NoGrasp(_)) => return None,
+        Err(e) => return Some(Err(e)),
     };
-    let spline: BezierPath<127> = BezierPath::from_waypoints(&path).unwrap();
-    let solver = NaoArmSolver {
-        hand_up: Some(grasp.hand_up),
-        ..NaoArmSolver::default()
-    };
-    let mut follower = TrajectoryFollower::new(Arm::Left, MotionLimits::default(), REST);
-    let limits = arm_limits(Arm::Left);
-    let mut samples = 0;
+    let grasp = report.grasp.unwrap();
+    let rule = &MUG_RULES[grasp.choice.rule];
+    assert!((grasp.choice.palm - object.transform_point(rule.point)).length() < 1e-5);
+    let wanted = object.transform_vector(rule.direction).normalize();
+    assert!(grasp.choice.direction.dot(wanted) >= rule.max_angle.cos() - 1e-4);
+
+    // Every waypoint: an IK solution within limits whose open hand touches nothing.
+    let wps = session.waypoints().to_vec();
+    assert_eq!(wps.len() as u32, report.waypoints);
+    assert!((wps[0].palm - forward(Arm::Left, &REST).unwrap().palm).length() < 1e-6);
+    assert_eq!(wps[wps.len() - 1].palm, grasp.choice.palm);
+    for (i, w) in wps.iter().enumerate() {
+        let sols = inverse(Arm::Left, &IkRequest::new(w.palm, w.dir)).unwrap();
+        assert!(!sols.is_empty(), "waypoint {i} {w:?} has no IK solution");
+        let clear = sols.iter().any(|s| {
+            let mut q = s.joints;
+            q[4] = wrist_yaw_toward(Arm::Left, &q, grasp.choice.hand_up, grasp.joints[4]);
+            !touches(&q, &obstacles)
+        });
+        assert!(clear || i == 0, "waypoint {i} touches an obstacle");
+    }
+    // The spline passes through its waypoints with continuous velocity.
+    let path = session.path().unwrap().clone();
+    for (i, w) in wps.iter().enumerate() {
+        let (e, _) = path.eval(path.knot(i));
+        assert!((e.palm - w.palm).length() < 1e-5, "misses waypoint {i}");
+    }
+    for i in 1..wps.len() - 1 {
+        let (a, b) = (&path.segments()[i - 1], &path.segments()[i]);
+        let end = (a.palm[3] - a.palm[2]) * (3.0 / a.span);
+        let start = (b.palm[1] - b.palm[0]) * (3.0 / b.span);
+        assert!((end - start).length() <= 1e-4 * end.length().max(1.0));
+    }
+
+    // Follow: every sample within limits and speeds, the open hand clear.
     let mut prev = REST;
-    while !follower.is_done(&spline) {
-        let q = match follower.step(&spline, &solver) {
-            Ok(q) => q,
-            Err(e) => {
-                let u = match e {
-                    grab_core::plan::trajectory::TrajectoryError::Unreachable { u }
-                    | grab_core::plan::trajectory::TrajectoryError::Stalled { u } => u,
-                };
-                let (t, _) = spline.eval(u);
-                let rel = t.palm - grab_core::kinematics::arm::shoulder_in_torso(Arm::Left);
-                let mut req = grab_core::kinematics::arm::IkRequest::new(t.palm, t.dir);
-                req.max_dir_error = 3.0;
-                let sols = grab_core::kinematics::arm::inverse(Arm::Left, &req);
-                req.max_palm_error = 0.02;
-                let sols2 = grab_core::kinematics::arm::inverse(Arm::Left, &req);
-                for w in path.iter() {
-                    eprintln!("  wp {:?} {:?}", w.palm, w.dir);
-                }
-                panic!(
-                    "{e:?} at {:?} dir {:?} |rel| {} sols {:?} relaxed {:?}",
-                    t.palm,
-                    t.dir,
-                    rel.length(),
-                    sols,
-                    sols2
-                );
-            }
-        };
-        for (k, (lo, hi)) in limits.iter().enumerate() {
-            assert!(
-                q[k] >= *lo - 1e-4 && q[k] <= *hi + 1e-4,
-                "joint {k} = {} outside limits",
-                q[k]
-            );
-        }
-        for k in 0..5 {
-            let lim = Arm::Left.joints()[k].max_speed() * 0.5 * 0.012;
-            assert!((q[k] - prev[k]).abs() <= lim + 1e-5, "joint {k} too fast");
-        }
-        prev = q;
+    let mut samples = 0;
+    loop {
+        let step = session.step().unwrap_or_else(|e| {
+            panic!(
+                "{e:?} after {samples} samples (u {} of {}); waypoints {wps:?}",
+                session.progress(),
+                path.total()
+            )
+        });
+        check_joints(&step.joints, &prev);
+        assert!(
+            !touches(&step.joints, &obstacles),
+            "sample {samples} touches"
+        );
+        prev = step.joints;
         samples += 1;
         assert!(samples < 5000);
+        if step.done {
+            break;
+        }
     }
-    let end = forward(Arm::Left, &follower.joints()).unwrap();
+    let end = forward(Arm::Left, &prev).unwrap();
     assert!(
-        (end.palm - grasp.palm).length() < 0.002,
+        (end.palm - grasp.choice.palm).length() < 0.002,
         "ends {} mm from the grasp",
-        (end.palm - grasp.palm).length() * 1e3
+        (end.palm - grasp.choice.palm).length() * 1e3
     );
-    Some((report.expanded, samples))
+    assert!(end.lower_arm_dir.dot(grasp.choice.direction) > 0.99);
+    Some(Ok(samples))
 }
 
 #[test]
-#[ignore = "waypoints are not yet validated by IK (issue #7)"]
 fn a_mug_in_front_is_grasped_along_a_collision_free_trajectory() {
-    // Handle toward the robot's left hand.
-    let object = Pose::new(
-        Mat3::from_rotation_z(std::f32::consts::PI),
-        Vec3::new(0.255, 0.11, -0.05),
+    // Handle toward the robot's left, in front of the left hand.
+    let object = Pose::new(Mat3::from_rotation_z(1.5), Vec3::new(0.17, 0.08, -0.07));
+    let samples = plan_and_follow(object)
+        .expect("graspable")
+        .expect("a trajectory");
+    assert!(samples > 10);
+}
+
+#[test]
+fn most_reachable_grasps_get_a_trajectory() {
+    let (mut graspable, mut planned) = (0, 0);
+    for xi in 0..4 {
+        for yi in 0..4 {
+            for yaw_i in 0..4 {
+                let object = Pose::new(
+                    Mat3::from_rotation_z(1.0 + 0.5 * yaw_i as f32),
+                    Vec3::new(0.11 + 0.03 * xi as f32, 0.0 + 0.04 * yi as f32, -0.07),
+                );
+                match plan_and_follow(object) {
+                    None => {}
+                    Some(r) => {
+                        graspable += 1;
+                        planned += r.is_ok() as u32;
+                    }
+                }
+            }
+        }
+    }
+    assert!(graspable >= 8, "only {graspable} graspable poses");
+    assert!(
+        planned * 10 >= graspable * 9,
+        "{planned} of {graspable} planned"
     );
-    let (expanded, samples) = plan_and_follow(object).expect("graspable");
-    assert!(expanded > 0 && samples > 10);
 }
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(24))]
-    /// Wherever selection finds a grasp, planning succeeds and the trajectory is valid (checked inside).
+    /// Wherever a reachable grasp exists and a trajectory is planned, it is valid (checked inside).
     #[test]
-    #[ignore = "waypoints are not yet validated by IK (issue #7)"]
-    fn selected_grasps_can_be_reached(x in 0.12f32..0.26, y in -0.02f32..0.22, z in -0.12f32..0.0, yaw in 2.4f32..3.9) {
+    fn planned_trajectories_are_valid(x in 0.10f32..0.24, y in -0.04f32..0.20, z in -0.12f32..0.0, yaw in 0.6f32..3.2) {
         let object = Pose::new(Mat3::from_rotation_z(yaw), Vec3::new(x, y, z));
         let _ = plan_and_follow(object);
     }

@@ -26,6 +26,12 @@ use super::spline::Waypoint;
 /// Index of a cell: `x + nx·(y + ny·z)`.
 pub type CellId = u32;
 
+/// The id of `cell` in `space` (`x + nx·(y + ny·z)`).
+pub fn cell_id<S: CellSpace>(space: &S, cell: [u32; 3]) -> CellId {
+    let [nx, ny, _] = space.dims();
+    cell[0] + nx * (cell[1] + ny * cell[2])
+}
+
 /// The cell space the planner searches: the reachability map seen from one shoulder position.
 pub trait CellSpace {
     /// Cells along x, y, z.
@@ -89,7 +95,22 @@ impl HandModel {
         (x, z.cross(x), z)
     }
 
-    /// Whether the hand with its palm at `palm` and lower-arm direction `dir` touches an obstacle.
+    /// Whether the hand whose frame (after WristYaw, origin at the wrist, as forward kinematics
+    /// gives it: `torso_from_hand`) is `hand` touches an obstacle.
+    pub fn collides_at(&self, hand: &crate::geometry::Pose, obstacles: &[Cylinder]) -> bool {
+        self.fingers.iter().any(|f| {
+            let seg = Segment {
+                a: hand.transform_point(f.a),
+                b: hand.transform_point(f.b),
+            };
+            obstacles
+                .iter()
+                .any(|c| finger_hits(&seg, self.finger_radius, c))
+        })
+    }
+
+    /// Whether the hand with its palm at `palm` and lower-arm direction `dir` touches an obstacle
+    /// (the wrist turned so that its z axis is as close to `up` as the forearm allows).
     pub fn collides(&self, palm: Vec3, dir: Vec3, up: Vec3, obstacles: &[Cylinder]) -> bool {
         let (x, y, z) = Self::wrist_axes(dir, up);
         let to_torso = |p: Vec3| x * p.x + y * p.y + z * p.z;
@@ -340,10 +361,84 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
     /// Plan from `request.grasp` to `request.hand` through `space`; the waypoints (hand first,
     /// grasp last) go into `path`. If `path` is too short for the found path, the report says Found
     /// but `path` holds only the first `P` waypoints — size it for the space's diameter.
+    ///
+    /// ```
+    /// use grab_core::plan::astar::{CellSpace, HandModel, PlanRequest, PlanStatus, Planner, PlannerParams};
+    /// use grab_core::plan::spline::Waypoint;
+    /// use glam::Vec3;
+    /// /// An 8×8×8 grid of 20 mm cells where every cell offers every direction.
+    /// struct Open;
+    /// impl CellSpace for Open {
+    ///     fn dims(&self) -> [u32; 3] { [8, 8, 8] }
+    ///     fn center(&self, c: [u32; 3]) -> Vec3 { (Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) + 0.5) * 0.02 }
+    ///     fn cell_of(&self, p: Vec3) -> Option<[u32; 3]> {
+    ///         let q = p / 0.02;
+    ///         (q.min_element() >= 0.0 && q.max_element() < 8.0).then(|| [q.x as u32, q.y as u32, q.z as u32])
+    ///     }
+    ///     fn nearest_direction(&self, _: [u32; 3], wanted: Vec3, _: f32) -> Option<Vec3> { Some(wanted) }
+    /// }
+    /// let params = PlannerParams::default();
+    /// let hand = HandModel::nao_open();
+    /// let req = PlanRequest {
+    ///     grasp: Waypoint { palm: Open.center([0, 0, 0]), dir: Vec3::X },
+    ///     hand: Waypoint { palm: Open.center([5, 0, 0]), dir: Vec3::X },
+    ///     obstacles: &[], hand_model: &hand, params: &params,
+    /// };
+    /// let mut planner = Box::new(Planner::<512, 8, 256>::new());
+    /// let mut path = heapless::Vec::<Waypoint, 32>::new();
+    /// let report = planner.plan(&Open, &req, &mut path).unwrap();
+    /// assert_eq!(report.status, PlanStatus::Found { optimal: true });
+    /// assert_eq!(path.len(), 6); // hand first, grasp last, one waypoint per cell
+    /// assert!((report.cost - 0.1).abs() < 1e-5);
+    /// ```
     pub fn plan<S: CellSpace, const P: usize>(
         &mut self,
         space: &S,
         request: &PlanRequest<'_>,
+        path: &mut Vec<Waypoint, P>,
+    ) -> Result<PlanReport, PlanError> {
+        self.plan_avoiding(space, request, None, path)
+    }
+
+    /// Limit the open list to `n` entries (at most `OPEN`, at least 1): a smaller budget than the
+    /// storage, chosen at run time. Kept until changed.
+    pub fn set_open_limit(&mut self, n: usize) {
+        self.open.set_limit(n);
+    }
+
+    /// The open list's entry limit.
+    pub fn open_limit(&self) -> usize {
+        self.open.limit()
+    }
+
+    /// Whether the last search evaluated cell `id` (looked up its direction and checked the fingers).
+    pub fn was_evaluated(&self, id: CellId) -> bool {
+        self.evaluated.get(id)
+    }
+
+    /// Whether the last search found cell `id` usable (only meaningful if it was evaluated).
+    pub fn was_usable(&self, id: CellId) -> bool {
+        self.usable.get(id)
+    }
+
+    /// Whether the last search expanded cell `id`.
+    pub fn was_expanded(&self, id: CellId) -> bool {
+        self.closed.get(id)
+    }
+
+    /// The direction the last search gave cell `id` (meaningful if it was usable).
+    pub fn direction_of(&self, id: CellId) -> Vec3 {
+        self.dir.get(id as usize).copied().unwrap_or(Vec3::ZERO)
+    }
+
+    /// [`Planner::plan`], treating the cells set in `blocked` (ids as in [`cell_id`]) as unusable —
+    /// for example cells whose waypoint turned out not to be realisable. The two ends are never
+    /// blocked.
+    pub fn plan_avoiding<S: CellSpace, const P: usize>(
+        &mut self,
+        space: &S,
+        request: &PlanRequest<'_>,
+        blocked: Option<&BitSet<W>>,
         path: &mut Vec<Waypoint, P>,
     ) -> Result<PlanReport, PlanError> {
         path.clear();
@@ -442,7 +537,9 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                         if !self.evaluated.get(ni) {
                             self.evaluated.set(ni);
                             report.evaluated += 1;
-                            if let Some(d) = usable_direction(space, request, nc) {
+                            if blocked.is_some_and(|b| b.get(ni)) {
+                                // Never usable: leave the bit clear.
+                            } else if let Some(d) = usable_direction(space, request, nc) {
                                 self.usable.set(ni);
                                 self.dir[ni as usize] = d;
                             }

@@ -33,6 +33,7 @@ pub enum Pushed<T> {
 pub struct OpenList<T: Copy, const N: usize> {
     heap: Vec<(f32, T), N>,
     best_dropped: Option<f32>,
+    limit: usize,
 }
 
 impl<T: Copy, const N: usize> Default for OpenList<T, N> {
@@ -47,7 +48,19 @@ impl<T: Copy, const N: usize> OpenList<T, N> {
         OpenList {
             heap: Vec::new(),
             best_dropped: None,
+            limit: N,
         }
+    }
+
+    /// Hold at most `n` entries (clamped to `1..=N`); entries beyond a lowered limit stay until
+    /// popped, but no push grows the list past it.
+    pub fn set_limit(&mut self, n: usize) {
+        self.limit = n.clamp(1, N.max(1));
+    }
+
+    /// The entry limit (`N` unless [`Self::set_limit`] lowered it).
+    pub fn limit(&self) -> usize {
+        self.limit
     }
 
     /// Remove everything and forget dropped keys.
@@ -79,7 +92,12 @@ impl<T: Copy, const N: usize> OpenList<T, N> {
     /// Insert. NaN keys are treated as +∞.
     pub fn push(&mut self, key: f32, item: T) -> Pushed<T> {
         let key = if key.is_nan() { f32::INFINITY } else { key };
-        match self.heap.push((key, item)) {
+        let pushed = if self.heap.len() < self.limit {
+            self.heap.push((key, item))
+        } else {
+            Err((key, item))
+        };
+        match pushed {
             Ok(()) => {
                 let last = self.heap.len() - 1;
                 self.sift_up(last);
@@ -185,6 +203,21 @@ mod tests {
                 prop_assert_eq!(open.best_dropped(), None);
             }
         }
+    }
+
+    #[test]
+    fn a_lowered_limit_bounds_the_list() {
+        let mut open: OpenList<u8, 8> = OpenList::new();
+        open.set_limit(2);
+        assert_eq!(open.limit(), 2);
+        assert_eq!(open.push(3.0, 3), Pushed::Stored);
+        assert_eq!(open.push(1.0, 1), Pushed::Stored);
+        assert_eq!(open.push(2.0, 2), Pushed::Evicted(3.0, 3));
+        assert_eq!(open.len(), 2);
+        open.set_limit(0);
+        assert_eq!(open.limit(), 1);
+        open.set_limit(100);
+        assert_eq!(open.limit(), 8);
     }
 
     #[test]

@@ -126,22 +126,25 @@ impl TrajectoryFollower {
         }
         let (here, rate) = path.eval(self.u);
         let max_step = self.limits.max_palm_speed * self.limits.dt;
-        // First guess from the palm's rate; near the ends (rate → 0) a small floor step.
-        let floor = (path.total() * 1e-3).max(1e-6);
-        let mut du = if rate.length() > 1e-9 {
+        // First guess from the palm's rate; where it is near zero (the path starts and ends at
+        // rest) a generous guess that the cheap palm check below halves to size.
+        let floor = (path.total() * 1e-4).max(1e-7);
+        let mut du = if rate.length() * path.total() > max_step {
             (max_step / rate.length()).max(floor)
         } else {
-            floor
+            path.total()
         };
         let speed_limits = self
             .arm
             .joints()
             .map(|j| j.max_speed() * self.limits.speed_fraction * self.limits.dt);
-        for _ in 0..16 {
+        let mut solves = 0;
+        for _ in 0..48 {
             let u_next = (self.u + du).min(path.total());
             let (target, _) = path.eval(u_next);
-            // Palm speed and joint speeds are both checked on the actual step, then the step shrinks.
-            if (target.palm - here.palm).length() > max_step * 1.0001 {
+            // The palm's step is checked first (no IK needed), then the joints' speeds on the
+            // actual step; either shrinks the step.
+            if (target.palm - here.palm).length() > max_step * 1.0001 && du > floor {
                 du *= 0.5;
                 continue;
             }
@@ -152,19 +155,23 @@ impl TrajectoryFollower {
             // the hand about the forearm (it moves neither palm nor direction), so it heads for its
             // target at its own speed limit instead of holding the path back (the paper handles the
             // wrist after the other four).
-            let within = q[..4]
-                .iter()
-                .zip(self.joints.iter())
-                .zip(speed_limits.iter())
-                .all(|((a, b), l)| (a - b).abs() <= *l);
-            if within {
+            let mut worst = 0.0f32;
+            for k in 0..4 {
+                worst = worst.max((q[k] - self.joints[k]).abs() / speed_limits[k]);
+            }
+            if worst <= 1.0 {
                 let mut q = q;
                 q[4] = crate::motion::step_toward(self.joints[4], q[4], speed_limits[4]);
                 self.u = u_next;
                 self.joints = q;
                 return Ok(q);
             }
-            du *= 0.5;
+            solves += 1;
+            if solves >= 12 || du <= floor {
+                break;
+            }
+            // Joint motion is about proportional to the step: aim a little inside the limit.
+            du *= (0.9 / worst).clamp(0.05, 0.5);
         }
         Err(TrajectoryError::Stalled { u: self.u })
     }

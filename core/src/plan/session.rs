@@ -1,0 +1,690 @@
+//! Re-planning every frame: grasp selection, the bounded A*, realisable waypoints, the Bezier path
+//! and the trajectory follower in one allocation-free state machine that keeps its storage.
+//!
+//! Each frame the caller hands in the object's pose, the arm's joints and the obstacles
+//! ([`GraspScene`]); [`PlanSession::replan`] then
+//!
+//! 1. selects a grasp the arm can really take ([`select_reachable_grasp`]: map match, then inverse
+//!    kinematics at the exact grasp point, fingers clear),
+//! 2. plans with A* through the map's cells from the grasp to the hand (paper IV.D),
+//! 3. realises every waypoint by inverse kinematics ([`realise`]); a cell whose waypoint is not
+//!    realisable is blocked and A* runs again — at most [`SessionConfig::max_attempts`] times,
+//! 4. splines the realised waypoints (centripetal Catmull-Rom → cubic Bezier) and restarts the
+//!    follower at the hand,
+//!
+//! and [`PlanSession::step`] yields the arm's joint targets for each motion period (12 ms), checking
+//! the open hand against the obstacles at every sample.
+//!
+//! Frames: the object, the obstacles, the waypoints and the path are in the *standing* torso
+//! frame (the map's reference); the joints are for the torso posture [`GraspScene::shoulder`]
+//! (which the caller must hold: the session only moves the arm).
+
+use glam::Vec3;
+use heapless::Vec;
+
+use super::astar::{
+    cell_id, BitSet, HandModel, PlanError, PlanReport, PlanRequest, PlanStatus, Planner,
+    PlannerParams,
+};
+use super::collision::Cylinder;
+use super::realise::{
+    check_sample, realise, sample_key, ArmContext, RealiseCache, RealiseParams, SampleCache,
+};
+use super::spline::{BezierPath, SplineError, Waypoint};
+use super::trajectory::{ArmSolver, MotionLimits, TrajectoryError, TrajectoryFollower};
+use crate::geometry::Pose;
+use crate::grasp::{
+    hand_collides, select_reachable_grasp, wrist_yaw_toward, GraspCheck, GraspRule, MapSpace, NoGrasp,
+    ReachableGrasp,
+};
+use crate::joints::Arm;
+use crate::kinematics::arm::{forward, inverse, IkRequest};
+use crate::plan::astar::CellSpace;
+use crate::reach::{MapGeometry, ReachMap, ShoulderPosition};
+
+/// What the session needs to know each frame.
+#[derive(Clone, Copy, Debug)]
+pub struct GraspScene<'a> {
+    /// The object's pose in the standing torso frame.
+    pub object_in_torso: Pose,
+    /// Its grasp rules (for example [`crate::grasp::MUG_RULES`]).
+    pub rules: &'a [GraspRule],
+    /// The torso posture now (the map is used from this shoulder position).
+    pub shoulder: ShoulderPosition,
+    /// The arm's joints now (measured, or the last command), torso frame of the posture.
+    pub joints: [f32; 5],
+    /// Everything the open hand must not touch, standing torso frame: usually the object
+    /// ([`crate::grasp::object_obstacle`]), the legs ([`crate::grasp::leg_obstacles`]) and extra
+    /// cylinders.
+    pub obstacles: &'a [Cylinder],
+}
+
+/// Settings of a session.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SessionConfig {
+    /// Factors and limits of A* (its `hand_up` is replaced by the grasp rule's).
+    pub params: PlannerParams,
+    /// Tolerances of waypoint realisation.
+    pub realise: RealiseParams,
+    /// Speeds and the motion period of the follower.
+    pub limits: MotionLimits,
+    /// The open hand.
+    pub hand_model: HandModel,
+    /// A* runs per re-plan: the first plus re-plans after blocking an unrealisable cell.
+    pub max_attempts: u32,
+    /// Length of the straight final approach into the grasp along the lower arm, m (see
+    /// [`crate::grasp::GraspCheck::approach`]); A* plans to its start, the pre-grasp pose.
+    pub approach: f32,
+    /// Extra finger radius for the checks made while planning (waypoints and path samples), m, so
+    /// that the samples between the checked ones keep clear too.
+    pub clearance: f32,
+}
+
+impl Default for SessionConfig {
+    /// Table I row 1, the default tolerances and limits, the NAO's open hand, 8 attempts, a 30 mm
+    /// approach, 3 mm clearance.
+    fn default() -> Self {
+        SessionConfig {
+            params: PlannerParams::default(),
+            realise: RealiseParams::default(),
+            limits: MotionLimits::default(),
+            hand_model: HandModel::nao_open(),
+            max_attempts: 8,
+            approach: 0.03,
+            clearance: 0.003,
+        }
+    }
+}
+
+/// Why [`PlanSession::replan`] has no trajectory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReplanError {
+    /// Non-finite joints or pose, or joints outside the limits.
+    BadInput,
+    /// No grasp the arm can take at this shoulder position.
+    NoGrasp(NoGrasp),
+    /// The hand is outside the map's cube.
+    Plan(PlanError),
+    /// No path: `proven` when A* searched the whole graph and no cell had been blocked; otherwise
+    /// a budget ran out (expansions, open list, attempts).
+    NoPath {
+        /// Provably none.
+        proven: bool,
+    },
+    /// The path has more waypoints than the session holds.
+    PathTooLong,
+}
+
+/// What the last [`PlanSession::replan`] did, also when it failed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReplanReport {
+    /// The grasp, if one was selected.
+    pub grasp: Option<ReachableGrasp>,
+    /// The last A* run.
+    pub plan: Option<PlanReport>,
+    /// A* runs.
+    pub attempts: u32,
+    /// Cells blocked because their waypoint was not realisable.
+    pub blocked: u32,
+    /// Inverse-kinematics calls (cache misses included, grasp selection excluded).
+    pub ik_calls: u32,
+    /// Waypoints of the trajectory (0 without one).
+    pub waypoints: u32,
+    /// Palm path length along the waypoints, m.
+    pub path_length: f32,
+}
+
+impl ReplanReport {
+    const EMPTY: ReplanReport = ReplanReport {
+        grasp: None,
+        plan: None,
+        attempts: 0,
+        blocked: 0,
+        ik_calls: 0,
+        waypoints: 0,
+        path_length: 0.0,
+    };
+}
+
+/// Why a [`PlanSession::step`] gave no joints.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StepError {
+    /// There is no trajectory (no re-plan yet, or the last one failed).
+    NoTrajectory,
+    /// The follower failed.
+    Trajectory(TrajectoryError),
+    /// The open hand at this sample would touch an obstacle (the follower has advanced to `u`).
+    Collision {
+        /// Where on the path.
+        u: f32,
+    },
+}
+
+/// One step of the follower.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Step {
+    /// Arm joints to command, torso frame of the posture.
+    pub joints: [f32; 5],
+    /// Whether the trajectory's end (the grasp) is reached.
+    pub done: bool,
+}
+
+/// Samples per segment checked at re-planning.
+pub const SAMPLES_PER_SEGMENT: usize = 2;
+
+fn spline_error(e: SplineError) -> ReplanError {
+    match e {
+        SplineError::TooManyWaypoints => ReplanError::PathTooLong,
+        _ => ReplanError::BadInput,
+    }
+}
+
+/// How far (m) a sample's palm may be pulled toward the shoulder when the spline leaves the
+/// workspace: between two realisable waypoints on the edge of the workspace the curve can bulge a
+/// millimetre or two outward.
+const SAMPLE_PULL: [f32; 3] = [0.0015, 0.003, 0.006];
+
+/// Inverse kinematics per sample in the posture's torso frame, nearest to the current joints, the
+/// wrist toward the rule's hand "up"; a sample just out of reach is pulled toward the shoulder.
+#[derive(Clone, Copy, Debug)]
+struct PostureSolver {
+    to_torso: Pose,
+    hand_up: Vec3,
+    wrist_ref: f32,
+    shoulder: Vec3,
+}
+
+impl PostureSolver {
+    fn solve_at(&self, arm: Arm, palm: Vec3, dir: Vec3, near: &[f32; 5]) -> Option<[f32; 5]> {
+        let req = IkRequest {
+            max_dir_error: core::f32::consts::PI,
+            ..IkRequest::new(palm, dir)
+        };
+        let sols = inverse(arm, &req).ok()?;
+        let dist = |q: &[f32; 5]| (0..4).map(|k| (q[k] - near[k]).abs()).sum::<f32>();
+        let mut q = sols
+            .iter()
+            .map(|s| s.joints)
+            .min_by(|a, b| dist(a).total_cmp(&dist(b)))?;
+        q[4] = wrist_yaw_toward(arm, &q, self.hand_up, self.wrist_ref);
+        Some(q)
+    }
+}
+
+impl ArmSolver for PostureSolver {
+    fn solve(&self, arm: Arm, target: &Waypoint, near: &[f32; 5]) -> Option<[f32; 5]> {
+        let palm = self.to_torso.transform_point(target.palm);
+        let dir = self.to_torso.transform_vector(target.dir);
+        if let Some(q) = self.solve_at(arm, palm, dir, near) {
+            return Some(q);
+        }
+        let inward = (self.shoulder - palm).normalize_or_zero();
+        SAMPLE_PULL
+            .iter()
+            .find_map(|&d| self.solve_at(arm, palm + inward * d, dir, near))
+    }
+}
+
+/// The planner sized for the committed 20 mm maps (24³ cells), an open list of 8192 and paths of
+/// up to 128 waypoints.
+pub type MapPlanSession = PlanSession<13824, 216, 8192, 128>;
+
+/// The per-frame grasp planner and trajectory follower with its fixed storage: `C` cells (`W` =
+/// ⌈C/64⌉ bitset words), an open list of `OPEN` entries, paths of up to `P` waypoints. About
+/// 30 bytes per cell plus 12 per open-list entry: keep it in a `static` or a `Box`.
+///
+/// ```
+/// use glam::{Mat3, Vec3};
+/// use grab_core::geometry::Pose;
+/// use grab_core::grasp::{leg_obstacles, object_obstacle, MUG_BODY, MUG_RULES};
+/// use grab_core::plan::session::{GraspScene, MapPlanSession, SessionConfig};
+/// use grab_core::reach::{ReachMap, ShoulderPosition};
+/// # let blob = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/../cli/assets/reach/left_20mm.reach")).unwrap();
+/// let map = ReachMap::<13824>::parse(&blob).unwrap();
+/// // A mug in front of the left hand, its handle to the robot's left.
+/// let mug = Pose::new(Mat3::from_rotation_z(1.5), Vec3::new(0.17, 0.08, -0.07));
+/// let [left_leg, right_leg] = leg_obstacles();
+/// let obstacles = [object_obstacle(&mug, Vec3::Z, MUG_BODY.0, MUG_BODY.1), left_leg, right_leg];
+/// let mut session = Box::new(MapPlanSession::new(map.arm(), SessionConfig::default()));
+/// let mut joints = [1.2, 0.15, -1.0, -0.6, 0.0]; // the arm down in front
+/// let scene = GraspScene { object_in_torso: mug, rules: &MUG_RULES, shoulder: ShoulderPosition::Stand, joints, obstacles: &obstacles };
+/// let report = session.replan(&map, &scene).expect("a reachable grasp and a path");
+/// assert!(report.waypoints >= 2);
+/// // Every 12 ms: the next joint targets, until the hand is at the grasp.
+/// for _ in 0..2000 {
+///     let step = session.step().unwrap();
+///     joints = step.joints;
+///     if step.done { break; }
+/// }
+/// assert!(session.is_done());
+/// ```
+pub struct PlanSession<const C: usize, const W: usize, const OPEN: usize, const P: usize> {
+    arm: Arm,
+    config: SessionConfig,
+    planner: Planner<C, W, OPEN>,
+    blocked: BitSet<W>,
+    cache: RealiseCache,
+    cache_for: Option<(MapGeometry, ShoulderPosition)>,
+    samples: SampleCache,
+    raw: Vec<Waypoint, P>,
+    waypoints: Vec<Waypoint, P>,
+    cells: Vec<Option<u32>, P>,
+    joints: Vec<[f32; 5], P>,
+    path: Option<BezierPath<P>>,
+    follower: TrajectoryFollower,
+    solver: PostureSolver,
+    shoulder: ShoulderPosition,
+    hand_up: Vec3,
+    obstacles: Vec<Cylinder, MAX_OBSTACLES>,
+    report: ReplanReport,
+}
+
+/// Obstacles a session keeps for checking its samples (further ones are ignored by `step`'s check
+/// but still avoided by the plan).
+pub const MAX_OBSTACLES: usize = 32;
+
+impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSession<C, W, OPEN, P> {
+    /// A session for `arm` (the map's arm).
+    pub fn new(arm: Arm, config: SessionConfig) -> Self {
+        PlanSession {
+            arm,
+            config,
+            planner: Planner::new(),
+            blocked: BitSet::new(),
+            cache: RealiseCache::new(),
+            cache_for: None,
+            samples: SampleCache::new(),
+            raw: Vec::new(),
+            waypoints: Vec::new(),
+            cells: Vec::new(),
+            joints: Vec::new(),
+            path: None,
+            follower: TrajectoryFollower::new(arm, config.limits, [0.0; 5]),
+            solver: PostureSolver {
+                to_torso: Pose::IDENTITY,
+                hand_up: Vec3::Z,
+                wrist_ref: 0.0,
+                shoulder: Vec3::ZERO,
+            },
+            shoulder: ShoulderPosition::Stand,
+            hand_up: Vec3::Z,
+            obstacles: Vec::new(),
+            report: ReplanReport::EMPTY,
+        }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &SessionConfig {
+        &self.config
+    }
+
+    /// Change the settings (takes effect at the next re-plan).
+    pub fn set_config(&mut self, config: SessionConfig) {
+        self.config = config;
+    }
+
+    /// Limit A*'s open list to `n` entries (see [`Planner::set_open_limit`]).
+    pub fn set_open_limit(&mut self, n: usize) {
+        self.planner.set_open_limit(n);
+    }
+
+    /// Plan anew from the hand at `scene.joints` to the best reachable grasp of the object. On
+    /// success the follower restarts at the hand; on failure there is no trajectory until the next
+    /// successful re-plan ([`Self::step`] says [`StepError::NoTrajectory`]) and
+    /// [`Self::last_report`] tells how far it got.
+    pub fn replan<const CAP: usize>(
+        &mut self,
+        map: &ReachMap<'_, CAP>,
+        scene: &GraspScene<'_>,
+    ) -> Result<ReplanReport, ReplanError> {
+        self.path = None;
+        self.waypoints.clear();
+        self.report = ReplanReport::EMPTY;
+        let calls = |s: &Self| s.cache.ik_calls().wrapping_add(s.samples.ik_calls());
+        let calls_before = calls(self);
+        let result = self.replan_inner(map, scene);
+        self.report.ik_calls = calls(self).wrapping_sub(calls_before);
+        result.map(|()| self.report)
+    }
+
+    fn replan_inner<const CAP: usize>(
+        &mut self,
+        map: &ReachMap<'_, CAP>,
+        scene: &GraspScene<'_>,
+    ) -> Result<(), ReplanError> {
+        let arm = self.arm;
+        if map.arm() != arm || !scene.object_in_torso.translation.is_finite() {
+            return Err(ReplanError::BadInput);
+        }
+        let hand_now = forward(arm, &scene.joints).map_err(|_| ReplanError::BadInput)?;
+        let shoulder = scene.shoulder;
+        if self.cache_for != Some((*map.geometry(), shoulder)) {
+            self.cache.clear();
+            self.samples.clear();
+            self.cache_for = Some((*map.geometry(), shoulder));
+        }
+        let hm = self.config.hand_model;
+        let approach = self.config.approach.max(0.0);
+        let check = GraspCheck {
+            hand_model: &hm,
+            obstacles: scene.obstacles,
+            approach,
+            realise: self.config.realise,
+            wrist_yaw: scene.joints[4],
+        };
+        let grasp = select_reachable_grasp(
+            map,
+            scene.rules,
+            &scene.object_in_torso,
+            shoulder,
+            &check,
+        )
+        .map_err(ReplanError::NoGrasp)?;
+        self.report.grasp = Some(grasp);
+        let standing_from_torso = shoulder.standing_from_torso();
+        let hand = Waypoint {
+            palm: standing_from_torso.transform_point(hand_now.palm),
+            dir: standing_from_torso.transform_vector(hand_now.lower_arm_dir),
+        };
+        let grasp_wp = Waypoint {
+            palm: grasp.choice.palm,
+            dir: grasp.choice.direction,
+        };
+        let [pre, mid] = grasp.approach;
+        // A hand already on the approach (or at the grasp) goes straight in.
+        let d = grasp.choice.direction;
+        let along = (hand.palm - pre.waypoint.palm).dot(d);
+        let lateral = (hand.palm - pre.waypoint.palm - d * along).length();
+        let on_approach = along > 0.0
+            && along <= approach + 0.002
+            && lateral <= 0.01
+            && hand.dir.dot(d) >= libm::cosf(20f32.to_radians());
+        if on_approach || (hand.palm - grasp_wp.palm).length() < 0.005 {
+            self.waypoints.clear();
+            let _ = self.waypoints.push(hand);
+            let _ = self.waypoints.push(grasp_wp);
+            return self.start_following(arm, shoulder, &grasp, scene);
+        }
+        let params = PlannerParams {
+            hand_up: grasp.choice.hand_up,
+            ..self.config.params
+        };
+        let space = MapSpace::new(map, shoulder);
+        let request = PlanRequest {
+            grasp: pre.waypoint,
+            hand,
+            obstacles: scene.obstacles,
+            hand_model: &hm,
+            params: &params,
+        };
+        // Checks during planning keep a clearance; the samples of `step` are checked without.
+        let inflated = HandModel {
+            finger_radius: hm.finger_radius + self.config.clearance.max(0.0),
+            ..hm
+        };
+        let check_ctx = ArmContext {
+            arm,
+            shoulder,
+            hand_up: grasp.choice.hand_up,
+            wrist_ref: grasp.joints[4],
+            hand_model: &inflated,
+            obstacles: scene.obstacles,
+        };
+        self.blocked.clear();
+        let mut attempts = 0;
+        loop {
+            if attempts >= self.config.max_attempts.max(1) {
+                return Err(ReplanError::NoPath { proven: false });
+            }
+            attempts += 1;
+            self.report.attempts = attempts;
+            let plan = self
+                .planner
+                .plan_avoiding(&space, &request, Some(&self.blocked), &mut self.raw)
+                .map_err(ReplanError::Plan)?;
+            self.report.plan = Some(plan);
+            if let PlanStatus::NoPath { proven } = plan.status {
+                return Err(ReplanError::NoPath {
+                    proven: proven && self.report.blocked == 0,
+                });
+            }
+            if self.raw.last().map(|w| w.palm) != Some(pre.waypoint.palm) {
+                return Err(ReplanError::PathTooLong);
+            }
+            // Realise the waypoints between the hand (exact: its own joints) and the approach
+            // (checked at selection); remember each one's cell (to block) and joints.
+            self.waypoints.clear();
+            self.cells.clear();
+            self.joints.clear();
+            let _ = self.waypoints.push(hand);
+            let _ = self.cells.push(None);
+            let _ = self.joints.push(scene.joints);
+            let mut prev = scene.joints;
+            let mut failed: Option<u32> = None;
+            let n = self.raw.len();
+            for i in 1..n.saturating_sub(1) {
+                let w = self.raw[i];
+                let Some(c) = space.cell_of(w.palm) else {
+                    return Err(ReplanError::BadInput);
+                };
+                let id = cell_id(&space, c);
+                match realise(
+                    &mut self.cache,
+                    &check_ctx,
+                    id,
+                    w.palm,
+                    w.dir,
+                    &prev,
+                    &self.config.realise,
+                ) {
+                    Some(r) => {
+                        let _ = self.waypoints.push(r.waypoint);
+                        let _ = self.cells.push(Some(id));
+                        let _ = self.joints.push(r.joints);
+                        prev = r.joints;
+                    }
+                    None => {
+                        failed = Some(id);
+                        break;
+                    }
+                }
+            }
+            if failed.is_none() {
+                let jump = (0..4)
+                    .map(|k| (pre.joints[k] - prev[k]).abs())
+                    .fold(0.0, f32::max);
+                if jump > self.config.realise.max_joint_jump {
+                    // Arrive from another cell (or give up if the hand is next to the grasp).
+                    match self.cells.last().copied().flatten() {
+                        Some(id) => failed = Some(id),
+                        None => return Err(ReplanError::NoPath { proven: false }),
+                    }
+                }
+            }
+            if let Some(id) = failed {
+                self.blocked.set(id);
+                self.report.blocked += 1;
+                continue;
+            }
+            let ends: &[(Waypoint, [f32; 5])] = if approach > 0.0 {
+                &[
+                    (pre.waypoint, pre.joints),
+                    (mid.waypoint, mid.joints),
+                    (grasp_wp, grasp.joints),
+                ]
+            } else {
+                &[(grasp_wp, grasp.joints)]
+            };
+            for (w, q) in ends {
+                if self.waypoints.push(*w).is_err()
+                    || self.cells.push(None).is_err()
+                    || self.joints.push(*q).is_err()
+                {
+                    return Err(ReplanError::PathTooLong);
+                }
+            }
+            // Samples between the waypoints, as the follower will meet them.
+            match self.check_samples(&check_ctx, ends.len())? {
+                None => break,
+                Some(id) => {
+                    self.blocked.set(id);
+                    self.report.blocked += 1;
+                }
+            }
+        }
+        self.start_following(arm, shoulder, &grasp, scene)
+    }
+
+    /// Check [`SAMPLES_PER_SEGMENT`] samples of every segment of the spline through the waypoints
+    /// (the last `fixed` waypoints, the approach, were checked at selection). `Ok(Some(cell))`: a
+    /// sample failed, block that cell; `Ok(None)`: all passed.
+    fn check_samples(
+        &mut self,
+        ctx: &ArmContext<'_>,
+        fixed: usize,
+    ) -> Result<Option<u32>, ReplanError> {
+        let path = BezierPath::<P>::from_waypoints(&self.waypoints).map_err(spline_error)?;
+        let n = self.waypoints.len();
+        let checked = n.saturating_sub(fixed);
+        for i in 0..checked {
+            // The segment from waypoint i to i+1 depends on waypoints i-1 ..= i+2.
+            let lo = i.saturating_sub(1);
+            let hi = (i + 3).min(n);
+            let near = self.joints[i];
+            for k in 1..=SAMPLES_PER_SEGMENT {
+                let s = k as f32 / (SAMPLES_PER_SEGMENT + 1) as f32;
+                let u = path.knot(i) + (path.knot(i + 1) - path.knot(i)) * s;
+                let (sample, _) = path.eval(u);
+                let key = sample_key(&self.waypoints[lo..hi], s);
+                let ok = check_sample(
+                    &mut self.samples,
+                    ctx,
+                    key,
+                    &sample,
+                    &near,
+                    &SAMPLE_PULL,
+                    &self.config.realise,
+                )
+                .is_some();
+                if !ok {
+                    // Block an interior end of the segment (the later one first).
+                    return match (self.cells[i + 1], self.cells[i]) {
+                        (Some(id), _) | (None, Some(id)) => Ok(Some(id)),
+                        (None, None) => Err(ReplanError::NoPath { proven: false }),
+                    };
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// Spline the waypoints and restart the follower at the hand.
+    fn start_following(
+        &mut self,
+        arm: Arm,
+        shoulder: ShoulderPosition,
+        grasp: &ReachableGrasp,
+        scene: &GraspScene<'_>,
+    ) -> Result<(), ReplanError> {
+        let standing_from_torso = shoulder.standing_from_torso();
+        let path = BezierPath::from_waypoints(&self.waypoints).map_err(spline_error)?;
+        self.report.waypoints = self.waypoints.len() as u32;
+        self.report.path_length = self
+            .waypoints
+            .windows(2)
+            .map(|w| (w[1].palm - w[0].palm).length())
+            .sum();
+        self.path = Some(path);
+        self.follower = TrajectoryFollower::new(arm, self.config.limits, scene.joints);
+        let to_torso = standing_from_torso.inverse();
+        self.solver = PostureSolver {
+            to_torso,
+            hand_up: to_torso.transform_vector(grasp.choice.hand_up),
+            wrist_ref: grasp.joints[4],
+            shoulder: crate::kinematics::arm::shoulder_in_torso(arm),
+        };
+        self.shoulder = shoulder;
+        self.hand_up = grasp.choice.hand_up;
+        self.obstacles.clear();
+        for o in scene.obstacles.iter().take(MAX_OBSTACLES) {
+            let _ = self.obstacles.push(*o);
+        }
+        Ok(())
+    }
+
+    /// The joints for the next motion period, along the trajectory of the last re-plan.
+    pub fn step(&mut self) -> Result<Step, StepError> {
+        let path = self.path.as_ref().ok_or(StepError::NoTrajectory)?;
+        let joints = self
+            .follower
+            .step(path, &self.solver)
+            .map_err(StepError::Trajectory)?;
+        if hand_collides(
+            self.arm,
+            &joints,
+            self.shoulder,
+            &self.config.hand_model,
+            &self.obstacles,
+        ) {
+            return Err(StepError::Collision {
+                u: self.follower.u(),
+            });
+        }
+        Ok(Step {
+            joints,
+            done: self.follower.is_done(path),
+        })
+    }
+
+    /// Whether the trajectory's end (the grasp) is reached; false without a trajectory.
+    pub fn is_done(&self) -> bool {
+        self.path
+            .as_ref()
+            .is_some_and(|p| self.follower.is_done(p))
+    }
+
+    /// Whether there is a trajectory to follow.
+    pub fn has_trajectory(&self) -> bool {
+        self.path.is_some()
+    }
+
+    /// The joints of the last step (the re-plan's start joints before the first step).
+    pub fn joints(&self) -> [f32; 5] {
+        self.follower.joints()
+    }
+
+    /// The realised waypoints of the trajectory, hand first, grasp last (empty without one).
+    pub fn waypoints(&self) -> &[Waypoint] {
+        &self.waypoints
+    }
+
+    /// A*'s waypoints of its last run (cell centres with map directions), hand first.
+    pub fn planned_waypoints(&self) -> &[Waypoint] {
+        &self.raw
+    }
+
+    /// The Bezier path of the trajectory.
+    pub fn path(&self) -> Option<&BezierPath<P>> {
+        self.path.as_ref()
+    }
+
+    /// The follower's place on the path (knot parameter).
+    pub fn progress(&self) -> f32 {
+        self.follower.u()
+    }
+
+    /// What the last re-plan did.
+    pub fn last_report(&self) -> &ReplanReport {
+        &self.report
+    }
+
+    /// The planner of the last A* run (which cells it evaluated and expanded, for figures).
+    pub fn planner(&self) -> &Planner<C, W, OPEN> {
+        &self.planner
+    }
+
+    /// Whether `cell` (id in the map at the last posture) was blocked in the last re-plan.
+    pub fn was_blocked(&self, id: u32) -> bool {
+        self.blocked.get(id)
+    }
+}
