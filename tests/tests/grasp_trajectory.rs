@@ -180,3 +180,80 @@ proptest! {
         let _ = plan_and_follow(object);
     }
 }
+
+/// The object drifts while the hand moves: re-planned every frame (30 Hz, every third 12 ms step)
+/// from where the hand is, the trajectory follows it and ends at the grasp of where it stopped —
+/// across every re-plan within the joint limits and speeds, the open hand clear of the object
+/// where it was at that moment.
+#[test]
+fn replanning_every_frame_follows_a_moving_object() {
+    let map = ReachMap::<13824>::parse(LEFT).unwrap();
+    let mut session = Box::new(MapPlanSession::new(Arm::Left, SessionConfig::default()));
+    let start = Vec3::new(0.17, 0.06, -0.07);
+    let pose_at = |frame: usize| {
+        // 0.6 mm and 0.004 rad per frame for 40 frames (24 mm, 9°), then still.
+        let f = frame.min(40) as f32;
+        Pose::new(
+            Mat3::from_rotation_z(1.45 + 0.004 * f),
+            start + Vec3::new(0.0, 0.0006, 0.0) * f,
+        )
+    };
+    let mut joints = REST;
+    let mut prev = REST;
+    let mut grasps = Vec::new();
+    let mut frames = 0;
+    let mut steps = 0;
+    let done = loop {
+        let object = pose_at(frames);
+        let obstacles = obstacles(&object);
+        let scene = GraspScene {
+            object_in_torso: object,
+            rules: &MUG_RULES,
+            shoulder: ShoulderPosition::Stand,
+            joints,
+            obstacles: &obstacles,
+        };
+        let report = session
+            .replan(&map, &scene)
+            .unwrap_or_else(|e| panic!("frame {frames}: {e:?} {:?}", session.last_report()));
+        grasps.push(report.grasp.unwrap().choice.palm);
+        frames += 1;
+        let mut finished = false;
+        for _ in 0..3 {
+            let step = session
+                .step()
+                .unwrap_or_else(|e| panic!("frame {frames}: {e:?}"));
+            check_joints(&step.joints, &prev);
+            assert!(!touches(&step.joints, &obstacles), "frame {frames} touches");
+            prev = step.joints;
+            joints = step.joints;
+            steps += 1;
+            if step.done {
+                finished = true;
+                break;
+            }
+        }
+        if finished && frames > 40 {
+            break true;
+        }
+        if frames > 600 {
+            break false;
+        }
+    };
+    assert!(done, "not at the grasp after {frames} frames");
+    // The grasp moved with the object, and the hand is at the last one.
+    let last = *grasps.last().unwrap();
+    assert!((last - grasps[0]).length() > 0.015, "the grasp did not follow");
+    let final_object = pose_at(frames);
+    let rule_point_moves = MUG_RULES
+        .iter()
+        .any(|r| (final_object.transform_point(r.point) - last).length() < 1e-5);
+    assert!(rule_point_moves);
+    let end = forward(Arm::Left, &joints).unwrap();
+    assert!(
+        (end.palm - last).length() < 0.002,
+        "ends {} mm from the grasp",
+        (end.palm - last).length() * 1e3
+    );
+    assert!(steps > 30);
+}

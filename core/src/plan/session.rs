@@ -448,7 +448,8 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
                     proven: proven && self.report.blocked == 0,
                 });
             }
-            if self.raw.last().map(|w| w.palm) != Some(pre.waypoint.palm) {
+            // (A hand in the pre-grasp pose's cell gets the one-waypoint path [hand].)
+            if self.raw.len() > 1 && self.raw.last().map(|w| w.palm) != Some(pre.waypoint.palm) {
                 return Err(ReplanError::PathTooLong);
             }
             // Realise the waypoints between the hand (exact: its own joints) and the approach
