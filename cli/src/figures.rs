@@ -288,3 +288,266 @@ pub fn draw_contour(
         img.dot(x, y, 1, color);
     }
 }
+
+/// One shape of a [`Plot2d`], in plot coordinates (metres; `u` to the right, `v` up).
+#[derive(Clone, Debug)]
+pub enum Shape {
+    /// A dot of `r` pixels.
+    Dot {
+        /// Centre.
+        at: (f32, f32),
+        /// Radius, pixels.
+        r: f32,
+        /// Colour.
+        color: [u8; 3],
+    },
+    /// A line `width` pixels wide.
+    Line {
+        /// Start.
+        a: (f32, f32),
+        /// End.
+        b: (f32, f32),
+        /// Width, pixels.
+        width: f32,
+        /// Colour.
+        color: [u8; 3],
+    },
+    /// A circle of radius `r` metres, filled (lightly) or not.
+    Circle {
+        /// Centre.
+        at: (f32, f32),
+        /// Radius, metres.
+        r: f32,
+        /// Colour.
+        color: [u8; 3],
+        /// Filled with a light tint.
+        fill: bool,
+    },
+    /// A polyline.
+    Polyline {
+        /// The points.
+        points: Vec<(f32, f32)>,
+        /// Width, pixels.
+        width: f32,
+        /// Colour.
+        color: [u8; 3],
+    },
+}
+
+/// A 2-D plot with equal scales on both axes (a top view, a map): shapes, a title, a legend and a
+/// scale bar; drawn as SVG or PNG.
+#[derive(Clone, Debug)]
+pub struct Plot2d {
+    /// Title.
+    pub title: String,
+    /// Plot range along `u`, metres.
+    pub u_range: (f32, f32),
+    /// Plot range along `v`, metres.
+    pub v_range: (f32, f32),
+    /// Pixels per metre.
+    pub scale: f32,
+    /// The shapes, drawn in order.
+    pub shapes: Vec<Shape>,
+    /// Legend entries.
+    pub legend: Vec<(String, [u8; 3])>,
+    /// Axis names (`u`, `v`).
+    pub axes: (String, String),
+}
+
+const PLOT_MARGIN: f32 = 40.0;
+const PLOT_LEGEND: f32 = 220.0;
+
+impl Plot2d {
+    fn size(&self) -> (f32, f32) {
+        let w = (self.u_range.1 - self.u_range.0) * self.scale + 2.0 * PLOT_MARGIN + PLOT_LEGEND;
+        let h = (self.v_range.1 - self.v_range.0) * self.scale + 2.0 * PLOT_MARGIN;
+        (w.ceil(), h.ceil())
+    }
+
+    fn px(&self, (u, v): (f32, f32)) -> (f32, f32) {
+        (
+            PLOT_MARGIN + (u - self.u_range.0) * self.scale,
+            PLOT_MARGIN + (self.v_range.1 - v) * self.scale,
+        )
+    }
+
+    /// As SVG text.
+    pub fn to_svg(&self) -> String {
+        let (w, h) = self.size();
+        let css = |c: [u8; 3]| format!("#{:02x}{:02x}{:02x}", c[0], c[1], c[2]);
+        let mut s = format!(
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{PLOT_MARGIN}\" y=\"22\" font-size=\"15\">{}</text>\n",
+            xml(&self.title)
+        );
+        let (x0, y0) = self.px((self.u_range.0, self.v_range.0));
+        let (x1, y1) = self.px((self.u_range.1, self.v_range.1));
+        s += &format!(
+            "<rect x=\"{x0:.1}\" y=\"{y1:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"none\" stroke=\"#999\"/>\n",
+            x1 - x0,
+            y0 - y1
+        );
+        for shape in &self.shapes {
+            match shape {
+                Shape::Dot { at, r, color } => {
+                    let (x, y) = self.px(*at);
+                    s += &format!(
+                        "<circle cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"{r}\" fill=\"{}\"/>\n",
+                        css(*color)
+                    );
+                }
+                Shape::Line { a, b, width, color } => {
+                    let (xa, ya) = self.px(*a);
+                    let (xb, yb) = self.px(*b);
+                    s += &format!(
+                        "<line x1=\"{xa:.1}\" y1=\"{ya:.1}\" x2=\"{xb:.1}\" y2=\"{yb:.1}\" stroke=\"{}\" stroke-width=\"{width}\"/>\n",
+                        css(*color)
+                    );
+                }
+                Shape::Circle {
+                    at,
+                    r,
+                    color,
+                    fill,
+                } => {
+                    let (x, y) = self.px(*at);
+                    let fill = if *fill {
+                        format!("{}\" fill-opacity=\"0.25", css(*color))
+                    } else {
+                        "none".to_string()
+                    };
+                    s += &format!(
+                        "<circle cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"{:.1}\" fill=\"{fill}\" stroke=\"{}\" stroke-width=\"1.5\"/>\n",
+                        r * self.scale,
+                        css(*color)
+                    );
+                }
+                Shape::Polyline {
+                    points,
+                    width,
+                    color,
+                } => {
+                    let pts: Vec<String> = points
+                        .iter()
+                        .map(|p| {
+                            let (x, y) = self.px(*p);
+                            format!("{x:.1},{y:.1}")
+                        })
+                        .collect();
+                    s += &format!(
+                        "<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"{width}\" points=\"{}\"/>\n",
+                        css(*color),
+                        pts.join(" ")
+                    );
+                }
+            }
+        }
+        // Scale bar (5 cm) and axis names.
+        let bar = 0.05 * self.scale;
+        s += &format!(
+            "<line x1=\"{x0:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" stroke=\"black\" stroke-width=\"2\"/><text x=\"{:.1}\" y=\"{:.1}\">5 cm</text>\n",
+            y0 + 18.0,
+            x0 + bar,
+            y0 + 18.0,
+            x0 + bar + 6.0,
+            y0 + 22.0
+        );
+        s += &format!(
+            "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{} →</text><text x=\"{:.1}\" y=\"{:.1}\">↑ {}</text>\n",
+            x1,
+            y0 + 22.0,
+            xml(&self.axes.0),
+            x0 + 4.0,
+            y1 + 14.0,
+            xml(&self.axes.1)
+        );
+        for (i, (name, color)) in self.legend.iter().enumerate() {
+            let ly = PLOT_MARGIN + 10.0 + 18.0 * i as f32;
+            let lx = x1 + 16.0;
+            s += &format!(
+                "<line x1=\"{lx}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{}\" stroke-width=\"4\"/><text x=\"{}\" y=\"{}\">{}</text>\n",
+                lx + 20.0,
+                css(*color),
+                lx + 26.0,
+                ly + 4.0,
+                xml(name)
+            );
+        }
+        s += "</svg>\n";
+        s
+    }
+
+    /// As an RGB picture (no text: title and legend are only in the SVG).
+    pub fn to_rgb(&self) -> Rgb {
+        let (w, h) = self.size();
+        let (w, h) = (w as usize, h as usize);
+        let mut img = Rgb {
+            width: w,
+            height: h,
+            data: vec![255; w * h * 3],
+        };
+        let thick = |img: &mut Rgb, a: (f32, f32), b: (f32, f32), width: f32, c: [u8; 3]| {
+            let r = ((width - 1.0) / 2.0).round().max(0.0) as i64;
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    img.line(a.0 + dx as f32, a.1 + dy as f32, b.0 + dx as f32, b.1 + dy as f32, c);
+                }
+            }
+        };
+        let (x0, y0) = self.px((self.u_range.0, self.v_range.0));
+        let (x1, y1) = self.px((self.u_range.1, self.v_range.1));
+        let grey = [150, 150, 150];
+        img.line(x0, y0, x1, y0, grey);
+        img.line(x0, y1, x1, y1, grey);
+        img.line(x0, y0, x0, y1, grey);
+        img.line(x1, y0, x1, y1, grey);
+        for shape in &self.shapes {
+            match shape {
+                Shape::Dot { at, r, color } => {
+                    let (x, y) = self.px(*at);
+                    img.dot(x, y, r.round().max(0.0) as i64, *color);
+                }
+                Shape::Line { a, b, width, color } => {
+                    thick(&mut img, self.px(*a), self.px(*b), *width, *color)
+                }
+                Shape::Circle { at, r, color, .. } => {
+                    let n = 64;
+                    for k in 0..n {
+                        let t0 = k as f32 / n as f32 * std::f32::consts::TAU;
+                        let t1 = (k + 1) as f32 / n as f32 * std::f32::consts::TAU;
+                        let p0 = self.px((at.0 + r * t0.cos(), at.1 + r * t0.sin()));
+                        let p1 = self.px((at.0 + r * t1.cos(), at.1 + r * t1.sin()));
+                        thick(&mut img, p0, p1, 2.0, *color);
+                    }
+                }
+                Shape::Polyline {
+                    points,
+                    width,
+                    color,
+                } => {
+                    for p in points.windows(2) {
+                        thick(&mut img, self.px(p[0]), self.px(p[1]), *width, *color);
+                    }
+                }
+            }
+        }
+        let bar = 0.05 * self.scale;
+        thick(&mut img, (x0, y0 + 18.0), (x0 + bar, y0 + 18.0), 2.0, [0, 0, 0]);
+        for (i, (_, color)) in self.legend.iter().enumerate() {
+            let ly = PLOT_MARGIN + 10.0 + 18.0 * i as f32;
+            thick(&mut img, (x1 + 16.0, ly), (x1 + 36.0, ly), 4.0, *color);
+        }
+        img
+    }
+
+    /// Write as `.svg` or `.png`, by the file's extension.
+    pub fn write(&self, path: &Path) -> CmdResult {
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("svg") => write_text(path, &self.to_svg()),
+            Some("png") => self.to_rgb().write_png(path),
+            _ => Err(CliError(format!(
+                "{}: the figure must end in .svg or .png",
+                path.display()
+            ))),
+        }
+    }
+}

@@ -8,4 +8,5 @@ pub mod cmd;
 pub mod figures;
 pub mod formats;
 pub mod model_build;
+pub mod plan_scenario;
 pub mod reach_gen;

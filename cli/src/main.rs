@@ -43,6 +43,8 @@ enum Command {
     Dataset(cmd::dataset::DatasetArgs),
     /// The contrast-normalised Sobel image of an image, as NumPy float32 (H, W, 2).
     Cns(cmd::cns::CnsArgs),
+    /// Plan a grasp for a scenario file: grasp, A* waypoints, trajectory (JSON), and a top view.
+    Plan(cmd::plan::PlanArgs),
 }
 
 fn main() -> ExitCode {
@@ -58,6 +60,7 @@ fn main() -> ExitCode {
         Command::Model(args) => cmd::model::run(&args),
         Command::Dataset(args) => cmd::dataset::run(&args),
         Command::Cns(args) => cmd::cns::run(&args),
+        Command::Plan(args) => cmd::plan::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,7 +2,15 @@
 
 use glam::{Mat3, Vec3};
 use grab_core::geometry::Pose;
-use grab_core::grasp::{select_grasp, MapSpace, MUG_RULES};
+use grab_core::grasp::{
+    hand_collides, object_obstacle, select_grasp, select_reachable_grasp, GraspCheck, MapSpace,
+    NoGrasp, MUG_BODY, MUG_RULES,
+};
+use grab_core::joints::Arm;
+use grab_core::kinematics::arm::forward;
+use grab_core::plan::astar::HandModel;
+use grab_core::plan::collision::Cylinder;
+use grab_core::plan::realise::RealiseParams;
 use grab_core::plan::astar::CellSpace;
 use grab_core::reach::{ReachMap, ShoulderPosition};
 
@@ -57,12 +65,86 @@ fn selected_grasps_match_a_rule_and_the_map() {
     }
     // The handle must face the hand: a minority of poses, but many.
     assert!(found > total / 20 && found < total, "{found} of {total}");
-    // More shoulder positions never lose a grasp.
-    let object = Pose::new(
-        Mat3::from_rotation_z(std::f32::consts::PI),
-        Vec3::new(0.255, 0.11, -0.05),
-    );
+    // A mug in front of the left hand with its handle to the left has a grasp.
+    let object = Pose::new(Mat3::from_rotation_z(1.5), Vec3::new(0.17, 0.08, -0.07));
     assert!(select_grasp(&map, &MUG_RULES, &object, &[ShoulderPosition::Stand]).is_some());
     let far = Pose::new(Mat3::IDENTITY, Vec3::new(1.0, 0.0, 0.0));
     assert!(select_grasp(&map, &MUG_RULES, &far, &ShoulderPosition::ALL).is_none());
+}
+
+/// The open hand at each mug rule's grasp (its preferred direction, its hand "up") is clear of the
+/// mug's body: the hand can get there.
+#[test]
+fn the_mug_rules_keep_the_open_fingers_out_of_the_body() {
+    let hand = HandModel::nao_open();
+    let mug = Pose::IDENTITY;
+    let body = [object_obstacle(&mug, Vec3::Z, MUG_BODY.0, MUG_BODY.1)];
+    for (i, r) in MUG_RULES.iter().enumerate() {
+        assert!(
+            !hand.collides(r.point, r.direction, r.hand_up, &body),
+            "rule {i} puts the fingers into the body"
+        );
+        assert!(r.direction.dot(r.hand_up).abs() < 1e-5, "rule {i}: hand up not across the forearm");
+        // The body is close: the fingers reach past the handle's plane but not into the mug.
+        let inflated = [Cylinder { radius: MUG_BODY.1 + 0.012, ..body[0] }];
+        assert!(hand.collides(r.point, r.direction, r.hand_up, &inflated), "rule {i} is not at the mug");
+    }
+}
+
+/// The checked selection: inverse kinematics puts the palm exactly on the rule's point, the lower
+/// arm inside the cone, the open hand clear, with a clear straight approach; and each failure has
+/// its reason.
+#[test]
+fn reachable_grasps_are_checked_by_inverse_kinematics() {
+    let map = ReachMap::<13824>::parse(LEFT).unwrap();
+    let hand = HandModel::nao_open();
+    let (mut found, mut map_only) = (0, 0);
+    for xi in 0..6 {
+        for yi in 0..6 {
+            for yaw_i in 0..6 {
+                let object = Pose::new(
+                    Mat3::from_rotation_z(0.5 + 0.5 * yaw_i as f32),
+                    Vec3::new(0.10 + 0.025 * xi as f32, -0.02 + 0.04 * yi as f32, -0.07),
+                );
+                let body = [object_obstacle(&object, Vec3::Z, MUG_BODY.0, MUG_BODY.1)];
+                let check = GraspCheck {
+                    hand_model: &hand,
+                    obstacles: &body,
+                    approach: 0.03,
+                    realise: RealiseParams::default(),
+                    wrist_yaw: 0.0,
+                };
+                let by_map = select_grasp(&map, &MUG_RULES, &object, &[ShoulderPosition::Stand]);
+                match select_reachable_grasp(&map, &MUG_RULES, &object, ShoulderPosition::Stand, &check) {
+                    Ok(g) => {
+                        found += 1;
+                        assert!(by_map.is_some(), "the map is the first filter");
+                        let rule = &MUG_RULES[g.choice.rule];
+                        let fk = forward(Arm::Left, &g.joints).unwrap();
+                        assert!((fk.palm - object.transform_point(rule.point)).length() < 5e-4);
+                        assert!((fk.lower_arm_dir - g.choice.direction).length() < 1e-4);
+                        let wanted = object.transform_vector(rule.direction).normalize();
+                        assert!(fk.lower_arm_dir.dot(wanted) >= rule.max_angle.cos() - 1e-4);
+                        assert!(!hand_collides(Arm::Left, &g.joints, ShoulderPosition::Stand, &hand, &body));
+                        // The approach: straight back along the lower arm, clear.
+                        for (k, a) in g.approach.iter().enumerate() {
+                            let back = g.choice.palm - a.waypoint.palm;
+                            let want = 0.03 * [1.0, 0.5][k];
+                            assert!((back.length() - want).abs() < 1e-3, "approach {k} at {}", back.length());
+                            assert!(back.normalize().dot(g.choice.direction) > 0.999);
+                            assert!(!hand_collides(Arm::Left, &a.joints, ShoulderPosition::Stand, &hand, &body));
+                        }
+                    }
+                    Err(NoGrasp::NotInMap) => assert!(by_map.is_none()),
+                    Err(_) => {
+                        assert!(by_map.is_some());
+                        map_only += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(found >= 20, "{found} reachable grasps");
+    // The map marks a cell when any point in it is reachable: some map matches are not reachable.
+    assert!(map_only > 0);
 }

@@ -7,6 +7,7 @@ pub mod demo;
 pub mod detect;
 pub mod kin;
 pub mod model;
+pub mod plan;
 pub mod reach;
 pub mod robot;
 
