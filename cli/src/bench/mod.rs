@@ -197,10 +197,12 @@ pub fn run_all(bench: &mut Bench) {
     reach::register(bench);
     model::register(bench);
     cns::register(bench);
+    plan::register(bench);
 }
 
 pub mod cns;
 mod frame_loop;
 mod lola;
 mod model;
+pub mod plan;
 mod reach;
