@@ -15,6 +15,12 @@
 //!
 //! **Direction of search.** As in the paper, from the selected grasp (start) to the current hand
 //! cell (goal); the waypoints come out in the order the hand moves: hand first, grasp last.
+//!
+//! **Lazy evaluation.** Evaluating a cell (direction lookup, finger check) is most of the work, so
+//! a neighbour is first queued with a lower bound of its key and evaluated only if that entry
+//! comes up (then it is queued again with its true key). The keys stay lower bounds, so the
+//! answer is that of A* on the fully evaluated graph (the tests compare it with Dijkstra and with
+//! the `pathfinding` crate's A*), with a fraction of the cells evaluated.
 
 use glam::Vec3;
 use heapless::Vec;
@@ -95,18 +101,58 @@ impl HandModel {
         (x, z.cross(x), z)
     }
 
+    /// A sphere around every finger in the wrist frame: (centre, radius including the finger
+    /// radius). An obstacle farther than that from the centre touches no finger.
+    pub fn bounds(&self) -> (Vec3, f32) {
+        let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
+        for f in &self.fingers {
+            lo = lo.min(f.a).min(f.b);
+            hi = hi.max(f.a).max(f.b);
+        }
+        let c = (lo + hi) * 0.5;
+        let r = self
+            .fingers
+            .iter()
+            .map(|f| (f.a - c).length().max((f.b - c).length()))
+            .fold(0.0, f32::max);
+        (c, r + self.finger_radius)
+    }
+
+    /// Whether the fingers, placed by `to_torso` (a point of the wrist frame to the torso frame),
+    /// touch an obstacle: a bounding-sphere test per obstacle first, the finger segments only for
+    /// obstacles near the hand.
+    fn fingers_hit(&self, to_torso: impl Fn(Vec3) -> Vec3, obstacles: &[Cylinder]) -> bool {
+        let (c, r) = self.bounds();
+        let centre = to_torso(c);
+        let mut segs: Option<[Segment; 3]> = None;
+        for o in obstacles {
+            let point = Segment {
+                a: centre,
+                b: centre,
+            };
+            let (d2, _, _) = super::collision::segment_distance_sq(&point, &o.axis);
+            let reach = r + o.radius;
+            // NaN fails this test and falls through to the exact (NaN-safe) check.
+            if d2 > reach * reach {
+                continue;
+            }
+            let segs = segs.get_or_insert_with(|| {
+                self.fingers.map(|f| Segment {
+                    a: to_torso(f.a),
+                    b: to_torso(f.b),
+                })
+            });
+            if segs.iter().any(|s| finger_hits(s, self.finger_radius, o)) {
+                return true;
+            }
+        }
+        false
+    }
+
     /// Whether the hand whose frame (after WristYaw, origin at the wrist, as forward kinematics
     /// gives it: `torso_from_hand`) is `hand` touches an obstacle.
     pub fn collides_at(&self, hand: &crate::geometry::Pose, obstacles: &[Cylinder]) -> bool {
-        self.fingers.iter().any(|f| {
-            let seg = Segment {
-                a: hand.transform_point(f.a),
-                b: hand.transform_point(f.b),
-            };
-            obstacles
-                .iter()
-                .any(|c| finger_hits(&seg, self.finger_radius, c))
-        })
+        self.fingers_hit(|p| hand.transform_point(p), obstacles)
     }
 
     /// Whether the hand with its palm at `palm` and lower-arm direction `dir` touches an obstacle
@@ -115,15 +161,7 @@ impl HandModel {
         let (x, y, z) = Self::wrist_axes(dir, up);
         let to_torso = |p: Vec3| x * p.x + y * p.y + z * p.z;
         let origin = palm - to_torso(self.palm_in_wrist);
-        self.fingers.iter().any(|f| {
-            let seg = Segment {
-                a: origin + to_torso(f.a),
-                b: origin + to_torso(f.b),
-            };
-            obstacles
-                .iter()
-                .any(|c| finger_hits(&seg, self.finger_radius, c))
-        })
+        self.fingers_hit(|p| origin + to_torso(p), obstacles)
     }
 }
 
@@ -289,25 +327,61 @@ pub fn usable_direction<S: CellSpace>(
     request: &PlanRequest<'_>,
     cell: [u32; 3],
 ) -> Option<Vec3> {
-    let x = space.center(cell);
-    let x_start = space.center(space.cell_of(request.grasp.palm)?);
-    let x_goal = space.center(space.cell_of(request.hand.palm)?);
-    let (d_start, d_goal) = (
-        request.grasp.dir.normalize_or(Vec3::X),
-        request.hand.dir.normalize_or(Vec3::X),
-    );
-    let (a, b) = ((x - x_start).length(), (x - x_goal).length());
-    let lambda = if a + b > 0.0 { a / (a + b) } else { 0.0 };
-    let reference = (d_start * (1.0 - lambda) + d_goal * lambda).normalize_or(d_start);
-    let d = space.nearest_direction(cell, reference, request.params.max_deviation)?;
-    if request
-        .hand_model
-        .collides(x, d, request.params.hand_up, request.obstacles)
-    {
-        None
-    } else {
-        Some(d)
+    let ends = Ends::new(space, request)?;
+    ends.usable(space, request, cell)
+}
+
+/// What [`usable_direction`] needs of the two ends, computed once per search.
+#[derive(Clone, Copy, Debug)]
+struct Ends {
+    x_start: Vec3,
+    x_goal: Vec3,
+    d_start: Vec3,
+    d_goal: Vec3,
+}
+
+impl Ends {
+    fn new<S: CellSpace>(space: &S, request: &PlanRequest<'_>) -> Option<Ends> {
+        Some(Ends {
+            x_start: space.center(space.cell_of(request.grasp.palm)?),
+            x_goal: space.center(space.cell_of(request.hand.palm)?),
+            d_start: request.grasp.dir.normalize_or(Vec3::X),
+            d_goal: request.hand.dir.normalize_or(Vec3::X),
+        })
     }
+
+    fn usable<S: CellSpace>(
+        &self,
+        space: &S,
+        request: &PlanRequest<'_>,
+        cell: [u32; 3],
+    ) -> Option<Vec3> {
+        let x = space.center(cell);
+        let (a, b) = ((x - self.x_start).length(), (x - self.x_goal).length());
+        let lambda = if a + b > 0.0 { a / (a + b) } else { 0.0 };
+        let reference =
+            (self.d_start * (1.0 - lambda) + self.d_goal * lambda).normalize_or(self.d_start);
+        let d = space.nearest_direction(cell, reference, request.params.max_deviation)?;
+        if request
+            .hand_model
+            .collides(x, d, request.params.hand_up, request.obstacles)
+        {
+            None
+        } else {
+            Some(d)
+        }
+    }
+}
+
+/// An open-list entry: a cell reached from `parent` with cost `g`; `exact` when the cell had
+/// been evaluated and `g` is its true cost, otherwise `g` and the key are lower bounds (the
+/// direction terms left out) and the cell is evaluated when the entry comes up.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Entry {
+    cell: u32,
+    parent: u32,
+    g: f32,
+    exact: bool,
 }
 
 /// The planner with its caller-provided fixed storage: up to `C` cells (`W = ⌈C/64⌉` words of
@@ -320,7 +394,7 @@ pub struct Planner<const C: usize, const W: usize, const OPEN: usize> {
     g: [f32; C],
     parent: [u32; C],
     dir: [Vec3; C],
-    open: OpenList<(u32, f32), OPEN>,
+    open: OpenList<Entry, OPEN>,
 }
 
 impl<const C: usize, const W: usize, const OPEN: usize> Default for Planner<C, W, OPEN> {
@@ -470,10 +544,8 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         self.evaluated.clear();
         self.usable.clear();
         self.open.clear();
-        for i in 0..cells as usize {
-            self.g[i] = f32::INFINITY;
-            self.parent[i] = NO_PARENT;
-        }
+        // `g` and `parent` of a cell are (re)set when it is first evaluated in this search: no
+        // clearing of the whole arrays per plan.
         let mut report = PlanReport {
             status: PlanStatus::NoPath { proven: false },
             cost: 0.0,
@@ -486,15 +558,101 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             self.evaluated.set(c);
             self.usable.set(c);
             self.dir[c as usize] = d;
+            self.g[c as usize] = f32::INFINITY;
+            self.parent[c as usize] = NO_PARENT;
         }
+        let ends = Ends::new(space, request).ok_or(PlanError::StartOutside)?;
         let x_goal = space.center(goal_c);
         let x_start = space.center(start_c);
         let h = |x: Vec3, d: Vec3| p.f_h0 * (x - x_goal).length() + p.f_h1 * (d - d_goal).length();
+        // Before a neighbour's direction is known, its key is bounded below using the expanded
+        // cell's direction: an edge turns the lower arm by a chord t ≤ T (the turn limit), which
+        // costs f_c1·t and lowers the heuristic's direction term by at most f_h1·t (triangle
+        // inequality), so the direction part of the key is at least the minimum over t ∈ [0, T].
+        let turn_chord = 2.0 * libm::sinf(0.5 * p.max_turn.clamp(0.0, core::f32::consts::PI));
+        let dir_lower = |a: f32| {
+            if p.f_c1 >= p.f_h1 {
+                p.f_h1 * a
+            } else {
+                let t = a.min(turn_chord);
+                p.f_c1 * t + p.f_h1 * (a - t)
+            }
+        };
         let cos_turn = libm::cosf(p.max_turn);
+        let edge = |x_a: Vec3, d_a: Vec3, x_b: Vec3, d_b: Vec3| {
+            p.f_c0 * (x_b - x_a).length() + p.f_c1 * (d_b - d_a).length()
+        };
         self.g[start as usize] = 0.0;
-        self.open.push(h(x_start, d_start), (start, 0.0));
-        while let Some((_, (cell, g_at_push))) = self.open.pop() {
-            if self.closed.get(cell) || g_at_push > self.g[cell as usize] {
+        let push = |open: &mut OpenList<Entry, OPEN>, key: f32, e: Entry, r: &mut PlanReport| {
+            match open.push(key, e) {
+                Pushed::Stored => {}
+                Pushed::Evicted(..) | Pushed::Rejected => r.dropped += 1,
+            }
+        };
+        push(
+            &mut self.open,
+            h(x_start, d_start),
+            Entry {
+                cell: start,
+                parent: NO_PARENT,
+                g: 0.0,
+                exact: true,
+            },
+            &mut report,
+        );
+        // Lazy evaluation: a neighbour not evaluated yet is pushed with lower bounds of its cost
+        // and key (see `dir_lower`); when such an entry comes up, the cell is
+        // evaluated (direction lookup, finger check) and pushed again with its true cost and key.
+        // Keys stay lower bounds of the true ones, so the search order and the answer are those of
+        // A* on the fully evaluated graph, with far fewer cells evaluated (most neighbours never
+        // come up).
+        while let Some((_, e)) = self.open.pop() {
+            let cell = e.cell;
+            if self.closed.get(cell) {
+                continue;
+            }
+            let c = unid(cell);
+            if !e.exact {
+                let parent = e.parent as usize;
+                if !self.evaluated.get(cell) {
+                    self.evaluated.set(cell);
+                    self.g[cell as usize] = f32::INFINITY;
+                    self.parent[cell as usize] = NO_PARENT;
+                    report.evaluated += 1;
+                    if blocked.is_some_and(|b| b.get(cell)) {
+                        // Never usable: leave the bit clear.
+                    } else if let Some(d) = ends.usable(space, request, c) {
+                        self.usable.set(cell);
+                        self.dir[cell as usize] = d;
+                    }
+                }
+                if !self.usable.get(cell) {
+                    continue;
+                }
+                let (d_n, d_p) = (self.dir[cell as usize], self.dir[parent]);
+                if d_n.dot(d_p) < cos_turn {
+                    continue;
+                }
+                let x_n = space.center(c);
+                let g_new = self.g[parent] + edge(space.center(unid(e.parent)), d_p, x_n, d_n);
+                if g_new < self.g[cell as usize] {
+                    self.g[cell as usize] = g_new;
+                    self.parent[cell as usize] = e.parent;
+                    push(
+                        &mut self.open,
+                        g_new + h(x_n, d_n),
+                        Entry {
+                            cell,
+                            parent: e.parent,
+                            g: g_new,
+                            exact: true,
+                        },
+                        &mut report,
+                    );
+                }
+                continue;
+            }
+            if e.g > self.g[cell as usize] {
                 continue; // a stale duplicate
             }
             if cell == goal {
@@ -510,8 +668,9 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             }
             self.closed.set(cell);
             report.expanded += 1;
-            let c = unid(cell);
             let (x_c, d_c) = (space.center(c), self.dir[cell as usize]);
+            let g_c = self.g[cell as usize];
+            let key_dir_lower = dir_lower((d_c - d_goal).length());
             for dz in -1i32..=1 {
                 for dy in -1i32..=1 {
                     for dx in -1i32..=1 {
@@ -535,14 +694,19 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                         }
                         let x_n = space.center(nc);
                         if !self.evaluated.get(ni) {
-                            self.evaluated.set(ni);
-                            report.evaluated += 1;
-                            if blocked.is_some_and(|b| b.get(ni)) {
-                                // Never usable: leave the bit clear.
-                            } else if let Some(d) = usable_direction(space, request, nc) {
-                                self.usable.set(ni);
-                                self.dir[ni as usize] = d;
-                            }
+                            let g_low = g_c + p.f_c0 * (x_n - x_c).length();
+                            push(
+                                &mut self.open,
+                                g_low + p.f_h0 * (x_n - x_goal).length() + key_dir_lower,
+                                Entry {
+                                    cell: ni,
+                                    parent: cell,
+                                    g: g_low,
+                                    exact: false,
+                                },
+                                &mut report,
+                            );
+                            continue;
                         }
                         if !self.usable.get(ni) {
                             continue;
@@ -551,16 +715,21 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                         if d_n.dot(d_c) < cos_turn {
                             continue;
                         }
-                        let g_new = self.g[cell as usize]
-                            + p.f_c0 * (x_n - x_c).length()
-                            + p.f_c1 * (d_n - d_c).length();
+                        let g_new = g_c + edge(x_c, d_c, x_n, d_n);
                         if g_new < self.g[ni as usize] {
                             self.g[ni as usize] = g_new;
                             self.parent[ni as usize] = cell;
-                            match self.open.push(g_new + h(x_n, d_n), (ni, g_new)) {
-                                Pushed::Stored => {}
-                                Pushed::Evicted(..) | Pushed::Rejected => report.dropped += 1,
-                            }
+                            push(
+                                &mut self.open,
+                                g_new + h(x_n, d_n),
+                                Entry {
+                                    cell: ni,
+                                    parent: cell,
+                                    g: g_new,
+                                    exact: true,
+                                },
+                                &mut report,
+                            );
                         }
                     }
                 }
