@@ -403,12 +403,7 @@ impl Plot2d {
                         css(*color)
                     );
                 }
-                Shape::Circle {
-                    at,
-                    r,
-                    color,
-                    fill,
-                } => {
+                Shape::Circle { at, r, color, fill } => {
                     let (x, y) = self.px(*at);
                     let fill = if *fill {
                         format!("{}\" fill-opacity=\"0.25", css(*color))
@@ -489,7 +484,13 @@ impl Plot2d {
             let r = ((width - 1.0) / 2.0).round().max(0.0) as i64;
             for dy in -r..=r {
                 for dx in -r..=r {
-                    img.line(a.0 + dx as f32, a.1 + dy as f32, b.0 + dx as f32, b.1 + dy as f32, c);
+                    img.line(
+                        a.0 + dx as f32,
+                        a.1 + dy as f32,
+                        b.0 + dx as f32,
+                        b.1 + dy as f32,
+                        c,
+                    );
                 }
             }
         };
@@ -531,7 +532,13 @@ impl Plot2d {
             }
         }
         let bar = 0.05 * self.scale;
-        thick(&mut img, (x0, y0 + 18.0), (x0 + bar, y0 + 18.0), 2.0, [0, 0, 0]);
+        thick(
+            &mut img,
+            (x0, y0 + 18.0),
+            (x0 + bar, y0 + 18.0),
+            2.0,
+            [0, 0, 0],
+        );
         for (i, (_, color)) in self.legend.iter().enumerate() {
             let ly = PLOT_MARGIN + 10.0 + 18.0 * i as f32;
             thick(&mut img, (x1 + 16.0, ly), (x1 + 36.0, ly), 4.0, *color);

@@ -223,10 +223,7 @@ pub fn parse_scenario(text: &str) -> CmdResult<Scenario> {
             finite("object.position", &p)?;
             let yaw = yaw.unwrap_or(0.0);
             finite("object.yaw_deg", &[yaw])?;
-            Pose::new(
-                Mat3::from_rotation_z(yaw.to_radians()),
-                Vec3::from_array(p),
-            )
+            Pose::new(Mat3::from_rotation_z(yaw.to_radians()), Vec3::from_array(p))
         }
         (Some(_), _, _) => {
             return Err(cli_err!(
@@ -270,7 +267,10 @@ pub fn parse_scenario(text: &str) -> CmdResult<Scenario> {
             for (i, r) in list.iter().enumerate() {
                 let what = format!("object.rules[{i}]");
                 finite(&what, &r.point)?;
-                if !(r.max_angle_deg.is_finite() && r.max_angle_deg > 0.0 && r.max_angle_deg <= 180.0) {
+                if !(r.max_angle_deg.is_finite()
+                    && r.max_angle_deg > 0.0
+                    && r.max_angle_deg <= 180.0)
+                {
                     return Err(cli_err!("{what}.max_angle_deg must be in (0, 180]"));
                 }
                 out.push(GraspRule {
@@ -302,11 +302,9 @@ pub fn parse_scenario(text: &str) -> CmdResult<Scenario> {
                     .map_err(|e| cli_err!("hand: {e:?}"))?;
                 match sols.first() {
                     Some(s) => s.joints,
-                    None => {
-                        return Err(cli_err!(
-                            "hand: the arm cannot put its palm at {p:?} with its lower arm along {d:?}"
-                        ))
-                    }
+                    None => return Err(cli_err!(
+                        "hand: the arm cannot put its palm at {p:?} with its lower arm along {d:?}"
+                    )),
                 }
             }
             _ => {
@@ -318,7 +316,10 @@ pub fn parse_scenario(text: &str) -> CmdResult<Scenario> {
     };
 
     let (params, params_name) = match &f.params {
-        None => (table_i("table-i-1").expect("known"), "table-i-1".to_string()),
+        None => (
+            table_i("table-i-1").expect("known"),
+            "table-i-1".to_string(),
+        ),
         Some(ParamsFile::Named(n)) => (
             table_i(n).ok_or_else(|| {
                 cli_err!("params: unknown set {n:?} (table-i-1 … table-i-4, or explicit factors)")
@@ -427,31 +428,89 @@ mod tests {
             ("not json", "bad scenario JSON"),
             ("{}", "missing field `object`"),
             (r#"{"object": {}}"#, "missing \"pose\" or \"position\""),
-            (r#"{"object": {"position": [0,0,0]}, "colour": 1}"#, "unknown field `colour`"),
+            (
+                r#"{"object": {"position": [0,0,0]}, "colour": 1}"#,
+                "unknown field `colour`",
+            ),
             (r#"{"object": {"position": [0,0]}}"#, "bad scenario JSON"),
-            (r#"{"object": {"position": [0,0,0], "pose": {"rotation": [[1,0,0],[0,1,0],[0,0,1]], "translation": [0,0,0]}}}"#, "not both"),
-            (r#"{"object": {"pose": {"rotation": [[1,0,0],[0,1,0],[0,0,2]], "translation": [0,0,0]}}}"#, "not a rotation"),
-            (r#"{"arm": "middle", "object": {"position": [0,0,0]}}"#, "arm"),
-            (r#"{"shoulder": "squat", "object": {"position": [0,0,0]}}"#, "shoulder"),
-            (r#"{"params": "table-i-9", "object": {"position": [0,0,0]}}"#, "unknown set"),
-            (r#"{"params": {"f_c0": -1, "f_c1": 0, "f_h0": 1, "f_h1": 0}, "object": {"position": [0,0,0]}}"#, "negative"),
-            (r#"{"params": {"f_c0": 1, "f_c1": 0, "f_h0": 1, "f_h1": 0, "max_turn_deg": 0}, "object": {"position": [0,0,0]}}"#, "max_turn_deg"),
-            (r#"{"object": {"position": [0,0,0]}, "obstacles": [{"a": [0,0,0], "b": [0,0,1], "radius": -1}]}"#, "radius must be positive"),
-            (r#"{"object": {"position": [0,0,0]}, "open_list": 0}"#, "open_list"),
-            (r#"{"object": {"position": [0,0,0]}, "open_list": 100000}"#, "open_list"),
-            (r#"{"object": {"position": [0,0,0]}, "hand": {"joints": [0,0,0,0.5,0]}}"#, "hand.joints"),
-            (r#"{"object": {"position": [0,0,0]}, "hand": {"palm": [1,0,0], "dir": [1,0,0]}}"#, "cannot put its palm"),
-            (r#"{"object": {"position": [0,0,0]}, "hand": {"palm": [1,0,0]}}"#, "both"),
-            (r#"{"object": {"position": [0,0,0], "rules": "cup"}}"#, "unknown rule set"),
+            (
+                r#"{"object": {"position": [0,0,0], "pose": {"rotation": [[1,0,0],[0,1,0],[0,0,1]], "translation": [0,0,0]}}}"#,
+                "not both",
+            ),
+            (
+                r#"{"object": {"pose": {"rotation": [[1,0,0],[0,1,0],[0,0,2]], "translation": [0,0,0]}}}"#,
+                "not a rotation",
+            ),
+            (
+                r#"{"arm": "middle", "object": {"position": [0,0,0]}}"#,
+                "arm",
+            ),
+            (
+                r#"{"shoulder": "squat", "object": {"position": [0,0,0]}}"#,
+                "shoulder",
+            ),
+            (
+                r#"{"params": "table-i-9", "object": {"position": [0,0,0]}}"#,
+                "unknown set",
+            ),
+            (
+                r#"{"params": {"f_c0": -1, "f_c1": 0, "f_h0": 1, "f_h1": 0}, "object": {"position": [0,0,0]}}"#,
+                "negative",
+            ),
+            (
+                r#"{"params": {"f_c0": 1, "f_c1": 0, "f_h0": 1, "f_h1": 0, "max_turn_deg": 0}, "object": {"position": [0,0,0]}}"#,
+                "max_turn_deg",
+            ),
+            (
+                r#"{"object": {"position": [0,0,0]}, "obstacles": [{"a": [0,0,0], "b": [0,0,1], "radius": -1}]}"#,
+                "radius must be positive",
+            ),
+            (
+                r#"{"object": {"position": [0,0,0]}, "open_list": 0}"#,
+                "open_list",
+            ),
+            (
+                r#"{"object": {"position": [0,0,0]}, "open_list": 100000}"#,
+                "open_list",
+            ),
+            (
+                r#"{"object": {"position": [0,0,0]}, "hand": {"joints": [0,0,0,0.5,0]}}"#,
+                "hand.joints",
+            ),
+            (
+                r#"{"object": {"position": [0,0,0]}, "hand": {"palm": [1,0,0], "dir": [1,0,0]}}"#,
+                "cannot put its palm",
+            ),
+            (
+                r#"{"object": {"position": [0,0,0]}, "hand": {"palm": [1,0,0]}}"#,
+                "both",
+            ),
+            (
+                r#"{"object": {"position": [0,0,0], "rules": "cup"}}"#,
+                "unknown rule set",
+            ),
             (r#"{"object": {"position": [0,0,0], "rules": []}}"#, "empty"),
-            (r#"{"object": {"position": [0,0,0], "rules": [{"point": [0,0,0], "direction": [0,0,0], "max_angle_deg": 10, "hand_up": [0,0,1]}]}}"#, "must not be zero"),
-            (r#"{"object": {"position": [0,0,0], "cylinder": {"radius": 0}}}"#, "positive"),
-            (r#"{"object": {"position": [0,0,0]}, "approach": 0.5}"#, "approach"),
+            (
+                r#"{"object": {"position": [0,0,0], "rules": [{"point": [0,0,0], "direction": [0,0,0], "max_angle_deg": 10, "hand_up": [0,0,1]}]}}"#,
+                "must not be zero",
+            ),
+            (
+                r#"{"object": {"position": [0,0,0], "cylinder": {"radius": 0}}}"#,
+                "positive",
+            ),
+            (
+                r#"{"object": {"position": [0,0,0]}, "approach": 0.5}"#,
+                "approach",
+            ),
         ];
         for (text, want) in cases {
             match parse_scenario(text) {
                 Ok(_) => panic!("{text} was accepted"),
-                Err(e) => assert!(e.0.contains(want), "{text}: {:?} does not mention {want:?}", e.0),
+                Err(e) => assert!(
+                    e.0.contains(want),
+                    "{text}: {:?} does not mention {want:?}",
+                    e.0
+                ),
             }
         }
     }

@@ -19,7 +19,7 @@ use crate::geometry::Pose;
 use crate::kinematics::arm::{inverse, shoulder_in_torso, IkRequest};
 use crate::plan::astar::{CellSpace, HandModel};
 use crate::plan::collision::Cylinder;
-use crate::plan::realise::{realise_at, ArmContext, Realised, RealiseParams};
+use crate::plan::realise::{realise_at, ArmContext, RealiseParams, Realised};
 use crate::reach::map::{CellIndex, ReachMap};
 use crate::reach::shoulder::ShoulderPosition;
 use crate::reach::spiral::DIRECTIONS;
@@ -308,7 +308,10 @@ pub fn select_reachable_grasp<const CAP: usize>(
         let up = to_torso.transform_vector(c.hand_up);
         let req = IkRequest {
             max_dir_error: rule.max_angle,
-            ..IkRequest::new(to_torso.transform_point(c.palm), to_torso.transform_vector(wanted))
+            ..IkRequest::new(
+                to_torso.transform_point(c.palm),
+                to_torso.transform_vector(wanted),
+            )
         };
         let Ok(sols) = inverse(arm, &req) else {
             continue;
@@ -344,7 +347,13 @@ pub fn select_reachable_grasp<const CAP: usize>(
                 let mut prev = s.joints;
                 let mut ok = true;
                 for (k, back) in [(1, 0.5 * check.approach), (0, check.approach)] {
-                    match realise_at(&ctx, c.palm - direction * back, direction, &prev, &check.realise) {
+                    match realise_at(
+                        &ctx,
+                        c.palm - direction * back,
+                        direction,
+                        &prev,
+                        &check.realise,
+                    ) {
                         Some(r) => {
                             approach[k] = r;
                             prev = r.joints;
@@ -421,16 +430,65 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
             j: cell[1],
             k: cell[2],
         });
-        let w = self.standing_from_map.rotation.transpose() * wanted;
-        let mut top: Option<(usize, f32)> = None;
-        for i in set.iter() {
-            let c = DIRECTIONS[i].dot(w);
-            if top.is_none_or(|(_, b)| c > b) {
-                top = Some((i, c));
+        let w = (self.standing_from_map.rotation.transpose() * wanted).normalize_or_zero();
+        if w == Vec3::ZERO || set.is_empty() || max_angle.is_nan() {
+            return None;
+        }
+        // The spiral's heights grow with the index: walk out from the wanted height in both
+        // directions; a direction whose height differs by more than the chord to the best so far
+        // (at first, the chord of `max_angle`) cannot be nearer, so the walk stops there.
+        const N: usize = crate::reach::spiral::DIRECTION_COUNT;
+        let cos_max = libm::cosf(max_angle.clamp(0.0, core::f32::consts::PI));
+        let start = (((w.z + 1.0) * 0.5 * (N - 1) as f32 + 0.5) as usize).min(N - 1);
+        let mut best: Option<usize> = None;
+        let mut best_dot = cos_max;
+        let mut bound = 2.0 - 2.0 * best_dot + 1e-6;
+        let (mut up, mut down) = (start, start as isize - 1);
+        let (mut up_open, mut down_open) = (true, true);
+        while up_open || down_open {
+            if up_open {
+                let dz = if up < N {
+                    DIRECTIONS[up].z - w.z
+                } else {
+                    f32::MAX
+                };
+                if dz * dz > bound {
+                    up_open = false;
+                } else {
+                    if set.contains(up) {
+                        let d = DIRECTIONS[up].dot(w);
+                        if d > best_dot || (best.is_none() && d >= best_dot) {
+                            best_dot = d;
+                            best = Some(up);
+                            bound = 2.0 - 2.0 * best_dot + 1e-6;
+                        }
+                    }
+                    up += 1;
+                }
+            }
+            if down_open {
+                let dz = if down >= 0 {
+                    DIRECTIONS[down as usize].z - w.z
+                } else {
+                    f32::MAX
+                };
+                if dz * dz > bound {
+                    down_open = false;
+                } else {
+                    let i = down as usize;
+                    if set.contains(i) {
+                        let d = DIRECTIONS[i].dot(w);
+                        if d > best_dot || (best.is_none() && d >= best_dot) {
+                            best_dot = d;
+                            best = Some(i);
+                            bound = 2.0 - 2.0 * best_dot + 1e-6;
+                        }
+                    }
+                    down -= 1;
+                }
             }
         }
-        let (i, c) = top?;
-        (c >= libm::cosf(max_angle)).then(|| self.standing_from_map.rotation * DIRECTIONS[i])
+        best.map(|i| self.standing_from_map.rotation * DIRECTIONS[i])
     }
 }
 

@@ -8,10 +8,10 @@ use grab_core::grasp::{
 };
 use grab_core::joints::Arm;
 use grab_core::kinematics::arm::forward;
+use grab_core::plan::astar::CellSpace;
 use grab_core::plan::astar::HandModel;
 use grab_core::plan::collision::Cylinder;
 use grab_core::plan::realise::RealiseParams;
-use grab_core::plan::astar::CellSpace;
 use grab_core::reach::{ReachMap, ShoulderPosition};
 
 static LEFT: &[u8] = include_bytes!("../../cli/assets/reach/left_20mm.reach");
@@ -84,10 +84,19 @@ fn the_mug_rules_keep_the_open_fingers_out_of_the_body() {
             !hand.collides(r.point, r.direction, r.hand_up, &body),
             "rule {i} puts the fingers into the body"
         );
-        assert!(r.direction.dot(r.hand_up).abs() < 1e-5, "rule {i}: hand up not across the forearm");
+        assert!(
+            r.direction.dot(r.hand_up).abs() < 1e-5,
+            "rule {i}: hand up not across the forearm"
+        );
         // The body is close: the fingers reach past the handle's plane but not into the mug.
-        let inflated = [Cylinder { radius: MUG_BODY.1 + 0.012, ..body[0] }];
-        assert!(hand.collides(r.point, r.direction, r.hand_up, &inflated), "rule {i} is not at the mug");
+        let inflated = [Cylinder {
+            radius: MUG_BODY.1 + 0.012,
+            ..body[0]
+        }];
+        assert!(
+            hand.collides(r.point, r.direction, r.hand_up, &inflated),
+            "rule {i} is not at the mug"
+        );
     }
 }
 
@@ -115,7 +124,13 @@ fn reachable_grasps_are_checked_by_inverse_kinematics() {
                     wrist_yaw: 0.0,
                 };
                 let by_map = select_grasp(&map, &MUG_RULES, &object, &[ShoulderPosition::Stand]);
-                match select_reachable_grasp(&map, &MUG_RULES, &object, ShoulderPosition::Stand, &check) {
+                match select_reachable_grasp(
+                    &map,
+                    &MUG_RULES,
+                    &object,
+                    ShoulderPosition::Stand,
+                    &check,
+                ) {
                     Ok(g) => {
                         found += 1;
                         assert!(by_map.is_some(), "the map is the first filter");
@@ -125,14 +140,30 @@ fn reachable_grasps_are_checked_by_inverse_kinematics() {
                         assert!((fk.lower_arm_dir - g.choice.direction).length() < 1e-4);
                         let wanted = object.transform_vector(rule.direction).normalize();
                         assert!(fk.lower_arm_dir.dot(wanted) >= rule.max_angle.cos() - 1e-4);
-                        assert!(!hand_collides(Arm::Left, &g.joints, ShoulderPosition::Stand, &hand, &body));
+                        assert!(!hand_collides(
+                            Arm::Left,
+                            &g.joints,
+                            ShoulderPosition::Stand,
+                            &hand,
+                            &body
+                        ));
                         // The approach: straight back along the lower arm, clear.
                         for (k, a) in g.approach.iter().enumerate() {
                             let back = g.choice.palm - a.waypoint.palm;
                             let want = 0.03 * [1.0, 0.5][k];
-                            assert!((back.length() - want).abs() < 1e-3, "approach {k} at {}", back.length());
+                            assert!(
+                                (back.length() - want).abs() < 1e-3,
+                                "approach {k} at {}",
+                                back.length()
+                            );
                             assert!(back.normalize().dot(g.choice.direction) > 0.999);
-                            assert!(!hand_collides(Arm::Left, &a.joints, ShoulderPosition::Stand, &hand, &body));
+                            assert!(!hand_collides(
+                                Arm::Left,
+                                &a.joints,
+                                ShoulderPosition::Stand,
+                                &hand,
+                                &body
+                            ));
                         }
                     }
                     Err(NoGrasp::NotInMap) => assert!(by_map.is_none()),
@@ -147,4 +178,46 @@ fn reachable_grasps_are_checked_by_inverse_kinematics() {
     assert!(found >= 20, "{found} reachable grasps");
     // The map marks a cell when any point in it is reachable: some map matches are not reachable.
     assert!(map_only > 0);
+}
+
+/// The map space's direction lookup (a walk over the spiral's heights) agrees with a scan of the
+/// cell's whole set.
+#[test]
+fn nearest_direction_matches_a_scan_of_the_set() {
+    use grab_core::reach::spiral::DIRECTIONS;
+    use grab_core::reach::CellIndex;
+    let map = ReachMap::<13824>::parse(LEFT).unwrap();
+    for shoulder in [ShoulderPosition::Stand, ShoulderPosition::LeanLeft] {
+        let space = MapSpace::new(&map, shoulder);
+        let rot = shoulder.standing_from_torso().rotation;
+        let mut compared = 0;
+        for k in 0..3000u32 {
+            let cell = [k * 7 % 24, k * 11 % 24, k * 13 % 24];
+            let t = k as f32 * 0.618;
+            let wanted = Vec3::new(t.cos(), (1.7 * t).sin(), (0.9 * t).cos()).normalize();
+            let max_angle = 0.2 + (k % 7) as f32 * 0.3;
+            let set = map.cell(CellIndex {
+                i: cell[0],
+                j: cell[1],
+                k: cell[2],
+            });
+            let w = rot.transpose() * wanted;
+            let scan = set
+                .iter()
+                .map(|i| (i, DIRECTIONS[i].dot(w)))
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .filter(|(_, c)| *c >= max_angle.cos())
+                .map(|(i, _)| rot * DIRECTIONS[i]);
+            let got = space.nearest_direction(cell, wanted, max_angle);
+            match (got, scan) {
+                (Some(a), Some(b)) => {
+                    assert!(a.dot(wanted) >= b.dot(wanted) - 1e-6, "cell {cell:?}");
+                    compared += 1;
+                }
+                (None, None) => {}
+                (a, b) => panic!("cell {cell:?}: walk {a:?}, scan {b:?}"),
+            }
+        }
+        assert!(compared > 300, "{compared}");
+    }
 }

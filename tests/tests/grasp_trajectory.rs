@@ -243,7 +243,10 @@ fn replanning_every_frame_follows_a_moving_object() {
     assert!(done, "not at the grasp after {frames} frames");
     // The grasp moved with the object, and the hand is at the last one.
     let last = *grasps.last().unwrap();
-    assert!((last - grasps[0]).length() > 0.015, "the grasp did not follow");
+    assert!(
+        (last - grasps[0]).length() > 0.015,
+        "the grasp did not follow"
+    );
     let final_object = pose_at(frames);
     let rule_point_moves = MUG_RULES
         .iter()

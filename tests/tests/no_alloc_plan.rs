@@ -35,7 +35,11 @@ fn replanning_and_following_do_not_allocate() {
                 Vec3::new(0.17, 0.08 + 0.001 * frame as f32, -0.07),
             );
             let [l, r] = leg_obstacles();
-            let obstacles = [object_obstacle(&object, Vec3::Z, MUG_BODY.0, MUG_BODY.1), l, r];
+            let obstacles = [
+                object_obstacle(&object, Vec3::Z, MUG_BODY.0, MUG_BODY.1),
+                l,
+                r,
+            ];
             let scene = GraspScene {
                 object_in_torso: object,
                 rules: &MUG_RULES,

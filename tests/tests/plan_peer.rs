@@ -47,10 +47,17 @@ fn compare(case: &Case, extra: &[Cylinder], planner: &mut Planner<13824, 216, 81
                     );
                     compared += 1;
                 }
-                assert_eq!(path.len(), p.path.len().max(1), "{name}: one waypoint per cell");
+                assert_eq!(
+                    path.len(),
+                    p.path.len().max(1),
+                    "{name}: one waypoint per cell"
+                );
             }
             (PlanStatus::NoPath { proven: true }, None) => {}
-            (s, p) => panic!("{name}: ours {s:?}, the peer {:?}", p.as_ref().map(|p| p.cost)),
+            (s, p) => panic!(
+                "{name}: ours {s:?}, the peer {:?}",
+                p.as_ref().map(|p| p.cost)
+            ),
         }
     }
     compared

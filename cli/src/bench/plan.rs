@@ -30,8 +30,11 @@ use pathfinding::num_traits::Zero;
 use super::{time, Bench, Timing};
 use crate::plan_scenario::{rest_joints, LEFT_MAP};
 
+/// The factors `(f_c0, f_c1, f_h0, f_h1)` of one row of Table I.
+pub type Factors = (f32, f32, f32, f32);
+
 /// The four parameter sets of Table I, with their names.
-pub const TABLE_I: [(&str, (f32, f32, f32, f32)); 4] = [
+pub const TABLE_I: [(&str, Factors); 4] = [
     ("plan_table_i_1", PlannerParams::TABLE_I_1),
     ("plan_table_i_2", PlannerParams::TABLE_I_2),
     ("plan_table_i_3", PlannerParams::TABLE_I_3),
@@ -277,11 +280,13 @@ pub fn register(b: &mut Bench) {
             .collect();
         // One untimed run for the figures of merit.
         let (mut expanded, mut length, mut found, mut optimal) = (0u64, 0f64, 0, 0);
+        let mut evaluated = 0u64;
         let (mut cost_equal, mut peer_expanded) = (true, 0u64);
         let mut path = heapless::Vec::<Waypoint, 128>::new();
         for r in &requests {
             let rep = planner.plan(&space, r, &mut path).expect("valid request");
             expanded += rep.expanded as u64;
+            evaluated += rep.evaluated as u64;
             let peer = peer_astar(&space, r);
             peer_expanded += peer.as_ref().map_or(0, |p| p.expanded as u64);
             if let PlanStatus::Found { optimal: o } = rep.status {
@@ -324,6 +329,7 @@ pub fn register(b: &mut Bench) {
             .extra("optimal", optimal)
             .extra("nodes_expanded_mean", expanded as f64 / n as f64)
             .extra("peer_nodes_expanded_mean", peer_expanded as f64 / n as f64)
+            .extra("cells_evaluated_mean", evaluated as f64 / n as f64)
             .extra("path_length_m_mean", length / found.max(1) as f64)
             .extra("admissible", admissible)
             .extra("cost_equal_to_peer", cost_equal)

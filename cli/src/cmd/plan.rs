@@ -106,14 +106,12 @@ pub fn run(args: &PlanArgs) -> CmdResult {
         Some(m) => {
             let p = Path::new(m);
             let p = if p.is_relative() {
-                args.scenario
-                    .parent()
-                    .unwrap_or(Path::new("."))
-                    .join(p)
+                args.scenario.parent().unwrap_or(Path::new(".")).join(p)
             } else {
                 p.to_path_buf()
             };
-            owned = std::fs::read(&p).map_err(|e| cli_err!("cannot read map {}: {e}", p.display()))?;
+            owned =
+                std::fs::read(&p).map_err(|e| cli_err!("cannot read map {}: {e}", p.display()))?;
             &owned
         }
     };
@@ -150,7 +148,10 @@ pub fn plan(sc: &Scenario, map: &ReachMap<'_, CELLS>) -> CmdResult<(Value, Plot2
     let replan_us = t.elapsed().as_secs_f64() * 1e6;
     let report = *session.last_report();
     if result == Err(ReplanError::BadInput) {
-        return Err(cli_err!("{}", reason(&ReplanError::BadInput, &report, &sc.params)));
+        return Err(cli_err!(
+            "{}",
+            reason(&ReplanError::BadInput, &report, &sc.params)
+        ));
     }
 
     // The planner alone on the same request (first attempt, nothing blocked), timed.

@@ -272,7 +272,7 @@ pub struct PlanReport {
     pub cost: f32,
     /// Nodes expanded.
     pub expanded: u32,
-    /// Cells whose usability was evaluated (direction lookup and finger collision check).
+    /// Cells whose direction was looked up (their finger check is made when they come up).
     pub evaluated: u32,
     /// Nodes dropped because the open list was full.
     pub dropped: u32,
@@ -303,6 +303,13 @@ impl<const W: usize> BitSet<W> {
         let (w, b) = ((i / 64) as usize, i % 64);
         if w < W {
             self.words[w] |= 1 << b;
+        }
+    }
+    /// Clear bit `i` (ignored beyond the capacity).
+    pub fn unset(&mut self, i: u32) {
+        let (w, b) = ((i / 64) as usize, i % 64);
+        if w < W {
+            self.words[w] &= !(1 << b);
         }
     }
     /// Bits held.
@@ -350,7 +357,8 @@ impl Ends {
         })
     }
 
-    fn usable<S: CellSpace>(
+    /// The cell's direction, before the finger check.
+    fn direction<S: CellSpace>(
         &self,
         space: &S,
         request: &PlanRequest<'_>,
@@ -361,15 +369,32 @@ impl Ends {
         let lambda = if a + b > 0.0 { a / (a + b) } else { 0.0 };
         let reference =
             (self.d_start * (1.0 - lambda) + self.d_goal * lambda).normalize_or(self.d_start);
-        let d = space.nearest_direction(cell, reference, request.params.max_deviation)?;
-        if request
-            .hand_model
-            .collides(x, d, request.params.hand_up, request.obstacles)
-        {
-            None
-        } else {
-            Some(d)
-        }
+        space.nearest_direction(cell, reference, request.params.max_deviation)
+    }
+
+    /// Whether the open hand at the cell's centre with direction `d` touches an obstacle.
+    fn collides<S: CellSpace>(
+        space: &S,
+        request: &PlanRequest<'_>,
+        cell: [u32; 3],
+        d: Vec3,
+    ) -> bool {
+        request.hand_model.collides(
+            space.center(cell),
+            d,
+            request.params.hand_up,
+            request.obstacles,
+        )
+    }
+
+    fn usable<S: CellSpace>(
+        &self,
+        space: &S,
+        request: &PlanRequest<'_>,
+        cell: [u32; 3],
+    ) -> Option<Vec3> {
+        let d = self.direction(space, request, cell)?;
+        (!Self::collides(space, request, cell, d)).then_some(d)
     }
 }
 
@@ -390,6 +415,7 @@ struct Entry {
 pub struct Planner<const C: usize, const W: usize, const OPEN: usize> {
     closed: BitSet<W>,
     evaluated: BitSet<W>,
+    checked: BitSet<W>,
     usable: BitSet<W>,
     g: [f32; C],
     parent: [u32; C],
@@ -424,6 +450,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         Planner {
             closed: BitSet::new(),
             evaluated: BitSet::new(),
+            checked: BitSet::new(),
             usable: BitSet::new(),
             g: [f32::INFINITY; C],
             parent: [NO_PARENT; C],
@@ -490,9 +517,17 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         self.evaluated.get(id)
     }
 
-    /// Whether the last search found cell `id` usable (only meaningful if it was evaluated).
+    /// Whether the last search found cell `id` usable (only meaningful if it was evaluated): it
+    /// has a direction and, if its finger check was made ([`Self::was_checked`]), the fingers
+    /// touch nothing.
     pub fn was_usable(&self, id: CellId) -> bool {
         self.usable.get(id)
+    }
+
+    /// Whether the last search made the finger check of cell `id` (checks wait until a cell comes
+    /// up in the open list).
+    pub fn was_checked(&self, id: CellId) -> bool {
+        self.checked.get(id)
     }
 
     /// Whether the last search expanded cell `id`.
@@ -542,6 +577,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
 
         self.closed.clear();
         self.evaluated.clear();
+        self.checked.clear();
         self.usable.clear();
         self.open.clear();
         // `g` and `parent` of a cell are (re)set when it is first evaluated in this search: no
@@ -556,11 +592,16 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // The two ends are where the hand is and where the grasp is: usable by definition.
         for (c, d) in [(start, d_start), (goal, d_goal)] {
             self.evaluated.set(c);
+            self.checked.set(c);
             self.usable.set(c);
             self.dir[c as usize] = d;
             self.g[c as usize] = f32::INFINITY;
             self.parent[c as usize] = NO_PARENT;
         }
+        // With direction terms in the cost or the heuristic, a neighbour's direction is looked up
+        // when it is generated (its key needs it) and only its finger check waits until it comes
+        // up; without them its whole evaluation waits (see below).
+        let eager_direction = p.f_c1 > 0.0 || p.f_h1 > 0.0;
         let ends = Ends::new(space, request).ok_or(PlanError::StartOutside)?;
         let x_goal = space.center(goal_c);
         let x_start = space.center(start_c);
@@ -583,12 +624,13 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             p.f_c0 * (x_b - x_a).length() + p.f_c1 * (d_b - d_a).length()
         };
         self.g[start as usize] = 0.0;
-        let push = |open: &mut OpenList<Entry, OPEN>, key: f32, e: Entry, r: &mut PlanReport| {
-            match open.push(key, e) {
+        let push =
+            |open: &mut OpenList<Entry, OPEN>, key: f32, e: Entry, r: &mut PlanReport| match open
+                .push(key, e)
+            {
                 Pushed::Stored => {}
                 Pushed::Evicted(..) | Pushed::Rejected => r.dropped += 1,
-            }
-        };
+            };
         push(
             &mut self.open,
             h(x_start, d_start),
@@ -616,6 +658,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 let parent = e.parent as usize;
                 if !self.evaluated.get(cell) {
                     self.evaluated.set(cell);
+                    self.checked.set(cell);
                     self.g[cell as usize] = f32::INFINITY;
                     self.parent[cell as usize] = NO_PARENT;
                     report.evaluated += 1;
@@ -655,6 +698,14 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             if e.g > self.g[cell as usize] {
                 continue; // a stale duplicate
             }
+            if !self.checked.get(cell) {
+                // The finger check, deferred until the cell comes up.
+                self.checked.set(cell);
+                if Ends::collides(space, request, c, self.dir[cell as usize]) {
+                    self.usable.unset(cell);
+                    continue;
+                }
+            }
             if cell == goal {
                 report.cost = self.g[cell as usize];
                 let optimal =
@@ -693,6 +744,18 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                             continue;
                         }
                         let x_n = space.center(nc);
+                        if !self.evaluated.get(ni) && eager_direction {
+                            self.evaluated.set(ni);
+                            self.g[ni as usize] = f32::INFINITY;
+                            self.parent[ni as usize] = NO_PARENT;
+                            report.evaluated += 1;
+                            if blocked.is_some_and(|b| b.get(ni)) {
+                                // Never usable.
+                            } else if let Some(d) = ends.direction(space, request, nc) {
+                                self.usable.set(ni);
+                                self.dir[ni as usize] = d;
+                            }
+                        }
                         if !self.evaluated.get(ni) {
                             let g_low = g_c + p.f_c0 * (x_n - x_c).length();
                             push(

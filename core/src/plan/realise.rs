@@ -182,7 +182,10 @@ pub fn realise_at(
     let to_torso: Pose = standing_from_torso.inverse();
     let req = IkRequest {
         max_dir_error: params.max_dir_error,
-        ..IkRequest::new(to_torso.transform_point(palm), to_torso.transform_vector(dir))
+        ..IkRequest::new(
+            to_torso.transform_point(palm),
+            to_torso.transform_vector(dir),
+        )
     };
     let sols = inverse(ctx.arm, &req).ok()?;
     let mut cand = Candidate {
@@ -252,8 +255,8 @@ pub fn realise(
     }
     let standing_from_torso = ctx.shoulder.standing_from_torso();
     let to_torso: Pose = standing_from_torso.inverse();
-    let shoulder = standing_from_torso
-        .transform_point(crate::kinematics::arm::shoulder_in_torso(ctx.arm));
+    let shoulder =
+        standing_from_torso.transform_point(crate::kinematics::arm::shoulder_in_torso(ctx.arm));
     let inward = (shoulder - palm).normalize_or_zero() * params.nudge;
     let dir_torso = to_torso.transform_vector(dir);
     let mut calls = 0;
@@ -379,7 +382,8 @@ pub fn check_sample(
         };
         let palm = to_torso.transform_point(sample.palm);
         let dir = to_torso.transform_vector(sample.dir);
-        let inward = (crate::kinematics::arm::shoulder_in_torso(ctx.arm) - palm).normalize_or_zero();
+        let inward =
+            (crate::kinematics::arm::shoulder_in_torso(ctx.arm) - palm).normalize_or_zero();
         for &pull in core::iter::once(&0.0).chain(pulls.iter()) {
             cache.ik_calls = cache.ik_calls.wrapping_add(1);
             let req = IkRequest {
@@ -431,7 +435,11 @@ mod tests {
         assert_eq!(calls, 1);
         let again = realise(&mut cache, &ctx, 7, fk.palm, fk.lower_arm_dir, &q, &p).unwrap();
         assert_eq!(again, r);
-        assert_eq!(cache.ik_calls(), calls, "the second call is served from the cache");
+        assert_eq!(
+            cache.ik_calls(),
+            calls,
+            "the second call is served from the cache"
+        );
         // A joint jump from far away is refused.
         let far = [-1.5, 1.2, 1.5, -0.1, 0.0];
         assert!(realise(&mut cache, &ctx, 7, fk.palm, fk.lower_arm_dir, &far, &p).is_none());

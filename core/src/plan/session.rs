@@ -34,8 +34,8 @@ use super::spline::{BezierPath, SplineError, Waypoint};
 use super::trajectory::{ArmSolver, MotionLimits, TrajectoryError, TrajectoryFollower};
 use crate::geometry::Pose;
 use crate::grasp::{
-    hand_collides, select_reachable_grasp, wrist_yaw_toward, GraspCheck, GraspRule, MapSpace, NoGrasp,
-    ReachableGrasp,
+    hand_collides, select_reachable_grasp, wrist_yaw_toward, GraspCheck, GraspRule, MapSpace,
+    NoGrasp, ReachableGrasp,
 };
 use crate::joints::Arm;
 use crate::kinematics::arm::{forward, inverse, IkRequest};
@@ -372,14 +372,9 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
             realise: self.config.realise,
             wrist_yaw: scene.joints[4],
         };
-        let grasp = select_reachable_grasp(
-            map,
-            scene.rules,
-            &scene.object_in_torso,
-            shoulder,
-            &check,
-        )
-        .map_err(ReplanError::NoGrasp)?;
+        let grasp =
+            select_reachable_grasp(map, scene.rules, &scene.object_in_torso, shoulder, &check)
+                .map_err(ReplanError::NoGrasp)?;
         self.report.grasp = Some(grasp);
         let standing_from_torso = shoulder.standing_from_torso();
         let hand = Waypoint {
@@ -639,9 +634,7 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
 
     /// Whether the trajectory's end (the grasp) is reached; false without a trajectory.
     pub fn is_done(&self) -> bool {
-        self.path
-            .as_ref()
-            .is_some_and(|p| self.follower.is_done(p))
+        self.path.as_ref().is_some_and(|p| self.follower.is_done(p))
     }
 
     /// Whether there is a trajectory to follow.
