@@ -197,10 +197,11 @@ pub fn realise_at(
         cand.joints[cand.count as usize] = [j[0], j[1], j[2], j[3]];
         cand.count += 1;
     }
-    pick(&cand, ctx, prev, params, &standing_from_torso, &to_torso)
+    pick(&cand, ctx, prev, params, &standing_from_torso, &to_torso, None)
 }
 
-/// The candidate's solution nearest `prev` that passes the checks.
+/// The candidate's solution nearest `prev` that passes the checks, its WristYaw `wrist` if given,
+/// else toward the hand's "up".
 fn pick(
     cand: &Candidate,
     ctx: &ArmContext<'_>,
@@ -208,6 +209,7 @@ fn pick(
     params: &RealiseParams,
     standing_from_torso: &Pose,
     to_torso: &Pose,
+    wrist: Option<f32>,
 ) -> Option<Realised> {
     let up = to_torso.transform_vector(ctx.hand_up);
     let mut order = [0usize, 1];
@@ -220,7 +222,10 @@ fn pick(
     for &i in order.iter().take(cand.count as usize) {
         let q4 = cand.joints[i];
         let mut q = [q4[0], q4[1], q4[2], q4[3], 0.0];
-        q[4] = wrist_yaw_toward(ctx.arm, &q, up, ctx.wrist_ref);
+        q[4] = match wrist {
+            Some(w) => w,
+            None => wrist_yaw_toward(ctx.arm, &q, up, ctx.wrist_ref),
+        };
         if max_jump(&q, prev) > params.max_joint_jump
             || hand_collides(ctx.arm, &q, ctx.shoulder, ctx.hand_model, ctx.obstacles)
         {
@@ -285,7 +290,7 @@ pub fn realise(
                 }
             }
         }
-        found = pick(cand, ctx, prev, params, &standing_from_torso, &to_torso);
+        found = pick(cand, ctx, prev, params, &standing_from_torso, &to_torso, None);
         if found.is_some() {
             break;
         }
@@ -361,13 +366,15 @@ pub fn sample_key(waypoints: &[Waypoint], s: f32) -> u64 {
 /// Check one sample of a path as the follower will meet it: inverse kinematics at the sample's
 /// palm (pulled toward the shoulder by up to `pulls` when just out of reach) with its lower arm as
 /// close as the arm allows to the sample's direction, the solution nearest `near` (the joints of
-/// the segment's start) within the joint-jump limit, the open hand clear. Returns the joints.
+/// the segment's start) within the joint-jump limit, the open hand — its wrist at `wrist` —
+/// clear. Returns the joints.
 pub fn check_sample(
     cache: &mut SampleCache,
     ctx: &ArmContext<'_>,
     key: u64,
     sample: &Waypoint,
     near: &[f32; 5],
+    wrist: f32,
     pulls: &[f32],
     params: &RealiseParams,
 ) -> Option<[f32; 5]> {
@@ -404,7 +411,16 @@ pub fn check_sample(
         cache.values[slot] = cand;
     }
     let cand = cache.values[slot];
-    pick(&cand, ctx, near, params, &standing_from_torso, &to_torso).map(|r| r.joints)
+    pick(
+        &cand,
+        ctx,
+        near,
+        params,
+        &standing_from_torso,
+        &to_torso,
+        Some(wrist),
+    )
+    .map(|r| r.joints)
 }
 
 #[cfg(test)]

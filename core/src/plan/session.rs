@@ -246,7 +246,7 @@ pub type MapPlanSession = PlanSession<13824, 216, 8192, 128>;
 /// let [left_leg, right_leg] = leg_obstacles();
 /// let obstacles = [object_obstacle(&mug, Vec3::Z, MUG_BODY.0, MUG_BODY.1), left_leg, right_leg];
 /// let mut session = Box::new(MapPlanSession::new(map.arm(), SessionConfig::default()));
-/// let mut joints = [1.2, 0.15, -1.0, -0.6, 0.0]; // the arm down in front
+/// let mut joints = [1.5, 0.15, -1.2, -0.5, 0.0]; // the arm hanging at the side
 /// let scene = GraspScene { object_in_torso: mug, rules: &MUG_RULES, shoulder: ShoulderPosition::Stand, joints, obstacles: &obstacles };
 /// let report = session.replan(&map, &scene).expect("a reachable grasp and a path");
 /// assert!(report.waypoints >= 2);
@@ -396,8 +396,13 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
             && hand.dir.dot(d) >= libm::cosf(20f32.to_radians());
         if on_approach || (hand.palm - grasp_wp.palm).length() < 0.005 {
             self.waypoints.clear();
-            let _ = self.waypoints.push(hand);
-            let _ = self.waypoints.push(grasp_wp);
+            self.cells.clear();
+            self.joints.clear();
+            for (w, q) in [(hand, scene.joints), (grasp_wp, grasp.joints)] {
+                let _ = self.waypoints.push(w);
+                let _ = self.cells.push(None);
+                let _ = self.joints.push(q);
+            }
             return self.start_following(arm, shoulder, &grasp, scene);
         }
         let params = PlannerParams {
@@ -552,12 +557,15 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
                 let u = path.knot(i) + (path.knot(i + 1) - path.knot(i)) * s;
                 let (sample, _) = path.eval(u);
                 let key = sample_key(&self.waypoints[lo..hi], s);
+                // WristYaw as `step` will move it: interpolated between the waypoints'.
+                let wrist = self.joints[i][4] + (self.joints[i + 1][4] - self.joints[i][4]) * s;
                 let ok = check_sample(
                     &mut self.samples,
                     ctx,
                     key,
                     &sample,
                     &near,
+                    wrist,
                     &SAMPLE_PULL,
                     &self.config.realise,
                 )
@@ -609,12 +617,35 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
     }
 
     /// The joints for the next motion period, along the trajectory of the last re-plan.
+    ///
+    /// WristYaw follows the waypoints' wrist angles interpolated along the path (from the hand's
+    /// own at the start), as the re-plan checked the samples, at most at its speed limit.
     pub fn step(&mut self) -> Result<Step, StepError> {
         let path = self.path.as_ref().ok_or(StepError::NoTrajectory)?;
-        let joints = self
+        let before = self.follower.joints()[4];
+        let mut joints = self
             .follower
             .step(path, &self.solver)
             .map_err(StepError::Trajectory)?;
+        let u = self.follower.u();
+        let mut i = 0;
+        while i + 2 < self.joints.len() && u >= path.knot(i + 1) {
+            i += 1;
+        }
+        if i + 1 < self.joints.len() {
+            let (k0, k1) = (path.knot(i), path.knot(i + 1));
+            let s = if k1 > k0 {
+                ((u - k0) / (k1 - k0)).clamp(0.0, 1.0)
+            } else {
+                1.0
+            };
+            let planned = self.joints[i][4] + (self.joints[i + 1][4] - self.joints[i][4]) * s;
+            let limit = self.arm.joints()[4].max_speed()
+                * self.config.limits.speed_fraction
+                * self.config.limits.dt;
+            joints[4] = crate::motion::step_toward(before, planned, limit);
+            self.follower.set_wrist_yaw(joints[4]);
+        }
         if hand_collides(
             self.arm,
             &joints,

@@ -110,6 +110,14 @@ impl TrajectoryFollower {
         self.u >= path.total()
     }
 
+    /// Override the WristYaw of the last step (WristYaw moves neither palm nor direction, so a
+    /// caller may steer it by its own plan).
+    pub fn set_wrist_yaw(&mut self, wrist_yaw: f32) {
+        if wrist_yaw.is_finite() {
+            self.joints[4] = wrist_yaw;
+        }
+    }
+
     /// Continue on a new path (after re-planning) from its start, keeping the current joints.
     pub fn restart(&mut self) {
         self.u = 0.0;
