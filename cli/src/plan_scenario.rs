@@ -302,9 +302,11 @@ pub fn parse_scenario(text: &str) -> CmdResult<Scenario> {
                     .map_err(|e| cli_err!("hand: {e:?}"))?;
                 match sols.first() {
                     Some(s) => s.joints,
-                    None => return Err(cli_err!(
+                    None => {
+                        return Err(cli_err!(
                         "hand: the arm cannot put its palm at {p:?} with its lower arm along {d:?}"
-                    )),
+                    ))
+                    }
                 }
             }
             _ => {

@@ -197,7 +197,15 @@ pub fn realise_at(
         cand.joints[cand.count as usize] = [j[0], j[1], j[2], j[3]];
         cand.count += 1;
     }
-    pick(&cand, ctx, prev, params, &standing_from_torso, &to_torso, None)
+    pick(
+        &cand,
+        ctx,
+        prev,
+        params,
+        &standing_from_torso,
+        &to_torso,
+        None,
+    )
 }
 
 /// The candidate's solution nearest `prev` that passes the checks, its WristYaw `wrist` if given,
@@ -290,7 +298,15 @@ pub fn realise(
                 }
             }
         }
-        found = pick(cand, ctx, prev, params, &standing_from_torso, &to_torso, None);
+        found = pick(
+            cand,
+            ctx,
+            prev,
+            params,
+            &standing_from_torso,
+            &to_torso,
+            None,
+        );
         if found.is_some() {
             break;
         }
