@@ -97,6 +97,11 @@ pub fn reason(e: &ReplanError, report: &ReplanReport, params: &PlannerParams) ->
 
 /// Run `grab plan`.
 pub fn run(args: &PlanArgs) -> CmdResult {
+    if let Some(f) = &args.figure {
+        if !matches!(f.extension().and_then(|e| e.to_str()), Some("svg" | "png")) {
+            return Err(cli_err!("{}: the figure must end in .svg or .png", f.display()));
+        }
+    }
     let text = std::fs::read_to_string(&args.scenario)
         .map_err(|e| cli_err!("cannot read {}: {e}", args.scenario.display()))?;
     let sc = parse_scenario(&text).map_err(|e| cli_err!("{}: {e}", args.scenario.display()))?;
