@@ -99,7 +99,10 @@ pub fn reason(e: &ReplanError, report: &ReplanReport, params: &PlannerParams) ->
 pub fn run(args: &PlanArgs) -> CmdResult {
     if let Some(f) = &args.figure {
         if !matches!(f.extension().and_then(|e| e.to_str()), Some("svg" | "png")) {
-            return Err(cli_err!("{}: the figure must end in .svg or .png", f.display()));
+            return Err(cli_err!(
+                "{}: the figure must end in .svg or .png",
+                f.display()
+            ));
         }
     }
     let text = std::fs::read_to_string(&args.scenario)
