@@ -198,6 +198,7 @@ pub fn run_all(bench: &mut Bench) {
     model::register(bench);
     cns::register(bench);
     detect::register(bench);
+    plan::register(bench);
 }
 
 pub mod cns;
@@ -205,4 +206,5 @@ mod detect;
 mod frame_loop;
 mod lola;
 mod model;
+pub mod plan;
 mod reach;

@@ -8,6 +8,7 @@ pub mod detect;
 pub mod eval;
 pub mod kin;
 pub mod model;
+pub mod plan;
 pub mod reach;
 pub mod robot;
 

@@ -15,6 +15,12 @@
 //!
 //! **Direction of search.** As in the paper, from the selected grasp (start) to the current hand
 //! cell (goal); the waypoints come out in the order the hand moves: hand first, grasp last.
+//!
+//! **Lazy evaluation.** Evaluating a cell (direction lookup, finger check) is most of the work, so
+//! a neighbour is first queued with a lower bound of its key and evaluated only if that entry
+//! comes up (then it is queued again with its true key). The keys stay lower bounds, so the
+//! answer is that of A* on the fully evaluated graph (the tests compare it with Dijkstra and with
+//! the `pathfinding` crate's A*), with a fraction of the cells evaluated.
 
 use glam::Vec3;
 use heapless::Vec;
@@ -25,6 +31,12 @@ use super::spline::Waypoint;
 
 /// Index of a cell: `x + nx·(y + ny·z)`.
 pub type CellId = u32;
+
+/// The id of `cell` in `space` (`x + nx·(y + ny·z)`).
+pub fn cell_id<S: CellSpace>(space: &S, cell: [u32; 3]) -> CellId {
+    let [nx, ny, _] = space.dims();
+    cell[0] + nx * (cell[1] + ny * cell[2])
+}
 
 /// The cell space the planner searches: the reachability map seen from one shoulder position.
 pub trait CellSpace {
@@ -89,20 +101,67 @@ impl HandModel {
         (x, z.cross(x), z)
     }
 
-    /// Whether the hand with its palm at `palm` and lower-arm direction `dir` touches an obstacle.
+    /// A sphere around every finger in the wrist frame: (centre, radius including the finger
+    /// radius). An obstacle farther than that from the centre touches no finger.
+    pub fn bounds(&self) -> (Vec3, f32) {
+        let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
+        for f in &self.fingers {
+            lo = lo.min(f.a).min(f.b);
+            hi = hi.max(f.a).max(f.b);
+        }
+        let c = (lo + hi) * 0.5;
+        let r = self
+            .fingers
+            .iter()
+            .map(|f| (f.a - c).length().max((f.b - c).length()))
+            .fold(0.0, f32::max);
+        (c, r + self.finger_radius)
+    }
+
+    /// Whether the fingers, placed by `to_torso` (a point of the wrist frame to the torso frame),
+    /// touch an obstacle: a bounding-sphere test per obstacle first, the finger segments only for
+    /// obstacles near the hand.
+    fn fingers_hit(&self, to_torso: impl Fn(Vec3) -> Vec3, obstacles: &[Cylinder]) -> bool {
+        let (c, r) = self.bounds();
+        let centre = to_torso(c);
+        let mut segs: Option<[Segment; 3]> = None;
+        for o in obstacles {
+            let point = Segment {
+                a: centre,
+                b: centre,
+            };
+            let (d2, _, _) = super::collision::segment_distance_sq(&point, &o.axis);
+            let reach = r + o.radius;
+            // NaN fails this test and falls through to the exact (NaN-safe) check.
+            if d2 > reach * reach {
+                continue;
+            }
+            let segs = segs.get_or_insert_with(|| {
+                self.fingers.map(|f| Segment {
+                    a: to_torso(f.a),
+                    b: to_torso(f.b),
+                })
+            });
+            if segs.iter().any(|s| finger_hits(s, self.finger_radius, o)) {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Whether the hand whose frame (after WristYaw, origin at the wrist, as forward kinematics
+    /// gives it: `torso_from_hand`) is `hand` touches an obstacle.
+    pub fn collides_at(&self, hand: &crate::geometry::Pose, obstacles: &[Cylinder]) -> bool {
+        self.fingers_hit(|p| hand.transform_point(p), obstacles)
+    }
+
+    /// Whether the hand with its palm at `palm` and lower-arm direction `dir` touches an obstacle
+    /// (the wrist turned so that its z axis is as close to `up` as the forearm allows).
     pub fn collides(&self, palm: Vec3, dir: Vec3, up: Vec3, obstacles: &[Cylinder]) -> bool {
         let (x, y, z) = Self::wrist_axes(dir, up);
         let to_torso = |p: Vec3| x * p.x + y * p.y + z * p.z;
         let origin = palm - to_torso(self.palm_in_wrist);
-        self.fingers.iter().any(|f| {
-            let seg = Segment {
-                a: origin + to_torso(f.a),
-                b: origin + to_torso(f.b),
-            };
-            obstacles
-                .iter()
-                .any(|c| finger_hits(&seg, self.finger_radius, c))
-        })
+        self.fingers_hit(|p| origin + to_torso(p), obstacles)
     }
 }
 
@@ -213,7 +272,7 @@ pub struct PlanReport {
     pub cost: f32,
     /// Nodes expanded.
     pub expanded: u32,
-    /// Cells whose usability was evaluated (direction lookup and finger collision check).
+    /// Cells whose direction was looked up (their finger check is made when they come up).
     pub evaluated: u32,
     /// Nodes dropped because the open list was full.
     pub dropped: u32,
@@ -246,6 +305,13 @@ impl<const W: usize> BitSet<W> {
             self.words[w] |= 1 << b;
         }
     }
+    /// Clear bit `i` (ignored beyond the capacity).
+    pub fn unset(&mut self, i: u32) {
+        let (w, b) = ((i / 64) as usize, i % 64);
+        if w < W {
+            self.words[w] &= !(1 << b);
+        }
+    }
     /// Bits held.
     pub const fn capacity() -> u32 {
         (W * 64) as u32
@@ -268,25 +334,79 @@ pub fn usable_direction<S: CellSpace>(
     request: &PlanRequest<'_>,
     cell: [u32; 3],
 ) -> Option<Vec3> {
-    let x = space.center(cell);
-    let x_start = space.center(space.cell_of(request.grasp.palm)?);
-    let x_goal = space.center(space.cell_of(request.hand.palm)?);
-    let (d_start, d_goal) = (
-        request.grasp.dir.normalize_or(Vec3::X),
-        request.hand.dir.normalize_or(Vec3::X),
-    );
-    let (a, b) = ((x - x_start).length(), (x - x_goal).length());
-    let lambda = if a + b > 0.0 { a / (a + b) } else { 0.0 };
-    let reference = (d_start * (1.0 - lambda) + d_goal * lambda).normalize_or(d_start);
-    let d = space.nearest_direction(cell, reference, request.params.max_deviation)?;
-    if request
-        .hand_model
-        .collides(x, d, request.params.hand_up, request.obstacles)
-    {
-        None
-    } else {
-        Some(d)
+    let ends = Ends::new(space, request)?;
+    ends.usable(space, request, cell)
+}
+
+/// What [`usable_direction`] needs of the two ends, computed once per search.
+#[derive(Clone, Copy, Debug)]
+struct Ends {
+    x_start: Vec3,
+    x_goal: Vec3,
+    d_start: Vec3,
+    d_goal: Vec3,
+}
+
+impl Ends {
+    fn new<S: CellSpace>(space: &S, request: &PlanRequest<'_>) -> Option<Ends> {
+        Some(Ends {
+            x_start: space.center(space.cell_of(request.grasp.palm)?),
+            x_goal: space.center(space.cell_of(request.hand.palm)?),
+            d_start: request.grasp.dir.normalize_or(Vec3::X),
+            d_goal: request.hand.dir.normalize_or(Vec3::X),
+        })
     }
+
+    /// The cell's direction, before the finger check.
+    fn direction<S: CellSpace>(
+        &self,
+        space: &S,
+        request: &PlanRequest<'_>,
+        cell: [u32; 3],
+    ) -> Option<Vec3> {
+        let x = space.center(cell);
+        let (a, b) = ((x - self.x_start).length(), (x - self.x_goal).length());
+        let lambda = if a + b > 0.0 { a / (a + b) } else { 0.0 };
+        let reference =
+            (self.d_start * (1.0 - lambda) + self.d_goal * lambda).normalize_or(self.d_start);
+        space.nearest_direction(cell, reference, request.params.max_deviation)
+    }
+
+    /// Whether the open hand at the cell's centre with direction `d` touches an obstacle.
+    fn collides<S: CellSpace>(
+        space: &S,
+        request: &PlanRequest<'_>,
+        cell: [u32; 3],
+        d: Vec3,
+    ) -> bool {
+        request.hand_model.collides(
+            space.center(cell),
+            d,
+            request.params.hand_up,
+            request.obstacles,
+        )
+    }
+
+    fn usable<S: CellSpace>(
+        &self,
+        space: &S,
+        request: &PlanRequest<'_>,
+        cell: [u32; 3],
+    ) -> Option<Vec3> {
+        let d = self.direction(space, request, cell)?;
+        (!Self::collides(space, request, cell, d)).then_some(d)
+    }
+}
+
+/// An open-list entry: a cell reached from `parent` with cost `g`; `exact` when the cell had
+/// been evaluated and `g` is its true cost, otherwise `g` and the key are lower bounds (the
+/// direction terms left out) and the cell is evaluated when the entry comes up.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Entry {
+    cell: u32,
+    parent: u32,
+    g: f32,
+    exact: bool,
 }
 
 /// The planner with its caller-provided fixed storage: up to `C` cells (`W = ⌈C/64⌉` words of
@@ -295,11 +415,12 @@ pub fn usable_direction<S: CellSpace>(
 pub struct Planner<const C: usize, const W: usize, const OPEN: usize> {
     closed: BitSet<W>,
     evaluated: BitSet<W>,
+    checked: BitSet<W>,
     usable: BitSet<W>,
     g: [f32; C],
     parent: [u32; C],
     dir: [Vec3; C],
-    open: OpenList<(u32, f32), OPEN>,
+    open: OpenList<Entry, OPEN>,
 }
 
 impl<const C: usize, const W: usize, const OPEN: usize> Default for Planner<C, W, OPEN> {
@@ -329,6 +450,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         Planner {
             closed: BitSet::new(),
             evaluated: BitSet::new(),
+            checked: BitSet::new(),
             usable: BitSet::new(),
             g: [f32::INFINITY; C],
             parent: [NO_PARENT; C],
@@ -340,10 +462,92 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
     /// Plan from `request.grasp` to `request.hand` through `space`; the waypoints (hand first,
     /// grasp last) go into `path`. If `path` is too short for the found path, the report says Found
     /// but `path` holds only the first `P` waypoints — size it for the space's diameter.
+    ///
+    /// ```
+    /// use grab_core::plan::astar::{CellSpace, HandModel, PlanRequest, PlanStatus, Planner, PlannerParams};
+    /// use grab_core::plan::spline::Waypoint;
+    /// use glam::Vec3;
+    /// /// An 8×8×8 grid of 20 mm cells where every cell offers every direction.
+    /// struct Open;
+    /// impl CellSpace for Open {
+    ///     fn dims(&self) -> [u32; 3] { [8, 8, 8] }
+    ///     fn center(&self, c: [u32; 3]) -> Vec3 { (Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) + 0.5) * 0.02 }
+    ///     fn cell_of(&self, p: Vec3) -> Option<[u32; 3]> {
+    ///         let q = p / 0.02;
+    ///         (q.min_element() >= 0.0 && q.max_element() < 8.0).then(|| [q.x as u32, q.y as u32, q.z as u32])
+    ///     }
+    ///     fn nearest_direction(&self, _: [u32; 3], wanted: Vec3, _: f32) -> Option<Vec3> { Some(wanted) }
+    /// }
+    /// let params = PlannerParams::default();
+    /// let hand = HandModel::nao_open();
+    /// let req = PlanRequest {
+    ///     grasp: Waypoint { palm: Open.center([0, 0, 0]), dir: Vec3::X },
+    ///     hand: Waypoint { palm: Open.center([5, 0, 0]), dir: Vec3::X },
+    ///     obstacles: &[], hand_model: &hand, params: &params,
+    /// };
+    /// let mut planner = Box::new(Planner::<512, 8, 256>::new());
+    /// let mut path = heapless::Vec::<Waypoint, 32>::new();
+    /// let report = planner.plan(&Open, &req, &mut path).unwrap();
+    /// assert_eq!(report.status, PlanStatus::Found { optimal: true });
+    /// assert_eq!(path.len(), 6); // hand first, grasp last, one waypoint per cell
+    /// assert!((report.cost - 0.1).abs() < 1e-5);
+    /// ```
     pub fn plan<S: CellSpace, const P: usize>(
         &mut self,
         space: &S,
         request: &PlanRequest<'_>,
+        path: &mut Vec<Waypoint, P>,
+    ) -> Result<PlanReport, PlanError> {
+        self.plan_avoiding(space, request, None, path)
+    }
+
+    /// Limit the open list to `n` entries (at most `OPEN`, at least 1): a smaller budget than the
+    /// storage, chosen at run time. Kept until changed.
+    pub fn set_open_limit(&mut self, n: usize) {
+        self.open.set_limit(n);
+    }
+
+    /// The open list's entry limit.
+    pub fn open_limit(&self) -> usize {
+        self.open.limit()
+    }
+
+    /// Whether the last search evaluated cell `id` (looked up its direction and checked the fingers).
+    pub fn was_evaluated(&self, id: CellId) -> bool {
+        self.evaluated.get(id)
+    }
+
+    /// Whether the last search found cell `id` usable (only meaningful if it was evaluated): it
+    /// has a direction and, if its finger check was made ([`Self::was_checked`]), the fingers
+    /// touch nothing.
+    pub fn was_usable(&self, id: CellId) -> bool {
+        self.usable.get(id)
+    }
+
+    /// Whether the last search made the finger check of cell `id` (checks wait until a cell comes
+    /// up in the open list).
+    pub fn was_checked(&self, id: CellId) -> bool {
+        self.checked.get(id)
+    }
+
+    /// Whether the last search expanded cell `id`.
+    pub fn was_expanded(&self, id: CellId) -> bool {
+        self.closed.get(id)
+    }
+
+    /// The direction the last search gave cell `id` (meaningful if it was usable).
+    pub fn direction_of(&self, id: CellId) -> Vec3 {
+        self.dir.get(id as usize).copied().unwrap_or(Vec3::ZERO)
+    }
+
+    /// [`Planner::plan`], treating the cells set in `blocked` (ids as in [`cell_id`]) as unusable —
+    /// for example cells whose waypoint turned out not to be realisable. The two ends are never
+    /// blocked.
+    pub fn plan_avoiding<S: CellSpace, const P: usize>(
+        &mut self,
+        space: &S,
+        request: &PlanRequest<'_>,
+        blocked: Option<&BitSet<W>>,
         path: &mut Vec<Waypoint, P>,
     ) -> Result<PlanReport, PlanError> {
         path.clear();
@@ -373,12 +577,11 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
 
         self.closed.clear();
         self.evaluated.clear();
+        self.checked.clear();
         self.usable.clear();
         self.open.clear();
-        for i in 0..cells as usize {
-            self.g[i] = f32::INFINITY;
-            self.parent[i] = NO_PARENT;
-        }
+        // `g` and `parent` of a cell are (re)set when it is first evaluated in this search: no
+        // clearing of the whole arrays per plan.
         let mut report = PlanReport {
             status: PlanStatus::NoPath { proven: false },
             cost: 0.0,
@@ -389,18 +592,119 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // The two ends are where the hand is and where the grasp is: usable by definition.
         for (c, d) in [(start, d_start), (goal, d_goal)] {
             self.evaluated.set(c);
+            self.checked.set(c);
             self.usable.set(c);
             self.dir[c as usize] = d;
+            self.g[c as usize] = f32::INFINITY;
+            self.parent[c as usize] = NO_PARENT;
         }
+        // With direction terms in the cost or the heuristic, a neighbour's direction is looked up
+        // when it is generated (its key needs it) and only its finger check waits until it comes
+        // up; without them its whole evaluation waits (see below).
+        let eager_direction = p.f_c1 > 0.0 || p.f_h1 > 0.0;
+        let ends = Ends::new(space, request).ok_or(PlanError::StartOutside)?;
         let x_goal = space.center(goal_c);
         let x_start = space.center(start_c);
         let h = |x: Vec3, d: Vec3| p.f_h0 * (x - x_goal).length() + p.f_h1 * (d - d_goal).length();
+        // Before a neighbour's direction is known, its key is bounded below using the expanded
+        // cell's direction: an edge turns the lower arm by a chord t ≤ T (the turn limit), which
+        // costs f_c1·t and lowers the heuristic's direction term by at most f_h1·t (triangle
+        // inequality), so the direction part of the key is at least the minimum over t ∈ [0, T].
+        let turn_chord = 2.0 * libm::sinf(0.5 * p.max_turn.clamp(0.0, core::f32::consts::PI));
+        let dir_lower = |a: f32| {
+            if p.f_c1 >= p.f_h1 {
+                p.f_h1 * a
+            } else {
+                let t = a.min(turn_chord);
+                p.f_c1 * t + p.f_h1 * (a - t)
+            }
+        };
         let cos_turn = libm::cosf(p.max_turn);
+        let edge = |x_a: Vec3, d_a: Vec3, x_b: Vec3, d_b: Vec3| {
+            p.f_c0 * (x_b - x_a).length() + p.f_c1 * (d_b - d_a).length()
+        };
         self.g[start as usize] = 0.0;
-        self.open.push(h(x_start, d_start), (start, 0.0));
-        while let Some((_, (cell, g_at_push))) = self.open.pop() {
-            if self.closed.get(cell) || g_at_push > self.g[cell as usize] {
+        let push =
+            |open: &mut OpenList<Entry, OPEN>, key: f32, e: Entry, r: &mut PlanReport| match open
+                .push(key, e)
+            {
+                Pushed::Stored => {}
+                Pushed::Evicted(..) | Pushed::Rejected => r.dropped += 1,
+            };
+        push(
+            &mut self.open,
+            h(x_start, d_start),
+            Entry {
+                cell: start,
+                parent: NO_PARENT,
+                g: 0.0,
+                exact: true,
+            },
+            &mut report,
+        );
+        // Lazy evaluation: a neighbour not evaluated yet is pushed with lower bounds of its cost
+        // and key (see `dir_lower`); when such an entry comes up, the cell is
+        // evaluated (direction lookup, finger check) and pushed again with its true cost and key.
+        // Keys stay lower bounds of the true ones, so the search order and the answer are those of
+        // A* on the fully evaluated graph, with far fewer cells evaluated (most neighbours never
+        // come up).
+        while let Some((_, e)) = self.open.pop() {
+            let cell = e.cell;
+            if self.closed.get(cell) {
+                continue;
+            }
+            let c = unid(cell);
+            if !e.exact {
+                let parent = e.parent as usize;
+                if !self.evaluated.get(cell) {
+                    self.evaluated.set(cell);
+                    self.checked.set(cell);
+                    self.g[cell as usize] = f32::INFINITY;
+                    self.parent[cell as usize] = NO_PARENT;
+                    report.evaluated += 1;
+                    if blocked.is_some_and(|b| b.get(cell)) {
+                        // Never usable: leave the bit clear.
+                    } else if let Some(d) = ends.usable(space, request, c) {
+                        self.usable.set(cell);
+                        self.dir[cell as usize] = d;
+                    }
+                }
+                if !self.usable.get(cell) {
+                    continue;
+                }
+                let (d_n, d_p) = (self.dir[cell as usize], self.dir[parent]);
+                if d_n.dot(d_p) < cos_turn {
+                    continue;
+                }
+                let x_n = space.center(c);
+                let g_new = self.g[parent] + edge(space.center(unid(e.parent)), d_p, x_n, d_n);
+                if g_new < self.g[cell as usize] {
+                    self.g[cell as usize] = g_new;
+                    self.parent[cell as usize] = e.parent;
+                    push(
+                        &mut self.open,
+                        g_new + h(x_n, d_n),
+                        Entry {
+                            cell,
+                            parent: e.parent,
+                            g: g_new,
+                            exact: true,
+                        },
+                        &mut report,
+                    );
+                }
+                continue;
+            }
+            if e.g > self.g[cell as usize] {
                 continue; // a stale duplicate
+            }
+            if !self.checked.get(cell) {
+                // The finger check, deferred until the cell comes up.
+                self.checked.set(cell);
+                if Ends::collides(space, request, c, self.dir[cell as usize]) {
+                    self.usable.unset(cell);
+                    continue;
+                }
             }
             if cell == goal {
                 report.cost = self.g[cell as usize];
@@ -415,8 +719,9 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             }
             self.closed.set(cell);
             report.expanded += 1;
-            let c = unid(cell);
             let (x_c, d_c) = (space.center(c), self.dir[cell as usize]);
+            let g_c = self.g[cell as usize];
+            let key_dir_lower = dir_lower((d_c - d_goal).length());
             for dz in -1i32..=1 {
                 for dy in -1i32..=1 {
                     for dx in -1i32..=1 {
@@ -439,13 +744,32 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                             continue;
                         }
                         let x_n = space.center(nc);
-                        if !self.evaluated.get(ni) {
+                        if !self.evaluated.get(ni) && eager_direction {
                             self.evaluated.set(ni);
+                            self.g[ni as usize] = f32::INFINITY;
+                            self.parent[ni as usize] = NO_PARENT;
                             report.evaluated += 1;
-                            if let Some(d) = usable_direction(space, request, nc) {
+                            if blocked.is_some_and(|b| b.get(ni)) {
+                                // Never usable.
+                            } else if let Some(d) = ends.direction(space, request, nc) {
                                 self.usable.set(ni);
                                 self.dir[ni as usize] = d;
                             }
+                        }
+                        if !self.evaluated.get(ni) {
+                            let g_low = g_c + p.f_c0 * (x_n - x_c).length();
+                            push(
+                                &mut self.open,
+                                g_low + p.f_h0 * (x_n - x_goal).length() + key_dir_lower,
+                                Entry {
+                                    cell: ni,
+                                    parent: cell,
+                                    g: g_low,
+                                    exact: false,
+                                },
+                                &mut report,
+                            );
+                            continue;
                         }
                         if !self.usable.get(ni) {
                             continue;
@@ -454,16 +778,21 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                         if d_n.dot(d_c) < cos_turn {
                             continue;
                         }
-                        let g_new = self.g[cell as usize]
-                            + p.f_c0 * (x_n - x_c).length()
-                            + p.f_c1 * (d_n - d_c).length();
+                        let g_new = g_c + edge(x_c, d_c, x_n, d_n);
                         if g_new < self.g[ni as usize] {
                             self.g[ni as usize] = g_new;
                             self.parent[ni as usize] = cell;
-                            match self.open.push(g_new + h(x_n, d_n), (ni, g_new)) {
-                                Pushed::Stored => {}
-                                Pushed::Evicted(..) | Pushed::Rejected => report.dropped += 1,
-                            }
+                            push(
+                                &mut self.open,
+                                g_new + h(x_n, d_n),
+                                Entry {
+                                    cell: ni,
+                                    parent: cell,
+                                    g: g_new,
+                                    exact: true,
+                                },
+                                &mut report,
+                            );
                         }
                     }
                 }
