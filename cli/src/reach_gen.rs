@@ -483,98 +483,139 @@ impl Grid {
 
 /// The samples of the innermost joint, ShoulderPitch.
 struct PitchSamples {
-    /// `(sin, cos, angle · cols / 2π)` per sample: the last is the angle in longitude buckets of
-    /// [`LatitudeBins`].
-    samples: Vec<[f64; 3]>,
+    /// Sine per sample.
+    sin: Vec<f64>,
+    /// Cosine per sample.
+    cos: Vec<f64>,
+    /// The angle per sample in longitude buckets of [`LatitudeBins`] (`angle · cols / 2π`).
+    buckets: Vec<f64>,
     /// `(sin, cos)` per sample (for the per-sample reference).
     sc: Vec<(f64, f64)>,
 }
 
-/// The slab of `x` among the increasing bounds `b` (`b[i] ≤ x < b[i + 1]`), walking from slab
-/// `i`; `None` outside all of them. The same slab as [`Grid::cell`].
-#[inline(always)]
-fn walk(b: &[f64], mut i: usize, x: f64) -> Option<usize> {
-    if !(x >= b[0] && x < b[b.len() - 1]) {
-        return None;
-    }
-    while x < b[i] {
-        i -= 1;
-    }
-    while x >= b[i + 1] {
-        i += 1;
-    }
-    Some(i)
+/// Scratch arrays of one sweep, reused from sweep to sweep.
+#[derive(Default)]
+struct Scratch {
+    /// Per sample: the x slab, the z slab and the longitude bucket, each as `index + 2⁵²·1.5`
+    /// (an f64 whose low mantissa bits are the index).
+    x: Vec<f64>,
+    z: Vec<f64>,
+    bucket: Vec<f64>,
+    /// Distinct consecutive keys (cell << 9 | direction).
+    keys: Vec<u32>,
 }
+
+/// Adding this to an f64 `x` with `|x| < 2⁵¹` leaves `x` rounded to an integer in the low
+/// mantissa bits (two's complement in the low 32 bits).
+const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 · 2⁵²
+
+/// How close (in cells) a palm coordinate may come to a slab bound before the fast sweep leaves
+/// the sample to the exact comparison: rounding moves it by ~1e-14 cells.
+const SLAB_SLACK: f64 = 1e-9;
 
 /// The innermost loop: ShoulderPitch turns the palm `w` and the lower arm `u` (both as they are
 /// before ShoulderPitch) about y, through the samples of `sp`; every sample's (cell, direction) is
 /// marked. The cell's y slab `j` is fixed, and so is the lower arm's latitude, so the direction
 /// comes from one row of `lat` indexed by the sample's longitude: the start longitude of `u` plus
-/// the pitch angle, one addition. The cell is only recomputed when the palm leaves the current
-/// cell's x/z slabs, and a bit is only written when the cell or the direction changed. The result
-/// equals [`sweep_pitch_per_sample`] exactly (the palm, the cell and, in buckets that need it,
-/// the direction's dot products are computed with the same f64 operations).
+/// the pitch angle, one addition.
+///
+/// Two passes over the samples. The first is straight-line f64 arithmetic (the compiler
+/// vectorises it): the palm, its x and z slabs as rounded multiples of the cell size, how close
+/// the palm comes to a slab bound, and the longitude bucket. The second reads the buckets,
+/// compares dot products in the rare ambiguous ones, and appends each sample's (cell, direction)
+/// key, advancing only when the key changed — no branch on the data but the one to ambiguous
+/// buckets. The bits are then set from the few distinct keys.
+///
+/// The slab from rounding equals the exact comparison with the bounds unless the palm is within
+/// [`SLAB_SLACK`] of a bound or outside the cube; then the sweep returns `false` having marked
+/// nothing, and the caller runs [`sweep_pitch_per_sample`] (a handful of the ~16 million sweeps).
+/// So the result equals [`sweep_pitch_per_sample`] exactly: the palm and, in ambiguous buckets,
+/// the direction's dot products are computed with the same f64 operations.
 #[inline(never)]
 fn sweep_pitch(
     bits: &mut [u64],
+    scratch: &mut Scratch,
     sp: &PitchSamples,
     w: [f64; 3],
     u: [f64; 3],
     j: usize,
     grid: &Grid,
     lat: &LatitudeBins,
-) {
-    let [nx, ny, _] = grid.n;
-    let (bx, bz) = (&grid.bounds[0], &grid.bounds[2]);
+) -> bool {
+    let n = sp.sin.len();
+    let [nx, ny, nz] = grid.n;
+    let (ox, oz, inv) = (grid.origin[0], grid.origin[2], grid.inv_cell);
+    // Slab index i is fine when |i − (n − 1)/2| ≤ (n − 1)/2.
+    let (cx, cz) = (0.5 * (nx - 1) as f64, 0.5 * (nz - 1) as f64);
     let row = lat.row(lat.row_of(u[1]));
     let mask = lat.cols - 1;
     // Longitude about y (x = ρ·sin λ, z = ρ·cos λ) grows with the pitch angle; shifted by 2 turns
-    // so that start plus angle is positive, and by half a bucket for [`bucket`].
+    // so that start plus angle is positive, and by half a bucket so that rounding is ⌊·⌋.
     let base = (libm::atan2(u[0], u[2]) + 2.0 * TAU) * lat.col_scale() - 0.5;
-    // Current cell's slab bounds (empty: recompute at the first sample).
-    let (mut xlo, mut xhi, mut zlo, mut zhi) = (1.0, 0.0, 1.0, 0.0);
-    let mut cell = 0usize;
-    // Not a direction: the first sample always sets its bin.
-    let mut bin = u32::MAX;
-    // The current slabs along x and z (valid when `xlo ≤ xhi`).
-    let (mut ci, mut ck) = (0usize, 0usize);
-    for &[s, c, t] in &sp.samples {
+
+    // Pass 1: arithmetic only.
+    scratch.x.resize(n, 0.0);
+    scratch.z.resize(n, 0.0);
+    scratch.bucket.resize(n, 0.0);
+    let (xs, zs, qs) = (
+        &mut scratch.x[..n],
+        &mut scratch.z[..n],
+        &mut scratch.bucket[..n],
+    );
+    let (sin, cos, buckets) = (&sp.sin[..n], &sp.cos[..n], &sp.buckets[..n]);
+    // Whether some sample is near a slab bound (its fraction further than ½ − slack from ½) or
+    // outside the cube (its slab further than the half-width from the middle); NaN counts too.
+    let mut doubt = false;
+    for k in 0..n {
+        let (s, c) = (sin[k], cos[k]);
         let px = c * w[0] + s * w[2];
         let pz = c * w[2] - s * w[0];
-        let mut changed = false;
-        if !(px >= xlo && px < xhi && pz >= zlo && pz < zhi) {
-            // A sample moves the palm far less than a cell: walk from the current slabs.
-            let next = if xlo <= xhi {
-                walk(bx, ci, px).zip(walk(bz, ck, pz))
-            } else {
-                grid.cell(0, px).zip(grid.cell(2, pz))
-            };
-            let Some((i, k)) = next else {
-                (xlo, xhi) = (1.0, 0.0);
-                continue;
-            };
-            (ci, ck) = (i, k);
-            (xlo, xhi, zlo, zhi) = (bx[ci], bx[ci + 1], bz[ck], bz[ck + 1]);
-            cell = ci + nx * (j + ny * ck);
-            changed = true;
-        }
-        let e = row[bucket(base + t) & mask];
-        if e != bin {
-            let b = if e & AMBIGUOUS == 0 {
-                e
-            } else {
-                let d = [c * u[0] + s * u[2], u[1], c * u[2] - s * u[0]];
-                lat.resolve(e, d)
-            };
-            if b != bin {
-                bin = b;
-                changed = true;
-            }
-        }
-        if changed {
-            bits[cell * 8 + (bin >> 6) as usize] |= 1u64 << (bin & 63);
-        }
+        let gx = (px - ox) * inv;
+        let gz = (pz - oz) * inv;
+        let yx = (gx - 0.5) + ROUND_MAGIC;
+        let yz = (gz - 0.5) + ROUND_MAGIC;
+        let (rx, rz) = (yx - ROUND_MAGIC, yz - ROUND_MAGIC);
+        let certain = (((gx - rx) - 0.5).abs() < 0.5 - SLAB_SLACK)
+            & (((gz - rz) - 0.5).abs() < 0.5 - SLAB_SLACK)
+            & ((rx - cx).abs() <= cx)
+            & ((rz - cz).abs() <= cz);
+        doubt |= !certain;
+        xs[k] = yx;
+        zs[k] = yz;
+        qs[k] = (base + buckets[k]) + ROUND_MAGIC;
     }
+    if doubt {
+        return false;
+    }
+
+    // Pass 2: directions and keys.
+    scratch.keys.resize(n, 0);
+    let keys = &mut scratch.keys[..n];
+    let row_key = (nx * j) as u32;
+    let plane = (nx * ny) as u32;
+    let mut m = 0usize;
+    let mut prev = u32::MAX;
+    for k in 0..n {
+        let ci = xs[k].to_bits() as u32;
+        let ck = zs[k].to_bits() as u32;
+        let e = row[qs[k].to_bits() as usize & mask];
+        let bin = if e & AMBIGUOUS == 0 {
+            e
+        } else {
+            let (s, c) = (sin[k], cos[k]);
+            let d = [c * u[0] + s * u[2], u[1], c * u[2] - s * u[0]];
+            lat.resolve(e, d)
+        };
+        let key = ((ci + row_key + plane * ck) << 9) | bin;
+        keys[m] = key;
+        m += usize::from(key != prev);
+        prev = key;
+    }
+    for &key in &keys[..m] {
+        let (cell, bin) = ((key >> 9) as usize, key & 511);
+        bits[cell * 8 + (bin >> 6) as usize] |= 1u64 << (bin & 63);
+    }
+    true
 }
 
 /// The per-sample sweep (the previous generator, kept as the reference of [`sweep_pitch`]): the
@@ -681,11 +722,9 @@ fn generate_in_pool(cfg: &GenConfig, geometry: MapGeometry, sweep: Sweep) -> Cmd
         .map(|&a| (libm::sin(a), libm::cos(a)))
         .collect();
     let sp = PitchSamples {
-        samples: sp_angles
-            .iter()
-            .zip(&sc)
-            .map(|(&a, &(s, c))| [s, c, a * col_scale])
-            .collect(),
+        sin: sc.iter().map(|p| p.0).collect(),
+        cos: sc.iter().map(|p| p.1).collect(),
+        buckets: sp_angles.iter().map(|&a| a * col_scale).collect(),
         sc,
     };
     // The right arm is the mirror image of the left one: y → −y.
@@ -715,8 +754,8 @@ fn generate_in_pool(cfg: &GenConfig, geometry: MapGeometry, sweep: Sweep) -> Cmd
     let bits = (0..pairs)
         .into_par_iter()
         .fold(
-            || vec![0u64; words],
-            |mut bits, pair| {
+            || (vec![0u64; words], Scratch::default()),
+            |(mut bits, mut scratch), pair| {
                 let (s_sr, c_sr) = sr[pair / ey.len()];
                 let (s_ey, c_ey) = ey[pair % ey.len()];
                 for &(s_er, c_er) in &er {
@@ -738,15 +777,21 @@ fn generate_in_pool(cfg: &GenConfig, geometry: MapGeometry, sweep: Sweep) -> Cmd
                         continue;
                     };
                     let u = [u[0], uy, u[2]];
-                    match &lat {
-                        Some(lat) => sweep_pitch(&mut bits, &sp, w, u, j, &grid, lat),
-                        None => sweep_pitch_per_sample(&mut bits, &sp, w, u, j, &grid, &bins),
+                    let done = match &lat {
+                        Some(lat) => {
+                            sweep_pitch(&mut bits, &mut scratch, &sp, w, u, j, &grid, lat)
+                        }
+                        None => false,
+                    };
+                    if !done {
+                        sweep_pitch_per_sample(&mut bits, &sp, w, u, j, &grid, &bins);
                     }
                 }
                 pb.inc(1);
-                bits
+                (bits, scratch)
             },
         )
+        .map(|(bits, _)| bits)
         .reduce(
             || vec![0u64; words],
             |mut x, y| {
