@@ -309,32 +309,54 @@ impl LatitudeBins {
         assert!(rows > 0 && cols.is_power_of_two(), "table shape");
         let dphi = PI / rows as f64;
         let dlam = TAU / cols as f64;
+        // Each bucket widened by the slack, and the deviation of n·x from its bilinear
+        // interpolation between the corners of that (second derivatives of n·x are ≤ 1).
+        let (h_phi, h_lam) = (dphi + 2.0 * ANGLE_SLACK, dlam + 2.0 * ANGLE_SLACK);
+        let bow = (h_phi * h_phi + h_lam * h_lam) / 8.0 + 1e-9;
+        // (cos, sin) of the low, middle and high latitude of each row and of the low, middle and
+        // high longitude of each column.
+        let sc = |a: f64| (libm::cos(a), libm::sin(a));
+        let lat: Vec<[(f64, f64); 3]> = (0..rows)
+            .map(|r| {
+                let phi0 = -0.5 * PI + dphi * r as f64;
+                [
+                    sc(phi0 - ANGLE_SLACK),
+                    sc(phi0 + 0.5 * dphi),
+                    sc(phi0 + dphi + ANGLE_SLACK),
+                ]
+            })
+            .collect();
+        let lon: Vec<[(f64, f64); 3]> = (0..cols)
+            .map(|q| {
+                let lam = dlam * (q as f64 + 0.5);
+                [sc(lam - 0.5 * h_lam), sc(lam), sc(lam + 0.5 * h_lam)]
+            })
+            .collect();
+        // The unit vector at latitude (cos φ, sin φ) and longitude (cos λ, sin λ).
+        let point = |(cp, sp): (f64, f64), (cl, sl): (f64, f64)| [cp * sl, sp, cp * cl];
         let buckets: Vec<(u32, Vec<u16>)> = (0..rows * cols)
             .into_par_iter()
             .map(|e| {
                 let (r, q) = (e / cols, e % cols);
-                let phi0 = -0.5 * PI + dphi * r as f64;
-                let phi1 = phi0 + dphi;
-                let phim = phi0 + 0.5 * dphi;
-                let lam = dlam * (q as f64 + 0.5);
-                // Radius (chord) of a ball around the centre that holds the bucket widened by the
-                // slack: half its longitude span on the widest parallel plus half its meridian arc.
-                let (lo, hi) = (phi0 - ANGLE_SLACK, phi1 + ANGLE_SLACK);
-                let rho_max = if lo <= 0.0 && hi >= 0.0 {
-                    1.0
-                } else {
-                    libm::cos(lo).max(libm::cos(hi))
-                };
-                let radius = rho_max * (0.5 * dlam + ANGLE_SLACK) + 0.5 * dphi + ANGLE_SLACK;
-                let c = [
-                    libm::cos(phim) * libm::sin(lam),
-                    libm::sin(phim),
-                    libm::cos(phim) * libm::cos(lam),
-                ];
+                let (la, lo) = (&lat[r], &lon[q]);
+                let c = point(la[1], lo[1]);
                 let b = bins.lookup(c);
-                if bins.margin(b, c) > radius + 1e-9 {
+                // The widened bucket is inside b's Voronoi cell when every bisector plane leaves
+                // all four corners on b's side by more than the bow.
+                let certain = [(0, 0), (0, 2), (2, 0), (2, 2)]
+                    .iter()
+                    .all(|&(i, k)| bins.margin(b, point(la[i], lo[k])) > bow);
+                if certain {
                     return (b as u32, Vec::new());
                 }
+                // Radius (chord) of a ball around the centre that holds the widened bucket: half
+                // its longitude span on the widest parallel plus half its meridian arc.
+                let rho_max = if la[0].1 <= 0.0 && la[2].1 >= 0.0 {
+                    1.0
+                } else {
+                    la[0].0.max(la[2].0)
+                };
+                let radius = rho_max * 0.5 * h_lam + 0.5 * h_phi;
                 // Every direction that can be nearest to a point within `theta` of the centre.
                 let theta = 2.0 * libm::asin((0.5 * radius).min(1.0));
                 let best = libm::acos(dot(DIRECTIONS_F64[b], c).min(1.0));
@@ -390,7 +412,7 @@ impl LatitudeBins {
 
     /// The nearest direction to `d` for an ambiguous entry: the largest dot product among the
     /// candidates (increasing index, so ties go to the lower), exactly as [`DirectionBins::lookup`].
-    #[inline]
+    #[inline(always)]
     fn resolve(&self, e: u32, d: [f64; 3]) -> u32 {
         let cands = &self.candidates[(e & !AMBIGUOUS) as usize];
         let mut best = cands[0];
@@ -496,10 +518,9 @@ struct PitchSamples {
 /// Scratch arrays of one sweep, reused from sweep to sweep.
 #[derive(Default)]
 struct Scratch {
-    /// Per sample: the x slab, the z slab and the longitude bucket, each as `index + 2⁵²·1.5`
-    /// (an f64 whose low mantissa bits are the index).
-    x: Vec<f64>,
-    z: Vec<f64>,
+    /// Per sample: the cell `<< 9` and the longitude bucket, each as `value + 1.5·2⁵²` (an f64
+    /// whose low mantissa bits are the value).
+    cell: Vec<f64>,
     bucket: Vec<f64>,
     /// Distinct consecutive keys (cell << 9 | direction).
     keys: Vec<u32>,
@@ -554,15 +575,13 @@ fn sweep_pitch(
     let base = (libm::atan2(u[0], u[2]) + 2.0 * TAU) * lat.col_scale() - 0.5;
 
     // Pass 1: arithmetic only.
-    scratch.x.resize(n, 0.0);
-    scratch.z.resize(n, 0.0);
+    scratch.cell.resize(n, 0.0);
     scratch.bucket.resize(n, 0.0);
-    let (xs, zs, qs) = (
-        &mut scratch.x[..n],
-        &mut scratch.z[..n],
-        &mut scratch.bucket[..n],
-    );
+    let (cells, qs) = (&mut scratch.cell[..n], &mut scratch.bucket[..n]);
     let (sin, cos, buckets) = (&sp.sin[..n], &sp.cos[..n], &sp.buckets[..n]);
+    // The cell is i + nx·(j + ny·k); times 512 for the direction's bits.
+    let row_key = (nx * j) as f64 * 512.0;
+    let (x_key, z_key) = (512.0, (nx * ny) as f64 * 512.0);
     // Whether some sample is near a slab bound (its fraction further than ½ − slack from ½) or
     // outside the cube (its slab further than the half-width from the middle); NaN counts too.
     let mut doubt = false;
@@ -572,16 +591,16 @@ fn sweep_pitch(
         let pz = c * w[2] - s * w[0];
         let gx = (px - ox) * inv;
         let gz = (pz - oz) * inv;
-        let yx = (gx - 0.5) + ROUND_MAGIC;
-        let yz = (gz - 0.5) + ROUND_MAGIC;
-        let (rx, rz) = (yx - ROUND_MAGIC, yz - ROUND_MAGIC);
+        // The slabs ⌊g⌋ (exact integers in f64).
+        let rx = ((gx - 0.5) + ROUND_MAGIC) - ROUND_MAGIC;
+        let rz = ((gz - 0.5) + ROUND_MAGIC) - ROUND_MAGIC;
         let certain = (((gx - rx) - 0.5).abs() < 0.5 - SLAB_SLACK)
             & (((gz - rz) - 0.5).abs() < 0.5 - SLAB_SLACK)
             & ((rx - cx).abs() <= cx)
             & ((rz - cz).abs() <= cz);
         doubt |= !certain;
-        xs[k] = yx;
-        zs[k] = yz;
+        // Exact: integers below 2³².
+        cells[k] = ((rx * x_key + rz * z_key) + row_key) + ROUND_MAGIC;
         qs[k] = (base + buckets[k]) + ROUND_MAGIC;
     }
     if doubt {
@@ -591,13 +610,9 @@ fn sweep_pitch(
     // Pass 2: directions and keys.
     scratch.keys.resize(n, 0);
     let keys = &mut scratch.keys[..n];
-    let row_key = (nx * j) as u32;
-    let plane = (nx * ny) as u32;
     let mut m = 0usize;
     let mut prev = u32::MAX;
     for k in 0..n {
-        let ci = xs[k].to_bits() as u32;
-        let ck = zs[k].to_bits() as u32;
         let e = row[qs[k].to_bits() as usize & mask];
         let bin = if e & AMBIGUOUS == 0 {
             e
@@ -606,7 +621,7 @@ fn sweep_pitch(
             let d = [c * u[0] + s * u[2], u[1], c * u[2] - s * u[0]];
             lat.resolve(e, d)
         };
-        let key = ((ci + row_key + plane * ck) << 9) | bin;
+        let key = cells[k].to_bits() as u32 | bin;
         keys[m] = key;
         m += usize::from(key != prev);
         prev = key;
