@@ -425,4 +425,75 @@ mod tests {
             assert_eq!(bins.lookup(d), brute);
         }
     }
+
+    /// The nearest direction by a scan of all 512, ties to the lower index.
+    fn brute(d: [f64; 3]) -> usize {
+        (0..DIRECTION_COUNT)
+            .max_by(|&i, &j| {
+                dot(DIRECTIONS_F64[i], d)
+                    .total_cmp(&dot(DIRECTIONS_F64[j], d))
+                    .then(j.cmp(&i))
+            })
+            .unwrap()
+    }
+
+    #[test]
+    fn latitude_bins_agree_with_brute_force() {
+        let (_, lat) = crate::reach_gen::direction_tables();
+        assert!(lat.ambiguous_fraction() < 0.06, "{}", lat.ambiguous_fraction());
+        let mut state = 777u64;
+        let mut rnd = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut probes: Vec<[f64; 3]> = Vec::new();
+        // Random directions.
+        for _ in 0..20_000 {
+            let d = [rnd(), rnd(), rnd()];
+            if dot(d, d) > 1e-6 {
+                probes.push(normalized(d));
+            }
+        }
+        // Points on Voronoi edges (exact ties in real numbers): midpoints of neighbours.
+        for i in 0..DIRECTION_COUNT {
+            for j in i + 1..DIRECTION_COUNT {
+                let (a, b) = (DIRECTIONS_F64[i], DIRECTIONS_F64[j]);
+                if dot(a, b) > 0.97 {
+                    probes.push(normalized([a[0] + b[0], a[1] + b[1], a[2] + b[2]]));
+                }
+            }
+        }
+        // Bucket corners and the poles of the table (y = ±1), and a y a hair past 1.
+        for r in (0..=LATITUDE_ROWS).step_by(37) {
+            let phi = -0.5 * PI + PI * r as f64 / LATITUDE_ROWS as f64;
+            for q in (0..LONGITUDE_BUCKETS).step_by(53) {
+                let lam = TAU * q as f64 / LONGITUDE_BUCKETS as f64;
+                probes.push([
+                    libm::cos(phi) * libm::sin(lam),
+                    libm::sin(phi),
+                    libm::cos(phi) * libm::cos(lam),
+                ]);
+            }
+        }
+        probes.extend([[0.0, 1.0, 0.0], [0.0, -1.0, 0.0], [1e-17, 1.0 + 2e-16, 0.0]]);
+        for d in probes {
+            assert_eq!(lat.lookup(d), brute(d), "{d:?}");
+        }
+    }
+
+    #[test]
+    fn rows_cover_the_sphere() {
+        let (_, lat) = crate::reach_gen::direction_tables();
+        assert_eq!(lat.row_of(-1.0), 0);
+        assert_eq!(lat.row_of(-2.0), 0);
+        assert_eq!(lat.row_of(1.0), LATITUDE_ROWS - 1);
+        assert_eq!(lat.row_of(f64::INFINITY), LATITUDE_ROWS - 1);
+        assert_eq!(lat.row_of(0.0), LATITUDE_ROWS / 2);
+        // Rows are even in latitude angle.
+        let r = lat.row_of(libm::sin(0.25 * PI + 1e-6));
+        assert_eq!(r, 3 * LATITUDE_ROWS / 4);
+        assert!(lat.mean_candidates() >= 2.0 && lat.mean_candidates() <= 4.0);
+    }
 }

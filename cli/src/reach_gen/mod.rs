@@ -270,4 +270,28 @@ mod tests {
         assert!((s[4].0 - libm::sin(1.0)).abs() < 1e-15);
         assert_eq!(joint_samples(0.0, 1.0, 0.3).len(), 5);
     }
+
+    #[test]
+    fn fast_generation_gives_the_reference_bytes() {
+        for (arm, step_deg, cell_mm) in [
+            (Arm::Left, 2.0f64, 20.0f32),
+            (Arm::Right, 3.0, 40.0),
+            (Arm::Left, 4.0, 7.0),
+        ] {
+            let cfg = GenConfig {
+                arm,
+                step: step_deg.to_radians(),
+                cell_size: cell_mm / 1000.0,
+                progress: false,
+                threads: Some(2),
+            };
+            let fast = generate(&cfg).unwrap();
+            let reference = generate_per_sample(&cfg).unwrap();
+            assert!(fast.cells.iter().any(|c| !c.is_empty()));
+            assert!(
+                fast.to_blob() == reference.to_blob(),
+                "{arm:?} {step_deg}° {cell_mm} mm: the fast generator differs"
+            );
+        }
+    }
 }

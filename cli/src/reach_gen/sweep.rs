@@ -244,3 +244,111 @@ pub(super) fn sweep_pitch_per_sample(
     }
 }
 
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::reach_gen::{before_pitch, direction_tables, joint_angles};
+    use grab_core::joints::Arm;
+    use grab_core::kinematics::arm::arm_limits;
+
+    struct Setup {
+        grid: Grid,
+        sp: PitchSamples,
+        words: usize,
+    }
+
+    fn setup(angles: &[f64]) -> Setup {
+        let g = MapGeometry::around_shoulder(Arm::Left, 0.02, 0.01).unwrap();
+        let (_, lat) = direction_tables();
+        Setup {
+            grid: Grid::new(&g),
+            sp: PitchSamples::new(angles, lat.col_scale()),
+            words: g.cell_count() * 8,
+        }
+    }
+
+    /// Whether the fast sweep took `(w, u)`, and what it and the reference marked.
+    fn both(s: &Setup, w: [f64; 3], u: [f64; 3], j: usize) -> (bool, Vec<u64>, Vec<u64>) {
+        let (bins, lat) = direction_tables();
+        let mut fast = vec![0u64; s.words];
+        let mut reference = vec![0u64; s.words];
+        let mut scratch = Scratch::default();
+        let took = sweep_pitch(&mut fast, &mut scratch, &s.sp, w, u, j, &s.grid, lat);
+        sweep_pitch_per_sample(&mut reference, &s.sp, w, u, j, &s.grid, bins);
+        (took, fast, reference)
+    }
+
+    #[test]
+    fn fast_sweep_marks_what_the_reference_marks() {
+        let l = arm_limits(Arm::Left).map(|(lo, hi)| (lo as f64, hi as f64));
+        let mut state = 99u64;
+        let mut unit = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for step_deg in [0.5f64, 3.0] {
+            let s = setup(&joint_angles(l[0].0, l[0].1, step_deg.to_radians()));
+            let (mut took, mut total) = (0, 0);
+            for trial in 0..1500 {
+                let mut sc = |k: usize| {
+                    let a = l[k].0 + (l[k].1 - l[k].0) * unit();
+                    (libm::sin(a), libm::cos(a))
+                };
+                let (w, u) = before_pitch(sc(1), sc(2), sc(3));
+                // Both arms: the right one mirrors y.
+                let ys = if trial % 2 == 0 { 1.0 } else { -1.0 };
+                let Some(j) = s.grid.cell(1, ys * w[1]) else {
+                    continue;
+                };
+                let (fast_took, fast, reference) = both(&s, w, [u[0], ys * u[1], u[2]], j);
+                total += 1;
+                if fast_took {
+                    took += 1;
+                    assert!(fast == reference, "step {step_deg}°: {w:?} {u:?}");
+                } else {
+                    assert!(fast.iter().all(|&x| x == 0), "a declined sweep marked bits");
+                }
+            }
+            // Declined only when a palm comes within 1e-9 cells of a bound: practically never.
+            assert!(total > 1000 && took >= total - 2, "{took} of {total}");
+        }
+    }
+
+    #[test]
+    fn a_palm_on_a_slab_bound_is_left_to_the_reference() {
+        // At angle 0 the palm is `w` itself.
+        let s = setup(&[-0.2, -0.1, 0.0, 0.1, 0.2]);
+        let bound = s.grid.bounds[0][10];
+        let u = normalized_f64([0.3, 0.2, 0.9]);
+        for x in [bound, bound.next_up(), bound.next_down()] {
+            let (took, fast, reference) = both(&s, [x, 0.0, 0.0511], u, 12);
+            assert!(!took && fast.iter().all(|&b| b == 0), "{x}");
+            assert!(reference.iter().any(|&b| b != 0));
+        }
+        // Just clear of the bound (by far more than the slack, far less than a sample's move).
+        let (took, fast, reference) = both(&s, [bound + 1e-7, 0.0, 0.0511], u, 12);
+        assert!(took && fast == reference);
+    }
+
+    #[test]
+    fn a_palm_outside_the_cube_is_left_to_the_reference() {
+        let s = setup(&[-0.1, 0.0, 0.1]);
+        let (took, fast, reference) = both(&s, [0.5, 0.0, 0.01], [1.0, 0.0, 0.0], 3);
+        assert!(!took && fast.iter().all(|&b| b == 0));
+        // Outside at every sample: the reference marks nothing either.
+        assert!(reference.iter().all(|&b| b == 0));
+        // Partly outside (x = 0.3·sin a: 0.235 inside, 0.252 and 0.267 outside): the reference
+        // marks the sample inside.
+        let s = setup(&[0.9, 1.0, 1.1]);
+        let (took, _, reference) = both(&s, [0.0, 0.0, 0.3], [0.0, 0.0, 1.0], 3);
+        assert!(!took && reference.iter().any(|&b| b != 0));
+    }
+
+    fn normalized_f64(p: [f64; 3]) -> [f64; 3] {
+        let n = dot(p, p).sqrt();
+        [p[0] / n, p[1] / n, p[2] / n]
+    }
+}
