@@ -46,6 +46,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    default_sigpipe();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(args) => cmd::demo::run(&args),
@@ -65,5 +66,18 @@ fn main() -> ExitCode {
             eprintln!("grab: error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// Let a closed stdout (`grab reach query … | head`) end the process quietly, as it does any Unix
+/// tool, instead of `println!` panicking on EPIPE: Rust starts programs with SIGPIPE ignored.
+/// Sockets are not affected (std writes them with `MSG_NOSIGNAL`, so the LoLA bus still sees
+/// `BrokenPipe` and reconnects).
+fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: runs first in `main`, before any other thread exists; SIG_DFL is a valid disposition
+    // for SIGPIPE and installs no handler code.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
