@@ -2,13 +2,17 @@
 //! never with a panic about a broken pipe.
 #![cfg(unix)]
 
+use std::os::fd::OwnedFd;
+use std::os::unix::net::UnixStream;
 use std::os::unix::process::ExitStatusExt;
 use std::process::{Command, Stdio};
 
-/// Run `grab args` with a stdout whose reading end is already closed.
+/// Run `grab args` with a stdout whose other end is already closed (a socket pair: `println!`
+/// writes it with plain `write`, which raises SIGPIPE / fails with EPIPE as on a pipe).
 fn run_into_closed_pipe(args: &[&str]) -> (std::process::ExitStatus, String) {
-    let (reader, writer) = std::io::pipe().expect("pipe");
+    let (reader, writer) = UnixStream::pair().expect("socket pair");
     drop(reader);
+    let writer = Stdio::from(OwnedFd::from(writer));
     let out = Command::new(env!("CARGO_BIN_EXE_grab"))
         .args(args)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
@@ -17,7 +21,10 @@ fn run_into_closed_pipe(args: &[&str]) -> (std::process::ExitStatus, String) {
         .stderr(Stdio::piped())
         .output()
         .expect("grab runs");
-    (out.status, String::from_utf8_lossy(&out.stderr).into_owned())
+    (
+        out.status,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 #[test]

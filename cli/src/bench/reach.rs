@@ -1,5 +1,6 @@
 //! Kinematics and the reachability map: generation time (coarse step) against the naive generator
-//! (core forward kinematics and nearest-direction search per configuration), map bytes, queries
+//! (core forward kinematics and nearest-direction search per configuration; also the generator's
+//! own per-sample reference sweep, and the one-off build of its direction tables), map bytes, queries
 //! against inverse kinematics (what the map saves) and a plain read of one cell, and the direction
 //! lookup against a scan of all 512.
 
@@ -16,7 +17,10 @@ use grab_core::reach::spiral::{nearest, nearest_brute_force};
 use grab_core::reach::{DirectionSet, MapGeometry, ReachMap, ShoulderPosition};
 
 use super::{time, Bench, Timing};
-use crate::reach_gen::{generate, joint_samples, GenConfig};
+use crate::reach_gen::{
+    direction_tables, generate, generate_per_sample, joint_samples, DirectionBins, GenConfig,
+    LatitudeBins, BIN_TABLE_SIZE, LATITUDE_ROWS, LONGITUDE_BUCKETS,
+};
 
 /// The coarse step of the timed generation, degrees.
 const BENCH_STEP_DEG: f64 = 4.0;
@@ -81,6 +85,13 @@ pub fn register(b: &mut Bench) {
             progress: false,
             threads: None,
         };
+        // The direction tables are built once per process (here, untimed, before the runs); their
+        // build time is reported on its own.
+        direction_tables();
+        let tables = time_runs(1, || {
+            let bins = DirectionBins::new(BIN_TABLE_SIZE);
+            black_box(LatitudeBins::new(LATITUDE_ROWS, LONGITUDE_BUCKETS, &bins));
+        });
         let mut configs = 0;
         let mut bytes = 0;
         let t = time_runs(7, || {
@@ -91,8 +102,16 @@ pub fn register(b: &mut Bench) {
         let peer = time_runs(3, || {
             black_box(naive_generate(step));
         });
+        let per_sample = time_runs(3, || {
+            black_box(generate_per_sample(&cfg).expect("generation"));
+        });
         b.push_us("reach_generate_4deg", t)
             .peer("naive_core_fk_per_config_1thread", peer.median_ns * 1e-3)
+            .extra("per_sample_sweep_us", per_sample.median_ns * 1e-3)
+            .extra(
+                "direction_tables_once_per_process_ms",
+                tables.median_ns * 1e-6,
+            )
             .extra("configurations", configs)
             .extra("ns_per_config_all_threads", t.median_ns / configs as f64)
             .extra("threads", rayon::current_num_threads())

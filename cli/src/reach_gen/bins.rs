@@ -367,7 +367,8 @@ impl LatitudeBins {
 
     /// Mean number of candidates of the ambiguous buckets.
     pub fn mean_candidates(&self) -> f64 {
-        let distinct = |c: &[u16; MAX_CANDIDATES]| 1 + c.windows(2).filter(|w| w[0] != w[1]).count();
+        let distinct =
+            |c: &[u16; MAX_CANDIDATES]| 1 + c.windows(2).filter(|w| w[0] != w[1]).count();
         self.candidates.iter().map(distinct).sum::<usize>() as f64
             / self.candidates.len().max(1) as f64
     }
@@ -376,7 +377,6 @@ impl LatitudeBins {
 /// Adding this to an f64 `x` with `|x| < 2⁵¹` leaves `x` rounded to an integer in the low
 /// mantissa bits (two's complement in the low 32 bits).
 pub(super) const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 · 2⁵²
-
 
 #[cfg(test)]
 mod tests {
@@ -440,7 +440,11 @@ mod tests {
     #[test]
     fn latitude_bins_agree_with_brute_force() {
         let (_, lat) = crate::reach_gen::direction_tables();
-        assert!(lat.ambiguous_fraction() < 0.06, "{}", lat.ambiguous_fraction());
+        assert!(
+            lat.ambiguous_fraction() < 0.06,
+            "{}",
+            lat.ambiguous_fraction()
+        );
         let mut state = 777u64;
         let mut rnd = || {
             state = state

@@ -29,9 +29,7 @@ use grab_core::reach::{DirectionSet, MapGeometry};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 
-pub use bins::{
-    DirectionBins, LatitudeBins, BIN_TABLE_SIZE, LATITUDE_ROWS, LONGITUDE_BUCKETS,
-};
+pub use bins::{DirectionBins, LatitudeBins, BIN_TABLE_SIZE, LATITUDE_ROWS, LONGITUDE_BUCKETS};
 use sweep::{sweep_pitch, sweep_pitch_per_sample, Grid, PitchSamples, Scratch};
 
 use crate::cli_err;
@@ -221,9 +219,7 @@ fn generate_in_pool(cfg: &GenConfig, geometry: MapGeometry, sweep: Sweep) -> Cmd
                     };
                     let u = [u[0], uy, u[2]];
                     let done = match lat {
-                        Some(lat) => {
-                            sweep_pitch(&mut bits, &mut scratch, &sp, w, u, j, &grid, lat)
-                        }
+                        Some(lat) => sweep_pitch(&mut bits, &mut scratch, &sp, w, u, j, &grid, lat),
                         None => false,
                     };
                     if !done {

@@ -244,7 +244,6 @@ pub(super) fn sweep_pitch_per_sample(
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -323,7 +322,12 @@ mod tests {
         let s = setup(&[-0.2, -0.1, 0.0, 0.1, 0.2]);
         let bound = s.grid.bounds[0][10];
         let u = normalized_f64([0.3, 0.2, 0.9]);
-        for x in [bound, bound.next_up(), bound.next_down()] {
+        // The bound and its two neighbouring f64 values.
+        for x in [
+            bound,
+            f64::from_bits(bound.to_bits() + 1),
+            f64::from_bits(bound.to_bits() - 1),
+        ] {
             let (took, fast, reference) = both(&s, [x, 0.0, 0.0511], u, 12);
             assert!(!took && fast.iter().all(|&b| b == 0), "{x}");
             assert!(reference.iter().any(|&b| b != 0));
