@@ -47,11 +47,18 @@ fn compare(case: &Case, extra: &[Cylinder], planner: &mut Planner<13824, 216, 81
                     );
                     compared += 1;
                 }
-                assert_eq!(
-                    path.len(),
-                    p.path.len().max(1),
-                    "{name}: one waypoint per cell"
-                );
+                // An inadmissible heuristic may pick another path than the peer's (both are
+                // valid answers of a greedier search), so only an optimal path must match it
+                // cell for cell in length.
+                if params.is_admissible() {
+                    assert_eq!(
+                        path.len(),
+                        p.path.len().max(1),
+                        "{name}: one waypoint per cell"
+                    );
+                } else {
+                    assert!(!path.is_empty(), "{name}: a found path has waypoints");
+                }
             }
             (PlanStatus::NoPath { proven: true }, None) => {}
             (s, p) => panic!(
