@@ -78,62 +78,59 @@ pub struct PairDetection {
     pub candidates: Vec<(Candidate, Option<Candidate>)>,
 }
 
-/// The CNS images of a pair at full and at half resolution (the detector's two levels).
+/// The CNS images of a pair at full, half and quarter resolution (the detector's levels).
 pub struct CnsLevels {
-    size: (usize, usize),
-    half: (usize, usize),
-    fine: [Vec<u8>; 2],
-    coarse: [Vec<u8>; 2],
+    sizes: [(usize, usize); 3],
+    cns: [[Vec<u8>; 2]; 3],
 }
 
 impl CnsLevels {
-    /// CNS of both images, and of both halved with [`half_image`].
+    /// CNS of both images, and of both halved once and twice with [`half_image`].
     pub fn compute(left: &GrayBuf, right: &GrayBuf) -> CmdResult<Self> {
-        let (w, h) = (left.width, left.height);
-        let n = cns_len(w, h).ok_or_else(|| cli_err!("image too large"))?;
-        let (hw, hh) = half_size(w, h);
-        let hn = cns_len(hw, hh).ok_or_else(|| cli_err!("image too large"))?;
         let config = CnsConfig::default();
-        let mut fine = [vec![0u8; n], vec![0u8; n]];
-        let mut coarse = [vec![0u8; hn], vec![0u8; hn]];
-        let mut small = vec![0u8; hw * hh];
-        for (i, (img, name)) in [(left, "left"), (right, "right")].into_iter().enumerate() {
-            compute_cns(&img.view(), &config, &mut fine[i])
-                .map_err(|e| cli_err!("{name} image: {e}"))?;
-            half_image(&img.view(), &mut small).map_err(|e| cli_err!("{name} image: {e}"))?;
-            let half = GrayImage::new_checked(&small, hw, hh, hw)
-                .map_err(|e| cli_err!("{name} image: {e}"))?;
-            compute_cns(&half, &config, &mut coarse[i])
-                .map_err(|e| cli_err!("{name} image (half resolution): {e}"))?;
+        let s0 = (left.width, left.height);
+        let s1 = half_size(s0.0, s0.1);
+        let s2 = half_size(s1.0, s1.1);
+        let sizes = [s0, s1, s2];
+        let mut cns: [[Vec<u8>; 2]; 3] = Default::default();
+        for (level, &(w, h)) in sizes.iter().enumerate() {
+            let n = cns_len(w, h).ok_or_else(|| cli_err!("image too small or too large"))?;
+            cns[level] = [vec![0u8; n], vec![0u8; n]];
         }
-        Ok(CnsLevels {
-            size: (w, h),
-            half: (hw, hh),
-            fine,
-            coarse,
-        })
+        for (i, (img, name)) in [(left, "left"), (right, "right")].into_iter().enumerate() {
+            let mut cur = img.data.clone();
+            for (level, &(w, h)) in sizes.iter().enumerate() {
+                if level > 0 {
+                    let (pw, ph) = sizes[level - 1];
+                    let prev = GrayImage::new_checked(&cur, pw, ph, pw)
+                        .map_err(|e| cli_err!("{name} image: {e}"))?;
+                    let mut small = vec![0u8; w * h];
+                    half_image(&prev, &mut small).map_err(|e| cli_err!("{name} image: {e}"))?;
+                    cur = small;
+                }
+                let g = GrayImage::new_checked(&cur, w, h, w)
+                    .map_err(|e| cli_err!("{name} image: {e}"))?;
+                compute_cns(&g, &config, &mut cns[level][i])
+                    .map_err(|e| cli_err!("{name} image (level {level}): {e}"))?;
+            }
+        }
+        Ok(CnsLevels { sizes, cns })
     }
 
-    /// A scorer of `model` on these images (both levels).
+    /// A scorer of `model` on these images (all levels).
     pub fn scorer<'a>(
         &'a self,
         model: &'a Model<'a>,
         rig: StereoRig,
     ) -> CmdResult<Box<ModelScorer<'a, MAX_VERTICES, MAX_POINTS>>> {
-        let cns = |b: &'a [u8], (w, h): (usize, usize)| {
-            CnsImage::new_checked(b, w, h).map_err(|e| cli_err!("{e}"))
+        let cns = |level: usize, i: usize| {
+            let (w, h) = self.sizes[level];
+            CnsImage::new_checked(&self.cns[level][i], w, h).map_err(|e| cli_err!("{e}"))
         };
         Ok(Box::new(
-            ModelScorer::new(
-                model,
-                rig,
-                cns(&self.fine[0], self.size)?,
-                cns(&self.fine[1], self.size)?,
-            )
-            .with_coarse(
-                cns(&self.coarse[0], self.half)?,
-                cns(&self.coarse[1], self.half)?,
-            ),
+            ModelScorer::new(model, rig, cns(0, 0)?, cns(0, 1)?)
+                .with_coarse(cns(1, 0)?, cns(1, 1)?)
+                .with_coarser(cns(2, 0)?, cns(2, 1)?),
         ))
     }
 }

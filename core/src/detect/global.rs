@@ -73,7 +73,7 @@ impl Default for GlobalParams {
             },
             yaw_samples: 180,
             full_refine: LocalParams {
-                coarse_passes: 2,
+                coarse_passes: 4,
                 passes: 4,
                 ..LocalParams::default()
             },
@@ -210,6 +210,7 @@ impl<const K: usize> GlobalSearch<K> {
     ) -> SearchProgress {
         // The scan runs on the coarsest level the scorer has (patch sizes are full-resolution
         // pixels).
+        // (Half resolution at most: at quarter resolution a far mug is a few pixels wide.)
         let level = scorer.levels().clamp(1, 2) - 1;
         scorer.set_level(level);
         let (cols, rows) = Self::patches(scorer, params, level);

@@ -19,10 +19,12 @@ pub struct LocalParams {
     pub step_px: f32,
     /// Smallest step as a fraction of the initial step.
     pub min_step_fraction: f32,
+    /// Largest step as a multiple of the initial step (steps grow while a step keeps winning).
+    pub max_step_factor: f32,
     /// Round-robin passes over all DOFs at full resolution.
     pub passes: u32,
-    /// Passes at half resolution before those, where the scorer has that level (a wider basin
-    /// of convergence: a pixel there covers two).
+    /// Passes at each coarser level before those, where the scorer has them (a wider basin of
+    /// convergence: a pixel at half resolution covers two).
     pub coarse_passes: u32,
     /// Poses that show different numbers of contour points are compared by their
     /// [`evidence`](super::evidence) above this response, not by their mean.
@@ -35,6 +37,7 @@ impl Default for LocalParams {
         LocalParams {
             step_px: 3.0,
             min_step_fraction: 0.125,
+            max_step_factor: 3.0,
             passes: 4,
             coarse_passes: 0,
             evidence_threshold: EVIDENCE_THRESHOLD,
@@ -101,8 +104,8 @@ pub fn score<S: StereoScorer>(scorer: &mut S, shape: Shape, pose: &Pose) -> (f32
     (out[0], n)
 }
 
-/// Refine `pose` for `shape`: `coarse_passes` at half resolution (if the scorer has it), then
-/// `passes` at full resolution. Leaves the scorer at full resolution.
+/// Refine `pose` for `shape`: `coarse_passes` at each coarser level the scorer has (coarsest
+/// first), then `passes` at full resolution. Leaves the scorer at full resolution.
 pub fn refine<S: StereoScorer>(
     scorer: &mut S,
     shape: Shape,
@@ -111,11 +114,14 @@ pub fn refine<S: StereoScorer>(
 ) -> Refined {
     let mut pose = *pose;
     let mut blocks = 0;
-    if params.coarse_passes > 0 && scorer.levels() > 1 {
-        scorer.set_level(1);
-        let r = refine_at(scorer, shape, &pose, params, params.coarse_passes);
-        pose = r.pose;
-        blocks += r.blocks;
+    if params.coarse_passes > 0 {
+        // Coarsest first: each level's basin is twice the one below.
+        for level in (1..scorer.levels()).rev() {
+            scorer.set_level(level);
+            let r = refine_at(scorer, shape, &pose, params, params.coarse_passes);
+            pose = r.pose;
+            blocks += r.blocks;
+        }
     }
     scorer.set_level(0);
     let r = refine_at(scorer, shape, &pose, params, params.passes);
@@ -213,12 +219,13 @@ fn refine_at<S: StereoScorer>(
             let moved = apply(&pose, dof, sk * step, up);
             pose = shift_in_image(&moved, &k, (ix - half) as f32 + sx, (iy - half) as f32 + sy);
             best = bv / counts[bk].max(1) as f32 + tau;
-            // Adapt: the centre won → finer; a step won → back toward the initial size.
+            // Adapt: the centre won → finer; a step won → longer, up to `max_step_factor` times
+            // the initial size (so a far start can travel).
             let min = initial(dof) * params.min_step_fraction;
             steps[di] = if bk == 1 {
                 (step * 0.6).max(min)
             } else {
-                (step * 1.5).min(initial(dof))
+                (step * 1.5).min(initial(dof) * params.max_step_factor.max(1.0))
             };
         }
     }

@@ -25,8 +25,8 @@ pub struct ModelScorer<'a, const V: usize, const P: usize> {
     rasterizations: u32,
     /// Edges of the last rasterization skipped in both cameras (midpoint off the image).
     skipped: usize,
-    /// The levels: `[full resolution, half resolution]`, each its rig and CNS pair.
-    levels: [Option<Level<'a>>; 2],
+    /// The levels: `[full, half, quarter resolution]`, each its rig and CNS pair.
+    levels: [Option<Level<'a>>; MAX_LEVELS],
     level: u32,
     prep_left: PreparedContour<P>,
     prep_right: PreparedContour<P>,
@@ -40,6 +40,9 @@ struct Level<'a> {
     left: CnsImage<'a>,
     right: CnsImage<'a>,
 }
+
+/// Resolution levels a scorer holds: full, half and quarter.
+pub const MAX_LEVELS: usize = 3;
 
 /// Fewest contour points (both cameras) that say anything about a pose.
 pub const MIN_POINTS: usize = 8;
@@ -76,7 +79,7 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
             radius,
             rasterizations: 0,
             skipped: 0,
-            levels: [Some(Level { rig, left, right }), None],
+            levels: [Some(Level { rig, left, right }), None, None],
             level: 0,
             prep_left: PreparedContour::new(&[], 0).expect("empty fits"),
             prep_right: PreparedContour::new(&[], 0).expect("empty fits"),
@@ -99,14 +102,33 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
             l.right = right;
         }
         self.levels[1] = None;
+        self.levels[2] = None;
         self.set_level(0);
     }
 
-    /// Replace the half-resolution images.
+    /// Replace the half-resolution images (and drop the quarter-resolution ones).
     pub fn set_coarse_images(&mut self, left: CnsImage<'a>, right: CnsImage<'a>) {
-        let Some(full) = self.levels[0] else { return };
-        self.levels[1] = Some(Level {
-            rig: crate::vision::pyramid::half_rig(&full.rig),
+        self.levels[2] = None;
+        self.set_level_images(1, left, right);
+    }
+
+    /// Also score at quarter resolution (the CNS images of the pair halved twice); needs the
+    /// half-resolution level first.
+    pub fn with_coarser(mut self, left: CnsImage<'a>, right: CnsImage<'a>) -> Self {
+        self.set_level_images(2, left, right);
+        self
+    }
+
+    /// Give level `i` (≥ 1) its images; its rig is the level above halved. Ignored without that level.
+    pub fn set_level_images(&mut self, i: usize, left: CnsImage<'a>, right: CnsImage<'a>) {
+        if i == 0 || i >= MAX_LEVELS {
+            return;
+        }
+        let Some(above) = self.levels[i - 1] else {
+            return;
+        };
+        self.levels[i] = Some(Level {
+            rig: crate::vision::pyramid::half_rig(&above.rig),
             left,
             right,
         });
@@ -267,11 +289,7 @@ impl<const V: usize, const P: usize> StereoScorer for ModelScorer<'_, V, P> {
     }
 
     fn levels(&self) -> u32 {
-        if self.levels[1].is_some() {
-            2
-        } else {
-            1
-        }
+        self.levels.iter().take_while(|l| l.is_some()).count() as u32
     }
 
     fn set_level(&mut self, level: u32) {
