@@ -6,7 +6,7 @@
 //! inner loop: the joint angles are sampled once into sine/cosine tables, and for each
 //! (ShoulderRoll, ElbowYaw, ElbowRoll) the palm and the lower-arm direction *before*
 //! ShoulderPitch are computed once. The innermost loop, over ShoulderPitch, is a rotation about y
-//! ([`sweep`]): the y components of palm and lower arm stay fixed, so the cell's y slab and the
+//! (module `sweep`): the y components of palm and lower arm stay fixed, so the cell's y slab and the
 //! lower arm's latitude are known for the whole sweep and the direction bin is a table read
 //! ([`LatitudeBins`]).
 //!
