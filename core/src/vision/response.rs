@@ -47,7 +47,10 @@
 
 use super::cns::CnsImage;
 use super::contour::{ContourPoint, NORMAL_SCALE};
-use super::kernels::{accumulate_16x16, accumulate_8x8, response_term, Kernel, PreparedPoint};
+use super::kernels::{
+    accumulate_16x16, accumulate_16x16_checked, accumulate_8x8, accumulate_8x8_checked,
+    response_term, CheckedPoints, Kernel, PreparedPoint,
+};
 
 /// Longest contour accepted: keeps every 32-bit sum below `65536·8192 = 2²⁹`.
 pub const MAX_CONTOUR_POINTS: usize = 65536;
@@ -154,20 +157,26 @@ fn add_sums<const B: usize>(
     Ok(())
 }
 
-/// `sum / (2048·points)` capped at 1; 0 for no points.
-fn mean(sum: u32, points: usize) -> f32 {
+/// `1 / (2048·points)`, the factor from a sum of terms to a mean response; 0 for no points.
+fn mean_factor(points: usize) -> f32 {
     if points == 0 {
-        return 0.0;
+        0.0
+    } else {
+        1.0 / (TERM_ONE as f32 * points as f32)
     }
-    let r = sum as f32 / (TERM_ONE as f32 * points as f32);
-    r.min(1.0)
+}
+
+/// `sum · factor` capped at 1 (one reciprocal per block instead of a division per shift).
+fn mean(sum: u32, factor: f32) -> f32 {
+    (sum as f32 * factor).min(1.0)
 }
 
 fn block<const B: usize>(sums: &[u32], points: usize) -> [[f32; B]; B] {
+    let factor = mean_factor(points);
     let mut out = [[0.0; B]; B];
     for (dy, row) in out.iter_mut().enumerate() {
         for (dx, v) in row.iter_mut().enumerate() {
-            *v = mean(sums[dy * B + dx], points);
+            *v = mean(sums[dy * B + dx], factor);
         }
     }
     out
@@ -237,7 +246,7 @@ pub fn response_at(
             }
         }
     }
-    Ok(mean(sum, contour.len()))
+    Ok(mean(sum, mean_factor(contour.len())))
 }
 
 /// The stereo response of one pose: the left and right contours on their CNS images, each
@@ -315,6 +324,8 @@ pub fn stereo_response_16x16_with(
 pub struct PreparedContour<const N: usize> {
     points: heapless::Vec<ContourPoint, N>,
     prepared: heapless::Vec<PreparedPoint, N>,
+    /// [`CheckedPoints::scan`] of `prepared`, done once.
+    scan: (usize, u32),
     width: usize,
     min: (i64, i64),
     max: (i64, i64),
@@ -347,9 +358,11 @@ impl<const N: usize> PreparedContour<N> {
             let _ = points.push(*p);
             let _ = prepared.push(PreparedPoint::new(off, p.nx, p.ny));
         }
+        let scan = CheckedPoints::scan(&prepared);
         Ok(PreparedContour {
             points,
             prepared,
+            scan,
             width: cns_width,
             min,
             max,
@@ -396,12 +409,14 @@ impl<const N: usize> PreparedContour<N> {
         }
         let base = y0 as usize * cns.stride() + 2 * x0 as usize;
         let (data, stride) = (cns.data(), cns.stride());
+        // `prepared` never changes after `new`, so its scan still holds.
+        let pts = CheckedPoints::from_scan(&self.prepared, self.scan);
         if B == 8 {
             let s: &mut [u32; 64] = (&mut sums[..64]).try_into().expect("B = 8 has 64 sums");
-            accumulate_8x8(kernel, data, stride, &self.prepared, base, s);
+            accumulate_8x8_checked(kernel, data, stride, &pts, base, s);
         } else {
             let s: &mut [u32; 256] = (&mut sums[..256]).try_into().expect("B = 16 has 256 sums");
-            accumulate_16x16(kernel, data, stride, &self.prepared, base, s);
+            accumulate_16x16_checked(kernel, data, stride, &pts, base, s);
         }
         Ok(())
     }

@@ -29,7 +29,7 @@ use core::arch::x86_64::*;
 use crate::image::GrayImage;
 
 use super::scalar::{NORMALISER_MASK, RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
-use super::{has_avx2, scalar, HRow, Interior, Kernel, PreparedPoint, POINTS_PER_U16_GROUP, STRIP};
+use super::{has_avx2, scalar, HRow, Interior, Kernel, PreparedPoint, STRIP};
 
 #[cfg(feature = "std")]
 extern crate std;
@@ -123,13 +123,7 @@ unsafe fn strip_fma(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: 
 }
 
 #[target_feature(enable = "avx2")]
-unsafe fn strip_mul_add(
-    img: &GrayImage<'_>,
-    reg: f32,
-    s: Strip,
-    out: &mut [u8],
-    b: &mut Scratch,
-) {
+unsafe fn strip_mul_add(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: &mut Scratch) {
     // SAFETY: forwarded from the caller (same contract).
     unsafe { strip_body::<false>(img, reg, s, out, b) }
 }
@@ -362,7 +356,10 @@ unsafe fn normaliser8(d: __m256) -> __m256 {
                 _mm256_mul_ps(h, _mm256_mul_ps(y, y)),
             ),
         );
-        _mm256_and_ps(k, _mm256_castsi256_ps(_mm256_set1_epi32(NORMALISER_MASK as i32)))
+        _mm256_and_ps(
+            k,
+            _mm256_castsi256_ps(_mm256_set1_epi32(NORMALISER_MASK as i32)),
+        )
     }
 }
 
@@ -439,6 +436,7 @@ pub(super) fn accumulate_8x8(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32; 64],
 ) {
@@ -446,7 +444,7 @@ pub(super) fn accumulate_8x8(
         return scalar::accumulate::<8>(data, stride, pts, base, sums);
     }
     // SAFETY: AVX2 is available; the dispatcher checked every point's 8×8 block is in `data`.
-    unsafe { accumulate_8x8_avx2(data, stride, pts, base, sums) }
+    unsafe { accumulate_8x8_avx2(data, stride, pts, group_len, base, sums) }
 }
 
 /// Add the 16×16 response terms (see [`super::accumulate_16x16`]; bounds checked there).
@@ -454,6 +452,7 @@ pub(super) fn accumulate_16x16(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32; 256],
 ) {
@@ -461,7 +460,7 @@ pub(super) fn accumulate_16x16(
         return scalar::accumulate::<16>(data, stride, pts, base, sums);
     }
     // SAFETY: AVX2 is available; the dispatcher checked every point's 16×16 block is in `data`.
-    unsafe { accumulate_16x16_avx2(data, stride, pts, base, sums) }
+    unsafe { accumulate_16x16_avx2(data, stride, pts, group_len, base, sums) }
 }
 
 /// `(n·cns)²` terms of 16 shifts from 32 CNS bytes.
@@ -489,13 +488,14 @@ unsafe fn accumulate_8x8_avx2(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32],
 ) {
     let zero = _mm256_setzero_si256();
     // Register r holds rows 2r (low lane) and 2r+1 (high lane), 8 shifts each.
     let mut wide = [[zero; 2]; 4];
-    for group in pts.chunks(POINTS_PER_U16_GROUP) {
+    for group in pts.chunks(group_len) {
         let mut acc = [zero; 4];
         for p in group {
             // 32-bit broadcasts from memory: pure loads, no shuffle port.
@@ -529,12 +529,13 @@ unsafe fn accumulate_16x16_avx2(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32],
 ) {
     let zero = _mm256_setzero_si256();
     let mut wide = [[zero; 2]; 16];
-    for group in pts.chunks(POINTS_PER_U16_GROUP) {
+    for group in pts.chunks(group_len) {
         let mut acc = [zero; 16];
         for p in group {
             // 32-bit broadcasts from memory: pure loads, no shuffle port.
@@ -589,7 +590,13 @@ mod tests {
         let img = GrayImage::new_checked(&px, w, h, w).unwrap();
         for reg in [16.0, 256.0, 2304.5] {
             let mut want = [0u8; 2 * 75 * 9];
-            super::super::per_row_passes(Kernel::Scalar, &img, reg, (1, w - 1, 1, h - 1), &mut want);
+            super::super::per_row_passes(
+                Kernel::Scalar,
+                &img,
+                reg,
+                (1, w - 1, 1, h - 1),
+                &mut want,
+            );
             for fma in [false, has_fma()] {
                 let mut got = [0u8; 2 * 75 * 9];
                 interior(&img, reg, (1, w - 1, 1, h - 1), &mut got, fma);

@@ -34,9 +34,98 @@ mod sse2;
 #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
 mod ssse3;
 
-/// Number of contour points a 16-bit accumulator lane can take before it is widened to 32 bits:
-/// one point adds at most `(16384² + 2¹⁴) >> 15 = 8192`, and `7·8192 = 57344 ≤ 65535`.
+/// Number of contour points a 16-bit accumulator lane can always take before it is widened to
+/// 32 bits: one point adds at most `(16384² + 2¹⁴) >> 15 = 8192`, and `7·8192 = 57344 ≤ 65535`.
+/// The kernels group by each point's own bound ([`term_bound`], see [`U16Groups`]), which for
+/// unit normals allows 15 or more.
 pub const POINTS_PER_U16_GROUP: usize = 7;
+
+/// The largest response term a point can add, whatever the CNS bytes: `|dot| ≤ 128·s` with
+/// `s = |nx| + |ny|`, so the term `(dot² + 2¹⁴) >> 15` is at most `(s² + 1) >> 1` (8192 for the
+/// clamp's corner `(±64, ±64)`, 2048–4141 for unit normals).
+///
+/// ```
+/// use grab_core::vision::kernels::{response_term, term_bound, PreparedPoint};
+/// let p = PreparedPoint::new(0, 64, -64);
+/// assert_eq!(term_bound(&p), 8192);
+/// assert!(response_term(0, 255, 64, -64) <= term_bound(&p));
+/// ```
+#[inline]
+pub fn term_bound(p: &PreparedPoint) -> u32 {
+    let (nx, ny) = p.nx_ny();
+    let s = nx.unsigned_abs() + ny.unsigned_abs();
+    (s * s + 1) >> 1
+}
+
+/// Prepared points with the two facts the block kernels need about them, found in one pass:
+/// the largest offset (for the bounds check) and how many consecutive points a 16-bit
+/// accumulator lane can take before it is widened ([`CheckedPoints::group`]: `65535` over the
+/// largest [`term_bound`], at least [`POINTS_PER_U16_GROUP`]; 15 for unit normals).
+///
+/// ```
+/// use grab_core::vision::kernels::{CheckedPoints, PreparedPoint};
+/// let pts = [PreparedPoint::new(40, 64, 0), PreparedPoint::new(8, 45, 45)];
+/// let c = CheckedPoints::new(&pts);
+/// assert_eq!((c.max_offset(), c.group()), (40, 15));
+/// ```
+#[derive(Clone, Copy, Debug)]
+pub struct CheckedPoints<'a> {
+    pts: &'a [PreparedPoint],
+    max_offset: usize,
+    group: usize,
+}
+
+impl<'a> CheckedPoints<'a> {
+    /// Scan `pts` once.
+    pub fn new(pts: &'a [PreparedPoint]) -> Self {
+        let (max_offset, max_bound) = Self::scan(pts);
+        CheckedPoints {
+            pts,
+            max_offset,
+            group: group_for(max_bound),
+        }
+    }
+
+    /// The largest offset and the largest [`term_bound`] of `pts` (0 and 1 when empty).
+    pub(crate) fn scan(pts: &[PreparedPoint]) -> (usize, u32) {
+        pts.iter()
+            .fold((0, 1), |(o, b), p| (o.max(p.offset), b.max(term_bound(p))))
+    }
+
+    /// `pts` with the result of [`CheckedPoints::scan`] of the very same points, kept by an
+    /// owner that never changes them (a prepared contour scans once, not per evaluation).
+    pub(crate) fn from_scan(
+        pts: &'a [PreparedPoint],
+        (max_offset, max_bound): (usize, u32),
+    ) -> Self {
+        debug_assert_eq!(Self::scan(pts), (max_offset, max_bound));
+        CheckedPoints {
+            pts,
+            max_offset,
+            group: group_for(max_bound),
+        }
+    }
+
+    /// The points.
+    pub fn points(&self) -> &'a [PreparedPoint] {
+        self.pts
+    }
+
+    /// The largest offset.
+    pub fn max_offset(&self) -> usize {
+        self.max_offset
+    }
+
+    /// Points per 16-bit accumulation group: their terms add up to at most 65535.
+    pub fn group(&self) -> usize {
+        self.group
+    }
+}
+
+/// Points per group when no term exceeds `max_bound` (≤ 8192, so at least 7).
+fn group_for(max_bound: u32) -> usize {
+    (u16::MAX as u32 / max_bound.clamp(1, 8192)) as usize
+}
 
 /// Column strip width of the CNS drivers: at most 4 rows × 256 columns × 8 bytes of
 /// intermediates (8 KiB) of stack, which stays in L1.
@@ -335,30 +424,29 @@ pub fn vpass(kernel: Kernel, rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8
     }
 }
 
-/// Check that every prepared point's `b × b` block (at `base + offset`, rows `stride` bytes
-/// apart, `2·b` bytes each) lies inside `data`. The SIMD kernels rely on it.
+/// Whether every point's `b × b` block (at `base + offset`, rows `stride` bytes apart, `2·b`
+/// bytes each) lies inside `data`: the largest offset decides. The SIMD kernels rely on it.
 fn blocks_in_bounds(
     data: &[u8],
     stride: usize,
-    pts: &[PreparedPoint],
+    pts: &CheckedPoints<'_>,
     base: usize,
     b: usize,
 ) -> bool {
-    let Some(span) = stride.checked_mul(b - 1).and_then(|s| s.checked_add(2 * b)) else {
-        return pts.is_empty();
-    };
-    // The largest offset decides (one pass, no early exit: it vectorises).
-    let max = pts.iter().fold(0usize, |m, p| m.max(p.offset));
-    pts.is_empty()
-        || base
-            .checked_add(max)
-            .and_then(|o| o.checked_add(span))
-            .is_some_and(|end| end <= data.len())
+    if pts.pts.is_empty() {
+        return true;
+    }
+    stride
+        .checked_mul(b - 1)
+        .and_then(|s| s.checked_add(2 * b))
+        .and_then(|span| base.checked_add(pts.max_offset)?.checked_add(span))
+        .is_some_and(|end| end <= data.len())
 }
 
 /// Add the response terms of `pts` for the 8×8 shifts to `sums[dy·8 + dx]`; point `p`'s
 /// shift (0, 0) is at byte `base + p.offset` of `data`. Every point's block must lie inside
-/// `data` (checked; panics otherwise — a caller bug).
+/// `data` (checked; panics otherwise — a caller bug). Scans the points first; see
+/// [`accumulate_8x8_checked`] to do that once for many calls.
 pub fn accumulate_8x8(
     kernel: Kernel,
     data: &[u8],
@@ -367,26 +455,40 @@ pub fn accumulate_8x8(
     base: usize,
     sums: &mut [u32; 64],
 ) {
+    accumulate_8x8_checked(kernel, data, stride, &CheckedPoints::new(pts), base, sums);
+}
+
+/// [`accumulate_8x8`] of points scanned beforehand.
+pub fn accumulate_8x8_checked(
+    kernel: Kernel,
+    data: &[u8],
+    stride: usize,
+    pts: &CheckedPoints<'_>,
+    base: usize,
+    sums: &mut [u32; 64],
+) {
     assert!(
         blocks_in_bounds(data, stride, pts, base, 8),
         "accumulate_8x8 bounds"
     );
+    let (g, p) = (pts.group, pts.pts);
     match kernel.or_scalar() {
-        Kernel::Scalar => scalar::accumulate::<8>(data, stride, pts, base, sums),
+        Kernel::Scalar => scalar::accumulate::<8>(data, stride, p, base, sums),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Sse2 => sse2::accumulate_8x8(data, stride, pts, base, sums),
+        Kernel::Sse2 => sse2::accumulate_8x8(data, stride, p, g, base, sums),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Ssse3 => ssse3::accumulate_8x8(data, stride, pts, base, sums),
+        Kernel::Ssse3 => ssse3::accumulate_8x8(data, stride, p, g, base, sums),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Avx2 => avx2::accumulate_8x8(data, stride, pts, base, sums),
+        Kernel::Avx2 => avx2::accumulate_8x8(data, stride, p, g, base, sums),
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
-        _ => scalar::accumulate::<8>(data, stride, pts, base, sums),
+        _ => scalar::accumulate::<8>(data, stride, p, base, sums),
     }
 }
 
 /// Add the response terms of `pts` for the 16×16 shifts to `sums[dy·16 + dx]`; point `p`'s
 /// shift (0, 0) is at byte `base + p.offset` of `data`. Every point's block must lie inside
-/// `data` (checked; panics otherwise — a caller bug).
+/// `data` (checked; panics otherwise — a caller bug). Scans the points first; see
+/// [`accumulate_16x16_checked`].
 pub fn accumulate_16x16(
     kernel: Kernel,
     data: &[u8],
@@ -395,20 +497,33 @@ pub fn accumulate_16x16(
     base: usize,
     sums: &mut [u32; 256],
 ) {
+    accumulate_16x16_checked(kernel, data, stride, &CheckedPoints::new(pts), base, sums);
+}
+
+/// [`accumulate_16x16`] of points scanned beforehand.
+pub fn accumulate_16x16_checked(
+    kernel: Kernel,
+    data: &[u8],
+    stride: usize,
+    pts: &CheckedPoints<'_>,
+    base: usize,
+    sums: &mut [u32; 256],
+) {
     assert!(
         blocks_in_bounds(data, stride, pts, base, 16),
         "accumulate_16x16 bounds"
     );
+    let (g, p) = (pts.group, pts.pts);
     match kernel.or_scalar() {
-        Kernel::Scalar => scalar::accumulate::<16>(data, stride, pts, base, sums),
+        Kernel::Scalar => scalar::accumulate::<16>(data, stride, p, base, sums),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Sse2 => sse2::accumulate_16x16(data, stride, pts, base, sums),
+        Kernel::Sse2 => sse2::accumulate_16x16(data, stride, p, g, base, sums),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Ssse3 => ssse3::accumulate_16x16(data, stride, pts, base, sums),
+        Kernel::Ssse3 => ssse3::accumulate_16x16(data, stride, p, g, base, sums),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Avx2 => avx2::accumulate_16x16(data, stride, pts, base, sums),
+        Kernel::Avx2 => avx2::accumulate_16x16(data, stride, p, g, base, sums),
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
-        _ => scalar::accumulate::<16>(data, stride, pts, base, sums),
+        _ => scalar::accumulate::<16>(data, stride, p, base, sums),
     }
 }
 
@@ -467,6 +582,47 @@ mod tests {
             Kernel::Avx2.is_available(),
             std::is_x86_feature_detected!("avx2")
         );
+    }
+
+    #[test]
+    fn groups_never_overflow_16_bits_and_hold_at_least_seven_points() {
+        let mut z = 0x9E37_79B9_7F4A_7C15u64;
+        let mut pts = [PreparedPoint::default(); 300];
+        for (i, p) in pts.iter_mut().enumerate() {
+            z ^= z << 13;
+            z ^= z >> 7;
+            z ^= z << 17;
+            let (nx, ny) = if i < 150 {
+                (z as i8, (z >> 8) as i8) // anything, clamped
+            } else {
+                let a = (z % 6283) as f32 / 1000.0; // unit normals
+                ((64.0 * libm::cosf(a)) as i8, (64.0 * libm::sinf(a)) as i8)
+            };
+            *p = PreparedPoint::new(i, nx, ny);
+        }
+        for pts in [&pts[..], &pts[150..], &pts[..1]] {
+            let c = CheckedPoints::new(pts);
+            assert!(c.group() >= POINTS_PER_U16_GROUP);
+            assert_eq!(c.max_offset(), pts.iter().map(|p| p.offset).max().unwrap());
+            for g in pts.chunks(c.group()) {
+                // The worst CNS bytes for every point of a group still fit a 16-bit lane.
+                let worst: u32 = g
+                    .iter()
+                    .map(|p| {
+                        let (nx, ny) = p.nx_ny();
+                        let bx = if nx >= 0 { 0 } else { 255 };
+                        let by = if ny >= 0 { 0 } else { 255 };
+                        let t = response_term(bx, by, nx, ny);
+                        assert!(t <= term_bound(p));
+                        t
+                    })
+                    .sum();
+                assert!(worst <= 65535, "{worst}");
+            }
+        }
+        // Unit normals pack more than the worst-case seven.
+        assert!(CheckedPoints::new(&pts[150..]).group() >= 15);
+        assert_eq!(CheckedPoints::new(&[]).group(), 65535);
     }
 
     #[test]

@@ -8,7 +8,7 @@ use core::arch::x86::*;
 use core::arch::x86_64::*;
 
 use super::scalar::{NORMALISER_MASK, RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
-use super::{has_sse2, scalar, HRow, PreparedPoint, POINTS_PER_U16_GROUP};
+use super::{has_sse2, scalar, HRow, PreparedPoint};
 
 /// Horizontal pass (see [`super::hpass`]; the dispatcher checked the bounds).
 pub(super) fn hpass(src: &[u8], x0: usize, n: usize, out: &mut HRow) {
@@ -208,6 +208,7 @@ pub(super) fn accumulate_8x8(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32; 64],
 ) {
@@ -215,7 +216,7 @@ pub(super) fn accumulate_8x8(
         return scalar::accumulate::<8>(data, stride, pts, base, sums);
     }
     // SAFETY: SSE2 is available; the dispatcher checked that every point's 8×8 block is in `data`.
-    unsafe { accumulate_sse2::<8>(data, stride, pts, base, sums) }
+    unsafe { accumulate_sse2::<8>(data, stride, pts, group_len, base, sums) }
 }
 
 /// Add the 16×16 response terms (see [`super::accumulate_16x16`]; bounds checked there).
@@ -223,6 +224,7 @@ pub(super) fn accumulate_16x16(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32; 256],
 ) {
@@ -230,22 +232,23 @@ pub(super) fn accumulate_16x16(
         return scalar::accumulate::<16>(data, stride, pts, base, sums);
     }
     // SAFETY: SSE2 is available; the dispatcher checked every point's 16×16 block is in `data`.
-    unsafe { accumulate_sse2::<16>(data, stride, pts, base, sums) }
+    unsafe { accumulate_sse2::<16>(data, stride, pts, group_len, base, sums) }
 }
 
-/// Shared by 8×8 and 16×16: `B / 8` vectors of 8 shifts per row, 16-bit accumulators for up to
-/// [`POINTS_PER_U16_GROUP`] points, then widened to 32 bits.
+/// Shared by 8×8 and 16×16: `B / 8` vectors of 8 shifts per row, 16-bit accumulators for a
+/// group of points ([`U16Groups`]), then widened to 32 bits.
 #[target_feature(enable = "sse2")]
 unsafe fn accumulate_sse2<const B: usize>(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32],
 ) {
     let zero = _mm_setzero_si128();
     let mut wide = [[_mm_setzero_si128(); 4]; 16];
-    for group in pts.chunks(POINTS_PER_U16_GROUP) {
+    for group in pts.chunks(group_len) {
         let mut acc = [[_mm_setzero_si128(); 2]; 16];
         for p in group {
             let (nx, ny) = p.nx_ny();

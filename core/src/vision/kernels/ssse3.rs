@@ -9,13 +9,14 @@ use core::arch::x86::*;
 #[cfg(target_arch = "x86_64")]
 use core::arch::x86_64::*;
 
-use super::{has_ssse3, scalar, PreparedPoint, POINTS_PER_U16_GROUP};
+use super::{has_ssse3, scalar, PreparedPoint};
 
 /// Add the 8×8 response terms (see [`super::accumulate_8x8`]; bounds checked there).
 pub(super) fn accumulate_8x8(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32; 64],
 ) {
@@ -23,7 +24,7 @@ pub(super) fn accumulate_8x8(
         return scalar::accumulate::<8>(data, stride, pts, base, sums);
     }
     // SAFETY: SSSE3 is available; the dispatcher checked every point's 8×8 block is in `data`.
-    unsafe { accumulate_ssse3::<8>(data, stride, pts, base, sums) }
+    unsafe { accumulate_ssse3::<8>(data, stride, pts, group_len, base, sums) }
 }
 
 /// Add the 16×16 response terms (see [`super::accumulate_16x16`]; bounds checked there).
@@ -31,6 +32,7 @@ pub(super) fn accumulate_16x16(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32; 256],
 ) {
@@ -38,7 +40,7 @@ pub(super) fn accumulate_16x16(
         return scalar::accumulate::<16>(data, stride, pts, base, sums);
     }
     // SAFETY: SSSE3 is available; the dispatcher checked every point's 16×16 block is in `data`.
-    unsafe { accumulate_ssse3::<16>(data, stride, pts, base, sums) }
+    unsafe { accumulate_ssse3::<16>(data, stride, pts, group_len, base, sums) }
 }
 
 #[target_feature(enable = "ssse3")]
@@ -46,12 +48,13 @@ unsafe fn accumulate_ssse3<const B: usize>(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32],
 ) {
     let zero = _mm_setzero_si128();
     let mut wide = [[_mm_setzero_si128(); 4]; 16];
-    for group in pts.chunks(POINTS_PER_U16_GROUP) {
+    for group in pts.chunks(group_len) {
         let mut acc = [[_mm_setzero_si128(); 2]; 16];
         for p in group {
             let normal = _mm_set1_epi32(p.normal as i32);
