@@ -27,7 +27,7 @@ use std::time::Instant;
 use glam::{DVec3, Vec3};
 use grab_core::crc32::crc32;
 use grab_core::model::blob::{
-    PartHeader, HEADER_LEN, MAGIC, MAX_VERTICES, NO_FACE, PARTS_OFFSET, VERSION,
+    PartHeader, BLOCK, HEADER_LEN, MAGIC, MAX_VERTICES, NO_FACE, PARTS_OFFSET, PART_FIELDS, VERSION,
 };
 use grab_core::model::table::ViewTable;
 use grab_hal_mock::render::Mesh;
@@ -762,6 +762,11 @@ pub fn proxy_mesh(p: &Profile, side_label: u16, cap_label: u16) -> Mesh {
     m
 }
 
+/// A cell vertex list's length in the blob: padded to a multiple of [`BLOCK`].
+fn padded(n: usize) -> usize {
+    n.next_multiple_of(BLOCK)
+}
+
 /// The blob bytes for two parts sharing a table and labels.
 pub fn write_blob(
     up: Vec3,
@@ -802,12 +807,16 @@ pub fn write_blob(
             vertex_count: p.vertices.len() as u32,
             face_count: p.faces.len() as u32,
             edge_count: p.edges.len() as u32,
-            cell_vertex_total: p.cells.iter().map(|c| c.vertices.len() as u32).sum(),
+            cell_vertex_total: p
+                .cells
+                .iter()
+                .map(|c| padded(c.vertices.len()) as u32)
+                .sum(),
             cell_edge_total: p.cells.iter().map(|c| c.edges.len() as u32).sum(),
             max_cell_vertices: p
                 .cells
                 .iter()
-                .map(|c| c.vertices.len() as u32)
+                .map(|c| padded(c.vertices.len()) as u32)
                 .max()
                 .unwrap_or(0),
             max_cell_edges: p
@@ -847,7 +856,7 @@ pub fn write_blob(
     b[HEADER_LEN..HEADER_LEN + label_text.len()].copy_from_slice(label_text.as_bytes());
     for (pi, (h, p)) in headers.iter().zip(parts).enumerate() {
         for (i, f) in h.to_fields().iter().enumerate() {
-            put(&mut b, PARTS_OFFSET + 4 * (14 * pi + i), *f);
+            put(&mut b, PARTS_OFFSET + 4 * (PART_FIELDS * pi + i), *f);
         }
         let u16at =
             |b: &mut Vec<u8>, o: usize, v: u16| b[o..o + 2].copy_from_slice(&v.to_le_bytes());
@@ -873,15 +882,24 @@ pub fn write_blob(
         }
         let (mut pv, mut pe) = (0usize, 0usize);
         for (c, cl) in p.cells.iter().enumerate() {
-            for (i, &v) in cl.vertices.iter().enumerate() {
+            // The list padded with copies of its last vertex, and its coordinates in blocks of
+            // BLOCK vertices (xs, ys, zs).
+            let n = padded(cl.vertices.len());
+            let list = (0..n).map(|i| cl.vertices[i.min(cl.vertices.len() - 1)]);
+            for (i, v) in list.enumerate() {
                 u16at(&mut b, h.cell_vertices_off as usize + 2 * (pv + i), v);
+                let (blk, lane) = ((pv + i) / BLOCK, (pv + i) % BLOCK);
+                let at = h.cell_blocks_off as usize + 48 * blk + 4 * lane;
+                for k in 0..3 {
+                    putf(&mut b, at + 16 * k, p.vertices[v as usize][k]);
+                }
             }
             for (i, &(x, y)) in cl.edges.iter().enumerate() {
                 let o = h.cell_edges_off as usize + 4 * (pe + i);
                 u16at(&mut b, o, x);
                 u16at(&mut b, o + 2, y);
             }
-            pv += cl.vertices.len();
+            pv += n;
             pe += cl.edges.len();
             put(&mut b, h.cells_off as usize + 8 * (c + 1), pv as u32);
             put(&mut b, h.cells_off as usize + 8 * (c + 1) + 4, pe as u32);

@@ -35,6 +35,7 @@ pub mod grasp;
 pub mod image;
 pub mod joints;
 pub mod kinematics;
+pub mod lanes;
 pub mod model;
 pub mod motion;
 pub mod plan;

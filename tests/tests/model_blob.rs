@@ -8,7 +8,7 @@ use glam::Vec3;
 use grab_cli::formats::obj::parse_obj;
 use grab_cli::model_build::{build_model, BuildOptions};
 use grab_core::crc32::crc32;
-use grab_core::model::blob::{BlobError, Model, HEADER_LEN};
+use grab_core::model::blob::{BlobError, Model, BLOCK, HEADER_LEN};
 use grab_hal_mock::render::Mesh;
 use proptest::prelude::*;
 
@@ -52,7 +52,19 @@ fn the_blob_round_trips() {
     }
     for (c, cl) in built.full.cells.iter().enumerate() {
         let cell = m.full().cell(c);
-        assert_eq!(cell.vertex_count(), cl.vertices.len());
+        // The list is padded to whole blocks with copies of its last vertex, and the blocks
+        // hold the listed vertices' coordinates.
+        assert_eq!(
+            cell.vertex_count(),
+            cl.vertices.len().next_multiple_of(BLOCK)
+        );
+        for i in 0..cell.vertex_count() {
+            let want = cl.vertices[i.min(cl.vertices.len() - 1)];
+            assert_eq!(cell.vertex(i), want);
+            assert_eq!(cell.position(i), m.full().vertex(want as usize));
+        }
+        let blocks: Vec<[[f32; 4]; 3]> = cell.vertex_blocks().collect();
+        assert_eq!(blocks.len(), cell.vertex_count() / BLOCK);
         assert_eq!(
             (0..cell.edge_count())
                 .map(|i| cell.edge(i))
@@ -73,12 +85,15 @@ fn specific_corruptions_give_specific_errors() {
     let mut b = good.clone();
     b[0] = b'X';
     assert_eq!(Model::from_bytes(&b).err(), Some(BlobError::BadMagic));
-    let mut b = good.clone();
-    b[8] = 2;
-    assert_eq!(
-        Model::from_bytes(&b).err(),
-        Some(BlobError::UnsupportedVersion(2))
-    );
+    for v in [1u8, 3] {
+        // Version 1 had no cell vertex blocks; a future one is unknown.
+        let mut b = good.clone();
+        b[8] = v;
+        assert_eq!(
+            Model::from_bytes(&b).err(),
+            Some(BlobError::UnsupportedVersion(v as u32))
+        );
+    }
     let mut b = good.clone();
     b[HEADER_LEN + 3] ^= 1;
     assert!(matches!(
@@ -108,6 +123,15 @@ fn specific_corruptions_give_specific_errors() {
     let mut b = good.clone();
     let v_off = u32::from_le_bytes(b[128 + 28..128 + 32].try_into().unwrap()) as usize;
     b[v_off..v_off + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    refresh_crc(&mut b);
+    assert_eq!(
+        Model::from_bytes(&b).err(),
+        Some(BlobError::BadVertex { part: 0 })
+    );
+    // A cell vertex block that disagrees with the vertex it stands for.
+    let mut b = good.clone();
+    let blocks_off = u32::from_le_bytes(b[128 + 56..128 + 60].try_into().unwrap()) as usize;
+    b[blocks_off + 4] ^= 0x40;
     refresh_crc(&mut b);
     assert_eq!(
         Model::from_bytes(&b).err(),

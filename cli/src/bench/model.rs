@@ -64,18 +64,21 @@ fn scan_all_edges(
     n
 }
 
-/// Read every byte the rasterizer needs for a cell (vertex indices, their coordinates, edges).
+/// Read every byte the rasterizer needs for a cell (its vertex blocks and edges), once.
 fn read_cell(part: &MeshPart<'_>, table: &ViewTable, pose: &Pose) -> f32 {
     let cell = part.cell(table.cell_of(camera_in_model(pose)).unwrap_or(0));
-    let mut acc = 0.0;
-    for i in 0..cell.vertex_count() {
-        acc += part.vertex(cell.vertex(i) as usize).x;
+    let mut acc = [0.0f32; 4];
+    for [xs, ys, zs] in cell.vertex_blocks() {
+        for l in 0..4 {
+            acc[l] += xs[l] + ys[l] + zs[l];
+        }
     }
+    let mut e = 0u16;
     for i in 0..cell.edge_count() {
         let (a, b) = cell.edge(i);
-        acc += (a ^ b) as f32;
+        e ^= a ^ b;
     }
-    acc
+    acc.iter().sum::<f32>() + e as f32
 }
 
 /// Register the model stages.
@@ -130,7 +133,10 @@ pub fn register(b: &mut Bench) {
             .limit("read_cell_bytes", limit.median_ns)
             .extra("points_per_call", points as f64 / calls.max(1) as f64)
             .extra("edges", part.edge_count() as u64)
-            .extra("simd", "glam Vec4 (SSE2 on x86, scalar fallback elsewhere)");
+            .extra(
+                "simd",
+                "glam Vec4 + sqrtps (SSE2 on x86, scalar fallback elsewhere); cell vertex blocks",
+            );
     }
     if b.wants("model_table_build_mug") {
         let opts = BuildOptions::default();

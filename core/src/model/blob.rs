@@ -22,14 +22,21 @@
 //! | 88 | shell distances, 8 × f32 (`shells` used) |
 //! | 120 | label names: offset, length (UTF-8, one name per `'\n'`-separated line) |
 //! | 128 | part 0 (the full object), [`PART_FIELDS`] × u32 |
-//! | 184 | part 1 (the symmetric proxy) |
-//! | 240 | sections |
+//! | 188 | part 1 (the symmetric proxy) |
+//! | 248 | sections |
 //!
 //! A part's fields: vertex, face and edge counts; total cell vertices and cell edges; the largest
 //! cell's vertex and edge counts; the offsets of its vertices (3 × f32), faces (3 × u16 vertex,
 //! u16 label), edges (u16 v0, v1, face0, face1 with `0xFFFF` = none), cells (`cells + 1` pairs of
 //! u32 prefix sums: first cell vertex, first cell edge), cell vertices (u16 vertex index) and cell
-//! edges (2 × u16 index into the cell's vertex list); and its count of non-manifold edges.
+//! edges (2 × u16 index into the cell's vertex list); its count of non-manifold edges; and the
+//! offset of the cell vertex blocks.
+//!
+//! **Cell vertex blocks** (version 2): every cell's vertex list is padded to a multiple of 4 with
+//! copies of its last vertex, and its coordinates are stored again next to the indices, as blocks
+//! of 4 vertices `x0 x1 x2 x3 y0 y1 y2 y3 z0 z1 z2 z3` (f32): the rasterizer projects a cell with
+//! three 16-byte loads per 4 vertices, no index decoding. The reader checks that every block
+//! holds exactly the indexed vertices.
 
 use glam::Vec3;
 
@@ -39,13 +46,13 @@ use crate::crc32::crc32;
 /// The magic bytes.
 pub const MAGIC: [u8; 8] = *b"GRABMODL";
 /// The blob version this reader understands.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 /// Bytes of the fixed header.
-pub const HEADER_LEN: usize = 240;
+pub const HEADER_LEN: usize = 248;
 /// Offset of the first part's fields.
 pub const PARTS_OFFSET: usize = 128;
 /// Number of u32 fields per part.
-pub const PART_FIELDS: usize = 14;
+pub const PART_FIELDS: usize = 15;
 /// Most vertices (and faces) a part may have: indices are u16 and `0xFFFF` means "none".
 pub const MAX_VERTICES: usize = 0xFFFF;
 /// "No face" in an edge record.
@@ -230,6 +237,8 @@ pub struct PartHeader {
     pub cell_edges_off: u32,
     /// Edges with more than two faces (kept as the first two faces' edge).
     pub non_manifold_edges: u32,
+    /// Offset of the cell vertex blocks (4 vertices as 12 × f32 each, `cell_vertex_total / 4`).
+    pub cell_blocks_off: u32,
 }
 
 impl PartHeader {
@@ -250,6 +259,7 @@ impl PartHeader {
             self.cell_vertices_off,
             self.cell_edges_off,
             self.non_manifold_edges,
+            self.cell_blocks_off,
         ]
     }
 
@@ -269,6 +279,7 @@ impl PartHeader {
             cell_vertices_off: f[11],
             cell_edges_off: f[12],
             non_manifold_edges: f[13],
+            cell_blocks_off: f[14],
         }
     }
 
@@ -289,22 +300,58 @@ impl PartHeader {
         self.cells_off = place(8 * (cells + 1));
         self.cell_vertices_off = place(2 * self.cell_vertex_total as usize);
         self.cell_edges_off = place(4 * self.cell_edge_total as usize);
+        self.cell_blocks_off = place(12 * self.cell_vertex_total as usize);
         (self, o)
     }
 }
 
-/// One cell's contour edges: a vertex list and edges as pairs of positions in that list.
+/// Vertices per cell vertex block (the lists are padded to a multiple of it).
+pub const BLOCK: usize = 4;
+/// Bytes of a cell vertex block: `BLOCK` × (x, y, z) f32.
+pub const BLOCK_BYTES: usize = 12 * BLOCK;
+
+/// One cell's contour edges: a vertex list (padded to a multiple of [`BLOCK`] with copies of its
+/// last vertex), the same vertices' coordinates in blocks, and edges as pairs of positions in the
+/// list.
 #[derive(Clone, Copy, Debug)]
 pub struct Cell<'a> {
     vertices: &'a [u8],
+    blocks: &'a [u8],
     edges: &'a [u8],
 }
 
 impl<'a> Cell<'a> {
-    /// Length of the vertex list.
+    /// Length of the vertex list (a multiple of [`BLOCK`]).
     #[inline]
     pub fn vertex_count(&self) -> usize {
         self.vertices.len() / 2
+    }
+
+    /// The vertex list's coordinates, [`BLOCK`] vertices at a time: `[xs, ys, zs]`.
+    #[inline]
+    pub fn vertex_blocks(&self) -> impl Iterator<Item = [[f32; BLOCK]; 3]> + 'a {
+        self.blocks.chunks_exact(BLOCK_BYTES).map(|b| {
+            let f =
+                |i: usize| f32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]]);
+            [
+                [f(0), f(1), f(2), f(3)],
+                [f(4), f(5), f(6), f(7)],
+                [f(8), f(9), f(10), f(11)],
+            ]
+        })
+    }
+
+    /// The coordinates of position `i` of the vertex list (from its block).
+    pub fn position(&self, i: usize) -> Vec3 {
+        let (b, l) = (BLOCK_BYTES * (i / BLOCK), 4 * (i % BLOCK));
+        let f = |o: usize| rd_f32(self.blocks, b + o + l);
+        Vec3::new(f(0), f(4 * BLOCK), f(8 * BLOCK))
+    }
+
+    /// The edge records, 4 bytes each (two u16 positions), for the rasterizer's block loop.
+    #[inline]
+    pub(crate) fn edge_bytes(&self) -> &'a [u8] {
+        self.edges
     }
 
     /// The mesh vertex index at position `i` of the list.
@@ -342,6 +389,7 @@ pub struct MeshPart<'a> {
     cells: &'a [u8],
     cell_vertices: &'a [u8],
     cell_edges: &'a [u8],
+    cell_blocks: &'a [u8],
 }
 
 impl<'a> MeshPart<'a> {
@@ -411,8 +459,10 @@ impl<'a> MeshPart<'a> {
         );
         let vs = self.cell_vertices;
         let es = self.cell_edges;
+        let bs = self.cell_blocks;
         Cell {
             vertices: vs.get(2 * v0 as usize..2 * v1 as usize).unwrap_or(&[]),
+            blocks: bs.get(12 * v0 as usize..12 * v1 as usize).unwrap_or(&[]),
             edges: es.get(4 * e0 as usize..4 * e1 as usize).unwrap_or(&[]),
         }
     }
@@ -422,7 +472,7 @@ impl<'a> MeshPart<'a> {
 ///
 /// ```
 /// use grab_core::model::blob::{BlobError, Model};
-/// let mut bytes = [0u8; 240];
+/// let mut bytes = [0u8; 248];
 /// bytes[..8].copy_from_slice(b"GRABMODL");
 /// bytes[8] = 9; // version 9
 /// assert_eq!(Model::from_bytes(&bytes).err(), Some(BlobError::UnsupportedVersion(9)));
@@ -535,7 +585,7 @@ impl<'a> Model<'a> {
         if h.vertex_count as usize > MAX_VERTICES
             || h.face_count as usize > MAX_VERTICES
             || h.edge_count > 3 * MAX_VERTICES as u32
-            || h.cell_vertex_total > u32::MAX / 4
+            || h.cell_vertex_total > u32::MAX / 16
             || h.cell_edge_total > u32::MAX / 8
         {
             return Err(too_many);
@@ -557,6 +607,7 @@ impl<'a> Model<'a> {
             cells: section(h.cells_off, 8 * (cells + 1))?,
             cell_vertices: section(h.cell_vertices_off, 2 * h.cell_vertex_total as usize)?,
             cell_edges: section(h.cell_edges_off, 4 * h.cell_edge_total as usize)?,
+            cell_blocks: section(h.cell_blocks_off, 12 * h.cell_vertex_total as usize)?,
         };
         let nv = h.vertex_count as usize;
         let nf = h.face_count as usize;
@@ -594,8 +645,14 @@ impl<'a> Model<'a> {
             max_e = max_e.max(e1 - pe);
             let cell = p.cell(c);
             let n = cell.vertex_count();
-            if (0..n).any(|i| cell.vertex(i) as usize >= nv) {
+            if n % BLOCK != 0 || (0..n).any(|i| cell.vertex(i) as usize >= nv) {
                 return Err(bad_index);
+            }
+            // The blocks hold exactly the indexed vertices (bit for bit, so also finite).
+            let same =
+                |a: Vec3, b: Vec3| a.to_array().map(f32::to_bits) == b.to_array().map(f32::to_bits);
+            if (0..n).any(|i| !same(cell.position(i), p.vertex(cell.vertex(i) as usize))) {
+                return Err(BlobError::BadVertex { part });
             }
             for i in 0..cell.edge_count() {
                 let (a, b) = cell.edge(i);

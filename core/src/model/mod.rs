@@ -10,7 +10,7 @@
 //!
 //! ```
 //! use grab_core::model::blob::{Model, BlobError};
-//! assert_eq!(Model::from_bytes(&[0u8; 8]).err(), Some(BlobError::Truncated { needed: 240, got: 8 }));
+//! assert_eq!(Model::from_bytes(&[0u8; 8]).err(), Some(BlobError::Truncated { needed: 248, got: 8 }));
 //! ```
 #![forbid(unsafe_code)]
 

@@ -1,13 +1,16 @@
 //! Contour rasterization (paper III.A): pose + camera → contour points for the response kernels.
 //!
 //! 1. The camera's position in the model frame picks a cell of the view table.
-//! 2. The cell's vertex list is projected, four vertices at a time with glam's `Vec4` — the SIMD
-//!    path: SSE2 `__m128` on x86/x86_64 (NEON on aarch64); glam falls back to scalar code where
-//!    the target has no SIMD (i586), with the same arithmetic order, so results agree.
+//! 2. The cell's vertices are projected four at a time with glam's `Vec4` — the SIMD path: SSE2
+//!    `__m128` on x86/x86_64 (NEON on aarch64); glam falls back to scalar code where the target
+//!    has no SIMD (i586), with the same arithmetic order, so results agree. The blob stores each
+//!    cell's coordinates in blocks of four (`xs, ys, zs`), so a block is three loads: no index
+//!    decoding, no per-vertex gathers.
 //! 3. Each contour edge takes its two projected vertices (shared with its neighbours in the
-//!    list) and emits its midpoint with the contour normal `(−dy, dx)/|d|` — one square root, no
-//!    trigonometry — again four edges per `Vec4`. Midpoints outside the image, and edges behind
-//!    the camera, are skipped.
+//!    list, so every vertex is projected once) and emits its midpoint with the contour normal
+//!    `(−dy, dx)/|d|` — one square root, no trigonometry — again four edges per `Vec4`, one
+//!    division per four edges. Midpoints outside the image, and edges behind the camera, are
+//!    skipped.
 //!
 //! ```
 //! use grab_core::model::raster::Rasterizer;
@@ -147,68 +150,60 @@ impl<const V: usize> Rasterizer<V> {
                 capacity: V,
             });
         }
-        self.project(part, &cell, model_in_camera, k);
+        self.project(&cell, model_in_camera, k);
 
         let mut count = RasterCount {
             cell: cell_index,
             ..RasterCount::default()
         };
-        let s = Vec4::splat;
-        let (xmax, ymax) = (s(k.width as f32 - 0.5), s(k.height as f32 - 0.5));
-        let (lo, half, tiny) = (s(-0.5), s(0.5), s(1e-12));
-        let scale = s(NORMAL_SCALE as f32);
-        let ne = cell.edge_count();
-        let mut i = 0;
-        // Four edges at a time: gather their projected end points, then midpoints, bounds
-        // test, normals and quantization in Vec4 lanes; only the compaction is per lane.
-        while i < ne {
-            let lanes = (ne - i).min(4);
-            let mut g = [[f32::NAN; 4]; 4];
-            for l in 0..lanes {
-                let (a, b) = cell.edge(i + l);
-                // Validated at load: a, b < n ≤ V.
-                let (a, b) = (a as usize, b as usize);
-                g[0][l] = self.px[a];
-                g[1][l] = self.py[a];
-                g[2][l] = self.px[b];
-                g[3][l] = self.py[b];
+        let edges = cell.edge_bytes();
+        let mut quads = edges.chunks_exact(16);
+        for q in &mut quads {
+            let q: &[u8; 16] = q.try_into().expect("chunks of 16");
+            let pattern = u128::from_le_bytes(*q);
+            let a = u16::from_le_bytes([q[0], q[1]]) as usize;
+            // A chained quad — edges (a, a+1), (a+1, a+2), (a+2, a+3), (a+3, a+4), what the model
+            // builder writes along contour chains — reads its end points with four plain loads.
+            // (`a + 4` fits a field, so the pattern arithmetic has no carries.)
+            if a + 5 <= V.min(1 << 16) && pattern == RUN + ONES * a as u128 {
+                let (px, py) = (&self.px[a..a + 5], &self.py[a..a + 5]);
+                let v = |s: &[f32]| Vec4::from_slice(s);
+                let ends = [v(&px[..4]), v(&py[..4]), v(&px[1..]), v(&py[1..])];
+                emit(ends, 4, k, out, &mut count);
+            } else {
+                let e = |j: usize| u16::from_le_bytes([q[2 * j], q[2 * j + 1]]) as usize;
+                let ends = [(e(0), e(1)), (e(2), e(3)), (e(4), e(5)), (e(6), e(7))];
+                emit(self.gather(ends), 4, k, out, &mut count);
             }
-            let (ax, ay, bx, by) = (
-                Vec4::from_array(g[0]),
-                Vec4::from_array(g[1]),
-                Vec4::from_array(g[2]),
-                Vec4::from_array(g[3]),
-            );
-            let mx = half * (ax + bx);
-            let my = half * (ay + by);
-            let (dx, dy) = (bx - ax, by - ay);
-            let l2 = dx * dx + dy * dy;
-            // NaN (behind the camera, or an unused lane) fails every comparison: skipped.
-            let ok = mx.cmpge(lo) & my.cmpge(lo) & mx.cmplt(xmax) & my.cmplt(ymax) & l2.cmpgt(tiny);
-            let inv = scale / Vec4::from_array(l2.to_array().map(libm::sqrtf));
-            let xs = round_lanes(mx);
-            let ys = round_lanes(my);
-            let nxs = round_lanes(-dy * inv);
-            let nys = round_lanes(dx * inv);
-            let mask = ok.bitmask();
-            for l in 0..lanes {
-                if mask & (1 << l) == 0 {
-                    count.skipped += 1;
-                } else if count.written < out.len() {
-                    out[count.written] = ContourPoint {
-                        x: xs[l] as i16,
-                        y: ys[l] as i16,
-                        nx: nxs[l] as i8,
-                        ny: nys[l] as i8,
-                    };
-                    count.written += 1;
+        }
+        let rest = quads.remainder();
+        if !rest.is_empty() {
+            // Up to three edges; the unused lanes repeat edge 0 and are not emitted.
+            let e = |j: usize| u16::from_le_bytes([rest[2 * j], rest[2 * j + 1]]) as usize;
+            let lanes = rest.len() / 4;
+            let ends: [(usize, usize); 4] = core::array::from_fn(|l| {
+                if l < lanes {
+                    (e(2 * l), e(2 * l + 1))
                 } else {
-                    count.dropped += 1;
+                    (e(0), e(1))
                 }
-            }
-            i += lanes;
+            });
+            emit(self.gather(ends), lanes, k, out, &mut count);
         }
         Ok(count)
+    }
+
+    /// The projected end points `[ax, ay, bx, by]` of four edges given as list positions.
+    #[inline(always)]
+    fn gather(&self, ends: [(usize, usize); 4]) -> [Vec4; 4] {
+        // Positions were validated at load: below the cell's vertex count ≤ V.
+        let (px, py) = (&self.px, &self.py);
+        [
+            Vec4::from_array(ends.map(|(a, _)| px[a])),
+            Vec4::from_array(ends.map(|(a, _)| py[a])),
+            Vec4::from_array(ends.map(|(_, b)| px[b])),
+            Vec4::from_array(ends.map(|(_, b)| py[b])),
+        ]
     }
 
     /// Both cameras of a stereo rig for `model_in_left`; the right pose is
@@ -228,16 +223,10 @@ impl<const V: usize> Rasterizer<V> {
         Ok((l, r))
     }
 
-    /// Project the cell's vertex list into `px`/`py`, four at a time (NaN behind the camera).
+    /// Project the cell's vertex blocks into `px`/`py`, four at a time (NaN behind the camera).
+    /// The caller checked `vertex_count ≤ V`; the count is a multiple of 4.
     #[inline]
-    fn project(
-        &mut self,
-        part: &MeshPart<'_>,
-        cell: &super::blob::Cell<'_>,
-        model_in_camera: &Pose,
-        k: &Intrinsics,
-    ) {
-        let n = cell.vertex_count().min(V);
+    fn project(&mut self, cell: &super::blob::Cell<'_>, model_in_camera: &Pose, k: &Intrinsics) {
         let r = model_in_camera.rotation;
         let t = model_in_camera.translation;
         let s = Vec4::splat;
@@ -247,17 +236,11 @@ impl<const V: usize> Rasterizer<V> {
         let nan = s(f32::NAN);
         let one = s(1.0);
         let mut i = 0;
-        while i < n {
-            let mut xs = [0f32; 4];
-            let mut ys = [0f32; 4];
-            let mut zs = [1f32; 4];
-            let lanes = (n - i).min(4);
-            for l in 0..lanes {
-                let p = part.vertex(cell.vertex(i + l) as usize);
-                xs[l] = p.x;
-                ys[l] = p.y;
-                zs[l] = p.z;
-            }
+        for [xs, ys, zs] in cell.vertex_blocks() {
+            let (Some(pu), Some(pv)) = (self.px.get_mut(i..i + 4), self.py.get_mut(i..i + 4))
+            else {
+                break;
+            };
             let (x, y, z) = (
                 Vec4::from_array(xs),
                 Vec4::from_array(ys),
@@ -269,13 +252,62 @@ impl<const V: usize> Rasterizer<V> {
             let zc = s(c0.z) * x + s(c1.z) * y + s(c2.z) * z + s(t.z);
             let in_front = zc.cmpgt(near);
             let iz = one / zc;
-            let u = Vec4::select(in_front, fx * xc * iz + cx, nan).to_array();
-            let v = Vec4::select(in_front, fy * yc * iz + cy, nan).to_array();
-            self.px[i..i + lanes].copy_from_slice(&u[..lanes]);
-            self.py[i..i + lanes].copy_from_slice(&v[..lanes]);
-            i += lanes;
+            pu.copy_from_slice(&Vec4::select(in_front, fx * xc * iz + cx, nan).to_array());
+            pv.copy_from_slice(&Vec4::select(in_front, fy * yc * iz + cy, nan).to_array());
+            i += 4;
         }
-        self.projected = n;
+        self.projected = i;
+    }
+}
+
+/// Four edges `(a, b)` as 16 bytes of a cell's edge list: `(0,1) (1,2) (2,3) (3,4)` …
+const RUN: u128 = u128::from_le_bytes([0, 0, 1, 0, 1, 0, 2, 0, 2, 0, 3, 0, 3, 0, 4, 0]);
+/// … plus `a` in every 16-bit field gives the chained quad starting at position `a`.
+const ONES: u128 = u128::from_le_bytes([1, 0, 1, 0, 1, 0, 1, 0, 1, 0, 1, 0, 1, 0, 1, 0]);
+
+/// The contour points of four edges with projected end points `[ax, ay, bx, by]` (the first
+/// `lanes` count): midpoints, bounds test, normals and quantization in `Vec4` lanes, then the
+/// compaction lane by lane.
+#[inline(always)]
+fn emit(
+    [ax, ay, bx, by]: [Vec4; 4],
+    lanes: usize,
+    k: &Intrinsics,
+    out: &mut [ContourPoint],
+    count: &mut RasterCount,
+) {
+    let s = Vec4::splat;
+    let (xmax, ymax) = (s(k.width as f32 - 0.5), s(k.height as f32 - 0.5));
+    let mx = s(0.5) * (ax + bx);
+    let my = s(0.5) * (ay + by);
+    let (dx, dy) = (bx - ax, by - ay);
+    let l2 = dx * dx + dy * dy;
+    // NaN (behind the camera) fails every comparison: skipped.
+    let ok = mx.cmpge(s(-0.5))
+        & my.cmpge(s(-0.5))
+        & mx.cmplt(xmax)
+        & my.cmplt(ymax)
+        & l2.cmpgt(s(1e-12));
+    let inv = s(NORMAL_SCALE as f32) / crate::lanes::sqrt(l2);
+    let xs = round_lanes(mx);
+    let ys = round_lanes(my);
+    let nxs = round_lanes(-dy * inv);
+    let nys = round_lanes(dx * inv);
+    let mask = ok.bitmask();
+    for l in 0..lanes {
+        if mask & (1 << l) == 0 {
+            count.skipped += 1;
+        } else if let Some(slot) = out.get_mut(count.written) {
+            *slot = ContourPoint {
+                x: xs[l] as i16,
+                y: ys[l] as i16,
+                nx: nxs[l] as i8,
+                ny: nys[l] as i8,
+            };
+            count.written += 1;
+        } else {
+            count.dropped += 1;
+        }
     }
 }
 
@@ -355,7 +387,7 @@ mod tests {
 
     /// A hand-written blob: a tetrahedron whose every cell lists all six edges (not a real
     /// contour table — enough to exercise validation and rasterization on every target).
-    fn tetra_blob(buf: &mut [u8; 2048]) -> usize {
+    fn tetra_blob(buf: &mut [u8; 2560]) -> usize {
         let cells = 6;
         let mut end = HEADER_LEN + 1;
         let mut headers = [PartHeader::default(); 2];
@@ -425,6 +457,14 @@ mod tests {
                         h.cell_vertices_off as usize + 2 * (4 * c + v as usize),
                         &v.to_le_bytes(),
                     );
+                    // The cell's one vertex block: xs, ys, zs.
+                    for k in 0..3 {
+                        put(
+                            b,
+                            h.cell_blocks_off as usize + 48 * c + 16 * k + 4 * v as usize,
+                            &TETRA[v as usize][k].to_le_bytes(),
+                        );
+                    }
                 }
                 for (i, e) in EDGES.iter().enumerate() {
                     let o = h.cell_edges_off as usize + 4 * (6 * c + i);
@@ -449,7 +489,7 @@ mod tests {
 
     #[test]
     fn a_hand_written_blob_rasterizes_like_the_reference_pinhole() {
-        let mut buf = [0u8; 2048];
+        let mut buf = [0u8; 2560];
         let n = tetra_blob(&mut buf);
         let model = Model::from_bytes(&buf[..n]).unwrap();
         assert_eq!(model.label_names().next(), Some("a"));
@@ -497,7 +537,7 @@ mod tests {
 
     #[test]
     fn every_truncation_and_byte_flip_of_the_hand_written_blob_is_rejected() {
-        let mut buf = [0u8; 2048];
+        let mut buf = [0u8; 2560];
         let n = tetra_blob(&mut buf);
         for len in 0..n {
             assert!(Model::from_bytes(&buf[..len]).is_err(), "length {len}");

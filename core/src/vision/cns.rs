@@ -14,9 +14,8 @@
 //! Implementation (the paper's section II.D): separable filters in 16 bits — one horizontal
 //! `(1 2 1)` / `(−1 0 1)` pass per row whose `(1 2 1)` result serves both `Sy` and `M∗X`, then a
 //! vertical pass; `X²` needs 32 bits (`M∗X² ≤ 16·255²`). Only the reciprocal square root is in
-//! float (one modified Newton step from a bit-level guess, truncated to 13 significant bits so
-//! `S·k` is exact), computed by a fixed sequence of IEEE operations so every kernel gives the
-//! same bytes (see [`super::kernels::scalar`]).
+//! float (one modified Newton step from a bit-level guess), computed by a fixed sequence of IEEE
+//! operations so every kernel gives the same bytes (see [`super::kernels::scalar`]).
 //! The image is processed in column strips of [`super::kernels::STRIP`] pixels with a few
 //! rows of intermediates on the stack: no allocation, no scratch buffer from the caller.
 //!

@@ -12,13 +12,11 @@
 //!   filter therefore lives in an even/odd lane order; the 16-bit Sobel sums are moved into it
 //!   with one `pmaddwd` by `(1, 0)` or `(0, 1)` each (which also sign-extends them);
 //! * two output rows share their vertical sums (rows `y` and `y+1` both add rows `y` and `y+1`);
-//! * the normaliser is [`scalar::normaliser`] in 8 lanes; because it is truncated, `S·k` is exact
-//!   and one fused multiply-add with `1.5·2²³ + 128` leaves `round(S·k) + 128` in the low bits of
-//!   the float: a blend puts x and y side by side, an unpack restores pixel order and the
-//!   saturating pack clamps — no float-to-int conversion.
-//!
-//! Without FMA (an AVX2 CPU that lacks it) the same body runs with a multiply and an add, which
-//! gives the same floats because the product is exact.
+//! * the normaliser is [`scalar::scaled_rsqrt`] in 8 lanes; adding `1.5·2²³ + 128` to the
+//!   product `S·k` rounds it to an integer exactly as `cvtps2dq` does and leaves `round(S·k) + 128`
+//!   in the low bits of the float: a blend puts x and y side by side, an unpack restores pixel
+//!   order and the saturating pack clamps — no float-to-int conversion, no 32 → 16 packs. (No
+//!   fused multiply-add: it would skip the product's rounding that the reference does.)
 #![allow(unsafe_code)]
 
 #[cfg(target_arch = "x86")]
@@ -28,23 +26,8 @@ use core::arch::x86_64::*;
 
 use crate::image::GrayImage;
 
-use super::scalar::{NORMALISER_MASK, RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
+use super::scalar::{RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
 use super::{has_avx2, scalar, HRow, Interior, Kernel, PreparedPoint, STRIP};
-
-#[cfg(feature = "std")]
-extern crate std;
-
-/// Whether the CPU has FMA (compile time, or run time with `std`).
-fn has_fma() -> bool {
-    #[cfg(feature = "std")]
-    {
-        cfg!(target_feature = "fma") || std::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(feature = "std"))]
-    {
-        cfg!(target_feature = "fma")
-    }
-}
 
 /// One input row widened to 16 bits, `z[j] = X[x0 − 1 + j]`, and four times that (so the
 /// `pmaddwd` squares come out as `16·X²`, the scale `16·(M∗X²)` needs).
@@ -62,11 +45,6 @@ struct Scratch {
 
 /// The CNS bytes of the interior region (see [`super::cns_interior`], which checked it).
 pub(super) fn cns_interior(img: &GrayImage<'_>, reg: f32, region: Interior, out: &mut [u8]) {
-    interior(img, reg, region, out, has_fma());
-}
-
-/// [`cns_interior`] with the multiply-add form chosen by the caller (`fma` only if the CPU has it).
-fn interior(img: &GrayImage<'_>, reg: f32, region: Interior, out: &mut [u8], fma: bool) {
     if !has_avx2() {
         return super::per_row_passes(Kernel::Scalar, img, reg, region, out);
     }
@@ -92,16 +70,10 @@ fn interior(img: &GrayImage<'_>, reg: f32, region: Interior, out: &mut [u8], fma
             super::per_row_passes(Kernel::Sse2, img, reg, (sx, sx + n, y0, y1), out);
         } else {
             let strip = Strip { sx, n, y0, y1 };
-            // SAFETY: AVX2 (and FMA for the first branch) are available. `cns_interior` checked
-            // `1 ≤ x0 < x1 ≤ w − 1`, `1 ≤ y0 < y1 ≤ h − 1` and `out.len() ≥ 2·w·h`, so the strip
-            // `[sx, sx + n) × [y0, y1)` with `16 ≤ n ≤ STRIP` is interior, as `strip_body` needs.
-            unsafe {
-                if fma {
-                    strip_fma(img, reg, strip, out, &mut scratch);
-                } else {
-                    strip_mul_add(img, reg, strip, out, &mut scratch);
-                }
-            }
+            // SAFETY: AVX2 is available. `cns_interior` checked `1 ≤ x0 < x1 ≤ w − 1`,
+            // `1 ≤ y0 < y1 ≤ h − 1` and `out.len() ≥ 2·w·h`, so the strip `[sx, sx + n) × [y0, y1)`
+            // with `16 ≤ n ≤ STRIP` is interior, as `strip_avx2` needs.
+            unsafe { strip_avx2(img, reg, strip, out, &mut scratch) };
         }
         sx += n;
     }
@@ -116,18 +88,6 @@ struct Strip {
     y1: usize,
 }
 
-#[target_feature(enable = "avx2,fma")]
-unsafe fn strip_fma(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: &mut Scratch) {
-    // SAFETY: forwarded from the caller (same contract).
-    unsafe { strip_body::<true>(img, reg, s, out, b) }
-}
-
-#[target_feature(enable = "avx2")]
-unsafe fn strip_mul_add(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: &mut Scratch) {
-    // SAFETY: forwarded from the caller (same contract).
-    unsafe { strip_body::<false>(img, reg, s, out, b) }
-}
-
 /// Chunk `c` of a strip of `n ≥ 16` columns starts at column `min(16c, n − 16)` (the last one
 /// overlaps its neighbour instead of running past the strip) and owns slot `16c` of the ring
 /// rows (`16c + 16 ≤ STRIP` because STRIP is a multiple of 16).
@@ -136,16 +96,10 @@ fn chunk_pos(c: usize, n: usize) -> usize {
     (16 * c).min(n - 16)
 }
 
-/// The fused strip. Contract: AVX2 (and FMA if `FMA`) available; `s` is interior with
-/// `16 ≤ n ≤ STRIP`; `out` holds `2·w·h` bytes.
-#[inline(always)]
-unsafe fn strip_body<const FMA: bool>(
-    img: &GrayImage<'_>,
-    reg: f32,
-    s: Strip,
-    out: &mut [u8],
-    b: &mut Scratch,
-) {
+/// The fused strip. Contract: AVX2 available; `s` is interior with `16 ≤ n ≤ STRIP`; `out`
+/// holds `2·w·h` bytes.
+#[target_feature(enable = "avx2")]
+unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: &mut Scratch) {
     let w = img.width();
     let chunks = s.n.div_ceil(16);
     let regv = _mm256_set1_ps(reg);
@@ -187,9 +141,9 @@ unsafe fn strip_body<const FMA: bool>(
                 let mid = shared(&hb, &hc);
                 let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
                 let top = vertical(&mid, &ha, &hb, &ha, &hc);
-                _mm256_storeu_si256(o as *mut __m256i, finish::<FMA>(top, regv));
+                _mm256_storeu_si256(o as *mut __m256i, finish(top, regv));
                 let bottom = vertical(&mid, &hc, &he, &hb, &he);
-                _mm256_storeu_si256(o.add(2 * w) as *mut __m256i, finish::<FMA>(bottom, regv));
+                _mm256_storeu_si256(o.add(2 * w) as *mut __m256i, finish(bottom, regv));
             }
             (ra, rb, rc, re) = (rc, re, ra, rb);
             y += 2;
@@ -205,7 +159,7 @@ unsafe fn strip_body<const FMA: bool>(
                 let mid = shared(&hb, &hc);
                 let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
                 let v = vertical(&mid, &ha, &hb, &ha, &hc);
-                _mm256_storeu_si256(o as *mut __m256i, finish::<FMA>(v, regv));
+                _mm256_storeu_si256(o as *mut __m256i, finish(v, regv));
             }
         }
     }
@@ -334,13 +288,14 @@ unsafe fn shared(b: &H, c: &H) -> H {
     }
 }
 
-/// `1.5·2²³ + 128`: added to `S·k` (|S·k| < 2²²), the float rounds to an integer (ties to even,
-/// like `cvtps2dq`) and its low 16 bits are `round(S·k) + 128` as a signed 16-bit value.
+/// `1.5·2²³ + 128`: added to the f32 product `S·k` (|S·k| < 2²²), the sum is rounded to an
+/// integer — ties to even, the same integer `cvtps2dq` makes of the product — and the low 16 bits
+/// of the float are `round(S·k) + 128` as a signed 16-bit value.
 const ROUND_MAGIC: f32 = 12_583_040.0;
 
-/// [`scalar::normaliser`] in 8 lanes, the same IEEE operations in the same order.
+/// [`scalar::scaled_rsqrt`] in 8 lanes, the same IEEE operations in the same order.
 #[inline(always)]
-unsafe fn normaliser8(d: __m256) -> __m256 {
+unsafe fn scaled_rsqrt8(d: __m256) -> __m256 {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
         let h = _mm256_mul_ps(_mm256_set1_ps(RSQRT_KH), d);
@@ -349,59 +304,41 @@ unsafe fn normaliser8(d: __m256) -> __m256 {
             _mm256_srli_epi32(_mm256_castps_si256(d), 1),
         );
         let y = _mm256_castsi256_ps(guess);
-        let k = _mm256_mul_ps(
+        _mm256_mul_ps(
             y,
             _mm256_sub_ps(
                 _mm256_set1_ps(RSQRT_KC),
                 _mm256_mul_ps(h, _mm256_mul_ps(y, y)),
             ),
-        );
-        _mm256_and_ps(
-            k,
-            _mm256_castsi256_ps(_mm256_set1_epi32(NORMALISER_MASK as i32)),
         )
-    }
-}
-
-/// `a·b + c`; exact-product inputs make the fused and the two-step form agree.
-#[inline(always)]
-unsafe fn mul_add<const FMA: bool>(a: __m256, b: __m256, c: __m256) -> __m256 {
-    // SAFETY: AVX2, and FMA when `FMA` (the caller's contract).
-    unsafe {
-        if FMA {
-            _mm256_fmadd_ps(a, b, c)
-        } else {
-            _mm256_add_ps(_mm256_mul_ps(a, b), c)
-        }
     }
 }
 
 /// 8 pixels (the even or the odd ones of a chunk): each 32-bit lane becomes the 16-bit pair
 /// `(round(Sx·k) + 128, round(Sy·k) + 128)` before clamping.
 #[inline(always)]
-unsafe fn half<const FMA: bool>(
-    mx2: __m256i,
-    mxsq: __m256i,
-    sx: __m256i,
-    sy: __m256i,
-    reg: __m256,
-) -> __m256i {
-    // SAFETY: AVX2 (and FMA when `FMA`) are available (the caller's contract).
+unsafe fn half(mx2: __m256i, mxsq: __m256i, sx: __m256i, sy: __m256i, reg: __m256) -> __m256i {
+    // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
         // 16·(M∗X²) − (M∗X)² < 2²⁴: exact in f32, as in `scalar::cns_pixel`.
         let d = _mm256_add_ps(_mm256_cvtepi32_ps(_mm256_sub_epi32(mx2, mxsq)), reg);
-        let k = normaliser8(d);
+        let k = scaled_rsqrt8(d);
         let magic = _mm256_set1_ps(ROUND_MAGIC);
-        let x = _mm256_castps_si256(mul_add::<FMA>(_mm256_cvtepi32_ps(sx), k, magic));
-        let y = _mm256_castps_si256(mul_add::<FMA>(_mm256_cvtepi32_ps(sy), k, magic));
+        let round = |s: __m256i| {
+            _mm256_castps_si256(_mm256_add_ps(
+                _mm256_mul_ps(_mm256_cvtepi32_ps(s), k),
+                magic,
+            ))
+        };
+        let (x, y) = (round(sx), round(sy));
         _mm256_blend_epi16(x, _mm256_slli_epi32(y, 16), 0xAA)
     }
 }
 
 /// The 32 CNS bytes (x, y per pixel, pixel order) of a chunk's vertical sums.
 #[inline(always)]
-unsafe fn finish<const FMA: bool>(v: V, reg: __m256) -> __m256i {
-    // SAFETY: AVX2 (and FMA when `FMA`) are available (the caller's contract).
+unsafe fn finish(v: V, reg: __m256) -> __m256i {
+    // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
         let low = _mm256_set1_epi32(0xFFFF);
         // `pmaddwd` by the 16-bit pairs (1, 0) / (0, 1): the even / odd lane of each pair,
@@ -410,14 +347,14 @@ unsafe fn finish<const FMA: bool>(v: V, reg: __m256) -> __m256i {
         // (M∗X)² of the even / odd pixels: M∗X times itself with the other half masked off.
         let mxsq_even = _mm256_madd_epi16(v.mx, _mm256_and_si256(v.mx, low));
         let mxsq_odd = _mm256_madd_epi16(v.mx, _mm256_andnot_si256(low, v.mx));
-        let e = half::<FMA>(
+        let e = half(
             v.mx2_even,
             mxsq_even,
             _mm256_madd_epi16(v.sx, even),
             _mm256_madd_epi16(v.sy, even),
             reg,
         );
-        let o = half::<FMA>(
+        let o = half(
             v.mx2_odd,
             mxsq_odd,
             _mm256_madd_epi16(v.sx, odd),
@@ -561,47 +498,5 @@ unsafe fn accumulate_16x16_avx2(
         // unpacklo: shifts [0..4 | 8..12]; unpackhi: [4..8 | 12..16].
         add_lanes(wide[dy][0], sums, 16 * dy, 16 * dy + 8);
         add_lanes(wide[dy][1], sums, 16 * dy + 4, 16 * dy + 12);
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The FMA and the multiply-add bodies agree with the scalar reference (this CPU runs the
-    /// first; the second is what an AVX2 CPU without FMA runs).
-    #[test]
-    fn both_multiply_add_forms_give_the_reference_bytes() {
-        if !has_avx2() {
-            return;
-        }
-        let (w, h) = (75, 9);
-        let mut z = 0x1234_5678_9ABC_DEF1u64;
-        let px: [u8; 75 * 9] = core::array::from_fn(|i| {
-            z ^= z << 13;
-            z ^= z >> 7;
-            z ^= z << 17;
-            if i % 3 == 0 {
-                (z >> 24) as u8
-            } else {
-                ((i % w) * 3) as u8
-            }
-        });
-        let img = GrayImage::new_checked(&px, w, h, w).unwrap();
-        for reg in [16.0, 256.0, 2304.5] {
-            let mut want = [0u8; 2 * 75 * 9];
-            super::super::per_row_passes(
-                Kernel::Scalar,
-                &img,
-                reg,
-                (1, w - 1, 1, h - 1),
-                &mut want,
-            );
-            for fma in [false, has_fma()] {
-                let mut got = [0u8; 2 * 75 * 9];
-                interior(&img, reg, (1, w - 1, 1, h - 1), &mut got, fma);
-                assert!(got == want, "fma = {fma}, reg = {reg}");
-            }
-        }
     }
 }

@@ -1,12 +1,6 @@
 //! The scalar reference kernels: plain Rust, one pixel or shift at a time. The SIMD kernels must
 //! produce exactly these bytes and sums; the operations (and their order, for the floats) are the
 //! ones the SIMD code performs lane by lane.
-//!
-//! The CNS normaliser is defined so that it has one exact result on every ISA: a bit-level guess
-//! of `1/√d` and one Newton step in plain IEEE multiplies and subtractions (no fused operations,
-//! no hardware `rsqrtps`), then truncation to [`NORMALISER_BITS`] significant bits. The
-//! truncation makes `S·k` exact in `f32` (`|S| < 2¹⁰`), so a kernel may form `S·k + c` with a
-//! fused multiply-add or with a multiply and an add and get the same float either way.
 
 use super::{response_term, HRow, PreparedPoint};
 
@@ -40,19 +34,6 @@ pub fn scaled_rsqrt(d: f32) -> f32 {
     y * (RSQRT_KC - h * (y * y))
 }
 
-/// Significant bits the normaliser keeps (implicit bit + 12 stored): with `|S| ≤ 1020 < 2¹⁰` the
-/// product `S·k` needs at most 23 bits, so it is exact in `f32`.
-pub const NORMALISER_BITS: u32 = 13;
-/// The mask that truncates an `f32` to [`NORMALISER_BITS`] significant bits.
-pub const NORMALISER_MASK: u32 = !((1 << (24 - NORMALISER_BITS)) - 1);
-
-/// [`scaled_rsqrt`] truncated to [`NORMALISER_BITS`] significant bits (relative error below
-/// `2⁻¹²`, on top of the Newton step's `6.6·10⁻⁴`: at most 0.12 of a CNS byte step in all).
-#[inline]
-pub fn normaliser(d: f32) -> f32 {
-    f32::from_bits(scaled_rsqrt(d).to_bits() & NORMALISER_MASK)
-}
-
 /// Round to the nearest integer, ties to even — what `cvtps2dq` does in the default rounding
 /// mode — with integer steps only, so x87 (i586) extended precision cannot change it.
 /// For `|v| < 2³¹`.
@@ -70,9 +51,8 @@ pub fn round_ties_even(v: f32) -> i32 {
     }
 }
 
-/// The quantised CNS byte of a Sobel value `s` with `k =` [`normaliser`]`(D)`:
-/// `round(s·k) + 128` (ties to even), clamped to 0..=255 as the saturating packs do. The product
-/// is exact (see [`NORMALISER_BITS`]), so only the rounding to an integer happens here.
+/// The quantised CNS byte of a Sobel value `s` with `k =` [`scaled_rsqrt`]`(D)`:
+/// `round(s·k) + 128` (ties to even), clamped to 0..=255 as the saturating packs do.
 #[inline]
 pub fn quantize(s: i32, k: f32) -> u8 {
     (round_ties_even((s as f32) * k) + 128).clamp(0, 255) as u8
@@ -84,7 +64,7 @@ pub fn quantize(s: i32, k: f32) -> u8 {
 pub fn cns_pixel(sx: i32, sy: i32, mx: i32, mx2: i32, reg: f32) -> [u8; 2] {
     // 16·(M∗X²) − (M∗X)² is 256× a weighted variance: ≥ 0 and below 2²⁴, exact in i32 and f32.
     let d = (16 * mx2 - mx * mx) as f32 + reg;
-    let k = normaliser(d);
+    let k = scaled_rsqrt(d);
     [quantize(sx, k), quantize(sy, k)]
 }
 
@@ -149,23 +129,6 @@ mod tests {
             );
             d *= 1.37;
         }
-    }
-
-    #[test]
-    fn the_normaliser_is_truncated_and_makes_products_exact() {
-        let mut d = 1.0f32;
-        while d < 3.0e8 {
-            let k = normaliser(d);
-            let want = 128.0 * core::f64::consts::SQRT_2 / libm::sqrt(d as f64);
-            assert!(((k as f64 - want) / want).abs() < 6.6e-4 + 2.5e-4, "d={d}");
-            assert_eq!(k.to_bits() & !NORMALISER_MASK, 0);
-            for s in [-1020i32, -777, -3, 1, 509, 1019] {
-                // Exact: the f32 product equals the f64 one.
-                assert_eq!((s as f32 * k) as f64, s as f64 * k as f64, "d={d} s={s}");
-            }
-            d *= 1.21;
-        }
-        assert_eq!(NORMALISER_MASK, 0xFFFF_F800);
     }
 
     #[test]

@@ -7,7 +7,7 @@ use core::arch::x86::*;
 #[cfg(target_arch = "x86_64")]
 use core::arch::x86_64::*;
 
-use super::scalar::{NORMALISER_MASK, RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
+use super::scalar::{RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
 use super::{has_sse2, scalar, HRow, PreparedPoint};
 
 /// Horizontal pass (see [`super::hpass`]; the dispatcher checked the bounds).
@@ -65,25 +65,23 @@ pub(super) fn vpass(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
     unsafe { vpass_sse2(rows, n, reg, out) }
 }
 
-/// The truncated `128·√2/√d` exactly as [`scalar::normaliser`], 4 lanes.
+/// `128·√2/√d` exactly as [`scalar::scaled_rsqrt`], 4 lanes.
 #[target_feature(enable = "sse2")]
-fn normaliser4(d: __m128) -> __m128 {
+fn scaled_rsqrt4(d: __m128) -> __m128 {
     let h = _mm_mul_ps(_mm_set1_ps(RSQRT_KH), d);
     let guess = _mm_sub_epi32(
         _mm_set1_epi32(RSQRT_MAGIC),
         _mm_srli_epi32(_mm_castps_si128(d), 1),
     );
     let y = _mm_castsi128_ps(guess);
-    let k = _mm_mul_ps(
+    _mm_mul_ps(
         y,
         _mm_sub_ps(_mm_set1_ps(RSQRT_KC), _mm_mul_ps(h, _mm_mul_ps(y, y))),
-    );
-    _mm_and_ps(k, _mm_castsi128_ps(_mm_set1_epi32(NORMALISER_MASK as i32)))
+    )
 }
 
-/// `round(s·k)` of 4 Sobel values (ties to even, `cvtps2dq`; the product is exact), as
-/// [`scalar::quantize`] before the +128 and the clamp (done on 16-bit lanes after the saturating
-/// pack).
+/// `round(s·k)` of 4 Sobel values (ties to even, `cvtps2dq`), as [`scalar::quantize`] before
+/// the +128 and the clamp (done on 16-bit lanes after the saturating pack).
 #[target_feature(enable = "sse2")]
 fn quantize4(s: __m128i, k: __m128) -> __m128i {
     _mm_cvtps_epi32(_mm_mul_ps(_mm_cvtepi32_ps(s), k))
@@ -97,7 +95,7 @@ fn cns4(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m128i, reg: __m128) -> (__
         _mm_cvtepi32_ps(_mm_sub_epi32(_mm_slli_epi32(mx2, 4), mxsq)),
         reg,
     );
-    let k = normaliser4(d);
+    let k = scaled_rsqrt4(d);
     (quantize4(sx, k), quantize4(sy, k))
 }
 
