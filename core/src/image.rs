@@ -44,6 +44,44 @@ impl core::fmt::Display for ImageError {
     }
 }
 
+/// The bytes a buffer of `got` bytes must hold for `height` rows of `row_bytes` bytes, `stride`
+/// bytes apart: `stride·(height − 1) + row_bytes`. The one size check behind every image view of
+/// the crate (gray images, CNS images, CNS outputs): zero sizes, strides shorter than a row and
+/// short (or unaddressable) buffers are typed errors.
+///
+/// ```
+/// use grab_core::image::{buffer_len, ImageError};
+/// assert_eq!(buffer_len(4, 3, 5, 14), Ok(14));
+/// assert_eq!(buffer_len(4, 0, 5, 14), Err(ImageError::ZeroSize));
+/// assert_eq!(buffer_len(4, 3, 3, 14), Err(ImageError::StrideTooShort));
+/// assert_eq!(buffer_len(4, 3, 5, 13), Err(ImageError::BufferTooShort { needed: 14, got: 13 }));
+/// assert!(buffer_len(4, usize::MAX, 5, 14).is_err());
+/// ```
+pub fn buffer_len(
+    row_bytes: usize,
+    height: usize,
+    stride: usize,
+    got: usize,
+) -> Result<usize, ImageError> {
+    if row_bytes == 0 || height == 0 {
+        return Err(ImageError::ZeroSize);
+    }
+    if stride < row_bytes {
+        return Err(ImageError::StrideTooShort);
+    }
+    let needed = stride
+        .checked_mul(height - 1)
+        .and_then(|n| n.checked_add(row_bytes))
+        .ok_or(ImageError::BufferTooShort {
+            needed: usize::MAX,
+            got,
+        })?;
+    if got < needed {
+        return Err(ImageError::BufferTooShort { needed, got });
+    }
+    Ok(needed)
+}
+
 /// A borrowed 8-bit luminance image: `height` rows of `width` bytes, `stride` bytes apart.
 ///
 /// Construct it with [`GrayImage::new_checked`]; afterwards every pixel access is in bounds.
@@ -72,25 +110,7 @@ impl<'a> GrayImage<'a> {
         height: usize,
         stride: usize,
     ) -> Result<Self, ImageError> {
-        if width == 0 || height == 0 {
-            return Err(ImageError::ZeroSize);
-        }
-        if stride < width {
-            return Err(ImageError::StrideTooShort);
-        }
-        let needed = stride
-            .checked_mul(height - 1)
-            .and_then(|n| n.checked_add(width))
-            .ok_or(ImageError::BufferTooShort {
-                needed: usize::MAX,
-                got: data.len(),
-            })?;
-        if data.len() < needed {
-            return Err(ImageError::BufferTooShort {
-                needed,
-                got: data.len(),
-            });
-        }
+        buffer_len(width, height, stride, data.len())?;
         Ok(GrayImage {
             data,
             width,

@@ -37,7 +37,7 @@
 //! assert_eq!(cns.get(1, 1), Some([128, 128])); // flat region
 //! ```
 
-use crate::image::{GrayImage, ImageError};
+use crate::image::{buffer_len, GrayImage, ImageError};
 
 use super::kernels::{cns_interior, Kernel};
 
@@ -158,19 +158,7 @@ impl<'a> CnsImage<'a> {
     /// assert!(matches!(CnsImage::new_checked(&buf, 5, 3), Err(ImageError::BufferTooShort { .. })));
     /// ```
     pub fn new_checked(data: &'a [u8], width: usize, height: usize) -> Result<Self, ImageError> {
-        if width == 0 || height == 0 {
-            return Err(ImageError::ZeroSize);
-        }
-        let needed = cns_len(width, height).ok_or(ImageError::BufferTooShort {
-            needed: usize::MAX,
-            got: data.len(),
-        })?;
-        if data.len() < needed {
-            return Err(ImageError::BufferTooShort {
-                needed,
-                got: data.len(),
-            });
-        }
+        let needed = packed_len(width, height, data.len())?;
         Ok(CnsImage {
             data: &data[..needed],
             width,
@@ -219,19 +207,19 @@ pub fn dequantize(b: u8) -> f32 {
     (b as f32 - 128.0) / 128.0
 }
 
+/// The bytes of a packed CNS image (`2·width` bytes a row) in a buffer of `got` bytes, by the
+/// image views' one size rule ([`buffer_len`]).
+fn packed_len(width: usize, height: usize, got: usize) -> Result<usize, ImageError> {
+    let row = width.checked_mul(2).ok_or(ImageError::BufferTooShort {
+        needed: usize::MAX,
+        got,
+    })?;
+    buffer_len(row, height, row, got)
+}
+
 fn check(img: &GrayImage<'_>, out_len: usize) -> Result<usize, ImageError> {
     img.require_at_least(3, 3)?;
-    let needed = cns_len(img.width(), img.height()).ok_or(ImageError::BufferTooShort {
-        needed: usize::MAX,
-        got: out_len,
-    })?;
-    if out_len < needed {
-        return Err(ImageError::BufferTooShort {
-            needed,
-            got: out_len,
-        });
-    }
-    Ok(needed)
+    packed_len(img.width(), img.height(), out_len)
 }
 
 /// The CNS image of `img` into `out` (at least `2·width·height` bytes) with the fastest kernel
