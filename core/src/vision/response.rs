@@ -157,26 +157,22 @@ fn add_sums<const B: usize>(
     Ok(())
 }
 
-/// `1 / (2048·points)`, the factor from a sum of terms to a mean response; 0 for no points.
-fn mean_factor(points: usize) -> f32 {
+/// `sum / (2048·points)` capped at 1; 0 for no points. (A division, not a multiplication by a
+/// reciprocal: on x87 targets the reciprocal's excess precision would make a block and a single
+/// shift disagree in the last bit. The block's 64 divisions vectorise.)
+fn mean(sum: u32, points: usize) -> f32 {
     if points == 0 {
-        0.0
-    } else {
-        1.0 / (TERM_ONE as f32 * points as f32)
+        return 0.0;
     }
-}
-
-/// `sum · factor` capped at 1 (one reciprocal per block instead of a division per shift).
-fn mean(sum: u32, factor: f32) -> f32 {
-    (sum as f32 * factor).min(1.0)
+    let r = sum as f32 / (TERM_ONE as f32 * points as f32);
+    r.min(1.0)
 }
 
 fn block<const B: usize>(sums: &[u32], points: usize) -> [[f32; B]; B] {
-    let factor = mean_factor(points);
     let mut out = [[0.0; B]; B];
     for (dy, row) in out.iter_mut().enumerate() {
         for (dx, v) in row.iter_mut().enumerate() {
-            *v = mean(sums[dy * B + dx], factor);
+            *v = mean(sums[dy * B + dx], points);
         }
     }
     out
@@ -246,7 +242,7 @@ pub fn response_at(
             }
         }
     }
-    Ok(mean(sum, mean_factor(contour.len())))
+    Ok(mean(sum, contour.len()))
 }
 
 /// The stereo response of one pose: the left and right contours on their CNS images, each

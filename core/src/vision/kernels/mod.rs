@@ -60,13 +60,14 @@ pub fn term_bound(p: &PreparedPoint) -> u32 {
 /// Prepared points with the two facts the block kernels need about them, found in one pass:
 /// the largest offset (for the bounds check) and how many consecutive points a 16-bit
 /// accumulator lane can take before it is widened ([`CheckedPoints::group`]: `65535` over the
-/// largest [`term_bound`], at least [`POINTS_PER_U16_GROUP`]; 15 for unit normals).
+/// largest [`term_bound`], at least [`POINTS_PER_U16_GROUP`]; 15 or more for unit normals).
 ///
 /// ```
 /// use grab_core::vision::kernels::{CheckedPoints, PreparedPoint};
 /// let pts = [PreparedPoint::new(40, 64, 0), PreparedPoint::new(8, 45, 45)];
 /// let c = CheckedPoints::new(&pts);
-/// assert_eq!((c.max_offset(), c.group()), (40, 15));
+/// // |nx| + |ny| = 90 bounds a term by 4050: 16 points per group.
+/// assert_eq!((c.max_offset(), c.group()), (40, 16));
 /// ```
 #[derive(Clone, Copy, Debug)]
 pub struct CheckedPoints<'a> {
