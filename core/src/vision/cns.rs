@@ -14,9 +14,8 @@
 //! Implementation (the paper's section II.D): separable filters in 16 bits — one horizontal
 //! `(1 2 1)` / `(−1 0 1)` pass per row whose `(1 2 1)` result serves both `Sy` and `M∗X`, then a
 //! vertical pass; `X²` needs 32 bits (`M∗X² ≤ 16·255²`). Only the reciprocal square root is in
-//! float (one modified Newton step from a bit-level guess, truncated to 13 significant bits so
-//! `S·k` is exact), computed by a fixed sequence of IEEE operations so every kernel gives the
-//! same bytes (see [`super::kernels::scalar`]).
+//! float (one modified Newton step from a bit-level guess), computed by a fixed sequence of IEEE
+//! operations so every kernel gives the same bytes (see [`super::kernels::scalar`]).
 //! The image is processed in column strips of [`super::kernels::STRIP`] pixels with a few
 //! rows of intermediates on the stack: no allocation, no scratch buffer from the caller.
 //!
@@ -38,7 +37,7 @@
 //! assert_eq!(cns.get(1, 1), Some([128, 128])); // flat region
 //! ```
 
-use crate::image::{GrayImage, ImageError};
+use crate::image::{buffer_len, GrayImage, ImageError};
 
 use super::kernels::{cns_interior, Kernel};
 
@@ -159,19 +158,7 @@ impl<'a> CnsImage<'a> {
     /// assert!(matches!(CnsImage::new_checked(&buf, 5, 3), Err(ImageError::BufferTooShort { .. })));
     /// ```
     pub fn new_checked(data: &'a [u8], width: usize, height: usize) -> Result<Self, ImageError> {
-        if width == 0 || height == 0 {
-            return Err(ImageError::ZeroSize);
-        }
-        let needed = cns_len(width, height).ok_or(ImageError::BufferTooShort {
-            needed: usize::MAX,
-            got: data.len(),
-        })?;
-        if data.len() < needed {
-            return Err(ImageError::BufferTooShort {
-                needed,
-                got: data.len(),
-            });
-        }
+        let needed = packed_len(width, height, data.len())?;
         Ok(CnsImage {
             data: &data[..needed],
             width,
@@ -220,19 +207,19 @@ pub fn dequantize(b: u8) -> f32 {
     (b as f32 - 128.0) / 128.0
 }
 
+/// The bytes of a packed CNS image (`2·width` bytes a row) in a buffer of `got` bytes, by the
+/// image views' one size rule ([`buffer_len`]).
+fn packed_len(width: usize, height: usize, got: usize) -> Result<usize, ImageError> {
+    let row = width.checked_mul(2).ok_or(ImageError::BufferTooShort {
+        needed: usize::MAX,
+        got,
+    })?;
+    buffer_len(row, height, row, got)
+}
+
 fn check(img: &GrayImage<'_>, out_len: usize) -> Result<usize, ImageError> {
     img.require_at_least(3, 3)?;
-    let needed = cns_len(img.width(), img.height()).ok_or(ImageError::BufferTooShort {
-        needed: usize::MAX,
-        got: out_len,
-    })?;
-    if out_len < needed {
-        return Err(ImageError::BufferTooShort {
-            needed,
-            got: out_len,
-        });
-    }
-    Ok(needed)
+    packed_len(img.width(), img.height(), out_len)
 }
 
 /// The CNS image of `img` into `out` (at least `2·width·height` bytes) with the fastest kernel

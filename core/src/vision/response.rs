@@ -47,7 +47,10 @@
 
 use super::cns::CnsImage;
 use super::contour::{ContourPoint, NORMAL_SCALE};
-use super::kernels::{accumulate_16x16, accumulate_8x8, response_term, Kernel, PreparedPoint};
+use super::kernels::{
+    accumulate_16x16, accumulate_16x16_checked, accumulate_8x8, accumulate_8x8_checked,
+    response_term, CheckedPoints, Kernel, PreparedPoint,
+};
 
 /// Longest contour accepted: keeps every 32-bit sum below `65536·8192 = 2²⁹`.
 pub const MAX_CONTOUR_POINTS: usize = 65536;
@@ -154,7 +157,9 @@ fn add_sums<const B: usize>(
     Ok(())
 }
 
-/// `sum / (2048·points)` capped at 1; 0 for no points.
+/// `sum / (2048·points)` capped at 1; 0 for no points. (A division, not a multiplication by a
+/// reciprocal: on x87 targets the reciprocal's excess precision would make a block and a single
+/// shift disagree in the last bit. The block's 64 divisions vectorise.)
 fn mean(sum: u32, points: usize) -> f32 {
     if points == 0 {
         return 0.0;
@@ -315,6 +320,8 @@ pub fn stereo_response_16x16_with(
 pub struct PreparedContour<const N: usize> {
     points: heapless::Vec<ContourPoint, N>,
     prepared: heapless::Vec<PreparedPoint, N>,
+    /// [`CheckedPoints::scan`] of `prepared`, done once.
+    scan: (usize, u32),
     width: usize,
     min: (i64, i64),
     max: (i64, i64),
@@ -327,6 +334,7 @@ impl<const N: usize> PreparedContour<N> {
         let mut p = PreparedContour {
             points: heapless::Vec::new(),
             prepared: heapless::Vec::new(),
+            scan: CheckedPoints::scan(&[]),
             width: cns_width,
             min: (0, 0),
             max: (0, 0),
@@ -367,6 +375,7 @@ impl<const N: usize> PreparedContour<N> {
             let _ = self.points.push(*p);
             let _ = self.prepared.push(PreparedPoint::new(off, p.nx, p.ny));
         }
+        self.scan = CheckedPoints::scan(&self.prepared);
         self.min = min;
         self.max = max;
         Ok(())
@@ -412,12 +421,14 @@ impl<const N: usize> PreparedContour<N> {
         }
         let base = y0 as usize * cns.stride() + 2 * x0 as usize;
         let (data, stride) = (cns.data(), cns.stride());
+        // `prepare` rescans whenever `prepared` changes, so its scan still holds.
+        let pts = CheckedPoints::from_scan(&self.prepared, self.scan);
         if B == 8 {
             let s: &mut [u32; 64] = (&mut sums[..64]).try_into().expect("B = 8 has 64 sums");
-            accumulate_8x8(kernel, data, stride, &self.prepared, base, s);
+            accumulate_8x8_checked(kernel, data, stride, &pts, base, s);
         } else {
             let s: &mut [u32; 256] = (&mut sums[..256]).try_into().expect("B = 16 has 256 sums");
-            accumulate_16x16(kernel, data, stride, &self.prepared, base, s);
+            accumulate_16x16_checked(kernel, data, stride, &pts, base, s);
         }
         Ok(())
     }

@@ -7,8 +7,8 @@ use core::arch::x86::*;
 #[cfg(target_arch = "x86_64")]
 use core::arch::x86_64::*;
 
-use super::scalar::{NORMALISER_MASK, RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
-use super::{has_sse2, scalar, HRow, PreparedPoint, POINTS_PER_U16_GROUP};
+use super::scalar::{RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
+use super::{has_sse2, scalar, HRow, PreparedPoint};
 
 /// Horizontal pass (see [`super::hpass`]; the dispatcher checked the bounds).
 pub(super) fn hpass(src: &[u8], x0: usize, n: usize, out: &mut HRow) {
@@ -65,25 +65,23 @@ pub(super) fn vpass(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
     unsafe { vpass_sse2(rows, n, reg, out) }
 }
 
-/// The truncated `128·√2/√d` exactly as [`scalar::normaliser`], 4 lanes.
+/// `128·√2/√d` exactly as [`scalar::scaled_rsqrt`], 4 lanes.
 #[target_feature(enable = "sse2")]
-fn normaliser4(d: __m128) -> __m128 {
+fn scaled_rsqrt4(d: __m128) -> __m128 {
     let h = _mm_mul_ps(_mm_set1_ps(RSQRT_KH), d);
     let guess = _mm_sub_epi32(
         _mm_set1_epi32(RSQRT_MAGIC),
         _mm_srli_epi32(_mm_castps_si128(d), 1),
     );
     let y = _mm_castsi128_ps(guess);
-    let k = _mm_mul_ps(
+    _mm_mul_ps(
         y,
         _mm_sub_ps(_mm_set1_ps(RSQRT_KC), _mm_mul_ps(h, _mm_mul_ps(y, y))),
-    );
-    _mm_and_ps(k, _mm_castsi128_ps(_mm_set1_epi32(NORMALISER_MASK as i32)))
+    )
 }
 
-/// `round(s·k)` of 4 Sobel values (ties to even, `cvtps2dq`; the product is exact), as
-/// [`scalar::quantize`] before the +128 and the clamp (done on 16-bit lanes after the saturating
-/// pack).
+/// `round(s·k)` of 4 Sobel values (ties to even, `cvtps2dq`), as [`scalar::quantize`] before
+/// the +128 and the clamp (done on 16-bit lanes after the saturating pack).
 #[target_feature(enable = "sse2")]
 fn quantize4(s: __m128i, k: __m128) -> __m128i {
     _mm_cvtps_epi32(_mm_mul_ps(_mm_cvtepi32_ps(s), k))
@@ -97,7 +95,7 @@ fn cns4(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m128i, reg: __m128) -> (__
         _mm_cvtepi32_ps(_mm_sub_epi32(_mm_slli_epi32(mx2, 4), mxsq)),
         reg,
     );
-    let k = normaliser4(d);
+    let k = scaled_rsqrt4(d);
     (quantize4(sx, k), quantize4(sy, k))
 }
 
@@ -208,6 +206,7 @@ pub(super) fn accumulate_8x8(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32; 64],
 ) {
@@ -215,7 +214,7 @@ pub(super) fn accumulate_8x8(
         return scalar::accumulate::<8>(data, stride, pts, base, sums);
     }
     // SAFETY: SSE2 is available; the dispatcher checked that every point's 8×8 block is in `data`.
-    unsafe { accumulate_sse2::<8>(data, stride, pts, base, sums) }
+    unsafe { accumulate_sse2::<8>(data, stride, pts, group_len, base, sums) }
 }
 
 /// Add the 16×16 response terms (see [`super::accumulate_16x16`]; bounds checked there).
@@ -223,6 +222,7 @@ pub(super) fn accumulate_16x16(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32; 256],
 ) {
@@ -230,22 +230,23 @@ pub(super) fn accumulate_16x16(
         return scalar::accumulate::<16>(data, stride, pts, base, sums);
     }
     // SAFETY: SSE2 is available; the dispatcher checked every point's 16×16 block is in `data`.
-    unsafe { accumulate_sse2::<16>(data, stride, pts, base, sums) }
+    unsafe { accumulate_sse2::<16>(data, stride, pts, group_len, base, sums) }
 }
 
-/// Shared by 8×8 and 16×16: `B / 8` vectors of 8 shifts per row, 16-bit accumulators for up to
-/// [`POINTS_PER_U16_GROUP`] points, then widened to 32 bits.
+/// Shared by 8×8 and 16×16: `B / 8` vectors of 8 shifts per row, 16-bit accumulators for a
+/// group of points ([`U16Groups`]), then widened to 32 bits.
 #[target_feature(enable = "sse2")]
 unsafe fn accumulate_sse2<const B: usize>(
     data: &[u8],
     stride: usize,
     pts: &[PreparedPoint],
+    group_len: usize,
     base: usize,
     sums: &mut [u32],
 ) {
     let zero = _mm_setzero_si128();
     let mut wide = [[_mm_setzero_si128(); 4]; 16];
-    for group in pts.chunks(POINTS_PER_U16_GROUP) {
+    for group in pts.chunks(group_len) {
         let mut acc = [[_mm_setzero_si128(); 2]; 16];
         for p in group {
             let (nx, ny) = p.nx_ny();
