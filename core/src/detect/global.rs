@@ -69,12 +69,14 @@ impl Default for GlobalParams {
             proxy_refine: LocalParams {
                 coarse_passes: 3,
                 passes: 1,
+                max_step_factor: 3.0,
                 ..LocalParams::default()
             },
             yaw_samples: 180,
             full_refine: LocalParams {
                 coarse_passes: 4,
                 passes: 4,
+                max_step_factor: 3.0,
                 ..LocalParams::default()
             },
             candidate_separation_px: 16.0,

@@ -19,7 +19,8 @@ pub struct LocalParams {
     pub step_px: f32,
     /// Smallest step as a fraction of the initial step.
     pub min_step_fraction: f32,
-    /// Largest step as a multiple of the initial step (steps grow while a step keeps winning).
+    /// Largest step as a multiple of the initial step (steps grow while a step keeps winning;
+    /// 1 for tracking, where the object moves little between frames).
     pub max_step_factor: f32,
     /// Round-robin passes over all DOFs at full resolution.
     pub passes: u32,
@@ -37,7 +38,7 @@ impl Default for LocalParams {
         LocalParams {
             step_px: 3.0,
             min_step_fraction: 0.125,
-            max_step_factor: 3.0,
+            max_step_factor: 1.0,
             passes: 4,
             coarse_passes: 0,
             evidence_threshold: EVIDENCE_THRESHOLD,
