@@ -79,7 +79,9 @@ fn ten_thousand_cycles_time_scaled_without_a_missed_answer() {
     assert_eq!(stats.states + stats.skipped, CYCLES, "{stats:?}");
     assert!(cycles + stats.skipped + 1 >= CYCLES, "{stats:?}");
     assert_eq!(sent.bad_commands, 0);
-    assert_eq!(sent.extra_commands, 0, "{sent:?}");
+    // An answer the client sent after its state's period (a hiccup) reaches the simulator after
+    // the next state went out and counts there as an extra command: never more than the misses.
+    assert!(sent.extra_commands <= sent.missed, "{sent:?}");
     assert_eq!(stats.bad_messages, 0);
     assert_eq!(stats.connects, 1);
     assert!(
