@@ -80,14 +80,18 @@ pub trait StereoScorer {
     ) {
         let _ = scan;
         let mut grid = [0.0f32; BLOCK * BLOCK];
-        for r in 0..blocks.1 as i32 {
-            for c in 0..blocks.0 as i32 {
-                let (x, y) = (origin.0 + c * BLOCK as i32, origin.1 + r * BLOCK as i32);
-                let _ = self.block(shape, model_in_left, x, y, &mut grid);
-                visit(x, y, &grid);
-            }
+        for (x, y) in block_origins(origin, blocks) {
+            let _ = self.block(shape, model_in_left, x, y, &mut grid);
+            visit(x, y, &grid);
         }
     }
+}
+
+/// The block origins of a window of `blocks = (cols, rows)` blocks from `origin`, row by row.
+pub fn block_origins(origin: (i32, i32), blocks: (u32, u32)) -> impl Iterator<Item = (i32, i32)> {
+    let b = BLOCK as i32;
+    (0..blocks.1 as i32)
+        .flat_map(move |r| (0..blocks.0 as i32).map(move |c| (origin.0 + c * b, origin.1 + r * b)))
 }
 
 /// How [`StereoScorer::window`] may score a window.

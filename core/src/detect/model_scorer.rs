@@ -3,7 +3,7 @@
 
 use glam::Vec3;
 
-use super::{Scan, Shape, StereoScorer, BLOCK};
+use super::{block_origins, Scan, Shape, StereoScorer, BLOCK};
 use crate::geometry::{Pose, StereoRig};
 use crate::model::blob::{Model, Part};
 use crate::model::raster::Rasterizer;
@@ -141,17 +141,18 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
         self.rasterizations
     }
 
-    /// The contours of `shape` at `pose` in both cameras (for pictures), or `None` if the pose cannot
-    /// be rasterized.
-    pub fn contours(
-        &mut self,
-        shape: Shape,
-        pose: &Pose,
-    ) -> Option<(&[ContourPoint], &[ContourPoint])> {
-        let part = self.model.part(match shape {
+    /// The model part that `shape` scores.
+    fn part(&self, shape: Shape) -> &'a crate::model::blob::MeshPart<'a> {
+        self.model.part(match shape {
             Shape::Full => Part::Full,
             Shape::Proxy => Part::Proxy,
-        });
+        })
+    }
+
+    /// Rasterize `shape` at `pose` into both cameras' point buffers; returns the points written
+    /// per camera (and records the skipped ones), or `None` if the pose cannot be rasterized.
+    fn rasterize_both(&mut self, shape: Shape, pose: &Pose) -> Option<(usize, usize)> {
+        let part = self.part(shape);
         let (l, r) = self
             .raster
             .rasterize_stereo(
@@ -165,7 +166,18 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
             .ok()?;
         self.rasterizations += 1;
         self.skipped = l.skipped + r.skipped;
-        Some((&self.left_pts[..l.written], &self.right_pts[..r.written]))
+        Some((l.written, r.written))
+    }
+
+    /// The contours of `shape` at `pose` in both cameras (for pictures), or `None` if the pose cannot
+    /// be rasterized.
+    pub fn contours(
+        &mut self,
+        shape: Shape,
+        pose: &Pose,
+    ) -> Option<(&[ContourPoint], &[ContourPoint])> {
+        let (l, r) = self.rasterize_both(shape, pose)?;
+        Some((&self.left_pts[..l], &self.right_pts[..r]))
     }
 
     /// Rasterize and prepare both contours (into `prep_left`/`prep_right`); `None` when there
@@ -174,34 +186,14 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
     /// cannot score high on the few points that remain.
     fn prepared(&mut self, shape: Shape, pose: &Pose) -> Option<usize> {
         let width = self.left.width();
-        let part = self.model.part(match shape {
-            Shape::Full => Part::Full,
-            Shape::Proxy => Part::Proxy,
-        });
-        let (l, r) = self
-            .raster
-            .rasterize_stereo(
-                part,
-                self.model.table(),
-                &self.rig,
-                pose,
-                &mut self.left_pts,
-                &mut self.right_pts,
-            )
-            .ok()?;
-        self.rasterizations += 1;
-        self.skipped = l.skipped + r.skipped;
+        let (lw, rw) = self.rasterize_both(shape, pose)?;
         self.contrast = false;
-        if l.written + r.written < MIN_POINTS {
+        if lw + rw < MIN_POINTS {
             return None;
         }
-        self.prep_left
-            .prepare(&self.left_pts[..l.written], width)
-            .ok()?;
-        self.prep_right
-            .prepare(&self.right_pts[..r.written], width)
-            .ok()?;
-        Some(l.written + r.written + self.skipped)
+        self.prep_left.prepare(&self.left_pts[..lw], width).ok()?;
+        self.prep_right.prepare(&self.right_pts[..rw], width).ok()?;
+        Some(lw + rw + self.skipped)
     }
 
     /// The left contour alone, thinned to at most `max_points`; the right slot is empty, or with
@@ -214,10 +206,7 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
         max_points: usize,
         contrast: bool,
     ) -> Option<usize> {
-        let part = self.model.part(match shape {
-            Shape::Full => Part::Full,
-            Shape::Proxy => Part::Proxy,
-        });
+        let part = self.part(shape);
         let k = self.rig.left;
         let c = self
             .raster
@@ -350,15 +339,12 @@ impl<const V: usize, const P: usize> StereoScorer for ModelScorer<'_, V, P> {
         } else {
             self.prepared(shape, model_in_left)
         };
-        for r in 0..blocks.1 as i32 {
-            for c in 0..blocks.0 as i32 {
-                let (x, y) = (origin.0 + c * BLOCK as i32, origin.1 + r * BLOCK as i32);
-                match prepared {
-                    Some(n) => self.score_prepared(n, (x, y), &mut grid),
-                    None => grid = [0.0; BLOCK * BLOCK],
-                }
-                visit(x, y, &grid);
+        for (x, y) in block_origins(origin, blocks) {
+            match prepared {
+                Some(n) => self.score_prepared(n, (x, y), &mut grid),
+                None => grid = [0.0; BLOCK * BLOCK],
             }
+            visit(x, y, &grid);
         }
     }
 }
