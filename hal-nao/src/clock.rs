@@ -27,7 +27,6 @@ pub fn raw_monotonic_us() -> u64 {
 /// ```
 #[derive(Debug, Clone, Copy)]
 pub struct MonotonicClock {
-    origin: std::time::Instant,
     origin_raw_us: u64,
 }
 
@@ -35,7 +34,6 @@ impl MonotonicClock {
     /// A clock whose origin is now.
     pub fn new() -> Self {
         MonotonicClock {
-            origin: std::time::Instant::now(),
             origin_raw_us: raw_monotonic_us(),
         }
     }
@@ -61,8 +59,8 @@ impl Clock for MonotonicClock {
     type Error = core::convert::Infallible;
 
     fn now(&mut self) -> Result<Instant, Self::Error> {
-        Ok(Instant::from_micros(
-            self.origin.elapsed().as_micros() as u64
-        ))
+        // The same raw clock as the camera's time stamps, so `now` and `from_raw_monotonic_us`
+        // agree to the microsecond (two origins read a moment apart did not).
+        Ok(self.from_raw_monotonic_us(raw_monotonic_us()))
     }
 }
