@@ -5,8 +5,11 @@
 
 pub mod bench;
 pub mod cmd;
+pub mod cup_world;
 pub mod figures;
 pub mod formats;
+pub mod grasp_trial;
 pub mod model_build;
 pub mod plan_scenario;
 pub mod reach_gen;
+pub mod trials;

@@ -32,6 +32,7 @@ pub mod crc32;
 pub mod detect;
 pub mod geometry;
 pub mod grasp;
+pub mod grasp_controller;
 pub mod image;
 pub mod joints;
 pub mod kinematics;

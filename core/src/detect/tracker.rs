@@ -96,6 +96,12 @@ impl<const K: usize> Detector<K> {
         &self.params
     }
 
+    /// The pose being tracked (the last frame's), `None` while searching: this frame will refine
+    /// from it.
+    pub fn tracked_pose(&self) -> Option<Pose> {
+        self.pose
+    }
+
     /// Forget the object and search again.
     pub fn reset(&mut self) {
         self.search.reset();

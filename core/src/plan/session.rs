@@ -313,6 +313,11 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
         }
     }
 
+    /// The arm this session plans for.
+    pub fn arm(&self) -> Arm {
+        self.arm
+    }
+
     /// The settings.
     pub fn config(&self) -> &SessionConfig {
         &self.config

@@ -44,22 +44,46 @@ pub fn half_image(src: &GrayImage<'_>, out: &mut [u8]) -> Result<(usize, usize),
             got: out.len(),
         });
     }
-    const W: [u32; 4] = [1, 3, 3, 1];
-    // Column indices of the four taps of each output column, clamped at the borders.
-    let tap = |o: usize, n: usize, t: usize| (2 * o + t).saturating_sub(1).min(n - 1);
+    // Separable and exact: the vertical [1 3 3 1] sums (≤ 8·255) of a tile of columns, then the
+    // horizontal ones (≤ 64·255, fits u16), rounded once. Plain loops over the interior so the
+    // compiler vectorises them; border columns clamp.
+    const TILE: usize = 256;
+    let clamp_row = |y: isize| y.clamp(0, h as isize - 1) as usize;
+    let mut v = [0u16; 2 * TILE + 2];
     for oy in 0..hh {
-        let rows = [0, 1, 2, 3].map(|t| src.row(tap(oy, h, t)));
+        let y0 = 2 * oy as isize - 1;
+        let rows = [0, 1, 2, 3].map(|t| src.row(clamp_row(y0 + t)));
         let line = &mut out[oy * hw..(oy + 1) * hw];
-        for (ox, px) in line.iter_mut().enumerate() {
-            let mut acc = 0u32;
-            for (ty, row) in rows.iter().enumerate() {
-                let mut s = 0u32;
-                for (tx, wx) in W.iter().enumerate() {
-                    s += wx * row[tap(ox, w, tx)] as u32;
-                }
-                acc += W[ty] * s;
+        let mut ox0 = 0;
+        while ox0 < hw {
+            let n = (hw - ox0).min(TILE);
+            // Input columns 2·ox0 − 1 ..= 2·(ox0 + n − 1) + 2, clamped.
+            let x0 = 2 * ox0 as isize - 1;
+            let cols = 2 * n + 2;
+            let vt = &mut v[..cols];
+            // Columns inside the image directly; the (at most one) column past each border
+            // takes the border column's sum.
+            let lo = (-x0).max(0) as usize;
+            let hi = cols.min((w as isize - x0) as usize);
+            let xs = (x0 + lo as isize) as usize;
+            let [r0, r1, r2, r3] = rows.map(|r| &r[xs..xs + (hi - lo)]);
+            for ((((vk, &a), &b), &c), &d) in vt[lo..hi].iter_mut().zip(r0).zip(r1).zip(r2).zip(r3)
+            {
+                *vk = a as u16 + 3 * (b as u16 + c as u16) + d as u16;
             }
-            *px = ((acc + 32) >> 6) as u8;
+            let (first, last) = (vt[lo], vt[hi - 1]);
+            vt[..lo].fill(first);
+            vt[hi..].fill(last);
+            let pairs = vt.chunks_exact(2);
+            for ((px, p), q) in line[ox0..ox0 + n]
+                .iter_mut()
+                .zip(pairs.clone())
+                .zip(pairs.skip(1))
+            {
+                let acc = p[0] + 3 * (p[1] + q[0]) + q[1];
+                *px = ((acc as u32 + 32) >> 6) as u8;
+            }
+            ox0 += n;
         }
     }
     Ok((hw, hh))
@@ -91,6 +115,49 @@ pub fn half_rig(rig: &StereoRig) -> StereoRig {
 mod tests {
     use super::*;
     use glam::Vec3;
+    use proptest::prelude::*;
+
+    /// The filter as its definition: 16 taps per output pixel, borders clamped.
+    fn half_reference(src: &GrayImage<'_>, out: &mut [u8]) {
+        const W: [u32; 4] = [1, 3, 3, 1];
+        let (w, h) = (src.width(), src.height());
+        let (hw, hh) = half_size(w, h);
+        let tap = |o: usize, n: usize, t: usize| (2 * o + t).saturating_sub(1).min(n - 1);
+        for oy in 0..hh {
+            for ox in 0..hw {
+                let mut acc = 0u32;
+                for (ty, wy) in W.iter().enumerate() {
+                    let row = src.row(tap(oy, h, ty));
+                    for (tx, wx) in W.iter().enumerate() {
+                        acc += wy * wx * row[tap(ox, w, tx)] as u32;
+                    }
+                }
+                out[oy * hw + ox] = ((acc + 32) >> 6) as u8;
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn separable_filter_equals_the_definition(
+            w in 2usize..700, h in 2usize..12, pad in 0usize..5, seed in any::<u64>(),
+        ) {
+            let stride = w + pad;
+            let mut x = seed | 1;
+            let src: std::vec::Vec<u8> = (0..stride * h).map(|_| {
+                x ^= x << 13; x ^= x >> 7; x ^= x << 17;
+                if x % 7 == 0 { 255 } else { (x >> 24) as u8 }
+            }).collect();
+            let img = GrayImage::new_checked(&src, w, h, stride).unwrap();
+            let (hw, hh) = half_size(w, h);
+            let mut got = std::vec![0u8; hw * hh];
+            let mut want = std::vec![0u8; hw * hh];
+            half_image(&img, &mut got).unwrap();
+            half_reference(&img, &mut want);
+            prop_assert_eq!(got, want);
+        }
+    }
 
     #[test]
     fn constant_images_stay_constant_and_odd_sizes_round_down() {

@@ -1,0 +1,288 @@
+//! One closed-loop grasp on the simulated NAO: the core's [`GraspController`] behind the hal's
+//! [`FrameLoop`], a cup placed by [`crate::trials`], the mock judging the outcome.
+
+use std::time::Instant as WallInstant;
+
+use grab_core::controller::{Controller, FrameInput};
+use grab_core::geometry::Pose;
+use grab_core::grasp::MUG_RULES;
+use grab_core::grasp_controller::stereo_cns::CnsLayout;
+use grab_core::grasp_controller::{
+    CameraSetup, GraspConfig, GraspController, GraspResources, GraspStats, Phase, Stage, StageTimer,
+};
+use grab_core::joints::{Arm, JOINT_COUNT};
+use grab_core::kinematics::head::EyeMount;
+use grab_core::model::blob::Model;
+use grab_core::plan::session::{MapPlanSession, SessionConfig};
+use grab_core::reach::ReachMap;
+use grab_core::robot::JointCommand;
+use grab_hal::frame_loop::{FrameLoop, StereoStatus};
+use grab_hal_mock::faults::Faults;
+use grab_hal_mock::sim::{SimConfig, SimNao};
+
+use crate::cli_err;
+use crate::cmd::CmdResult;
+use crate::trials::{nao_intrinsics, WorkspaceSampler};
+
+/// How a trial runs.
+#[derive(Clone, Copy, Debug)]
+pub struct TrialOptions {
+    /// Seed of the simulation (noise, faults, scene).
+    pub seed: u64,
+    /// Inject faults.
+    pub faults: Faults,
+    /// Stop after this much simulated time, s.
+    pub max_seconds: f64,
+    /// Keep per-cycle samples (joints, phase) for pictures.
+    pub record: bool,
+}
+
+/// One cycle's record (with [`TrialOptions::record`]).
+#[derive(Clone, Copy, Debug)]
+pub struct CycleSample {
+    /// Simulated time, s.
+    pub t: f64,
+    /// True joint positions.
+    pub joints: [f32; JOINT_COUNT],
+    /// The controller's phase after the cycle.
+    pub phase: Phase,
+}
+
+/// A phase as it happened.
+#[derive(Clone, Debug)]
+pub struct PhaseSpan {
+    /// The phase's name.
+    pub name: &'static str,
+    /// Bus cycles in it.
+    pub cycles: u64,
+    /// Stereo frames in it.
+    pub frames: u64,
+    /// Simulated time, s.
+    pub seconds: f64,
+    /// Controller compute, ms.
+    pub compute_ms: f64,
+}
+
+/// What a trial did.
+#[derive(Clone, Debug)]
+pub struct TrialResult {
+    /// Where the cup stood.
+    pub cup_in_torso: Pose,
+    /// The mock's verdict: held and lifted with no collision.
+    pub success: bool,
+    /// Finger contacts counted by the mock.
+    pub collisions: u32,
+    /// Commands the mock saw outside the joint or speed limits.
+    pub limit_violations: u64,
+    /// From the first detection to the lift, s (successes only).
+    pub time_to_grasp_s: Option<f64>,
+    /// The final phase.
+    pub final_phase: Phase,
+    /// The controller's counters.
+    pub stats: GraspStats,
+    /// Controller compute per stereo frame (all cycles from one frame to the next), ms.
+    pub compute_ms_per_frame: Vec<f64>,
+    /// Per stage, compute per frame, ms (`Stage::ALL` order).
+    pub stage_ms_per_frame: [Vec<f64>; 4],
+    /// The phases in order.
+    pub phases: Vec<PhaseSpan>,
+    /// Simulated time used, s.
+    pub simulated_s: f64,
+    /// Per-cycle samples (empty unless recorded).
+    pub samples: Vec<CycleSample>,
+    /// The arm that grasped, if one was chosen.
+    pub arm: Option<Arm>,
+}
+
+/// The resources every trial shares (read only): the model and the maps.
+pub struct Shared {
+    /// The mug model blob.
+    pub model_blob: Vec<u8>,
+    /// The sampler (maps, workspace).
+    pub sampler: WorkspaceSampler,
+}
+
+impl Shared {
+    /// The built-in mug and the committed maps.
+    pub fn new() -> CmdResult<Self> {
+        Ok(Shared {
+            model_blob: crate::cmd::model::builtin_mug_model()?,
+            sampler: WorkspaceSampler::new(Default::default())?,
+        })
+    }
+}
+
+/// Stage timer on the wall clock.
+#[derive(Default)]
+struct WallTimer {
+    last: Option<WallInstant>,
+    /// Accumulated since the last frame, per stage, seconds.
+    acc: [f64; 4],
+}
+
+impl StageTimer for WallTimer {
+    fn begin(&mut self) {
+        self.last = Some(WallInstant::now());
+    }
+    fn end(&mut self, stage: Stage) {
+        let now = WallInstant::now();
+        if let Some(t) = self.last {
+            let i = Stage::ALL.iter().position(|s| *s == stage).unwrap_or(3);
+            self.acc[i] += (now - t).as_secs_f64();
+        }
+        self.last = Some(now);
+    }
+}
+
+struct Timed<'c, 'a> {
+    controller: &'c mut GraspController<'a>,
+    timer: WallTimer,
+}
+
+impl Controller for Timed<'_, '_> {
+    fn step(&mut self, input: &FrameInput<'_>) -> JointCommand {
+        self.controller.step_timed(input, &mut self.timer)
+    }
+}
+
+/// The controller's settings for the simulated NAO.
+pub fn sim_config() -> GraspConfig {
+    let k = nao_intrinsics();
+    GraspConfig::new(CameraSetup {
+        left: k,
+        right: k,
+        mount: EyeMount::DEFAULT,
+    })
+}
+
+/// Run one grasp of the cup at `cup_in_torso`. `install` puts the cup world into the sim and
+/// returns a judge of the outcome.
+pub fn run_trial(
+    shared: &Shared,
+    cup_in_torso: Pose,
+    opts: &TrialOptions,
+) -> CmdResult<TrialResult> {
+    let model = Model::from_bytes(&shared.model_blob).map_err(|e| cli_err!("built-in mug: {e}"))?;
+    let sim = SimNao::new(SimConfig {
+        seed: opts.seed,
+        faults: opts.faults,
+        ..SimConfig::default()
+    });
+    let world = crate::cup_world::install(&sim, cup_in_torso, opts.seed)?;
+    let maps: [ReachMap<'static, 13824>; 2] = [
+        shared.sampler.map(Arm::Left).clone(),
+        shared.sampler.map(Arm::Right).clone(),
+    ];
+    let mut left = Box::new(MapPlanSession::new(Arm::Left, SessionConfig::default()));
+    let mut right = Box::new(MapPlanSession::new(Arm::Right, SessionConfig::default()));
+    let config = sim_config();
+    let layout = CnsLayout::new(
+        config.cameras.left.width as usize,
+        config.cameras.left.height as usize,
+    )
+    .map_err(|e| cli_err!("camera size: {e:?}"))?;
+    let mut cns = vec![0u8; layout.buffer_len()];
+    let resources = GraspResources {
+        model: &model,
+        rules: &MUG_RULES,
+        maps: [Some(&maps[0]), Some(&maps[1])],
+        sessions: [&mut *left, &mut *right],
+        cns_buffer: &mut cns,
+        extra_obstacles: &[],
+    };
+    let mut controller =
+        GraspController::new(resources, config).map_err(|e| cli_err!("grasp controller: {e}"))?;
+    let mut timed = Timed {
+        controller: &mut controller,
+        timer: WallTimer::default(),
+    };
+    let mut lp = FrameLoop::new(sim.camera(), sim.bus(), sim.clock());
+    let mut frame_ms: Vec<f64> = Vec::new();
+    let mut stage_ms: [Vec<f64>; 4] = Default::default();
+    let mut phases: Vec<PhaseSpan> = Vec::new();
+    let mut samples = Vec::new();
+    let mut phase = timed.controller.phase();
+    let mut span = PhaseSpan {
+        name: phase.name(),
+        cycles: 0,
+        frames: 0,
+        seconds: 0.0,
+        compute_ms: 0.0,
+    };
+    let mut span_start = sim.time();
+    let mut frames_seen = 0u64;
+    let mut acc_frame = [0.0f64; 4];
+    let max_us = (opts.max_seconds * 1e6) as u64;
+    loop {
+        let before = timed.timer.acc;
+        let report = lp.cycle(&mut timed);
+        let after = timed.timer.acc;
+        let cycle_s: f64 = (0..4).map(|i| after[i] - before[i]).sum();
+        let new_frame = matches!(report, Ok(r) if r.stereo == StereoStatus::New);
+        if new_frame {
+            // A frame's compute: its own cycle and the motion cycles up to the next frame.
+            if frames_seen > 0 {
+                frame_ms.push(acc_frame.iter().sum::<f64>() * 1e3);
+                for i in 0..4 {
+                    stage_ms[i].push(acc_frame[i] * 1e3);
+                }
+            }
+            acc_frame = [0.0; 4];
+            frames_seen += 1;
+        }
+        for i in 0..4 {
+            acc_frame[i] += after[i] - before[i];
+        }
+        span.cycles += 1;
+        span.frames += new_frame as u64;
+        span.compute_ms += cycle_s * 1e3;
+        let now_phase = timed.controller.phase();
+        if opts.record {
+            samples.push(CycleSample {
+                t: sim.time().as_micros() as f64 * 1e-6,
+                joints: sim.body().position,
+                phase: now_phase,
+            });
+        }
+        if now_phase.name() != phase.name() {
+            span.seconds = sim.time().seconds_since(span_start);
+            phases.push(span);
+            span = PhaseSpan {
+                name: now_phase.name(),
+                cycles: 0,
+                frames: 0,
+                seconds: 0.0,
+                compute_ms: 0.0,
+            };
+            span_start = sim.time();
+        }
+        phase = now_phase;
+        let done = matches!(phase, Phase::Holding { .. });
+        if done || sim.time().as_micros() >= max_us {
+            break;
+        }
+    }
+    span.seconds = sim.time().seconds_since(span_start);
+    phases.push(span);
+    let stats = *timed.controller.stats();
+    let verdict = world.verdict(&sim);
+    let time_to_grasp_s = match (verdict.success, stats.first_detection, verdict.lifted_at) {
+        (true, Some(first), Some(lifted)) => Some(lifted.seconds_since(first)),
+        _ => None,
+    };
+    Ok(TrialResult {
+        cup_in_torso,
+        success: verdict.success,
+        collisions: verdict.collisions,
+        limit_violations: verdict.limit_violations,
+        time_to_grasp_s,
+        final_phase: phase,
+        stats,
+        compute_ms_per_frame: frame_ms,
+        stage_ms_per_frame: stage_ms,
+        phases,
+        simulated_s: sim.time().as_micros() as f64 * 1e-6,
+        samples,
+        arm: timed.controller.arm(),
+    })
+}

@@ -1,0 +1,319 @@
+//! The graspable workspace of the system experiment (paper V.C): cup poses that the robot can
+//! both see (the whole mug inside both images at the gaze posture) and grasp (a reachable,
+//! collision-free grasp for one arm at the standing posture), drawn at random.
+//!
+//! The paper notes that the overlap of what the NAO can detect and what it can grasp is small
+//! (the head cannot pitch down far enough to see right in front of the body); this module
+//! finds that overlap by rejection sampling from a box in front of the robot.
+
+use glam::{Mat3, Vec3};
+use grab_core::geometry::{Intrinsics, Pose};
+use grab_core::grasp::{select_reachable_grasp, GraspCheck, ReachableGrasp, MUG_BODY, MUG_RULES};
+use grab_core::grasp_controller::scene_obstacles;
+use grab_core::joints::Arm;
+use grab_core::kinematics::head::{head_cameras, EyeMount};
+use grab_core::plan::astar::HandModel;
+use grab_core::plan::realise::RealiseParams;
+use grab_core::reach::{ReachMap, ShoulderPosition};
+use grab_hal_mock::rng::Rng;
+
+use crate::plan_scenario::{default_map, rest_joints};
+
+/// The box cup poses are drawn from (standing torso frame, the mug's bottom centre), and the
+/// checks a drawn pose must pass.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Workspace {
+    /// x range of the bottom centre, m.
+    pub x: (f32, f32),
+    /// y range, m.
+    pub y: (f32, f32),
+    /// z range (height of the mug's bottom; the pedestal reaches down to the floor), m.
+    pub z: (f32, f32),
+    /// Head yaw and pitch the robot looks with (the controller's gaze).
+    pub gaze: [f32; 2],
+    /// Margin the whole mug must keep from the image borders, pixels.
+    pub margin_px: f32,
+    /// Support below the mug (as the controller models it), m.
+    pub support_depth: f32,
+}
+
+impl Default for Workspace {
+    /// A box in front of the robot that covers the whole reachable-and-visible overlap (found by
+    /// sampling a box 0.08–0.30 × ±0.22 × −0.12–0.08 m: the overlap lies within x 0.21–0.25,
+    /// y ±0.03, z −0.02–0.03); the
+    /// controller's default gaze (straight ahead, pitched down 0.5 rad); 4 px margin.
+    fn default() -> Self {
+        Workspace {
+            x: (0.19, 0.28),
+            y: (-0.08, 0.08),
+            z: (-0.05, 0.05),
+            gaze: [0.0, 0.5],
+            margin_px: 4.0,
+            support_depth: 0.3,
+        }
+    }
+}
+
+/// The NAO stereo head's intrinsics (the simulated cameras).
+pub fn nao_intrinsics() -> Intrinsics {
+    grab_hal_mock::render::nao_rig(Vec3::Z).left
+}
+
+/// A drawn cup pose that passed both checks.
+#[derive(Clone, Copy, Debug)]
+pub struct Placement {
+    /// The mug in the standing torso frame.
+    pub cup_in_torso: Pose,
+    /// Which arm could grasp it, and how (the first that could: left, then right).
+    pub grasp: (Arm, ReachableGrasp),
+    /// Draws it took.
+    pub draws: u32,
+}
+
+/// Samples and checks cup poses.
+pub struct WorkspaceSampler {
+    ws: Workspace,
+    maps: [ReachMap<'static, 13824>; 2],
+    mesh: Vec<Vec3>,
+}
+
+impl WorkspaceSampler {
+    /// A sampler over the committed reachability maps and the built-in mug.
+    pub fn new(ws: Workspace) -> crate::cmd::CmdResult<Self> {
+        let map = |arm| {
+            ReachMap::parse(default_map(arm))
+                .map_err(|e| crate::cli_err!("built-in {arm:?} map: {e:?}"))
+        };
+        Ok(WorkspaceSampler {
+            ws,
+            maps: [map(Arm::Left)?, map(Arm::Right)?],
+            mesh: grab_hal_mock::mug::mug().vertices,
+        })
+    }
+
+    /// The workspace.
+    pub fn workspace(&self) -> &Workspace {
+        &self.ws
+    }
+
+    /// The committed map of `arm`.
+    pub fn map(&self, arm: Arm) -> &ReachMap<'static, 13824> {
+        match arm {
+            Arm::Left => &self.maps[0],
+            Arm::Right => &self.maps[1],
+        }
+    }
+
+    /// Whether every vertex of the mug at `cup` projects inside both images with the margin.
+    pub fn in_view(&self, cup: &Pose) -> bool {
+        let Ok(cams) = head_cameras(self.ws.gaze[0], self.ws.gaze[1], &EyeMount::DEFAULT) else {
+            return false;
+        };
+        let k = nao_intrinsics();
+        let m = self.ws.margin_px;
+        [cams.left_cam_in_torso, cams.right_cam_in_torso]
+            .iter()
+            .all(|cam| {
+                let cam_from_cup = cam.inverse().compose(cup);
+                self.mesh.iter().all(|&v| {
+                    k.project(cam_from_cup.transform_point(v)).is_some_and(|p| {
+                        p.x >= m
+                            && p.y >= m
+                            && p.x <= k.width as f32 - 1.0 - m
+                            && p.y <= k.height as f32 - 1.0 - m
+                    })
+                })
+            })
+    }
+
+    /// A reachable grasp for the first arm (left, then right) that has one, with the hand
+    /// starting from its rest posture.
+    pub fn grasp(&self, cup: &Pose) -> Option<(Arm, ReachableGrasp)> {
+        let obstacles = scene_obstacles(cup, Vec3::Z, MUG_BODY, self.ws.support_depth, &[]);
+        let hm = HandModel::nao_open();
+        [Arm::Left, Arm::Right].into_iter().find_map(|arm| {
+            let check = GraspCheck {
+                hand_model: &hm,
+                obstacles: &obstacles,
+                approach: 0.03,
+                realise: RealiseParams::default(),
+                wrist_yaw: rest_joints(arm)[4],
+            };
+            select_reachable_grasp(
+                self.map(arm),
+                &MUG_RULES,
+                cup,
+                ShoulderPosition::Stand,
+                &check,
+            )
+            .ok()
+            .map(|g| (arm, g))
+        })
+    }
+
+    /// A pose drawn uniformly from the box (position and turn about up; the mug stands upright).
+    pub fn draw(&self, rng: &mut Rng) -> Pose {
+        let ws = &self.ws;
+        let mut u = |(lo, hi): (f32, f32)| rng.uniform(lo as f64, hi as f64) as f32;
+        let p = Vec3::new(u(ws.x), u(ws.y), u(ws.z));
+        let yaw = u((0.0, std::f32::consts::TAU));
+        Pose::new(Mat3::from_rotation_z(yaw), p)
+    }
+
+    /// Draw until a pose passes both checks (at most `max_draws`).
+    pub fn sample(&self, rng: &mut Rng, max_draws: u32) -> Option<Placement> {
+        (1..=max_draws).find_map(|draws| {
+            let cup = self.draw(rng);
+            if !self.in_view(&cup) {
+                return None;
+            }
+            self.grasp(&cup).map(|grasp| Placement {
+                cup_in_torso: cup,
+                grasp,
+                draws,
+            })
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn explore_workspace() {
+        let s = WorkspaceSampler::new(Workspace::default()).unwrap();
+        let mut rng = Rng::new(1);
+        let (mut view, mut both) = (0, 0);
+        let (mut lo, mut hi) = (Vec3::MAX, Vec3::MIN);
+        let mut arms = [0; 2];
+        let n = 4000;
+        for _ in 0..n {
+            let c = s.draw(&mut rng);
+            if s.in_view(&c) {
+                view += 1;
+                if let Some((arm, _)) = s.grasp(&c) {
+                    both += 1;
+                    lo = lo.min(c.translation);
+                    hi = hi.max(c.translation);
+                    arms[(arm == Arm::Right) as usize] += 1;
+                    println!("both {}", c.translation);
+                }
+            }
+        }
+        println!("in view {view}/{n}, graspable too {both}; box {lo} .. {hi}; arms {arms:?}");
+        let (mut rlo, mut rhi, mut reach) = (Vec3::MAX, Vec3::MIN, 0);
+        let (mut vlo, mut vhi) = (Vec3::MAX, Vec3::MIN);
+        for _ in 0..n {
+            let c = s.draw(&mut rng);
+            if s.in_view(&c) {
+                vlo = vlo.min(c.translation);
+                vhi = vhi.max(c.translation);
+            }
+            if s.grasp(&c).is_some() {
+                reach += 1;
+                rlo = rlo.min(c.translation);
+                rhi = rhi.max(c.translation);
+            }
+        }
+        println!("reachable {reach}: {rlo} .. {rhi}; view box {vlo} .. {vhi}");
+        assert!(both > 0);
+    }
+}
+
+#[cfg(test)]
+mod trial_tests {
+    use super::*;
+    use crate::grasp_trial::{run_trial, Shared, TrialOptions};
+    use grab_hal_mock::faults::Faults;
+
+    #[test]
+    fn one_trial() {
+        let shared = Shared::new().unwrap();
+        let mut rng = Rng::new(3);
+        let p = shared.sampler.sample(&mut rng, 100_000).unwrap();
+        println!(
+            "cup {:?} arm {:?} draws {}",
+            p.cup_in_torso.translation, p.grasp.0, p.draws
+        );
+        let r = run_trial(
+            &shared,
+            p.cup_in_torso,
+            &TrialOptions {
+                seed: 3,
+                faults: Faults::none(),
+                max_seconds: 20.0,
+                record: false,
+            },
+        )
+        .unwrap();
+        for s in &r.phases {
+            println!(
+                "{:<12} {:>5} cycles {:>4} frames {:6.2} s {:8.1} ms",
+                s.name, s.cycles, s.frames, s.seconds, s.compute_ms
+            );
+        }
+        let mut f = r.compute_ms_per_frame.clone();
+        f.sort_by(f64::total_cmp);
+        println!("final {:?} stats {:?}", r.final_phase, r.stats);
+        if !f.is_empty() {
+            println!(
+                "per frame median {:.2} p99 {:.2} ms",
+                f[f.len() / 2],
+                f[f.len() * 99 / 100]
+            );
+        }
+        for (i, st) in r.stage_ms_per_frame.iter().enumerate() {
+            let mid: Vec<String> = st[55..75].iter().map(|v| format!("{v:.2}")).collect();
+            println!("stage {i} frames 55..75: {}", mid.join(" "));
+            let mut v = st.clone();
+            v.sort_by(f64::total_cmp);
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            println!(
+                "stage {i}: median {:.3} p99 {:.3} mean {:.3} ms",
+                v[v.len() / 2],
+                v[v.len() * 99 / 100],
+                mean
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod cns_timing {
+    #[test]
+    fn time_pyramid_parts() {
+        use grab_core::image::GrayImage;
+        use grab_core::vision::cns::{compute_cns, CnsConfig};
+        use grab_core::vision::pyramid::half_image;
+        let (w, h) = (640usize, 480usize);
+        let img: Vec<u8> = (0..w * h).map(|i| (i * 7 % 251) as u8).collect();
+        let g = GrayImage::new_checked(&img, w, h, w).unwrap();
+        let mut out = vec![0u8; 2 * w * h];
+        let mut half = vec![0u8; w * h / 4];
+        for _ in 0..3 {
+            let t = std::time::Instant::now();
+            for _ in 0..20 {
+                compute_cns(&g, &CnsConfig::default(), &mut out).unwrap();
+            }
+            let a = t.elapsed().as_secs_f64() / 20.0 * 1e3;
+            let t = std::time::Instant::now();
+            for _ in 0..200 {
+                half_image(&g, &mut half).unwrap();
+            }
+            let b = t.elapsed().as_secs_f64() / 200.0 * 1e3;
+            let t = std::time::Instant::now();
+            let rect = grab_core::vision::cns::Rect::new(170, 90, 300, 300);
+            for _ in 0..200 {
+                grab_core::vision::cns::compute_cns_rect(&g, &CnsConfig::default(), rect, &mut out)
+                    .unwrap();
+            }
+            let c = t.elapsed().as_secs_f64() / 200.0 * 1e3;
+            println!("rect 300x300 {c:.3} ms");
+            println!(
+                "cns vga {a:.3} ms, half vga {b:.3} ms, kernel {:?}",
+                grab_core::vision::kernels::Kernel::best()
+            );
+        }
+    }
+}
