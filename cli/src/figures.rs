@@ -245,6 +245,116 @@ pub fn line_plot_svg(title: &str, x_label: &str, y_label: &str, series: &[Series
     s
 }
 
+/// An SVG histogram of `values` in bins `bin` wide (aligned to multiples of `bin`), with the
+/// mean and ±1 standard deviation marked (the paper's Fig. 13). No values: empty axes.
+///
+/// ```
+/// let svg = grab_cli::figures::histogram_svg("t", "s", "n", &[1.0, 1.2, 2.6], 0.5);
+/// assert!(svg.starts_with("<svg") && svg.matches("<rect").count() == 1 + 2);
+/// ```
+pub fn histogram_svg(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    values: &[f64],
+    bin: f64,
+) -> String {
+    let bin = if bin.is_finite() && bin > 0.0 {
+        bin
+    } else {
+        1.0
+    };
+    let finite: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    let (w, h, ml, mr, mt, mb) = (720.0, 420.0, 70.0, 40.0, 40.0, 50.0);
+    let lo = finite.iter().copied().fold(f64::MAX, f64::min);
+    let hi = finite.iter().copied().fold(f64::MIN, f64::max);
+    let (b0, nb) = if finite.is_empty() {
+        (0.0, 1usize)
+    } else {
+        let b0 = (lo / bin).floor();
+        (b0 * bin, ((hi / bin).floor() - b0) as usize + 1)
+    };
+    let mut counts = vec![0usize; nb];
+    for v in &finite {
+        let i = (((v - b0) / bin).floor() as usize).min(nb - 1);
+        counts[i] += 1;
+    }
+    let cmax = counts.iter().copied().max().unwrap_or(0).max(1) as f64;
+    let (x0, x1) = (b0, b0 + nb as f64 * bin);
+    let px = |x: f64| ml + (x - x0) / (x1 - x0) * (w - ml - mr);
+    let py = |c: f64| h - mb - c / cmax * (h - mt - mb);
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{ml}\" y=\"22\" font-size=\"15\">{}</text>\n",
+        xml(title)
+    );
+    for (i, &c) in counts.iter().enumerate() {
+        if c == 0 {
+            continue;
+        }
+        let (xa, xb) = (px(x0 + i as f64 * bin), px(x0 + (i + 1) as f64 * bin));
+        s += &format!(
+            "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"#7aa6d6\" stroke=\"#2b5d8f\"/>\n",
+            xa,
+            py(c as f64),
+            (xb - xa).max(1.0),
+            py(0.0) - py(c as f64)
+        );
+    }
+    s += &format!(
+        "<line x1=\"{ml}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n<line x1=\"{ml}\" y1=\"{mt}\" x2=\"{ml}\" y2=\"{}\" stroke=\"black\"/>\n",
+        h - mb,
+        w - mr,
+        h - mb,
+        h - mb
+    );
+    for k in 0..=5 {
+        let xv = x0 + (x1 - x0) * k as f64 / 5.0;
+        let cv = cmax * k as f64 / 5.0;
+        s += &format!(
+            "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n<text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{:.0}</text>\n",
+            px(xv),
+            h - mb + 16.0,
+            tick(xv),
+            ml - 6.0,
+            py(cv) + 4.0,
+            cv
+        );
+    }
+    if !finite.is_empty() {
+        let mean = finite.iter().sum::<f64>() / finite.len() as f64;
+        let sd =
+            (finite.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / finite.len() as f64).sqrt();
+        for (x, dash, label) in [
+            (mean, "", format!("mean {mean:.2}")),
+            (mean - sd, " stroke-dasharray=\"4 3\"", String::new()),
+            (
+                mean + sd,
+                " stroke-dasharray=\"4 3\"",
+                format!("±1 sd {sd:.2}"),
+            ),
+        ] {
+            s += &format!(
+                "<line x1=\"{0:.1}\" y1=\"{mt}\" x2=\"{0:.1}\" y2=\"{1}\" stroke=\"#d62728\"{dash}/>\n<text x=\"{2:.1}\" y=\"{3}\" fill=\"#d62728\">{4}</text>\n",
+                px(x),
+                h - mb,
+                px(x) + 4.0,
+                mt + 14.0,
+                xml(&label)
+            );
+        }
+    }
+    s += &format!(
+        "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n<text x=\"16\" y=\"{:.1}\" transform=\"rotate(-90 16 {:.1})\" text-anchor=\"middle\">{}</text>\n</svg>\n",
+        (ml + w - mr) / 2.0,
+        h - 12.0,
+        xml(x_label),
+        (mt + h - mb) / 2.0,
+        (mt + h - mb) / 2.0,
+        xml(y_label)
+    );
+    s
+}
+
 fn tick(v: f64) -> String {
     if v.abs() >= 100.0 {
         format!("{v:.0}")

@@ -10,19 +10,21 @@ use grab_core::grasp_controller::stereo_cns::CnsLayout;
 use grab_core::grasp_controller::{
     CameraSetup, GraspConfig, GraspController, GraspResources, GraspStats, Phase, Stage, StageTimer,
 };
+use grab_core::image::{CameraImage, GrayImage, StereoPair};
 use grab_core::joints::{Arm, JOINT_COUNT};
 use grab_core::kinematics::head::EyeMount;
 use grab_core::model::blob::Model;
 use grab_core::plan::session::{MapPlanSession, SessionConfig};
 use grab_core::reach::ReachMap;
 use grab_core::robot::JointCommand;
+use grab_hal::camera::StereoCamera;
 use grab_hal::frame_loop::{FrameLoop, StereoStatus};
 use grab_hal_mock::faults::Faults;
 use grab_hal_mock::sim::{SimConfig, SimNao};
 
 use crate::cli_err;
 use crate::cmd::CmdResult;
-use crate::trials::{nao_intrinsics, WorkspaceSampler};
+use crate::trials::{intrinsics_for, WorkspaceSampler};
 
 /// How a trial runs.
 #[derive(Clone, Copy, Debug)]
@@ -35,6 +37,21 @@ pub struct TrialOptions {
     pub max_seconds: f64,
     /// Keep per-cycle samples (joints, phase) for pictures.
     pub record: bool,
+    /// Camera image size (VGA on the robot; smaller for quick tests).
+    pub size: (usize, usize),
+}
+
+impl TrialOptions {
+    /// VGA, no faults, 30 s, not recorded.
+    pub fn new(seed: u64) -> Self {
+        TrialOptions {
+            seed,
+            faults: Faults::none(),
+            max_seconds: 30.0,
+            record: false,
+            size: (640, 480),
+        }
+    }
 }
 
 /// One cycle's record (with [`TrialOptions::record`]).
@@ -61,6 +78,25 @@ pub struct PhaseSpan {
     pub seconds: f64,
     /// Controller compute, ms.
     pub compute_ms: f64,
+}
+
+/// The pair the object was first detected in, for the demo's picture.
+#[derive(Clone, Debug)]
+pub struct DetectionSnapshot {
+    /// Left image.
+    pub left: crate::formats::image::GrayBuf,
+    /// Right image.
+    pub right: crate::formats::image::GrayBuf,
+    /// The detected pose in the left camera.
+    pub in_left: Pose,
+    /// The detected pose in the torso frame.
+    pub in_torso: Pose,
+    /// The cameras of that frame (head kinematics).
+    pub rig: grab_core::geometry::StereoRig,
+    /// The detector's response.
+    pub response: f32,
+    /// Frames the search took.
+    pub frame: u32,
 }
 
 /// What a trial did.
@@ -92,6 +128,48 @@ pub struct TrialResult {
     pub samples: Vec<CycleSample>,
     /// The arm that grasped, if one was chosen.
     pub arm: Option<Arm>,
+    /// The first detection's pair (recorded trials only).
+    pub detection: Option<DetectionSnapshot>,
+    /// The top view of the first plan (recorded trials only).
+    pub plan_figure: Option<crate::figures::Plot2d>,
+}
+
+/// A camera that keeps a copy of the last pair it handed out (for pictures).
+struct RecordingCamera<C> {
+    inner: C,
+    left: Vec<u8>,
+    right: Vec<u8>,
+    size: (usize, usize),
+}
+
+impl<C: StereoCamera> StereoCamera for RecordingCamera<C> {
+    type Error = C::Error;
+
+    fn read_pair(&mut self) -> Result<StereoPair<'_>, C::Error> {
+        let pair = self.inner.read_pair()?;
+        let (w, h) = (pair.left.image.width(), pair.left.image.height());
+        let (tl, tr, el) = (pair.left.time, pair.right.time, pair.left.exposure_us);
+        self.left.resize(w * h, 0);
+        self.right.resize(w * h, 0);
+        for y in 0..h {
+            self.left[y * w..(y + 1) * w].copy_from_slice(pair.left.image.row(y));
+            self.right[y * w..(y + 1) * w].copy_from_slice(pair.right.image.row(y));
+        }
+        self.size = (w, h);
+        let image = |d| GrayImage::new_checked(d, w, h, w).expect("packed copy");
+        Ok(StereoPair {
+            left: CameraImage {
+                image: image(&self.left),
+                time: tl,
+                exposure_us: el,
+            },
+            right: CameraImage {
+                image: image(&self.right),
+                time: tr,
+                exposure_us: el,
+            },
+        })
+    }
 }
 
 /// The resources every trial shares (read only): the model and the maps.
@@ -145,9 +223,22 @@ impl Controller for Timed<'_, '_> {
     }
 }
 
-/// The controller's settings for the simulated NAO.
-pub fn sim_config() -> GraspConfig {
-    let k = nao_intrinsics();
+/// The cameras at the simulated head's current posture (the rig the controller used).
+fn lp_rig(sim: &SimNao, size: (usize, usize)) -> Option<grab_core::geometry::StereoRig> {
+    let j = sim.body().position;
+    let cams = grab_core::kinematics::head::head_cameras(j[0], j[1], &EyeMount::DEFAULT).ok()?;
+    let k = intrinsics_for(size.0, size.1);
+    Some(grab_core::geometry::StereoRig {
+        left: k,
+        right: k,
+        right_from_left: cams.right_from_left,
+        up_in_left: cams.up_in_left(glam::Vec3::Z)?,
+    })
+}
+
+/// The controller's settings for the simulated NAO with `size` images.
+pub fn sim_config(size: (usize, usize)) -> GraspConfig {
+    let k = intrinsics_for(size.0, size.1);
     GraspConfig::new(CameraSetup {
         left: k,
         right: k,
@@ -166,6 +257,8 @@ pub fn run_trial(
     let sim = SimNao::new(SimConfig {
         seed: opts.seed,
         faults: opts.faults,
+        width: opts.size.0,
+        height: opts.size.1,
         ..SimConfig::default()
     });
     let world = crate::cup_world::install(&sim, cup_in_torso, opts.seed)?;
@@ -175,7 +268,7 @@ pub fn run_trial(
     ];
     let mut left = Box::new(MapPlanSession::new(Arm::Left, SessionConfig::default()));
     let mut right = Box::new(MapPlanSession::new(Arm::Right, SessionConfig::default()));
-    let config = sim_config();
+    let config = sim_config(opts.size);
     let layout = CnsLayout::new(
         config.cameras.left.width as usize,
         config.cameras.left.height as usize,
@@ -196,7 +289,15 @@ pub fn run_trial(
         controller: &mut controller,
         timer: WallTimer::default(),
     };
-    let mut lp = FrameLoop::new(sim.camera(), sim.bus(), sim.clock());
+    let camera = RecordingCamera {
+        inner: sim.camera(),
+        left: Vec::new(),
+        right: Vec::new(),
+        size: (0, 0),
+    };
+    let mut lp = FrameLoop::new(camera, sim.bus(), sim.clock());
+    let mut detection: Option<DetectionSnapshot> = None;
+    let mut plan_figure: Option<crate::figures::Plot2d> = None;
     let mut frame_ms: Vec<f64> = Vec::new();
     let mut stage_ms: [Vec<f64>; 4] = Default::default();
     let mut phases: Vec<PhaseSpan> = Vec::new();
@@ -237,6 +338,46 @@ pub fn run_trial(
         span.frames += new_frame as u64;
         span.compute_ms += cycle_s * 1e3;
         let now_phase = timed.controller.phase();
+        if opts.record && detection.is_none() && new_frame {
+            if let (Some(o), Some(rig)) = (timed.controller.object(), lp_rig(&sim, opts.size)) {
+                let cam = lp.camera_mut();
+                let gray = |d: &Vec<u8>| crate::formats::image::GrayBuf {
+                    data: d.clone(),
+                    width: cam.size.0,
+                    height: cam.size.1,
+                };
+                detection = Some(DetectionSnapshot {
+                    left: gray(&cam.left),
+                    right: gray(&cam.right),
+                    in_left: o.in_left,
+                    in_torso: o.in_torso,
+                    rig,
+                    response: o.response,
+                    frame: timed.controller.stats().frames,
+                });
+            }
+        }
+        if opts.record && plan_figure.is_none() {
+            if let Some(grab_core::grasp_controller::PlanOutcome::Planned(arm)) =
+                timed.controller.last_plan()
+            {
+                if let Some(o) = timed.controller.object() {
+                    let obstacles = timed.controller.obstacles(&o.in_torso);
+                    let view = crate::cmd::plan::FigureScene {
+                        name: "Table I row 1",
+                        shoulder: grab_core::reach::ShoulderPosition::Stand,
+                        obstacles: &obstacles,
+                    };
+                    plan_figure = Some(crate::cmd::plan::plan_figure(
+                        &view,
+                        shared.sampler.map(arm),
+                        timed.controller.session(arm),
+                        &[],
+                        &format!("{arm:?} arm, first plan"),
+                    ));
+                }
+            }
+        }
         if opts.record {
             samples.push(CycleSample {
                 t: sim.time().as_micros() as f64 * 1e-6,
@@ -284,5 +425,7 @@ pub fn run_trial(
         simulated_s: sim.time().as_micros() as f64 * 1e-6,
         samples,
         arm: timed.controller.arm(),
+        detection,
+        plan_figure,
     })
 }

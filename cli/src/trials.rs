@@ -35,6 +35,11 @@ pub struct Workspace {
     pub margin_px: f32,
     /// Support below the mug (as the controller models it), m.
     pub support_depth: f32,
+    /// Smallest angle between the handle's direction and the line of sight (both horizontal),
+    /// degrees: a handle pointing at the camera is seen against the mug's own body and one
+    /// pointing away is hidden behind it, and then no camera can tell which way it points. The
+    /// handle must show in silhouette: between this angle and 180° minus it.
+    pub handle_side_deg: f32,
 }
 
 impl Default for Workspace {
@@ -50,6 +55,7 @@ impl Default for Workspace {
             gaze: [0.0, 0.5],
             margin_px: 4.0,
             support_depth: 0.3,
+            handle_side_deg: 40.0,
         }
     }
 }
@@ -57,6 +63,24 @@ impl Default for Workspace {
 /// The NAO stereo head's intrinsics (the simulated cameras).
 pub fn nao_intrinsics() -> Intrinsics {
     grab_hal_mock::render::nao_rig(Vec3::Z).left
+}
+
+/// The NAO stereo head's intrinsics for images of `width × height` (scaled as the simulated
+/// cameras scale them).
+pub fn intrinsics_for(width: usize, height: usize) -> Intrinsics {
+    let k = nao_intrinsics();
+    let (sx, sy) = (
+        width as f32 / k.width as f32,
+        height as f32 / k.height as f32,
+    );
+    Intrinsics {
+        width: width as u32,
+        height: height as u32,
+        fx: k.fx * sx,
+        fy: k.fy * sy,
+        cx: (k.cx + 0.5) * sx - 0.5,
+        cy: (k.cy + 0.5) * sy - 0.5,
+    }
 }
 
 /// A drawn cup pose that passed both checks.
@@ -102,6 +126,21 @@ impl WorkspaceSampler {
             Arm::Left => &self.maps[0],
             Arm::Right => &self.maps[1],
         }
+    }
+
+    /// Whether the handle shows beside the body, not in front of or behind it (see
+    /// [`Workspace::handle_side_deg`]), seen from the left camera.
+    pub fn handle_in_silhouette(&self, cup: &Pose) -> bool {
+        let Ok(cams) = head_cameras(self.ws.gaze[0], self.ws.gaze[1], &EyeMount::DEFAULT) else {
+            return false;
+        };
+        let sight = (cup.translation - cams.left_cam_in_torso.translation).truncate();
+        let handle = cup.rotation.x_axis.truncate();
+        if sight.length() < 1e-6 || handle.length() < 1e-6 {
+            return false;
+        }
+        let c = sight.normalize().dot(handle.normalize()).abs();
+        c <= self.ws.handle_side_deg.to_radians().cos()
     }
 
     /// Whether every vertex of the mug at `cup` projects inside both images with the margin.
@@ -164,7 +203,7 @@ impl WorkspaceSampler {
     pub fn sample(&self, rng: &mut Rng, max_draws: u32) -> Option<Placement> {
         (1..=max_draws).find_map(|draws| {
             let cup = self.draw(rng);
-            if !self.in_view(&cup) {
+            if !self.in_view(&cup) || !self.handle_in_silhouette(&cup) {
                 return None;
             }
             self.grasp(&cup).map(|grasp| Placement {
@@ -225,11 +264,12 @@ mod tests {
 mod trial_tests {
     use super::*;
     use crate::grasp_trial::{run_trial, Shared, TrialOptions};
-    use grab_hal_mock::faults::Faults;
 
     #[test]
     fn one_trial() {
+        let t0 = std::time::Instant::now();
         let shared = Shared::new().unwrap();
+        println!("shared {:?}", t0.elapsed());
         let mut rng = Rng::new(3);
         let p = shared.sampler.sample(&mut rng, 100_000).unwrap();
         println!(
@@ -240,10 +280,8 @@ mod trial_tests {
             &shared,
             p.cup_in_torso,
             &TrialOptions {
-                seed: 3,
-                faults: Faults::none(),
                 max_seconds: 20.0,
-                record: false,
+                ..TrialOptions::new(3)
             },
         )
         .unwrap();
@@ -255,7 +293,12 @@ mod trial_tests {
         }
         let mut f = r.compute_ms_per_frame.clone();
         f.sort_by(f64::total_cmp);
-        println!("final {:?} stats {:?}", r.final_phase, r.stats);
+        println!(
+            "final {:?} stats {:?} total {:?}",
+            r.final_phase,
+            r.stats,
+            t0.elapsed()
+        );
         if !f.is_empty() {
             println!(
                 "per frame median {:.2} p99 {:.2} ms",

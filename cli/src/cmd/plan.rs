@@ -25,7 +25,8 @@ use crate::plan_scenario::{default_map, parse_scenario, Scenario, MAX_OPEN_LIST}
 
 /// Cells the command holds: the committed 20 mm maps (24³).
 pub const CELLS: usize = 13824;
-const WORDS: usize = CELLS.div_ceil(64);
+/// Bitset words over the cells.
+pub const WORDS: usize = CELLS.div_ceil(64);
 /// Waypoints a path may have.
 pub const PATH: usize = 128;
 
@@ -288,15 +289,32 @@ pub fn plan(sc: &Scenario, map: &ReachMap<'_, CELLS>) -> CmdResult<(Value, Plot2
         "time_us": {"replan": replan_us, "astar_alone": astar},
         "trajectory": trajectory,
     });
-    let figure = figure(sc, map, &session, &followed, status);
+    let view = FigureScene {
+        name: &sc.params_name,
+        shoulder: sc.shoulder,
+        obstacles: &sc.obstacles,
+    };
+    let figure = plan_figure(&view, map, &session, &followed, status);
     Ok((out, figure))
 }
 
-/// The top view: u = −y (the robot's right to the right), v = x (forward up).
-fn figure(
-    sc: &Scenario,
+/// What a plan figure shows besides the session.
+pub struct FigureScene<'a> {
+    /// The parameter set's name (for the title).
+    pub name: &'a str,
+    /// The torso posture planned for.
+    pub shoulder: grab_core::reach::ShoulderPosition,
+    /// The obstacles (standing torso frame).
+    pub obstacles: &'a [grab_core::plan::collision::Cylinder],
+}
+
+/// The top view of a session's last plan (paper Fig. 10–12): u = −y (the robot's right to the
+/// right), v = x (forward up); evaluated and expanded cells, the waypoints with their lower-arm
+/// directions, the Bezier path, the followed palm and the obstacles.
+pub fn plan_figure<const OPEN: usize>(
+    sc: &FigureScene<'_>,
     map: &ReachMap<'_, CELLS>,
-    session: &CliSession,
+    session: &grab_core::plan::session::PlanSession<CELLS, WORDS, OPEN, PATH>,
     followed: &[Vec3],
     status: &str,
 ) -> Plot2d {
@@ -329,7 +347,7 @@ fn figure(
         shapes.push(Shape::Dot { at: p, r, color });
     }
     let c_obstacle = [235, 140, 30];
-    for o in &sc.obstacles {
+    for o in sc.obstacles {
         for end in [o.axis.a, o.axis.b] {
             shapes.push(Shape::Circle {
                 at: top(end),
@@ -410,7 +428,7 @@ fn figure(
     let extent = (u_range.1 - u_range.0).max(v_range.1 - v_range.0);
     let title = format!(
         "grab plan: {} ({}), {} cells evaluated, {} expanded",
-        sc.params_name,
+        sc.name,
         status,
         evaluated,
         session.last_report().plan.map(|p| p.expanded).unwrap_or(0)
