@@ -429,3 +429,46 @@ pub fn run_trial(
         plan_figure,
     })
 }
+
+/// `n` stereo pairs of the cup world at `cup_in_torso` as the simulated NAO sees it with its head
+/// at `gaze` (for tests that drive a controller without the frame loop): `(left, right)` packed
+/// `size` images, one frame period apart.
+pub fn render_pairs(
+    cup_in_torso: Pose,
+    seed: u64,
+    size: (usize, usize),
+    gaze: [f32; 2],
+    n: usize,
+) -> CmdResult<Vec<(Vec<u8>, Vec<u8>)>> {
+    use grab_hal::bus::JointBus;
+    let sim = SimNao::new(SimConfig {
+        seed,
+        width: size.0,
+        height: size.1,
+        ..SimConfig::default()
+    });
+    let _world = crate::cup_world::install(&sim, cup_in_torso, seed)?;
+    let mut bus = sim.bus();
+    let state = bus.read_state().map_err(|e| cli_err!("sim bus: {e:?}"))?;
+    let mut cmd = JointCommand::hold(&state, 1.0);
+    cmd.position[0] = gaze[0];
+    cmd.position[1] = gaze[1];
+    bus.write_command(&cmd)
+        .map_err(|e| cli_err!("sim bus: {e:?}"))?;
+    sim.advance(2_000_000);
+    let mut camera = sim.camera();
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n {
+        sim.advance(sim.config().frame_period_us);
+        let pair = camera
+            .read_pair()
+            .map_err(|e| cli_err!("sim camera: {e:?}"))?;
+        let copy = |img: &GrayImage<'_>| {
+            (0..img.height())
+                .flat_map(|y| img.row(y).iter().copied())
+                .collect::<Vec<u8>>()
+        };
+        out.push((copy(&pair.left.image), copy(&pair.right.image)));
+    }
+    Ok(out)
+}

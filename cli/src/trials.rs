@@ -40,6 +40,10 @@ pub struct Workspace {
     /// pointing away is hidden behind it, and then no camera can tell which way it points. The
     /// handle must show in silhouette: between this angle and 180° minus it.
     pub handle_side_deg: f32,
+    /// The pose must stay graspable when off by this much (m) along x and y...
+    pub tolerance_m: f32,
+    /// ...or turned by this much (rad) about up.
+    pub tolerance_rad: f32,
 }
 
 impl Default for Workspace {
@@ -56,6 +60,8 @@ impl Default for Workspace {
             margin_px: 4.0,
             support_depth: 0.3,
             handle_side_deg: 40.0,
+            tolerance_m: 0.003,
+            tolerance_rad: 0.04,
         }
     }
 }
@@ -83,7 +89,7 @@ pub fn intrinsics_for(width: usize, height: usize) -> Intrinsics {
     }
 }
 
-/// A drawn cup pose that passed both checks.
+/// A drawn cup pose that passed all checks.
 #[derive(Clone, Copy, Debug)]
 pub struct Placement {
     /// The mug in the standing torso frame.
@@ -206,11 +212,33 @@ impl WorkspaceSampler {
             if !self.in_view(&cup) || !self.handle_in_silhouette(&cup) {
                 return None;
             }
-            self.grasp(&cup).map(|grasp| Placement {
+            let grasp = self.grasp(&cup)?;
+            self.robustly_graspable(&cup).then_some(Placement {
                 cup_in_torso: cup,
                 grasp,
                 draws,
             })
+        })
+    }
+
+    /// Whether the cup stays graspable when seen a little off (perception errors): moved by
+    /// [`Workspace::tolerance_m`] along ±x and ±y, turned by ±[`Workspace::tolerance_rad`].
+    pub fn robustly_graspable(&self, cup: &Pose) -> bool {
+        let (d, a) = (self.ws.tolerance_m, self.ws.tolerance_rad);
+        let shifts = [
+            (Vec3::new(d, 0.0, 0.0), 0.0),
+            (Vec3::new(-d, 0.0, 0.0), 0.0),
+            (Vec3::new(0.0, d, 0.0), 0.0),
+            (Vec3::new(0.0, -d, 0.0), 0.0),
+            (Vec3::ZERO, a),
+            (Vec3::ZERO, -a),
+        ];
+        shifts.iter().all(|&(t, yaw)| {
+            let p = Pose::new(
+                Mat3::from_rotation_z(yaw) * cup.rotation,
+                cup.translation + t,
+            );
+            self.grasp(&p).is_some()
         })
     }
 }
