@@ -620,10 +620,11 @@ impl<'a> GraspController<'a> {
             self.rest = joints.position;
             joints.position
         });
-        let dt_us = self
+        // The time since the command before: what the joints may have moved since.
+        let since_previous = self
             .last_now
-            .map_or(12_000, |t| input.now.saturating_micros_since(t))
-            .clamp(1, 100_000);
+            .map_or(0, |t| input.now.saturating_micros_since(t));
+        let dt_us = since_previous.clamp(1, 100_000);
         self.last_now = Some(input.now);
         let dt = dt_us as f32 * 1e-6;
         let periods =
@@ -658,6 +659,15 @@ impl<'a> GraspController<'a> {
         }
 
         self.motion(input.now, joints, &mut cmd, periods, dt);
+        // Never ask a joint to move faster than its limit since the previous command (the hand's
+        // open/close jumps become ramps; the follower is slower than this already).
+        let allowed = since_previous.min(100_000) as f32 * 1e-6;
+        for i in 0..JOINT_COUNT {
+            let from = input.previous.position[i];
+            if from.is_finite() {
+                cmd[i] = step_toward(from, cmd[i], SPEED_LIMITS[i] * allowed * 0.98);
+            }
+        }
         timer.end(Stage::Motion);
         self.command = Some(cmd);
         let mut out = JointCommand::zeroed();
