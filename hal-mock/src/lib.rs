@@ -7,6 +7,9 @@
 //! * the arm follows commanded positions within the NAO's joint limits and speed limits, the hand
 //!   opens and closes over 0.7 s ([`world`]);
 //! * the stereo camera serves 30 Hz pairs from a [`scene::SceneSource`] ([`sim::SimCamera`]);
+//! * [`grasp_world::CupWorld`] puts a cup on a pedestal in front of the robot, renders it for
+//!   the head cameras and decides physically whether the hand took it (collisions, grasp, lift);
+//!   the simulation also counts commands that break a joint's position or speed limit;
 //! * [`faults::Faults`] injects dropped frames, stereo skew, bus timeouts and stale states;
 //! * [`lola_sim::LolaSim`] serves the same body over a LoLA Unix socket (MessagePack at 83 Hz, or
 //!   time-scaled faster), the robot the NAO adapter `grab-hal-nao` is tested against. It runs on
@@ -35,6 +38,7 @@
 #![warn(missing_docs)]
 
 pub mod faults;
+pub mod grasp_world;
 pub mod lola_sim;
 pub mod mug;
 pub mod render;

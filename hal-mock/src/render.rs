@@ -246,12 +246,12 @@ pub struct StereoView {
 }
 
 #[derive(Clone)]
-struct WorldTri {
-    p: [Vec3; 3],
-    object: u32,
+pub(crate) struct WorldTri {
+    pub(crate) p: [Vec3; 3],
+    pub(crate) object: u32,
 }
 
-fn world_triangles(scene: &Scene) -> Vec<WorldTri> {
+pub(crate) fn world_triangles(scene: &Scene) -> Vec<WorldTri> {
     let mut out = Vec::new();
     for (oi, o) in scene.objects.iter().enumerate() {
         let w: Vec<Vec3> = o
@@ -271,7 +271,7 @@ fn world_triangles(scene: &Scene) -> Vec<WorldTri> {
     out
 }
 
-const NEAR: f32 = 0.005;
+pub(crate) const NEAR: f32 = 0.005;
 
 /// Render one camera into `out` (`k.width·k.height` bytes) without noise: the noiseless
 /// radiance in grey levels as f32 (for tests and the stereo renderer).
@@ -334,6 +334,17 @@ fn render_radiance(
     k: &Intrinsics,
     cam_from_world: &Pose,
 ) -> Vec<f32> {
+    radiance_and_depth(scene, tris, k, cam_from_world).0
+}
+
+/// [`render_radiance`] and its z-buffer (1/z per pixel, 0 where nothing was hit), for renderers
+/// that draw moving objects over a cached static background.
+pub(crate) fn radiance_and_depth(
+    scene: &Scene,
+    tris: &[WorldTri],
+    k: &Intrinsics,
+    cam_from_world: &Pose,
+) -> (Vec<f32>, Vec<f32>) {
     let (w, h) = (k.width as usize, k.height as usize);
     let (zbuf, ids, cam_tris) = rasterize_ids(tris, k, cam_from_world);
     let r = cam_from_world.rotation;
@@ -372,10 +383,16 @@ fn render_radiance(
             out[i] = 255.0 * scene.gain * o.material.albedo * o.material.texture.at(po) * shade;
         }
     }
-    out
+    (out, zbuf)
 }
 
-fn raster_tri(c: [Vec3; 3], k: &Intrinsics, id: u32, zbuf: &mut [f32], ids: &mut [u32]) {
+pub(crate) fn raster_tri(
+    c: [Vec3; 3],
+    k: &Intrinsics,
+    id: u32,
+    zbuf: &mut [f32],
+    ids: &mut [u32],
+) {
     let (w, h) = (k.width as i64, k.height as i64);
     let s = c.map(|p| (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, 1.0 / p.z));
     let area = (s[1].0 - s[0].0) * (s[2].1 - s[0].1) - (s[1].1 - s[0].1) * (s[2].0 - s[0].0);

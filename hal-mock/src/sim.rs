@@ -4,6 +4,7 @@ use std::cell::RefCell;
 use std::rc::Rc;
 
 use grab_core::image::{CameraImage, GrayImage, StereoPair};
+use grab_core::joints::{JOINT_COUNT, POSITION_LIMITS, SPEED_LIMITS};
 use grab_core::robot::{JointCommand, JointState};
 use grab_core::time::Instant;
 use grab_hal::bus::{self, JointBus};
@@ -69,6 +70,29 @@ pub struct SimCounters {
     pub dropped_frames: u64,
     /// Injected skewed pairs.
     pub skewed_frames: u64,
+    /// Commands the simulation itself found unsafe (see [`LIMIT_TOLERANCE`]): a target outside
+    /// the position limits, not finite, or further from the previous command's target than the
+    /// joint's speed limit allows in the simulated time since that command (at least one bus
+    /// period). Counted once per command, however many joints are off. The frame loop's limiter
+    /// should keep this at 0; the simulation does not trust it.
+    pub limit_violations: u64,
+}
+
+/// Slack of the limit-violation check, rad (float rounding in the limiter).
+pub const LIMIT_TOLERANCE: f32 = 1e-4;
+
+/// A model of the world around the robot, stepped with the body: every bus read and every
+/// [`SimNao::advance`] steps the body, then the physics sees the true body state at the new time.
+pub trait Physics {
+    /// The body has just moved for `dt_s` seconds and it is now `time`.
+    fn step(&mut self, body: &Body, time: Instant, dt_s: f32);
+}
+
+/// What the previous command asked for, to check the next one against the speed limits.
+#[derive(Clone, Copy, Debug)]
+struct LastCommand {
+    time: Instant,
+    position: [f32; JOINT_COUNT],
 }
 
 struct World {
@@ -81,6 +105,40 @@ struct World {
     last_state: Option<JointState>,
     counters: SimCounters,
     scene: Box<dyn SceneSource>,
+    physics: Option<Box<dyn Physics>>,
+    last_command: Option<LastCommand>,
+}
+
+impl World {
+    /// Let `us` microseconds pass: the body moves, then the physics sees it.
+    fn step(&mut self, us: u64) {
+        let dt = us as f32 * 1e-6;
+        self.body.step(dt);
+        self.time = self.time.add_micros(us);
+        if let Some(p) = self.physics.as_mut() {
+            p.step(&self.body, self.time, dt);
+        }
+    }
+
+    /// Whether `cmd` breaks a position or speed limit (see [`SimCounters::limit_violations`]).
+    fn violates_limits(&self, cmd: &JointCommand) -> bool {
+        let (from, elapsed_us) = match self.last_command {
+            Some(last) => (
+                last.position,
+                self.time.saturating_micros_since(last.time),
+            ),
+            None => (self.body.position, 0),
+        };
+        let elapsed = elapsed_us.max(self.config.bus_period_us) as f32 * 1e-6;
+        (0..JOINT_COUNT).any(|i| {
+            let (lo, hi) = POSITION_LIMITS[i];
+            let p = cmd.position[i];
+            !p.is_finite()
+                || p < lo - LIMIT_TOLERANCE
+                || p > hi + LIMIT_TOLERANCE
+                || (p - from[i]).abs() > SPEED_LIMITS[i] * elapsed + LIMIT_TOLERANCE
+        })
+    }
 }
 
 /// A simulated NAO. Cheap to clone (a handle to the same world).
@@ -107,6 +165,8 @@ impl SimNao {
             last_state: None,
             counters: SimCounters::default(),
             scene: Box::new(PlainScene::new(config.seed)),
+            physics: None,
+            last_command: None,
         };
         SimNao {
             world: Rc::new(RefCell::new(world)),
@@ -116,6 +176,11 @@ impl SimNao {
     /// Replace what the cameras see.
     pub fn set_scene(&self, scene: Box<dyn SceneSource>) {
         self.world.borrow_mut().scene = scene;
+    }
+
+    /// Install a physics model, stepped after the body from now on (replaces any earlier one).
+    pub fn set_physics(&self, physics: Box<dyn Physics>) {
+        self.world.borrow_mut().physics = Some(physics);
     }
 
     /// Change the faults from now on.
@@ -145,9 +210,7 @@ impl SimNao {
 
     /// Let simulated time pass without a bus read (for example while nobody talks to the robot).
     pub fn advance(&self, us: u64) {
-        let mut w = self.world.borrow_mut();
-        w.body.step(us as f32 * 1e-6);
-        w.time = w.time.add_micros(us);
+        self.world.borrow_mut().step(us);
     }
 
     /// The stereo camera.
@@ -187,9 +250,7 @@ impl JointBus for SimBus {
     fn read_state(&mut self) -> Result<JointState, bus::ErrorKind> {
         let mut w = self.world.borrow_mut();
         let w = &mut *w;
-        let period = w.config.bus_period_us;
-        w.body.step(period as f32 * 1e-6);
-        w.time = w.time.add_micros(period);
+        w.step(w.config.bus_period_us);
         if w.bus_rng.chance(w.config.faults.bus_timeout) {
             w.counters.bus_timeouts += 1;
             return Err(bus::ErrorKind::Timeout);
@@ -209,6 +270,21 @@ impl JointBus for SimBus {
 
     fn write_command(&mut self, command: &JointCommand) -> Result<(), bus::ErrorKind> {
         let mut w = self.world.borrow_mut();
+        if w.violates_limits(command) {
+            w.counters.limit_violations += 1;
+        }
+        // Non-finite targets are ignored by the body: the next command is checked against the
+        // target it kept.
+        let mut position = w.last_command.map_or(w.body.position, |l| l.position);
+        for (kept, &p) in position.iter_mut().zip(&command.position) {
+            if p.is_finite() {
+                *kept = p;
+            }
+        }
+        w.last_command = Some(LastCommand {
+            time: w.time,
+            position,
+        });
         w.body.command(command);
         w.counters.commands += 1;
         Ok(())
@@ -328,6 +404,88 @@ mod tests {
         let mut cam = sim.camera();
         sim.advance(40_000);
         assert_eq!(cam.read_pair().err(), Some(camera::ErrorKind::Skew));
+    }
+
+    #[test]
+    fn commands_beyond_position_or_speed_limits_are_counted() {
+        let sim = SimNao::new(small_config());
+        let mut bus = sim.bus();
+        let state = bus.read_state().unwrap();
+        let mut cmd = JointCommand::hold(&state, 1.0);
+        bus.write_command(&cmd).unwrap();
+        assert_eq!(sim.counters().limit_violations, 0, "holding is fine");
+        // Just within one bus period's reach: fine. A bit more: a violation.
+        bus.read_state().unwrap();
+        let i = grab_core::joints::Joint::LShoulderPitch.index();
+        cmd.position[i] -= SPEED_LIMITS[i] * 0.012 * 0.99;
+        bus.write_command(&cmd).unwrap();
+        assert_eq!(sim.counters().limit_violations, 0);
+        bus.read_state().unwrap();
+        cmd.position[i] -= SPEED_LIMITS[i] * 0.012 * 1.05;
+        bus.write_command(&cmd).unwrap();
+        assert_eq!(sim.counters().limit_violations, 1);
+        // After a longer pause a longer move is allowed.
+        sim.advance(100_000);
+        bus.read_state().unwrap();
+        cmd.position[i] -= SPEED_LIMITS[i] * 0.1;
+        bus.write_command(&cmd).unwrap();
+        assert_eq!(sim.counters().limit_violations, 1);
+        // Two commands within one read: the elapsed time counts as one bus period.
+        cmd.position[i] -= SPEED_LIMITS[i] * 0.011;
+        bus.write_command(&cmd).unwrap();
+        assert_eq!(sim.counters().limit_violations, 1);
+        // Outside the position limits (by more than the tolerance), or not finite.
+        bus.read_state().unwrap();
+        let mut out = cmd;
+        let (_, hi) = POSITION_LIMITS[0];
+        out.position[0] = hi + 2.0 * LIMIT_TOLERANCE;
+        bus.write_command(&out).unwrap();
+        assert_eq!(sim.counters().limit_violations, 2);
+        bus.read_state().unwrap();
+        let mut nan = cmd;
+        nan.position[3] = f32::NAN;
+        bus.write_command(&nan).unwrap();
+        assert_eq!(sim.counters().limit_violations, 3);
+        // The body kept the last finite target: holding it again is fine.
+        bus.read_state().unwrap();
+        bus.write_command(&cmd).unwrap();
+        assert_eq!(sim.counters().limit_violations, 3);
+        assert_eq!(sim.counters().commands, 8);
+    }
+
+    #[test]
+    fn physics_is_stepped_with_every_bus_read_and_advance() {
+        struct Log(Rc<RefCell<Vec<(u64, f32, f32)>>>);
+        impl Physics for Log {
+            fn step(&mut self, body: &Body, time: Instant, dt_s: f32) {
+                self.0.borrow_mut().push((time.as_micros(), dt_s, body.position[23]));
+            }
+        }
+        let sim = SimNao::new(small_config());
+        let log = Rc::new(RefCell::new(Vec::new()));
+        sim.set_physics(Box::new(Log(log.clone())));
+        let mut bus = sim.bus();
+        let state = bus.read_state().unwrap();
+        let mut cmd = JointCommand::hold(&state, 1.0);
+        cmd.position[23] = 1.0;
+        bus.write_command(&cmd).unwrap();
+        bus.read_state().unwrap();
+        sim.advance(5_000);
+        let log = log.borrow();
+        assert_eq!(log.len(), 3);
+        assert_eq!((log[0].0, log[1].0, log[2].0), (12_000, 24_000, 29_000));
+        assert!((log[2].1 - 0.005).abs() < 1e-9);
+        // The physics sees the true body after it moved: the hand opening at its speed.
+        assert!((log[1].2 - 0.012 / 0.7).abs() < 1e-5, "{}", log[1].2);
+        assert_eq!(log[2].2, sim.body().position[23]);
+    }
+
+    fn small_config() -> SimConfig {
+        SimConfig {
+            width: 8,
+            height: 8,
+            ..SimConfig::default()
+        }
     }
 
     #[test]

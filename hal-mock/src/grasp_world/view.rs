@@ -1,0 +1,527 @@
+//! What the NAO's head cameras see of a [`CupWorld`], fast enough for thousands of trials.
+//!
+//! The picture is the mesh renderer's ([`crate::render`]): floor, a wall far behind, the
+//! pedestal and, with clutter, a few seeded objects behind the cup, lit by one seeded light, a
+//! `[1 2 1]` optical blur and Gaussian sensor noise. Everything but the cup is static, so per
+//! camera the static radiance, its z-buffer and its blur are rendered once per head posture
+//! (and image size, and pedestal place) and kept. Each frame then only
+//!
+//! 1. restores last frame's cup box from the cache,
+//! 2. rasterizes the cup (flat-shaded: its radiance is one value per triangle) into its screen
+//!    box against the cached z-buffer, so the pedestal and anything in front still hide it,
+//! 3. blurs that box again, and
+//! 4. adds noise from a table of normal deviates at a seeded offset per row (the cheap part of a
+//!    Gaussian sensor: every frame's noise differs, drawn with one random number per row).
+//!
+//! The bytes depend only on the seed, the head joints, the cup's pose, the image size and the
+//! frame index, never on what was cached: same seed, same bytes.
+
+use glam::{Mat3, Vec3};
+use grab_core::geometry::{Intrinsics, Pose};
+
+use super::{CupWorld, CupWorldConfig, FLOOR_Z, PEDESTAL_RADIUS};
+use crate::mug;
+use crate::render::{
+    left_from_torso, nao_rig, radiance_and_depth, raster_tri, world_triangles, Material, Mesh,
+    Object, Scene, Texture, NEAR,
+};
+use crate::rng::Rng;
+use crate::scene::{FrameRequest, SceneSource};
+
+/// Noise table length (a power of two); each row reads a contiguous run at a random offset.
+const NOISE_TABLE: usize = 1 << 16;
+
+/// The scene around the cup, without the cup, for a world resting its cup at `rest`.
+pub fn static_scene(config: &CupWorldConfig, rest: &Pose) -> Scene {
+    let root = Rng::new(config.seed);
+    let mut rng = root.fork(0xC0_FFEE);
+    let mut u = |lo: f32, hi: f32| rng.uniform(lo as f64, hi as f64) as f32;
+    let deg = core::f32::consts::PI / 180.0;
+    let mut objects = Vec::new();
+    // The floor: a large textured slab whose top is the floor.
+    let floor_tex = if u(0.0, 1.0) < 0.5 {
+        Texture::Checker {
+            scale: u(0.03, 0.1),
+            contrast: u(0.1, 0.4),
+        }
+    } else {
+        Texture::Noise {
+            scale: u(0.02, 0.08),
+            contrast: u(0.2, 0.6),
+            seed: (config.seed as u32) ^ 0xF100,
+        }
+    };
+    objects.push(Object {
+        mesh: Mesh::cuboid(Vec3::new(1.6, 1.6, 0.01)),
+        world_from_object: Pose::new(
+            Mat3::from_rotation_z(u(0.0, 1.0)),
+            Vec3::new(0.6, 0.0, FLOOR_Z - 0.01),
+        ),
+        material: Material {
+            albedo: u(0.25, 0.6),
+            texture: floor_tex,
+        },
+    });
+    // A wall far ahead.
+    objects.push(Object {
+        mesh: Mesh::cuboid(Vec3::new(0.01, 2.0, 1.2)),
+        world_from_object: Pose::from_translation(Vec3::new(u(1.0, 1.6), 0.0, FLOOR_Z + 1.2)),
+        material: Material {
+            albedo: u(0.3, 0.8),
+            texture: Texture::Noise {
+                scale: u(0.05, 0.2),
+                contrast: u(0.1, 0.4),
+                seed: (config.seed as u32) ^ 0x3A11,
+            },
+        },
+    });
+    // The pedestal, from the floor up to the cup's bottom.
+    let base = rest.translation;
+    let height = base.z - FLOOR_Z;
+    let pedestal_albedo = u(0.2, 0.45);
+    if height > 1e-3 {
+        objects.push(Object {
+            mesh: Mesh::cylinder(PEDESTAL_RADIUS, height, 24),
+            world_from_object: Pose::from_translation(Vec3::new(base.x, base.y, FLOOR_Z)),
+            material: Material {
+                albedo: pedestal_albedo,
+                texture: Texture::Flat,
+            },
+        });
+    }
+    // Clutter behind the cup, on the floor.
+    if config.clutter {
+        let n = 2 + (u(0.0, 3.0) as usize);
+        for _ in 0..n {
+            let size = u(0.03, 0.08);
+            let tall = u(0.05, 0.45);
+            let mesh = if u(0.0, 1.0) < 0.5 {
+                let mut m = Mesh::cuboid(Vec3::new(size, u(0.02, 0.08), tall * 0.5));
+                m.vertices.iter_mut().for_each(|v| v.z += tall * 0.5);
+                m
+            } else {
+                Mesh::cylinder(size, tall, 20)
+            };
+            let pos = Vec3::new(u(base.x + 0.25, 0.95), u(-0.45, 0.45), FLOOR_Z);
+            objects.push(Object {
+                mesh,
+                world_from_object: Pose::new(Mat3::from_rotation_z(u(0.0, 6.3)), pos),
+                material: Material {
+                    albedo: u(0.15, 0.95),
+                    texture: if u(0.0, 1.0) < 0.5 {
+                        Texture::Flat
+                    } else {
+                        Texture::Checker {
+                            scale: u(0.01, 0.04),
+                            contrast: u(0.1, 0.5),
+                        }
+                    },
+                },
+            });
+        }
+    }
+    let el = u(35.0, 80.0) * deg;
+    let az = u(0.0, 360.0) * deg;
+    Scene {
+        objects,
+        light: Vec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin()),
+        ambient: u(0.25, 0.45),
+        gain: u(0.85, 1.1),
+        noise: u(1.0, 2.5),
+        background: u(90.0, 180.0),
+        seed: root.fork(0xC0_FFEF).next_u64(),
+    }
+}
+
+/// The cup's surface for a seed: flat, light.
+fn cup_material(seed: u64) -> Material {
+    let mut rng = Rng::new(seed).fork(0xC0_FFF0);
+    Material {
+        albedo: rng.uniform(0.65, 0.92) as f32,
+        texture: Texture::Flat,
+    }
+}
+
+/// A pixel rectangle, inclusive bounds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Rect {
+    x0: usize,
+    y0: usize,
+    x1: usize,
+    y1: usize,
+}
+
+impl Rect {
+    fn full(w: usize, h: usize) -> Rect {
+        Rect {
+            x0: 0,
+            y0: 0,
+            x1: w - 1,
+            y1: h - 1,
+        }
+    }
+
+    /// Grown by `m` pixels, within a `w × h` image.
+    fn dilate(self, m: usize, w: usize, h: usize) -> Rect {
+        Rect {
+            x0: self.x0.saturating_sub(m),
+            y0: self.y0.saturating_sub(m),
+            x1: (self.x1 + m).min(w - 1),
+            y1: (self.y1 + m).min(h - 1),
+        }
+    }
+}
+
+/// `[1 2 1] ⊗ [1 2 1] / 16` of `src` (`w × h`, clamped borders) into `dst` inside `rect` only.
+/// The same arithmetic for every pixel wherever the rectangle is, so a re-blurred box matches
+/// a full blur exactly.
+fn blur_rect(src: &[f32], w: usize, h: usize, rect: Rect, dst: &mut [f32], tmp: &mut Vec<f32>) {
+    let ry0 = rect.y0.saturating_sub(1);
+    let ry1 = (rect.y1 + 1).min(h - 1);
+    let cols = rect.x1 - rect.x0 + 1;
+    tmp.clear();
+    tmp.resize(cols * (ry1 - ry0 + 1), 0.0);
+    for y in ry0..=ry1 {
+        let row = &src[y * w..(y + 1) * w];
+        let out = &mut tmp[(y - ry0) * cols..(y - ry0 + 1) * cols];
+        for (o, x) in out.iter_mut().zip(rect.x0..=rect.x1) {
+            let l = row[x.saturating_sub(1)];
+            let r = row[(x + 1).min(w - 1)];
+            *o = l + 2.0 * row[x] + r;
+        }
+    }
+    for y in rect.y0..=rect.y1 {
+        let up = y.saturating_sub(1) - ry0;
+        let mid = y - ry0;
+        let down = (y + 1).min(h - 1) - ry0;
+        let (a, b, c) = (
+            &tmp[up * cols..(up + 1) * cols],
+            &tmp[mid * cols..(mid + 1) * cols],
+            &tmp[down * cols..(down + 1) * cols],
+        );
+        let out = &mut dst[y * w + rect.x0..y * w + rect.x1 + 1];
+        for (((o, &a), &b), &c) in out.iter_mut().zip(a).zip(b).zip(c) {
+            *o = (a + 2.0 * b + c) * (1.0 / 16.0);
+        }
+    }
+}
+
+/// One camera's cache: the static scene for one head posture, and the working buffers.
+struct CameraCache {
+    key: Option<(u32, u32, usize, usize, u64)>,
+    bg_rad: Vec<f32>,
+    bg_iz: Vec<f32>,
+    bg_blur: Vec<f32>,
+    rad: Vec<f32>,
+    iz: Vec<f32>,
+    ids: Vec<u32>,
+    blur: Vec<f32>,
+    /// The box changed in the working buffers last frame.
+    dirty: Option<Rect>,
+}
+
+impl CameraCache {
+    fn new() -> Self {
+        CameraCache {
+            key: None,
+            bg_rad: Vec::new(),
+            bg_iz: Vec::new(),
+            bg_blur: Vec::new(),
+            rad: Vec::new(),
+            iz: Vec::new(),
+            ids: Vec::new(),
+            blur: Vec::new(),
+            dirty: None,
+        }
+    }
+}
+
+/// Counters of a [`CupView`]'s cache.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ViewStats {
+    /// Camera images drawn.
+    pub images: u64,
+    /// Of those, with the static scene rendered anew (a new head posture, size or pedestal).
+    pub background_renders: u64,
+}
+
+/// The [`SceneSource`] of a [`CupWorld`]: the NAO's stereo head (`render::nao_rig`, mounted by
+/// `render::left_from_torso` on the request's head joints) looking at the world.
+pub struct CupView {
+    world: CupWorld,
+    mug: Mesh,
+    cup_material: Material,
+    scene: Option<(u64, Scene)>,
+    cams: [CameraCache; 2],
+    noise: Vec<f32>,
+    noise_sigma: f32,
+    tmp: Vec<f32>,
+    shade: Vec<f32>,
+    cam_vertices: Vec<Vec3>,
+    stats: ViewStats,
+}
+
+impl CupView {
+    /// A view of `world`.
+    pub fn new(world: CupWorld) -> Self {
+        let seed = world.config().seed;
+        CupView {
+            world,
+            mug: mug::mug(),
+            cup_material: cup_material(seed),
+            scene: None,
+            cams: [CameraCache::new(), CameraCache::new()],
+            noise: Vec::new(),
+            noise_sigma: f32::NAN,
+            tmp: Vec::new(),
+            shade: Vec::new(),
+            cam_vertices: Vec::new(),
+            stats: ViewStats::default(),
+        }
+    }
+
+    /// How often the cache was used.
+    pub fn stats(&self) -> ViewStats {
+        self.stats
+    }
+
+    /// The whole scene as the mesh renderer's [`Scene`], the cup included as its last object
+    /// at its current pose (a reference for tests and figures).
+    pub fn full_scene(&mut self) -> Scene {
+        let mut scene = self.static_scene().clone();
+        scene.objects.push(Object {
+            mesh: self.mug.clone(),
+            world_from_object: self.world.cup_in_torso(),
+            material: self.cup_material,
+        });
+        scene
+    }
+
+    fn static_scene(&mut self) -> &Scene {
+        let generation = self.world.generation();
+        if self.scene.as_ref().is_none_or(|(g, _)| *g != generation) {
+            let config = self.world.config();
+            let rest = self.world.rest_in_torso();
+            self.scene = Some((generation, static_scene(&config, &rest)));
+        }
+        &self.scene.as_ref().expect("set above").1
+    }
+
+    /// `(intrinsics, camera_from_world)` of both cameras for a request.
+    pub fn cameras(request: &FrameRequest<'_>) -> [(Intrinsics, Pose); 2] {
+        let rig = nao_rig(Vec3::Z);
+        let j = request.joints;
+        let left = left_from_torso(j[0], j[1]);
+        let right = rig.right_from_left.compose(&left);
+        let scale = |k: Intrinsics| {
+            let (sx, sy) = (
+                request.width as f32 / k.width as f32,
+                request.height as f32 / k.height as f32,
+            );
+            Intrinsics {
+                width: request.width as u32,
+                height: request.height as u32,
+                fx: k.fx * sx,
+                fy: k.fy * sy,
+                cx: (k.cx + 0.5) * sx - 0.5,
+                cy: (k.cy + 0.5) * sy - 0.5,
+            }
+        };
+        [(scale(rig.left), left), (scale(rig.right), right)]
+    }
+
+    /// Draw the noiseless, blurred picture of camera `c` (0 left, 1 right) into its working
+    /// buffer `blur`.
+    fn draw(&mut self, c: usize, request: &FrameRequest<'_>, k: &Intrinsics, cam_from_world: &Pose) {
+        let (w, h) = (request.width, request.height);
+        let generation = self.world.generation();
+        let key = (
+            request.joints[0].to_bits(),
+            request.joints[1].to_bits(),
+            w,
+            h,
+            generation,
+        );
+        if self.cams[c].key != Some(key) {
+            let scene = self.static_scene().clone();
+            let tris = world_triangles(&scene);
+            let (rad, iz) = radiance_and_depth(&scene, &tris, k, cam_from_world);
+            let cam = &mut self.cams[c];
+            cam.bg_blur.clear();
+            cam.bg_blur.resize(w * h, 0.0);
+            blur_rect(&rad, w, h, Rect::full(w, h), &mut cam.bg_blur, &mut self.tmp);
+            cam.rad.clone_from(&rad);
+            cam.iz.clone_from(&iz);
+            cam.ids.clear();
+            cam.ids.resize(w * h, u32::MAX);
+            cam.blur.clone_from(&cam.bg_blur);
+            cam.bg_rad = rad;
+            cam.bg_iz = iz;
+            cam.dirty = None;
+            cam.key = Some(key);
+            self.stats.background_renders += 1;
+        }
+        self.stats.images += 1;
+        // 1. Restore last frame's box.
+        let cam = &mut self.cams[c];
+        if let Some(r) = cam.dirty.take() {
+            for y in r.y0..=r.y1 {
+                let s = y * w + r.x0..y * w + r.x1 + 1;
+                cam.rad[s.clone()].copy_from_slice(&cam.bg_rad[s.clone()]);
+                cam.iz[s.clone()].copy_from_slice(&cam.bg_iz[s.clone()]);
+                cam.blur[s.clone()].copy_from_slice(&cam.bg_blur[s.clone()]);
+                cam.ids[s].fill(u32::MAX);
+            }
+        }
+        // 2. The cup in camera coordinates, its shade per triangle and its screen box.
+        let cam_from_cup = cam_from_world.compose(&self.world.cup_in_torso());
+        self.cam_vertices.clear();
+        self.cam_vertices.extend(
+            self.mug
+                .vertices
+                .iter()
+                .map(|&v| cam_from_cup.transform_point(v)),
+        );
+        let scene = &self.scene.as_ref().expect("drawn above").1;
+        let light = cam_from_world
+            .transform_vector(scene.light)
+            .normalize_or_zero();
+        let albedo = 255.0 * scene.gain * self.cup_material.albedo;
+        let mut rect: Option<Rect> = None;
+        let mut behind = false;
+        let (mut ux0, mut uy0, mut ux1, mut uy1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
+        for p in &self.cam_vertices {
+            if p.z < NEAR {
+                behind = true;
+                break;
+            }
+            let (u, v) = (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy);
+            ux0 = ux0.min(u);
+            uy0 = uy0.min(v);
+            ux1 = ux1.max(u);
+            uy1 = uy1.max(v);
+        }
+        if behind {
+            rect = Some(Rect::full(w, h));
+        } else if ux1 >= 0.0 && uy1 >= 0.0 && ux0 <= (w - 1) as f32 && uy0 <= (h - 1) as f32 {
+            rect = Some(Rect {
+                x0: ux0.floor().max(0.0) as usize,
+                y0: uy0.floor().max(0.0) as usize,
+                x1: (ux1.ceil() as usize).min(w - 1),
+                y1: (uy1.ceil() as usize).min(h - 1),
+            });
+        }
+        let Some(rect) = rect else {
+            return; // the cup is out of view
+        };
+        self.shade.clear();
+        for (fi, f) in self.mug.faces.iter().enumerate() {
+            let t = f.map(|i| self.cam_vertices[i as usize]);
+            let n = (t[1] - t[0]).cross(t[2] - t[0]);
+            let len = n.length();
+            if len.is_nan() || len <= 1e-14 {
+                self.shade.push(0.0);
+                continue;
+            }
+            let mut n = n / len;
+            if n.dot(t[0]) > 0.0 {
+                n = -n;
+            }
+            let lambert = n.dot(light).max(0.0);
+            self.shade
+                .push(albedo * (scene.ambient + (1.0 - scene.ambient) * lambert));
+            // Clip against z = NEAR, then fan.
+            let mut poly = [Vec3::ZERO; 4];
+            let mut np = 0;
+            for i in 0..3 {
+                let (a, b) = (t[i], t[(i + 1) % 3]);
+                let (ia, ib) = (a.z >= NEAR, b.z >= NEAR);
+                if ia {
+                    poly[np] = a;
+                    np += 1;
+                }
+                if ia != ib {
+                    let s = (NEAR - a.z) / (b.z - a.z);
+                    poly[np] = a + (b - a) * s;
+                    np += 1;
+                }
+            }
+            for j in 1..np.saturating_sub(1) {
+                raster_tri(
+                    [poly[0], poly[j], poly[j + 1]],
+                    k,
+                    fi as u32,
+                    &mut cam.iz,
+                    &mut cam.ids,
+                );
+            }
+        }
+        // 3. Shade the cup's pixels and blur the box again.
+        for y in rect.y0..=rect.y1 {
+            for x in rect.x0..=rect.x1 {
+                let i = y * w + x;
+                let id = cam.ids[i];
+                if id != u32::MAX {
+                    cam.rad[i] = self.shade[id as usize];
+                }
+            }
+        }
+        let blurred = rect.dilate(1, w, h);
+        blur_rect(&cam.rad, w, h, blurred, &mut cam.blur, &mut self.tmp);
+        cam.dirty = Some(blurred);
+    }
+
+    /// Noise into `out` from the working buffer of camera `c`.
+    fn expose(&mut self, c: usize, request: &FrameRequest<'_>, seed: u64, out: &mut [u8]) {
+        let (w, h) = (request.width, request.height);
+        let mut rng = Rng::new(seed)
+            .fork(0xF00D_0000 + request.index)
+            .fork(c as u64 + 1);
+        let blur = &self.cams[c].blur;
+        for y in 0..h {
+            let off = rng.below(NOISE_TABLE as u64) as usize;
+            let noise = &self.noise[off..off + w];
+            let src = &blur[y * w..(y + 1) * w];
+            for ((o, &v), &n) in out[y * w..(y + 1) * w].iter_mut().zip(src).zip(noise) {
+                *o = (v + n + 0.5).clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+
+    /// The noiseless blurred radiance of both cameras for a request (for tests).
+    #[cfg(test)]
+    pub(crate) fn noiseless(&mut self, request: &FrameRequest<'_>) -> [Vec<f32>; 2] {
+        for (c, (k, pose)) in CupView::cameras(request).into_iter().enumerate() {
+            self.draw(c, request, &k, &pose);
+        }
+        [self.cams[0].blur.clone(), self.cams[1].blur.clone()]
+    }
+}
+
+impl SceneSource for CupView {
+    fn render(&mut self, request: &FrameRequest<'_>, left: &mut [u8], right: &mut [u8]) {
+        let (w, h) = (request.width, request.height);
+        if w == 0 || h == 0 {
+            return;
+        }
+        let (sigma, seed) = {
+            let s = self.static_scene();
+            (s.noise, s.seed)
+        };
+        if self.noise.len() < NOISE_TABLE + w || self.noise_sigma != sigma {
+            let mut rng = Rng::new(seed).fork(0x7AB1E);
+            self.noise = (0..NOISE_TABLE + w)
+                .map(|_| rng.normal() as f32 * sigma)
+                .collect();
+            self.noise_sigma = sigma;
+        }
+        for (c, ((k, pose), out)) in CupView::cameras(request)
+            .into_iter()
+            .zip([left, right])
+            .enumerate()
+        {
+            self.draw(c, request, &k, &pose);
+            self.expose(c, request, seed, &mut out[..w * h]);
+        }
+    }
+}
