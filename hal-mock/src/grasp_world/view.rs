@@ -525,3 +525,121 @@ impl SceneSource for CupView {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grasp_world::CupWorldConfig;
+    use grab_core::joints::JOINT_COUNT;
+    use grab_core::time::Instant;
+
+    fn joints(yaw: f32, pitch: f32) -> [f32; JOINT_COUNT] {
+        let mut j = crate::world::initial_posture();
+        j[0] = yaw;
+        j[1] = pitch;
+        j
+    }
+
+    fn request(j: &[f32; JOINT_COUNT], index: u64) -> FrameRequest<'_> {
+        FrameRequest {
+            time: Instant::from_micros(index * 33_333),
+            index,
+            width: 640,
+            height: 480,
+            joints: j,
+        }
+    }
+
+    fn render(view: &mut CupView, j: &[f32; JOINT_COUNT], index: u64) -> (Vec<u8>, Vec<u8>) {
+        let (mut l, mut r) = (vec![0u8; 640 * 480], vec![0u8; 640 * 480]);
+        view.render(&request(j, index), &mut l, &mut r);
+        (l, r)
+    }
+
+    #[test]
+    fn same_seed_same_bytes_whatever_was_cached_before() {
+        let world = CupWorld::new(CupWorldConfig::default());
+        let mut view = CupView::new(world.clone());
+        let a = joints(0.0, 0.5);
+        let b = joints(0.2, 0.3);
+        let first = render(&mut view, &a, 7);
+        // Another head posture, another frame, the cup moved and back: then frame 7 again.
+        render(&mut view, &b, 8);
+        let rest = world.cup_in_torso();
+        let mut moved = rest;
+        moved.translation.y -= 0.05;
+        world.set_cup_in_torso(moved);
+        let elsewhere = render(&mut view, &a, 7);
+        assert_ne!(elsewhere, first);
+        world.set_cup_in_torso(rest);
+        render(&mut view, &a, 9);
+        assert_eq!(render(&mut view, &a, 7), first);
+        // Both cameras: the first posture, the second, the moved pedestal, the pedestal back.
+        assert_eq!(view.stats().background_renders, 8, "{:?}", view.stats());
+        assert_eq!(view.stats().images, 10);
+        // A fresh view of a fresh world with the same seed: the same bytes.
+        let mut fresh = CupView::new(CupWorld::new(CupWorldConfig::default()));
+        assert_eq!(render(&mut fresh, &a, 7), first);
+        // Frames differ by their noise only, and another seed is another scene.
+        let next = render(&mut fresh, &a, 8);
+        assert_ne!(next, first);
+        let diff = next.0.iter().zip(&first.0).map(|(&x, &y)| (x as f32 - y as f32).abs()).sum::<f32>() / next.0.len() as f32;
+        assert!(diff < 4.0, "{diff}");
+        let mut seed2 = CupView::new(CupWorld::new(CupWorldConfig {
+            seed: 2,
+            ..CupWorldConfig::default()
+        }));
+        assert_ne!(render(&mut seed2, &a, 7), first);
+    }
+
+    #[test]
+    fn the_fast_picture_is_the_mesh_renderers_picture() {
+        let world = CupWorld::new(CupWorldConfig::default());
+        let mut view = CupView::new(world.clone());
+        let j = joints(0.1, 0.45);
+        let req = request(&j, 0);
+        let fast = view.noiseless(&req);
+        let scene = view.full_scene();
+        let tris = world_triangles(&scene);
+        let (w, h) = (640, 480);
+        for (c, (k, pose)) in CupView::cameras(&req).into_iter().enumerate() {
+            let (rad, _) = radiance_and_depth(&scene, &tris, &k, &pose);
+            let mut reference = vec![0.0; w * h];
+            blur_rect(&rad, w, h, Rect::full(w, h), &mut reference, &mut Vec::new());
+            let off = fast[c]
+                .iter()
+                .zip(&reference)
+                .filter(|(a, b)| (*a - *b).abs() > 1.0)
+                .count();
+            // Only where the cup's vertices, transformed in another order, round differently.
+            assert!(off < w * h / 1000, "camera {c}: {off} pixels differ");
+        }
+    }
+
+    #[test]
+    fn the_cup_is_where_it_projects_in_both_images() {
+        let world = CupWorld::new(CupWorldConfig::default());
+        let mut view = CupView::new(world.clone());
+        let centre = world.cup_in_torso().transform_point(Vec3::new(0.0, 0.0, 0.05));
+        // The head turned toward the cup and pitched down.
+        let j = joints(centre.y.atan2(centre.x), 0.5);
+        let req = request(&j, 0);
+        view.noiseless(&req);
+        let mut columns = [0.0f32; 2];
+        for (c, (k, pose)) in CupView::cameras(&req).into_iter().enumerate() {
+            let px = k.project(pose.transform_point(centre)).unwrap();
+            assert!(k.contains(px), "camera {c}: {px}");
+            let (x, y) = (px.x.round() as usize, px.y.round() as usize);
+            let ids = &view.cams[c].ids;
+            assert_ne!(ids[y * 640 + x], u32::MAX, "camera {c}: no cup at its centre");
+            // Its body spans about 2·37.5 mm at its distance.
+            let d = pose.transform_point(centre).z;
+            let half = (k.fx * 0.0375 / d) as usize;
+            assert_eq!(ids[y * 640 + x - half + 3..y * 640 + x + half - 3].iter().filter(|&&i| i == u32::MAX).count(), 0);
+            assert_eq!(ids[y * 640 + x + half + 25], u32::MAX);
+            columns[c] = px.x;
+        }
+        // The right camera sees it further left (positive disparity).
+        assert!(columns[0] - columns[1] > 20.0, "{columns:?}");
+    }
+}
