@@ -22,7 +22,7 @@ use grab_core::geometry::{Intrinsics, Pose};
 use super::{CupWorld, CupWorldConfig, FLOOR_Z, PEDESTAL_RADIUS};
 use crate::mug;
 use crate::render::{
-    left_from_torso, nao_rig, radiance_and_depth, raster_tri, world_triangles, Material, Mesh,
+    left_from_torso, nao_rig, radiance_and_depth, world_triangles, Material, Mesh,
     Object, Scene, Texture, NEAR,
 };
 use crate::rng::Rng;
@@ -161,6 +161,18 @@ impl Rect {
         }
     }
 
+    fn width(self) -> usize {
+        self.x1 - self.x0 + 1
+    }
+
+    fn height(self) -> usize {
+        self.y1 - self.y0 + 1
+    }
+
+    fn len(self) -> usize {
+        self.width() * self.height()
+    }
+
     /// Grown by `m` pixels, within a `w × h` image.
     fn dilate(self, m: usize, w: usize, h: usize) -> Rect {
         Rect {
@@ -172,25 +184,48 @@ impl Rect {
     }
 }
 
-/// `[1 2 1] ⊗ [1 2 1] / 16` of `src` (`w × h`, clamped borders) into `dst` inside `rect` only.
-/// The same arithmetic for every pixel wherever the rectangle is, so a re-blurred box matches
-/// a full blur exactly.
-fn blur_rect(src: &[f32], w: usize, h: usize, rect: Rect, dst: &mut [f32], tmp: &mut Vec<f32>) {
-    let ry0 = rect.y0.saturating_sub(1);
-    let ry1 = (rect.y1 + 1).min(h - 1);
-    let cols = rect.x1 - rect.x0 + 1;
+/// `[1 2 1] ⊗ [1 2 1] / 16` (clamped at the borders of the `w × h` image) of the picture `src`,
+/// which holds the region `from` (row-major, its own stride), for the pixels of `out` into
+/// `dst` (holding `out`, its own stride). `from` must contain `out` grown by one pixel (within
+/// the image). The same arithmetic for every pixel wherever the regions are, so a re-blurred
+/// box matches a full blur exactly.
+fn blur_region(
+    src: &[f32],
+    from: Rect,
+    (w, h): (usize, usize),
+    out: Rect,
+    dst: &mut [f32],
+    tmp: &mut Vec<f32>,
+) {
+    let ry0 = out.y0.saturating_sub(1);
+    let ry1 = (out.y1 + 1).min(h - 1);
+    let cols = out.width();
+    let fw = from.width();
     tmp.clear();
     tmp.resize(cols * (ry1 - ry0 + 1), 0.0);
     for y in ry0..=ry1 {
-        let row = &src[y * w..(y + 1) * w];
-        let out = &mut tmp[(y - ry0) * cols..(y - ry0 + 1) * cols];
-        for (o, x) in out.iter_mut().zip(rect.x0..=rect.x1) {
-            let l = row[x.saturating_sub(1)];
-            let r = row[(x + 1).min(w - 1)];
-            *o = l + 2.0 * row[x] + r;
+        let row = &src[(y - from.y0) * fw..(y - from.y0 + 1) * fw];
+        let line = &mut tmp[(y - ry0) * cols..(y - ry0 + 1) * cols];
+        let at = |x: usize| x - from.x0;
+        if out.x0 > 0 && out.x1 + 1 < w {
+            // Interior: three shifted slices (vectorizes).
+            let (l, m, r) = (
+                &row[at(out.x0 - 1)..at(out.x1)],
+                &row[at(out.x0)..at(out.x1) + 1],
+                &row[at(out.x0 + 1)..at(out.x1 + 1) + 1],
+            );
+            for (((o, &l), &m), &r) in line.iter_mut().zip(l).zip(m).zip(r) {
+                *o = l + 2.0 * m + r;
+            }
+        } else {
+            for (o, x) in line.iter_mut().zip(out.x0..=out.x1) {
+                let l = row[at(x.saturating_sub(1))];
+                let r = row[at((x + 1).min(w - 1))];
+                *o = l + 2.0 * row[at(x)] + r;
+            }
         }
     }
-    for y in rect.y0..=rect.y1 {
+    for y in out.y0..=out.y1 {
         let up = y.saturating_sub(1) - ry0;
         let mid = y - ry0;
         let down = (y + 1).min(h - 1) - ry0;
@@ -199,25 +234,112 @@ fn blur_rect(src: &[f32], w: usize, h: usize, rect: Rect, dst: &mut [f32], tmp: 
             &tmp[mid * cols..(mid + 1) * cols],
             &tmp[down * cols..(down + 1) * cols],
         );
-        let out = &mut dst[y * w + rect.x0..y * w + rect.x1 + 1];
-        for (((o, &a), &b), &c) in out.iter_mut().zip(a).zip(b).zip(c) {
+        let line = &mut dst[(y - out.y0) * cols..(y - out.y0 + 1) * cols];
+        for (((o, &a), &b), &c) in line.iter_mut().zip(a).zip(b).zip(c) {
             *o = (a + 2.0 * b + c) * (1.0 / 16.0);
         }
     }
 }
 
-/// One camera's cache: the static scene for one head posture, and the working buffers.
+/// The mesh renderer's `raster_tri` (same coverage rule: pixel centres with all three
+/// barycentric weights ≥ 0, the same arithmetic per pixel, a z-test on 1/z), but each row only
+/// visits the span its three edges allow (found analytically, widened by a pixel against
+/// rounding) instead of the triangle's whole bounding box.
+///
+/// `zbuf` and `ids` hold only the pixels of `region` (row-major, its own stride); the triangle
+/// is clipped to it.
+fn raster_spans(
+    c: [Vec3; 3],
+    k: &Intrinsics,
+    id: u32,
+    region: Rect,
+    zbuf: &mut [f32],
+    ids: &mut [u32],
+) {
+    let (rx0, ry0) = (region.x0 as i64, region.y0 as i64);
+    let (rx1, ry1) = (region.x1 as i64, region.y1 as i64);
+    let stride = region.width() as i64;
+    let s = c.map(|p| (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, 1.0 / p.z));
+    let area = (s[1].0 - s[0].0) * (s[2].1 - s[0].1) - (s[1].1 - s[0].1) * (s[2].0 - s[0].0);
+    if !area.is_finite() || area.abs() <= 1e-9 {
+        return;
+    }
+    let minx = (s
+        .iter()
+        .map(|p| p.0)
+        .fold(f32::MAX, f32::min)
+        .ceil()
+        .max(0.0) as i64)
+        .max(rx0);
+    let maxx = (s.iter().map(|p| p.0).fold(f32::MIN, f32::max).floor() as i64).min(rx1);
+    let miny = (s
+        .iter()
+        .map(|p| p.1)
+        .fold(f32::MAX, f32::min)
+        .ceil()
+        .max(0.0) as i64)
+        .max(ry0);
+    let maxy = (s.iter().map(|p| p.1).fold(f32::MIN, f32::max).floor() as i64).min(ry1);
+    let inv_area = 1.0 / area;
+    let edges = [(1usize, 2usize), (2, 0), (0, 1)];
+    for y in miny..=maxy {
+        let py = y as f32;
+        let e = |a: usize, b: usize, px: f32| {
+            (s[b].0 - s[a].0) * (py - s[a].1) - (s[b].1 - s[a].1) * (px - s[a].0)
+        };
+        // Each weight is linear in x: w(x) = (e(0) + slope·x)·inv_area.
+        let (mut lo, mut hi) = (minx as f32, maxx as f32);
+        for (a, b) in edges {
+            let slope = -(s[b].1 - s[a].1) * inv_area;
+            let at0 = e(a, b, 0.0) * inv_area;
+            if slope > 0.0 {
+                lo = lo.max(-at0 / slope);
+            } else if slope < 0.0 {
+                hi = hi.min(-at0 / slope);
+            } else if at0 < 0.0 {
+                hi = lo - 1.0;
+            }
+        }
+        if !(lo <= hi) {
+            continue;
+        }
+        let x0 = ((lo.floor() as i64) - 1).max(minx);
+        let x1 = ((hi.ceil() as i64) + 1).min(maxx);
+        if x0 > x1 {
+            continue;
+        }
+        let first = ((y - ry0) * stride + (x0 - rx0)) as usize;
+        let span = first..first + (x1 - x0) as usize + 1;
+        // Branch-free, so that the compiler can vectorize the span.
+        for (j, (z, d)) in zbuf[span.clone()].iter_mut().zip(&mut ids[span]).enumerate() {
+            let px = (x0 + j as i64) as f32;
+            let w0 = e(1, 2, px) * inv_area;
+            let w1 = e(2, 0, px) * inv_area;
+            let w2 = e(0, 1, px) * inv_area;
+            let iz = w0 * s[0].2 + w1 * s[1].2 + w2 * s[2].2;
+            let wins = (w0 >= 0.0) & (w1 >= 0.0) & (w2 >= 0.0) & (iz > *z);
+            *z = if wins { iz } else { *z };
+            *d = if wins { id } else { *d };
+        }
+    }
+}
+
+/// One camera's cache: the static scene for one head posture, and this frame's cup box.
 struct CameraCache {
     key: Option<(u32, u32, usize, usize, u64)>,
+    /// Static radiance, 1/z and blurred radiance, whole image.
     bg_rad: Vec<f32>,
     bg_iz: Vec<f32>,
     bg_blur: Vec<f32>,
-    rad: Vec<f32>,
+    /// The region the cup is drawn into (its screen box grown by two pixels) and, over it,
+    /// 1/z, the nearest cup face and the radiance with the cup.
+    region: Option<Rect>,
     iz: Vec<f32>,
     ids: Vec<u32>,
+    rad: Vec<f32>,
+    /// The blurred region (the box grown by one pixel) and its blurred radiance.
+    out: Option<Rect>,
     blur: Vec<f32>,
-    /// The box changed in the working buffers last frame.
-    dirty: Option<Rect>,
 }
 
 impl CameraCache {
@@ -227,11 +349,12 @@ impl CameraCache {
             bg_rad: Vec::new(),
             bg_iz: Vec::new(),
             bg_blur: Vec::new(),
-            rad: Vec::new(),
+            region: None,
             iz: Vec::new(),
             ids: Vec::new(),
+            rad: Vec::new(),
+            out: None,
             blur: Vec::new(),
-            dirty: None,
         }
     }
 }
@@ -330,8 +453,8 @@ impl CupView {
         [(scale(rig.left), left), (scale(rig.right), right)]
     }
 
-    /// Draw the noiseless, blurred picture of camera `c` (0 left, 1 right) into its working
-    /// buffer `blur`.
+    /// Draw the noiseless, blurred picture of camera `c` (0 left, 1 right): the cached static
+    /// picture, and over it the cup's blurred box.
     fn draw(&mut self, c: usize, request: &FrameRequest<'_>, k: &Intrinsics, cam_from_world: &Pose) {
         let (w, h) = (request.width, request.height);
         let generation = self.world.generation();
@@ -347,33 +470,20 @@ impl CupView {
             let tris = world_triangles(&scene);
             let (rad, iz) = radiance_and_depth(&scene, &tris, k, cam_from_world);
             let cam = &mut self.cams[c];
+            let full = Rect::full(w, h);
             cam.bg_blur.clear();
             cam.bg_blur.resize(w * h, 0.0);
-            blur_rect(&rad, w, h, Rect::full(w, h), &mut cam.bg_blur, &mut self.tmp);
-            cam.rad.clone_from(&rad);
-            cam.iz.clone_from(&iz);
-            cam.ids.clear();
-            cam.ids.resize(w * h, u32::MAX);
-            cam.blur.clone_from(&cam.bg_blur);
+            blur_region(&rad, full, (w, h), full, &mut cam.bg_blur, &mut self.tmp);
             cam.bg_rad = rad;
             cam.bg_iz = iz;
-            cam.dirty = None;
             cam.key = Some(key);
             self.stats.background_renders += 1;
         }
         self.stats.images += 1;
-        // 1. Restore last frame's box.
         let cam = &mut self.cams[c];
-        if let Some(r) = cam.dirty.take() {
-            for y in r.y0..=r.y1 {
-                let s = y * w + r.x0..y * w + r.x1 + 1;
-                cam.rad[s.clone()].copy_from_slice(&cam.bg_rad[s.clone()]);
-                cam.iz[s.clone()].copy_from_slice(&cam.bg_iz[s.clone()]);
-                cam.blur[s.clone()].copy_from_slice(&cam.bg_blur[s.clone()]);
-                cam.ids[s].fill(u32::MAX);
-            }
-        }
-        // 2. The cup in camera coordinates, its shade per triangle and its screen box.
+        cam.region = None;
+        cam.out = None;
+        // The cup in camera coordinates and its screen box.
         let cam_from_cup = cam_from_world.compose(&self.world.cup_in_torso());
         self.cam_vertices.clear();
         self.cam_vertices.extend(
@@ -382,12 +492,6 @@ impl CupView {
                 .iter()
                 .map(|&v| cam_from_cup.transform_point(v)),
         );
-        let scene = &self.scene.as_ref().expect("drawn above").1;
-        let light = cam_from_world
-            .transform_vector(scene.light)
-            .normalize_or_zero();
-        let albedo = 255.0 * scene.gain * self.cup_material.albedo;
-        let mut rect: Option<Rect> = None;
         let mut behind = false;
         let (mut ux0, mut uy0, mut ux1, mut uy1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
         for p in &self.cam_vertices {
@@ -401,19 +505,33 @@ impl CupView {
             ux1 = ux1.max(u);
             uy1 = uy1.max(v);
         }
-        if behind {
-            rect = Some(Rect::full(w, h));
+        let rect = if behind {
+            Rect::full(w, h)
         } else if ux1 >= 0.0 && uy1 >= 0.0 && ux0 <= (w - 1) as f32 && uy0 <= (h - 1) as f32 {
-            rect = Some(Rect {
+            Rect {
                 x0: ux0.floor().max(0.0) as usize,
                 y0: uy0.floor().max(0.0) as usize,
                 x1: (ux1.ceil() as usize).min(w - 1),
                 y1: (uy1.ceil() as usize).min(h - 1),
-            });
-        }
-        let Some(rect) = rect else {
+            }
+        } else {
             return; // the cup is out of view
         };
+        let out = rect.dilate(1, w, h);
+        let region = rect.dilate(2, w, h);
+        cam.iz.clear();
+        cam.ids.clear();
+        cam.ids.resize(region.len(), u32::MAX);
+        for y in region.y0..=region.y1 {
+            cam.iz
+                .extend_from_slice(&cam.bg_iz[y * w + region.x0..y * w + region.x1 + 1]);
+        }
+        // Shade per face (flat material) and rasterize the front faces.
+        let scene = &self.scene.as_ref().expect("drawn above").1;
+        let light = cam_from_world
+            .transform_vector(scene.light)
+            .normalize_or_zero();
+        let albedo = 255.0 * scene.gain * self.cup_material.albedo;
         self.shade.clear();
         for (fi, f) in self.mug.faces.iter().enumerate() {
             let t = f.map(|i| self.cam_vertices[i as usize]);
@@ -424,12 +542,18 @@ impl CupView {
                 continue;
             }
             let mut n = n / len;
-            if n.dot(t[0]) > 0.0 {
+            // The mug is closed and its faces turn counter-clockwise seen from outside: a face
+            // turned away from the camera is always hidden behind a front face.
+            let back = n.dot(t[0]) > 0.0;
+            if back {
                 n = -n;
             }
             let lambert = n.dot(light).max(0.0);
             self.shade
                 .push(albedo * (scene.ambient + (1.0 - scene.ambient) * lambert));
+            if back {
+                continue;
+            }
             // Clip against z = NEAR, then fan.
             let mut poly = [Vec3::ZERO; 4];
             let mut np = 0;
@@ -447,43 +571,63 @@ impl CupView {
                 }
             }
             for j in 1..np.saturating_sub(1) {
-                raster_tri(
+                raster_spans(
                     [poly[0], poly[j], poly[j + 1]],
                     k,
                     fi as u32,
+                    region,
                     &mut cam.iz,
                     &mut cam.ids,
                 );
             }
         }
-        // 3. Shade the cup's pixels and blur the box again.
-        for y in rect.y0..=rect.y1 {
-            for x in rect.x0..=rect.x1 {
-                let i = y * w + x;
-                let id = cam.ids[i];
-                if id != u32::MAX {
-                    cam.rad[i] = self.shade[id as usize];
+        // The radiance with the cup over the region, then its blur over the box.
+        cam.rad.clear();
+        let rw = region.width();
+        for y in region.y0..=region.y1 {
+            let bg = &cam.bg_rad[y * w + region.x0..y * w + region.x1 + 1];
+            let ids = &cam.ids[(y - region.y0) * rw..(y - region.y0 + 1) * rw];
+            cam.rad.extend(bg.iter().zip(ids).map(|(&b, &id)| {
+                if id == u32::MAX {
+                    b
+                } else {
+                    self.shade[id as usize]
                 }
-            }
+            }));
         }
-        let blurred = rect.dilate(1, w, h);
-        blur_rect(&cam.rad, w, h, blurred, &mut cam.blur, &mut self.tmp);
-        cam.dirty = Some(blurred);
+        cam.blur.clear();
+        cam.blur.resize(out.len(), 0.0);
+        blur_region(&cam.rad, region, (w, h), out, &mut cam.blur, &mut self.tmp);
+        cam.region = Some(region);
+        cam.out = Some(out);
     }
 
-    /// Noise into `out` from the working buffer of camera `c`.
+    /// Noise into `out` from camera `c`'s picture.
     fn expose(&mut self, c: usize, request: &FrameRequest<'_>, seed: u64, out: &mut [u8]) {
         let (w, h) = (request.width, request.height);
         let mut rng = Rng::new(seed)
             .fork(0xF00D_0000 + request.index)
             .fork(c as u64 + 1);
-        let blur = &self.cams[c].blur;
+        let cam = &self.cams[c];
+        let quantize = |dst: &mut [u8], src: &[f32], noise: &[f32]| {
+            for ((o, &v), &n) in dst.iter_mut().zip(src).zip(noise) {
+                // Through i32: a saturating f32 → u8 cast does not vectorize.
+                *o = (v + n + 0.5).clamp(0.0, 255.0) as i32 as u8;
+            }
+        };
         for y in 0..h {
             let off = rng.below(NOISE_TABLE as u64) as usize;
             let noise = &self.noise[off..off + w];
-            let src = &blur[y * w..(y + 1) * w];
-            for ((o, &v), &n) in out[y * w..(y + 1) * w].iter_mut().zip(src).zip(noise) {
-                *o = (v + n + 0.5).clamp(0.0, 255.0) as u8;
+            let bg = &cam.bg_blur[y * w..(y + 1) * w];
+            let dst = &mut out[y * w..(y + 1) * w];
+            match cam.out {
+                Some(r) if (r.y0..=r.y1).contains(&y) => {
+                    let box_row = &cam.blur[(y - r.y0) * r.width()..(y - r.y0 + 1) * r.width()];
+                    quantize(&mut dst[..r.x0], &bg[..r.x0], &noise[..r.x0]);
+                    quantize(&mut dst[r.x0..=r.x1], box_row, &noise[r.x0..=r.x1]);
+                    quantize(&mut dst[r.x1 + 1..], &bg[r.x1 + 1..], &noise[r.x1 + 1..]);
+                }
+                _ => quantize(dst, bg, noise),
             }
         }
     }
@@ -491,10 +635,33 @@ impl CupView {
     /// The noiseless blurred radiance of both cameras for a request (for tests).
     #[cfg(test)]
     pub(crate) fn noiseless(&mut self, request: &FrameRequest<'_>) -> [Vec<f32>; 2] {
+        let (w, h) = (request.width, request.height);
+        let mut pictures = [Vec::new(), Vec::new()];
         for (c, (k, pose)) in CupView::cameras(request).into_iter().enumerate() {
             self.draw(c, request, &k, &pose);
+            let cam = &self.cams[c];
+            let mut p = cam.bg_blur.clone();
+            if let Some(r) = cam.out {
+                for y in r.y0..=r.y1 {
+                    p[y * w + r.x0..y * w + r.x1 + 1]
+                        .copy_from_slice(&cam.blur[(y - r.y0) * r.width()..(y - r.y0 + 1) * r.width()]);
+                }
+            }
+            debug_assert_eq!(p.len(), w * h);
+            pictures[c] = p;
         }
-        [self.cams[0].blur.clone(), self.cams[1].blur.clone()]
+        pictures
+    }
+
+    /// The nearest cup face at pixel `(x, y)` of camera `c` in the last frame drawn.
+    #[cfg(test)]
+    fn cup_face_at(&self, c: usize, x: usize, y: usize) -> Option<u32> {
+        let r = self.cams[c].region?;
+        if !(r.x0..=r.x1).contains(&x) || !(r.y0..=r.y1).contains(&y) {
+            return None;
+        }
+        let id = self.cams[c].ids[(y - r.y0) * r.width() + x - r.x0];
+        (id != u32::MAX).then_some(id)
     }
 }
 
@@ -556,6 +723,35 @@ mod tests {
         (l, r)
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+        #[test]
+        fn spans_cover_exactly_what_the_mesh_renderer_covers(
+            v in proptest::collection::vec((-0.3f32..0.3, -0.25f32..0.25, 0.1f32..1.0), 3),
+            shift in 0.0f32..1.0,
+        ) {
+            let k = Intrinsics { width: 64, height: 48, fx: 60.0, fy: 60.0, cx: 31.5, cy: 23.5 };
+            let c = [0, 1, 2].map(|i| Vec3::new(v[i].0 + shift * 0.01, v[i].1, v[i].2));
+            let (mut za, mut ia) = (vec![0.0f32; 64 * 48], vec![u32::MAX; 64 * 48]);
+            crate::render::raster_tri(c, &k, 7, &mut za, &mut ia);
+            // Into the whole image, and into a region of it.
+            let (mut zb, mut ib) = (vec![0.0f32; 64 * 48], vec![u32::MAX; 64 * 48]);
+            raster_spans(c, &k, 7, Rect::full(64, 48), &mut zb, &mut ib);
+            proptest::prop_assert_eq!(&ia, &ib);
+            proptest::prop_assert_eq!(&za, &zb);
+            let r = Rect { x0: 10, y0: 5, x1: 40, y1: 30 };
+            let (mut zr, mut ir) = (vec![0.0f32; r.len()], vec![u32::MAX; r.len()]);
+            raster_spans(c, &k, 7, r, &mut zr, &mut ir);
+            for y in r.y0..=r.y1 {
+                for x in r.x0..=r.x1 {
+                    let i = (y - r.y0) * r.width() + x - r.x0;
+                    proptest::prop_assert_eq!(ir[i], ia[y * 64 + x]);
+                    proptest::prop_assert_eq!(zr[i], za[y * 64 + x]);
+                }
+            }
+        }
+    }
+
     #[test]
     fn same_seed_same_bytes_whatever_was_cached_before() {
         let world = CupWorld::new(CupWorldConfig::default());
@@ -605,7 +801,8 @@ mod tests {
         for (c, (k, pose)) in CupView::cameras(&req).into_iter().enumerate() {
             let (rad, _) = radiance_and_depth(&scene, &tris, &k, &pose);
             let mut reference = vec![0.0; w * h];
-            blur_rect(&rad, w, h, Rect::full(w, h), &mut reference, &mut Vec::new());
+            let full = Rect::full(w, h);
+            blur_region(&rad, full, (w, h), full, &mut reference, &mut Vec::new());
             let off = fast[c]
                 .iter()
                 .zip(&reference)
@@ -630,13 +827,12 @@ mod tests {
             let px = k.project(pose.transform_point(centre)).unwrap();
             assert!(k.contains(px), "camera {c}: {px}");
             let (x, y) = (px.x.round() as usize, px.y.round() as usize);
-            let ids = &view.cams[c].ids;
-            assert_ne!(ids[y * 640 + x], u32::MAX, "camera {c}: no cup at its centre");
+            assert!(view.cup_face_at(c, x, y).is_some(), "camera {c}: no cup at its centre");
             // Its body spans about 2·37.5 mm at its distance.
             let d = pose.transform_point(centre).z;
             let half = (k.fx * 0.0375 / d) as usize;
-            assert_eq!(ids[y * 640 + x - half + 3..y * 640 + x + half - 3].iter().filter(|&&i| i == u32::MAX).count(), 0);
-            assert_eq!(ids[y * 640 + x + half + 25], u32::MAX);
+            assert!((x - half + 3..x + half - 3).all(|x| view.cup_face_at(c, x, y).is_some()));
+            assert_eq!(view.cup_face_at(c, x + half + 25, y), None);
             columns[c] = px.x;
         }
         // The right camera sees it further left (positive disparity).
