@@ -245,67 +245,90 @@ fn a_controller_that_closes_far_from_the_handle_misses() {
 }
 
 /// Render time of one VGA pair of the cup world: run with
-/// `cargo test --release -p grab-tests --test grasp_world -- --ignored --nocapture`.
+/// `cargo test --release -p grab-tests --test grasp_world render_speed -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn render_speed() {
+    use grab_hal_mock::sim::Physics;
     let world = CupWorld::new(CupWorldConfig::default());
     let mut view = CupView::new(world.clone());
-    let centre = world
-        .cup_in_torso()
-        .transform_point(Vec3::new(0.0, 0.0, 0.05));
-    let mut joints = grab_hal_mock::world::initial_posture();
-    joints[0] = centre.y.atan2(centre.x);
-    joints[1] = 0.5;
+    let script = grasp_script(&world);
+    let mut body = grab_hal_mock::world::Body::new();
+    let [yaw, pitch] = script[0].head;
+    body.position[0] = yaw;
+    body.position[1] = pitch;
     let (mut l, mut r) = (vec![0u8; 640 * 480], vec![0u8; 640 * 480]);
-    let mut time = |view: &mut CupView, joints: &mut [f32; JOINT_COUNT], move_head: bool, n: u64| {
+    let mut index = 0u64;
+    // `change` moves something before each frame; returns (median, p90) ms per pair.
+    let mut time = |view: &mut CupView, body: &mut grab_hal_mock::world::Body, change: &mut dyn FnMut(&mut grab_hal_mock::world::Body), n: usize| {
         let mut samples = Vec::new();
-        for index in 0..n {
-            if move_head {
-                joints[0] += 1e-3;
-            }
+        for _ in 0..n {
+            change(body);
+            index += 1;
             let req = FrameRequest {
                 time: Instant::from_micros(index * 33_333),
                 index,
                 width: 640,
                 height: 480,
-                joints,
+                joints: &body.position,
             };
             let t = std::time::Instant::now();
             view.render(&req, &mut l, &mut r);
             samples.push(t.elapsed().as_secs_f64() * 1e3);
         }
         samples.sort_by(f64::total_cmp);
-        (samples[samples.len() / 2], samples[samples.len() * 9 / 10])
+        (samples[n / 2], samples[n * 9 / 10])
     };
-    time(&mut view, &mut joints, false, 3);
-    let (still, still90) = time(&mut view, &mut joints, false, 300);
-    let (moving, moving90) = time(&mut view, &mut joints, true, 20);
-    // The mesh renderer's full pair for comparison (the peer: what a frame cost before).
+    time(&mut view, &mut body, &mut |_| {}, 3);
+    let still = time(&mut view, &mut body, &mut |_| {}, 300);
+    // Take the cup (the physics, stepped by hand) and move it a little every frame.
+    let mut physics = world.clone();
+    let mut t = Instant::ZERO;
+    let mut set = |body: &mut grab_hal_mock::world::Body, arm: [f32; 5], hand: f32| {
+        for (j, v) in Arm::Left.joints().iter().zip(arm) {
+            body.position[j.index()] = v;
+        }
+        body.position[Joint::LHand.index()] = hand;
+        t = t.add_micros(12_000);
+        physics.step(body, t, 0.012);
+    };
+    set(&mut body, script[2].arm, 1.0);
+    set(&mut body, script[2].arm, 0.0);
+    assert!(world.state().holder().is_some());
+    let mut arm = script[2].arm;
+    let moving_cup = time(
+        &mut view,
+        &mut body,
+        &mut |b| {
+            arm[0] -= 0.002;
+            set(b, arm, 0.0);
+        },
+        200,
+    );
+    let moving_head = time(&mut view, &mut body, &mut |b| b.position[0] += 1e-3, 20);
+    // The mesh renderer's full pair of the same scene for comparison (what a frame would cost
+    // without the cache).
     let scene = view.full_scene();
     let req = FrameRequest {
         time: Instant::ZERO,
         index: 0,
         width: 640,
         height: 480,
-        joints: &joints,
+        joints: &body.position,
     };
     let [(k, left), _] = CupView::cameras(&req);
-    let rig = grab_hal_mock::render::nao_rig(Vec3::Z);
     let sv = grab_hal_mock::render::StereoView {
-        rig: grab_core::geometry::StereoRig {
-            left: k,
-            right: k,
-            ..rig
-        },
+        rig: grab_hal_mock::render::nao_rig(Vec3::Z),
         left_from_world: left,
     };
-    let t = std::time::Instant::now();
+    assert_eq!(sv.rig.left, k);
+    let start = std::time::Instant::now();
     for f in 0..5 {
         grab_hal_mock::render::render_stereo(&scene, &sv, f, &mut l, &mut r);
     }
-    let full = t.elapsed().as_secs_f64() * 1e3 / 5.0;
+    let full = start.elapsed().as_secs_f64() * 1e3 / 5.0;
     println!(
-        "cup world VGA pair: head still {still:.3} ms median ({still90:.3} p90), head moving {moving:.2} ms ({moving90:.2} p90); mesh renderer full pair {full:.2} ms"
+        "cup world VGA pair, ms median (p90): nothing moves {:.2} ({:.2}); held cup moving {:.2} ({:.2}); head moving {:.1} ({:.1}); mesh renderer full pair {full:.1}",
+        still.0, still.1, moving_cup.0, moving_cup.1, moving_head.0, moving_head.1
     );
 }

@@ -6,12 +6,15 @@
 //! camera the static radiance, its z-buffer and its blur are rendered once per head posture
 //! (and image size, and pedestal place) and kept. Each frame then only
 //!
-//! 1. restores last frame's cup box from the cache,
+//! 1. finds the cup's screen box,
 //! 2. rasterizes the cup (flat-shaded: its radiance is one value per triangle) into its screen
 //!    box against the cached z-buffer, so the pedestal and anything in front still hide it,
 //! 3. blurs that box again, and
 //! 4. adds noise from a table of normal deviates at a seeded offset per row (the cheap part of a
 //!    Gaussian sensor: every frame's noise differs, drawn with one random number per row).
+//!
+//! When neither the head nor the cup moved since the last frame (a resting cup watched by a
+//! still head, most of a trial), steps 1–3 are skipped and only the noise is new.
 //!
 //! The bytes depend only on the seed, the head joints, the cup's pose, the image size and the
 //! frame index, never on what was cached: same seed, same bytes.
@@ -340,6 +343,8 @@ struct CameraCache {
     /// The blurred region (the box grown by one pixel) and its blurred radiance.
     out: Option<Rect>,
     blur: Vec<f32>,
+    /// The cup pose (as bits) the box was drawn for, with the static key.
+    drawn: Option<((u32, u32, usize, usize, u64), [u32; 12])>,
 }
 
 impl CameraCache {
@@ -355,6 +360,7 @@ impl CameraCache {
             rad: Vec::new(),
             out: None,
             blur: Vec::new(),
+            drawn: None,
         }
     }
 }
@@ -366,6 +372,9 @@ pub struct ViewStats {
     pub images: u64,
     /// Of those, with the static scene rendered anew (a new head posture, size or pedestal).
     pub background_renders: u64,
+    /// Of those, with the cup's box taken over from the frame before (nothing moved), so that
+    /// only the noise was new.
+    pub cup_reused: u64,
 }
 
 /// The [`SceneSource`] of a [`CupWorld`]: the NAO's stereo head (`render::nao_rig`, mounted by
@@ -480,11 +489,27 @@ impl CupView {
             self.stats.background_renders += 1;
         }
         self.stats.images += 1;
+        let cup = self.world.cup_in_torso();
+        let mut bits = [0u32; 12];
+        for (b, v) in bits.iter_mut().zip(
+            cup.rotation
+                .to_cols_array()
+                .iter()
+                .chain(cup.translation.to_array().iter()),
+        ) {
+            *b = v.to_bits();
+        }
         let cam = &mut self.cams[c];
+        if cam.drawn == Some((key, bits)) {
+            // Nothing moved: last frame's box is this frame's.
+            self.stats.cup_reused += 1;
+            return;
+        }
+        cam.drawn = Some((key, bits));
         cam.region = None;
         cam.out = None;
         // The cup in camera coordinates and its screen box.
-        let cam_from_cup = cam_from_world.compose(&self.world.cup_in_torso());
+        let cam_from_cup = cam_from_world.compose(&cup);
         self.cam_vertices.clear();
         self.cam_vertices.extend(
             self.mug
@@ -773,6 +798,8 @@ mod tests {
         // Both cameras: the first posture, the second, the moved pedestal, the pedestal back.
         assert_eq!(view.stats().background_renders, 8, "{:?}", view.stats());
         assert_eq!(view.stats().images, 10);
+        // The same posture and cup again and again: only the noise is new.
+        assert_eq!(view.stats().cup_reused, 2);
         // A fresh view of a fresh world with the same seed: the same bytes.
         let mut fresh = CupView::new(CupWorld::new(CupWorldConfig::default()));
         assert_eq!(render(&mut fresh, &a, 7), first);
