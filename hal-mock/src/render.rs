@@ -386,53 +386,97 @@ pub(crate) fn radiance_and_depth(
     (out, zbuf)
 }
 
-pub(crate) fn raster_tri(
+pub(crate) fn raster_tri(c: [Vec3; 3], k: &Intrinsics, id: u32, zbuf: &mut [f32], ids: &mut [u32]) {
+    let full = (0, 0, k.width as usize - 1, k.height as usize - 1);
+    raster_region(c, k, id, full, zbuf, ids);
+}
+
+/// An edge whose barycentric weight changes by less than this per pixel does not narrow a row's
+/// span (its crossing point would be ill-conditioned); the per-pixel test still applies.
+const MIN_SPAN_SLOPE: f32 = 1e-3;
+
+/// Rasterize a camera-space triangle (in front of the near plane) into the z-buffer `zbuf` and
+/// face buffer `ids`, which hold only the pixels of `region` = `(x0, y0, x1, y1)` (inclusive,
+/// within the image; row-major with the region's width as stride). A pixel is covered when its
+/// centre has all three barycentric weights ≥ 0, and taken when its interpolated 1/z beats the
+/// buffer's. Each row visits only the span the three edges allow (found analytically and
+/// widened by a pixel against rounding) and tests each pixel of it exactly as a scan of the
+/// whole bounding box would: the result is the same, bit for bit.
+pub(crate) fn raster_region(
     c: [Vec3; 3],
     k: &Intrinsics,
     id: u32,
+    region: (usize, usize, usize, usize),
     zbuf: &mut [f32],
     ids: &mut [u32],
 ) {
-    let (w, h) = (k.width as i64, k.height as i64);
+    let (rx0, ry0) = (region.0 as i64, region.1 as i64);
+    let (rx1, ry1) = (region.2 as i64, region.3 as i64);
+    let stride = rx1 - rx0 + 1;
     let s = c.map(|p| (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, 1.0 / p.z));
     let area = (s[1].0 - s[0].0) * (s[2].1 - s[0].1) - (s[1].1 - s[0].1) * (s[2].0 - s[0].0);
     if !area.is_finite() || area.abs() <= 1e-9 {
         return;
     }
-    let minx = s
+    let minx = (s
         .iter()
         .map(|p| p.0)
         .fold(f32::MAX, f32::min)
         .ceil()
-        .max(0.0) as i64;
-    let maxx = (s.iter().map(|p| p.0).fold(f32::MIN, f32::max).floor() as i64).min(w - 1);
-    let miny = s
+        .max(0.0) as i64)
+        .max(rx0);
+    let maxx = (s.iter().map(|p| p.0).fold(f32::MIN, f32::max).floor() as i64).min(rx1);
+    let miny = (s
         .iter()
         .map(|p| p.1)
         .fold(f32::MAX, f32::min)
         .ceil()
-        .max(0.0) as i64;
-    let maxy = (s.iter().map(|p| p.1).fold(f32::MIN, f32::max).floor() as i64).min(h - 1);
+        .max(0.0) as i64)
+        .max(ry0);
+    let maxy = (s.iter().map(|p| p.1).fold(f32::MIN, f32::max).floor() as i64).min(ry1);
     let inv_area = 1.0 / area;
     for y in miny..=maxy {
         let py = y as f32;
-        for x in minx..=maxx {
-            let px = x as f32;
-            let e = |a: usize, b: usize| {
-                (s[b].0 - s[a].0) * (py - s[a].1) - (s[b].1 - s[a].1) * (px - s[a].0)
-            };
-            let w0 = e(1, 2) * inv_area;
-            let w1 = e(2, 0) * inv_area;
-            let w2 = e(0, 1) * inv_area;
-            if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
-                continue;
+        let e = |a: usize, b: usize, px: f32| {
+            (s[b].0 - s[a].0) * (py - s[a].1) - (s[b].1 - s[a].1) * (px - s[a].0)
+        };
+        // Each weight is linear in x: w(x) ≈ w(0) + slope·x.
+        let (mut lo, mut hi) = (minx as f32, maxx as f32);
+        for (a, b) in [(1usize, 2usize), (2, 0), (0, 1)] {
+            let slope = -(s[b].1 - s[a].1) * inv_area;
+            let at0 = e(a, b, 0.0) * inv_area;
+            if slope >= MIN_SPAN_SLOPE {
+                lo = lo.max(-at0 / slope);
+            } else if slope <= -MIN_SPAN_SLOPE {
+                hi = hi.min(-at0 / slope);
             }
+        }
+        if lo.is_nan() || hi.is_nan() {
+            lo = minx as f32;
+            hi = maxx as f32;
+        }
+        let x0 = ((lo.floor() as i64) - 1).max(minx);
+        let x1 = ((hi.ceil() as i64) + 1).min(maxx);
+        if x0 > x1 {
+            continue;
+        }
+        let first = ((y - ry0) * stride + (x0 - rx0)) as usize;
+        let span = first..first + (x1 - x0) as usize + 1;
+        // Branch-free, so that the compiler can vectorize the span.
+        for (j, (z, d)) in zbuf[span.clone()]
+            .iter_mut()
+            .zip(&mut ids[span])
+            .enumerate()
+        {
+            let px = (x0 + j as i64) as f32;
+            let w0 = e(1, 2, px) * inv_area;
+            let w1 = e(2, 0, px) * inv_area;
+            let w2 = e(0, 1, px) * inv_area;
             let iz = w0 * s[0].2 + w1 * s[1].2 + w2 * s[2].2;
-            let i = (y * w + x) as usize;
-            if iz > zbuf[i] {
-                zbuf[i] = iz;
-                ids[i] = id;
-            }
+            // A NaN weight makes `iz` NaN, which never wins: as in a plain scan.
+            let wins = (w0 >= 0.0) & (w1 >= 0.0) & (w2 >= 0.0) & (iz > *z);
+            *z = if wins { iz } else { *z };
+            *d = if wins { id } else { *d };
         }
     }
 }
@@ -934,6 +978,109 @@ mod tests {
             assert!(RandomScene::generate(seed, &mug, Vec3::Z, false)
                 .model_in_left()
                 .is_none());
+        }
+    }
+}
+
+#[cfg(test)]
+mod raster_tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The plain scan of the whole bounding box the span rasterizer must match bit for bit.
+    fn bbox_scan(c: [Vec3; 3], k: &Intrinsics, id: u32, zbuf: &mut [f32], ids: &mut [u32]) {
+        let (w, h) = (k.width as i64, k.height as i64);
+        let s = c.map(|p| (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, 1.0 / p.z));
+        let area = (s[1].0 - s[0].0) * (s[2].1 - s[0].1) - (s[1].1 - s[0].1) * (s[2].0 - s[0].0);
+        if !area.is_finite() || area.abs() <= 1e-9 {
+            return;
+        }
+        let minx = s
+            .iter()
+            .map(|p| p.0)
+            .fold(f32::MAX, f32::min)
+            .ceil()
+            .max(0.0) as i64;
+        let maxx = (s.iter().map(|p| p.0).fold(f32::MIN, f32::max).floor() as i64).min(w - 1);
+        let miny = s
+            .iter()
+            .map(|p| p.1)
+            .fold(f32::MAX, f32::min)
+            .ceil()
+            .max(0.0) as i64;
+        let maxy = (s.iter().map(|p| p.1).fold(f32::MIN, f32::max).floor() as i64).min(h - 1);
+        let inv_area = 1.0 / area;
+        for y in miny..=maxy {
+            let py = y as f32;
+            for x in minx..=maxx {
+                let px = x as f32;
+                let e = |a: usize, b: usize| {
+                    (s[b].0 - s[a].0) * (py - s[a].1) - (s[b].1 - s[a].1) * (px - s[a].0)
+                };
+                let w0 = e(1, 2) * inv_area;
+                let w1 = e(2, 0) * inv_area;
+                let w2 = e(0, 1) * inv_area;
+                if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                    continue;
+                }
+                let iz = w0 * s[0].2 + w1 * s[1].2 + w2 * s[2].2;
+                let i = (y * w + x) as usize;
+                if iz > zbuf[i] {
+                    zbuf[i] = iz;
+                    ids[i] = id;
+                }
+            }
+        }
+    }
+
+    fn triangle() -> impl Strategy<Value = [Vec3; 3]> {
+        let v =
+            (-0.3f32..0.3, -0.25f32..0.25, 0.1f32..1.0).prop_map(|(x, y, z)| Vec3::new(x, y, z));
+        // Random vertices, and slivers with a nearly horizontal or vertical edge.
+        prop_oneof![
+            [v.clone(), v.clone(), v.clone()],
+            (v.clone(), v.clone(), -1e-4f32..1e-4, 0.0f32..1.0).prop_map(|(a, b, d, pick)| {
+                let mut c = a;
+                if pick < 0.5 {
+                    c.y = a.y * (c.z / a.z) + d;
+                    c.x = b.x;
+                } else {
+                    c.x = a.x * (c.z / a.z) + d;
+                    c.y = b.y;
+                }
+                [a, b, c]
+            }),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+        #[test]
+        fn spans_cover_exactly_what_a_bounding_box_scan_covers(c in triangle(), depth in 0.0f32..2.0) {
+            let k = Intrinsics { width: 64, height: 48, fx: 60.0, fy: 60.0, cx: 31.5, cy: 23.5 };
+            // A buffer already holding something at one depth, so the z-test matters too.
+            let (mut za, mut ia) = (vec![depth; 64 * 48], vec![u32::MAX; 64 * 48]);
+            bbox_scan(c, &k, 7, &mut za, &mut ia);
+            let (mut zb, mut ib) = (vec![depth; 64 * 48], vec![u32::MAX; 64 * 48]);
+            raster_tri(c, &k, 7, &mut zb, &mut ib);
+            prop_assert_eq!(&ia, &ib);
+            prop_assert_eq!(
+                za.iter().map(|z| z.to_bits()).collect::<Vec<_>>(),
+                zb.iter().map(|z| z.to_bits()).collect::<Vec<_>>()
+            );
+            // Into a region of the image: the same pixels there.
+            let (x0, y0, x1, y1) = (10usize, 5usize, 40usize, 30usize);
+            let rw = x1 - x0 + 1;
+            let n = rw * (y1 - y0 + 1);
+            let (mut zr, mut ir) = (vec![depth; n], vec![u32::MAX; n]);
+            raster_region(c, &k, 7, (x0, y0, x1, y1), &mut zr, &mut ir);
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let i = (y - y0) * rw + x - x0;
+                    prop_assert_eq!(ir[i], ia[y * 64 + x]);
+                    prop_assert_eq!(zr[i].to_bits(), za[y * 64 + x].to_bits());
+                }
+            }
         }
     }
 }

@@ -123,10 +123,7 @@ impl World {
     /// Whether `cmd` breaks a position or speed limit (see [`SimCounters::limit_violations`]).
     fn violates_limits(&self, cmd: &JointCommand) -> bool {
         let (from, elapsed_us) = match self.last_command {
-            Some(last) => (
-                last.position,
-                self.time.saturating_micros_since(last.time),
-            ),
+            Some(last) => (last.position, self.time.saturating_micros_since(last.time)),
             None => (self.body.position, 0),
         };
         let elapsed = elapsed_us.max(self.config.bus_period_us) as f32 * 1e-6;
@@ -458,7 +455,9 @@ mod tests {
         struct Log(Rc<RefCell<Vec<(u64, f32, f32)>>>);
         impl Physics for Log {
             fn step(&mut self, body: &Body, time: Instant, dt_s: f32) {
-                self.0.borrow_mut().push((time.as_micros(), dt_s, body.position[23]));
+                self.0
+                    .borrow_mut()
+                    .push((time.as_micros(), dt_s, body.position[23]));
             }
         }
         let sim = SimNao::new(small_config());

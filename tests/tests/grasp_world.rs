@@ -43,9 +43,7 @@ impl Controller for Script {
         if input.stereo.is_some() {
             self.frames += 1;
         }
-        let dt = self
-            .last
-            .map_or(0.0, |t| input.now.seconds_since(t) as f32);
+        let dt = self.last.map_or(0.0, |t| input.now.seconds_since(t) as f32);
         self.last = Some(input.now);
         let mut cmd = JointCommand {
             position: input.previous.position,
@@ -185,7 +183,10 @@ fn under_faults_the_limiter_still_keeps_the_mock_count_at_zero() {
     };
     let (sim, world, _) = run(faults, 320, 240);
     let c = sim.counters();
-    assert!(c.bus_timeouts > 0 && c.dropped_frames + c.skewed_frames > 0, "{c:?}");
+    assert!(
+        c.bus_timeouts > 0 && c.dropped_frames + c.skewed_frames > 0,
+        "{c:?}"
+    );
     assert_eq!(c.limit_violations, 0);
     assert!(world.success(), "{:?}", world.outcome());
 }
@@ -260,7 +261,10 @@ fn render_speed() {
     let (mut l, mut r) = (vec![0u8; 640 * 480], vec![0u8; 640 * 480]);
     let mut index = 0u64;
     // `change` moves something before each frame; returns (median, p90) ms per pair.
-    let mut time = |view: &mut CupView, body: &mut grab_hal_mock::world::Body, change: &mut dyn FnMut(&mut grab_hal_mock::world::Body), n: usize| {
+    let mut time = |view: &mut CupView,
+                    body: &mut grab_hal_mock::world::Body,
+                    change: &mut dyn FnMut(&mut grab_hal_mock::world::Body),
+                    n: usize| {
         let mut samples = Vec::new();
         for _ in 0..n {
             change(body);

@@ -90,7 +90,10 @@ impl SolidCylinder {
         let mid = 0.5 * (lo + hi);
         [(f(mid), mid), (f(0.0), 0.0), (f(1.0), 1.0)]
             .into_iter()
-            .fold((f32::INFINITY, 0.0), |best, c| if c.0 < best.0 { c } else { best })
+            .fold(
+                (f32::INFINITY, 0.0),
+                |best, c| if c.0 < best.0 { c } else { best },
+            )
     }
 
     /// A sphere around the cylinder: (centre, radius).
@@ -135,7 +138,8 @@ mod tests {
         assert!((d + 0.0375).abs() < 1e-5, "{d}");
         assert!((t - 0.5).abs() < 1e-3);
         // Passing 10 mm beside the wall.
-        let (d, _) = cup.segment_distance(Vec3::new(-0.1, 0.0475, 0.05), Vec3::new(0.1, 0.0475, 0.05));
+        let (d, _) =
+            cup.segment_distance(Vec3::new(-0.1, 0.0475, 0.05), Vec3::new(0.1, 0.0475, 0.05));
         assert!((d - 0.01).abs() < 1e-5, "{d}");
         // Above the rim, ending over the middle: 5 mm above the top cap.
         let (d, t) = cup.segment_distance(Vec3::new(0.1, 0.0, 0.1), Vec3::new(0.0, 0.0, 0.1));
@@ -144,9 +148,27 @@ mod tests {
 
     #[test]
     fn far_capsules_are_rejected_early_and_near_ones_measured() {
-        let leg = SolidCylinder::between(Vec3::new(0.0, 0.05, -0.085), Vec3::new(0.0, 0.05, -0.29), 0.035);
-        assert_eq!(capsule_depth(&leg, Vec3::new(0.5, 0.0, 0.0), Vec3::new(0.6, 0.0, 0.0), 0.007), None);
-        let depth = capsule_depth(&leg, Vec3::new(0.03, 0.0, -0.1), Vec3::new(0.03, 0.1, -0.1), 0.007).unwrap();
+        let leg = SolidCylinder::between(
+            Vec3::new(0.0, 0.05, -0.085),
+            Vec3::new(0.0, 0.05, -0.29),
+            0.035,
+        );
+        assert_eq!(
+            capsule_depth(
+                &leg,
+                Vec3::new(0.5, 0.0, 0.0),
+                Vec3::new(0.6, 0.0, 0.0),
+                0.007
+            ),
+            None
+        );
+        let depth = capsule_depth(
+            &leg,
+            Vec3::new(0.03, 0.0, -0.1),
+            Vec3::new(0.03, 0.1, -0.1),
+            0.007,
+        )
+        .unwrap();
         assert!((depth - 0.012).abs() < 1e-5, "{depth}");
     }
 

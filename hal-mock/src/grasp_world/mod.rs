@@ -419,11 +419,8 @@ impl Inner {
             radius,
         };
         let base = self.rest.translation;
-        let pedestal = SolidCylinder::between(
-            Vec3::new(base.x, base.y, FLOOR_Z),
-            base,
-            PEDESTAL_RADIUS,
-        );
+        let pedestal =
+            SolidCylinder::between(Vec3::new(base.x, base.y, FLOOR_Z), base, PEDESTAL_RADIUS);
         let legs = leg_obstacles().map(|c| SolidCylinder::between(c.axis.a, c.axis.b, c.radius));
         let resting = self.outcome.state == CupState::Resting;
         [
@@ -505,10 +502,7 @@ impl Inner {
                         if matches!(self.outcome.state, CupState::Held { .. })
                             && risen >= self.config.lift_height
                         {
-                            self.outcome.state = CupState::Lifted {
-                                arm,
-                                hand_from_cup,
-                            };
+                            self.outcome.state = CupState::Lifted { arm, hand_from_cup };
                             self.outcome.lifted_at = Some(time);
                         }
                     }

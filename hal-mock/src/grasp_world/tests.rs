@@ -108,17 +108,26 @@ fn a_palm_at_the_rule_point_with_a_closing_hand_grasps_and_lifts() {
     assert_eq!(rig.world.state(), CupState::Resting);
     rig.set_hand(Arm::Left, 0.0);
     let o = rig.world.outcome();
-    assert!(matches!(o.state, CupState::Held { arm: Arm::Left, .. }), "{o:?}");
+    assert!(
+        matches!(o.state, CupState::Held { arm: Arm::Left, .. }),
+        "{o:?}"
+    );
     let e = o.last_close_errors.unwrap();
     assert!(e.accepted && e.rule == rule && e.palm_error < 1e-3, "{e:?}");
     assert!(o.grasped_at.is_some() && o.lifted_at.is_none());
     // Lift 5 cm.
     let fk = forward(Arm::Left, &grasp).unwrap();
-    let up = rig.world.cup_in_torso().transform_vector(rig.world.config().rules[rule].hand_up);
+    let up = rig
+        .world
+        .cup_in_torso()
+        .transform_vector(rig.world.config().rules[rule].hand_up);
     let lift = ik(Arm::Left, fk.palm + Vec3::Z * 0.05, fk.lower_arm_dir, up).unwrap();
     rig.move_arm(Arm::Left, lift, 40);
     let o = rig.world.outcome();
-    assert!(matches!(o.state, CupState::Lifted { arm: Arm::Left, .. }), "{o:?}");
+    assert!(
+        matches!(o.state, CupState::Lifted { arm: Arm::Left, .. }),
+        "{o:?}"
+    );
     assert!(o.lifted_at.unwrap() > o.grasped_at.unwrap());
     assert_eq!(o.collisions, 0, "{:?}", rig.world.collision_log());
     assert!(rig.world.success());
@@ -134,9 +143,18 @@ fn a_palm_three_centimetres_off_misses() {
     let mut rig = Rig::new(CupWorldConfig::default());
     let (rule, grasp, approach) = left_grasp(&rig.world);
     let fk = forward(Arm::Left, &grasp).unwrap();
-    let up = rig.world.cup_in_torso().transform_vector(rig.world.config().rules[rule].hand_up);
+    let up = rig
+        .world
+        .cup_in_torso()
+        .transform_vector(rig.world.config().rules[rule].hand_up);
     // 3 cm short along the forearm: the fingers stop before the handle.
-    let short = ik(Arm::Left, fk.palm - fk.lower_arm_dir * 0.03, fk.lower_arm_dir, up).unwrap();
+    let short = ik(
+        Arm::Left,
+        fk.palm - fk.lower_arm_dir * 0.03,
+        fk.lower_arm_dir,
+        up,
+    )
+    .unwrap();
     rig.set_arm(Arm::Left, approach);
     rig.set_hand(Arm::Left, 1.0);
     rig.move_arm(Arm::Left, short, 30);
@@ -213,7 +231,11 @@ fn a_touch_that_is_not_deep_counts_but_leaves_the_cup() {
 fn legs_count_once_per_contact() {
     let mut rig = Rig::new(CupWorldConfig::default());
     rig.step();
-    assert_eq!(rig.world.outcome().collisions, 0, "the standing posture is clear");
+    assert_eq!(
+        rig.world.outcome().collisions,
+        0,
+        "the standing posture is clear"
+    );
     let rest = rig.arm(Arm::Left);
     // Arm straight down and turned in: the hand goes into the left thigh.
     let inward = [1.5, -0.3, 0.0, -0.035, 0.0];
@@ -229,7 +251,10 @@ fn legs_count_once_per_contact() {
     rig.move_arm(Arm::Right, [1.5, 0.3, 0.0, 0.035, 0.0], 30);
     let log = rig.world.collision_log();
     assert_eq!(log.len(), 3);
-    assert_eq!((log[2].1.arm, log[2].1.obstacle), (Arm::Right, Obstacle::RightLeg));
+    assert_eq!(
+        (log[2].1.arm, log[2].1.obstacle),
+        (Arm::Right, Obstacle::RightLeg)
+    );
     assert_eq!(rig.world.state(), CupState::Resting);
 }
 
@@ -261,7 +286,12 @@ fn a_fast_sweep_through_the_cup_in_one_step_is_still_seen() {
             })
             .fold(f32::MIN, f32::max)
     };
-    assert!(depth(&a) < 0.0 && depth(&b) < 0.0, "{} {}", depth(&a), depth(&b));
+    assert!(
+        depth(&a) < 0.0 && depth(&b) < 0.0,
+        "{} {}",
+        depth(&a),
+        depth(&b)
+    );
     assert!(depth(&mid) > KNOCK_DEPTH);
     rig.set_arm(Arm::Left, a);
     rig.step();
@@ -343,7 +373,11 @@ fn installed_on_a_sim_the_world_steps_with_the_bus_and_sees_the_true_joints() {
         bus.read_state().unwrap();
     }
     assert_eq!(world.outcome().collisions, 1);
-    assert_eq!(sim.counters().limit_violations, 1, "a jump of the arm in one command");
+    assert_eq!(
+        sim.counters().limit_violations,
+        1,
+        "a jump of the arm in one command"
+    );
     // advance() steps the physics too: open the hand, then close it far from the cup.
     cmd.position[Joint::LHand.index()] = 0.0;
     bus.write_command(&cmd).unwrap();

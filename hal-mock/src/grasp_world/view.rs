@@ -25,7 +25,7 @@ use grab_core::geometry::{Intrinsics, Pose};
 use super::{CupWorld, CupWorldConfig, FLOOR_Z, PEDESTAL_RADIUS};
 use crate::mug;
 use crate::render::{
-    left_from_torso, nao_rig, radiance_and_depth, world_triangles, Material, Mesh,
+    left_from_torso, nao_rig, radiance_and_depth, raster_region, world_triangles, Material, Mesh,
     Object, Scene, Texture, NEAR,
 };
 use crate::rng::Rng;
@@ -244,92 +244,13 @@ fn blur_region(
     }
 }
 
-/// The mesh renderer's `raster_tri` (same coverage rule: pixel centres with all three
-/// barycentric weights ≥ 0, the same arithmetic per pixel, a z-test on 1/z), but each row only
-/// visits the span its three edges allow (found analytically, widened by a pixel against
-/// rounding) instead of the triangle's whole bounding box.
-///
-/// `zbuf` and `ids` hold only the pixels of `region` (row-major, its own stride); the triangle
-/// is clipped to it.
-fn raster_spans(
-    c: [Vec3; 3],
-    k: &Intrinsics,
-    id: u32,
-    region: Rect,
-    zbuf: &mut [f32],
-    ids: &mut [u32],
-) {
-    let (rx0, ry0) = (region.x0 as i64, region.y0 as i64);
-    let (rx1, ry1) = (region.x1 as i64, region.y1 as i64);
-    let stride = region.width() as i64;
-    let s = c.map(|p| (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, 1.0 / p.z));
-    let area = (s[1].0 - s[0].0) * (s[2].1 - s[0].1) - (s[1].1 - s[0].1) * (s[2].0 - s[0].0);
-    if !area.is_finite() || area.abs() <= 1e-9 {
-        return;
-    }
-    let minx = (s
-        .iter()
-        .map(|p| p.0)
-        .fold(f32::MAX, f32::min)
-        .ceil()
-        .max(0.0) as i64)
-        .max(rx0);
-    let maxx = (s.iter().map(|p| p.0).fold(f32::MIN, f32::max).floor() as i64).min(rx1);
-    let miny = (s
-        .iter()
-        .map(|p| p.1)
-        .fold(f32::MAX, f32::min)
-        .ceil()
-        .max(0.0) as i64)
-        .max(ry0);
-    let maxy = (s.iter().map(|p| p.1).fold(f32::MIN, f32::max).floor() as i64).min(ry1);
-    let inv_area = 1.0 / area;
-    let edges = [(1usize, 2usize), (2, 0), (0, 1)];
-    for y in miny..=maxy {
-        let py = y as f32;
-        let e = |a: usize, b: usize, px: f32| {
-            (s[b].0 - s[a].0) * (py - s[a].1) - (s[b].1 - s[a].1) * (px - s[a].0)
-        };
-        // Each weight is linear in x: w(x) = (e(0) + slope·x)·inv_area.
-        let (mut lo, mut hi) = (minx as f32, maxx as f32);
-        for (a, b) in edges {
-            let slope = -(s[b].1 - s[a].1) * inv_area;
-            let at0 = e(a, b, 0.0) * inv_area;
-            if slope > 0.0 {
-                lo = lo.max(-at0 / slope);
-            } else if slope < 0.0 {
-                hi = hi.min(-at0 / slope);
-            } else if at0 < 0.0 {
-                hi = lo - 1.0;
-            }
-        }
-        if !(lo <= hi) {
-            continue;
-        }
-        let x0 = ((lo.floor() as i64) - 1).max(minx);
-        let x1 = ((hi.ceil() as i64) + 1).min(maxx);
-        if x0 > x1 {
-            continue;
-        }
-        let first = ((y - ry0) * stride + (x0 - rx0)) as usize;
-        let span = first..first + (x1 - x0) as usize + 1;
-        // Branch-free, so that the compiler can vectorize the span.
-        for (j, (z, d)) in zbuf[span.clone()].iter_mut().zip(&mut ids[span]).enumerate() {
-            let px = (x0 + j as i64) as f32;
-            let w0 = e(1, 2, px) * inv_area;
-            let w1 = e(2, 0, px) * inv_area;
-            let w2 = e(0, 1, px) * inv_area;
-            let iz = w0 * s[0].2 + w1 * s[1].2 + w2 * s[2].2;
-            let wins = (w0 >= 0.0) & (w1 >= 0.0) & (w2 >= 0.0) & (iz > *z);
-            *z = if wins { iz } else { *z };
-            *d = if wins { id } else { *d };
-        }
-    }
-}
+/// What the static picture was rendered for: head yaw and pitch (bits), width, height and the
+/// static scene's generation.
+type StaticKey = (u32, u32, usize, usize, u64);
 
 /// One camera's cache: the static scene for one head posture, and this frame's cup box.
 struct CameraCache {
-    key: Option<(u32, u32, usize, usize, u64)>,
+    key: Option<StaticKey>,
     /// Static radiance, 1/z and blurred radiance, whole image.
     bg_rad: Vec<f32>,
     bg_iz: Vec<f32>,
@@ -344,7 +265,7 @@ struct CameraCache {
     out: Option<Rect>,
     blur: Vec<f32>,
     /// The cup pose (as bits) the box was drawn for, with the static key.
-    drawn: Option<((u32, u32, usize, usize, u64), [u32; 12])>,
+    drawn: Option<(StaticKey, [u32; 12])>,
 }
 
 impl CameraCache {
@@ -464,7 +385,13 @@ impl CupView {
 
     /// Draw the noiseless, blurred picture of camera `c` (0 left, 1 right): the cached static
     /// picture, and over it the cup's blurred box.
-    fn draw(&mut self, c: usize, request: &FrameRequest<'_>, k: &Intrinsics, cam_from_world: &Pose) {
+    fn draw(
+        &mut self,
+        c: usize,
+        request: &FrameRequest<'_>,
+        k: &Intrinsics,
+        cam_from_world: &Pose,
+    ) {
         let (w, h) = (request.width, request.height);
         let generation = self.world.generation();
         let key = (
@@ -596,11 +523,11 @@ impl CupView {
                 }
             }
             for j in 1..np.saturating_sub(1) {
-                raster_spans(
+                raster_region(
                     [poly[0], poly[j], poly[j + 1]],
                     k,
                     fi as u32,
-                    region,
+                    (region.x0, region.y0, region.x1, region.y1),
                     &mut cam.iz,
                     &mut cam.ids,
                 );
@@ -668,8 +595,9 @@ impl CupView {
             let mut p = cam.bg_blur.clone();
             if let Some(r) = cam.out {
                 for y in r.y0..=r.y1 {
-                    p[y * w + r.x0..y * w + r.x1 + 1]
-                        .copy_from_slice(&cam.blur[(y - r.y0) * r.width()..(y - r.y0 + 1) * r.width()]);
+                    p[y * w + r.x0..y * w + r.x1 + 1].copy_from_slice(
+                        &cam.blur[(y - r.y0) * r.width()..(y - r.y0 + 1) * r.width()],
+                    );
                 }
             }
             debug_assert_eq!(p.len(), w * h);
@@ -748,35 +676,6 @@ mod tests {
         (l, r)
     }
 
-    proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
-        #[test]
-        fn spans_cover_exactly_what_the_mesh_renderer_covers(
-            v in proptest::collection::vec((-0.3f32..0.3, -0.25f32..0.25, 0.1f32..1.0), 3),
-            shift in 0.0f32..1.0,
-        ) {
-            let k = Intrinsics { width: 64, height: 48, fx: 60.0, fy: 60.0, cx: 31.5, cy: 23.5 };
-            let c = [0, 1, 2].map(|i| Vec3::new(v[i].0 + shift * 0.01, v[i].1, v[i].2));
-            let (mut za, mut ia) = (vec![0.0f32; 64 * 48], vec![u32::MAX; 64 * 48]);
-            crate::render::raster_tri(c, &k, 7, &mut za, &mut ia);
-            // Into the whole image, and into a region of it.
-            let (mut zb, mut ib) = (vec![0.0f32; 64 * 48], vec![u32::MAX; 64 * 48]);
-            raster_spans(c, &k, 7, Rect::full(64, 48), &mut zb, &mut ib);
-            proptest::prop_assert_eq!(&ia, &ib);
-            proptest::prop_assert_eq!(&za, &zb);
-            let r = Rect { x0: 10, y0: 5, x1: 40, y1: 30 };
-            let (mut zr, mut ir) = (vec![0.0f32; r.len()], vec![u32::MAX; r.len()]);
-            raster_spans(c, &k, 7, r, &mut zr, &mut ir);
-            for y in r.y0..=r.y1 {
-                for x in r.x0..=r.x1 {
-                    let i = (y - r.y0) * r.width() + x - r.x0;
-                    proptest::prop_assert_eq!(ir[i], ia[y * 64 + x]);
-                    proptest::prop_assert_eq!(zr[i], za[y * 64 + x]);
-                }
-            }
-        }
-    }
-
     #[test]
     fn same_seed_same_bytes_whatever_was_cached_before() {
         let world = CupWorld::new(CupWorldConfig::default());
@@ -806,7 +705,13 @@ mod tests {
         // Frames differ by their noise only, and another seed is another scene.
         let next = render(&mut fresh, &a, 8);
         assert_ne!(next, first);
-        let diff = next.0.iter().zip(&first.0).map(|(&x, &y)| (x as f32 - y as f32).abs()).sum::<f32>() / next.0.len() as f32;
+        let diff = next
+            .0
+            .iter()
+            .zip(&first.0)
+            .map(|(&x, &y)| (x as f32 - y as f32).abs())
+            .sum::<f32>()
+            / next.0.len() as f32;
         assert!(diff < 4.0, "{diff}");
         let mut seed2 = CupView::new(CupWorld::new(CupWorldConfig {
             seed: 2,
@@ -844,7 +749,9 @@ mod tests {
     fn the_cup_is_where_it_projects_in_both_images() {
         let world = CupWorld::new(CupWorldConfig::default());
         let mut view = CupView::new(world.clone());
-        let centre = world.cup_in_torso().transform_point(Vec3::new(0.0, 0.0, 0.05));
+        let centre = world
+            .cup_in_torso()
+            .transform_point(Vec3::new(0.0, 0.0, 0.05));
         // The head turned toward the cup and pitched down.
         let j = joints(centre.y.atan2(centre.x), 0.5);
         let req = request(&j, 0);
@@ -854,7 +761,10 @@ mod tests {
             let px = k.project(pose.transform_point(centre)).unwrap();
             assert!(k.contains(px), "camera {c}: {px}");
             let (x, y) = (px.x.round() as usize, px.y.round() as usize);
-            assert!(view.cup_face_at(c, x, y).is_some(), "camera {c}: no cup at its centre");
+            assert!(
+                view.cup_face_at(c, x, y).is_some(),
+                "camera {c}: no cup at its centre"
+            );
             // Its body spans about 2·37.5 mm at its distance.
             let d = pose.transform_point(centre).z;
             let half = (k.fx * 0.0375 / d) as usize;
