@@ -1,10 +1,9 @@
-//! The cup world of a trial, on top of the mock (TEMPORARY adapter until hal-mock's physical
-//! grasp world lands: renders the cup on its pedestal; the verdict is not physical yet).
+//! The cup world of a trial: hal-mock's physical [`CupWorld`] (the cup on its pedestal, finger
+//! collisions, the grasp judged against the rules, the lift) installed into a simulated NAO.
 
-use glam::{Mat3, Vec3};
 use grab_core::geometry::Pose;
 use grab_core::time::Instant;
-use grab_hal_mock::render::{Material, Mesh, Object, RenderedScene, Scene, StereoView, Texture};
+use grab_hal_mock::grasp_world::{CupWorld, CupWorldConfig};
 use grab_hal_mock::sim::SimNao;
 
 use crate::cmd::CmdResult;
@@ -12,85 +11,43 @@ use crate::cmd::CmdResult;
 /// The mock's verdict on a trial.
 #[derive(Clone, Copy, Debug)]
 pub struct Verdict {
-    /// Held and lifted, no collision.
+    /// Held and lifted, no collision (the mock's own judgement).
     pub success: bool,
-    /// Finger contacts.
+    /// Finger contact episodes.
     pub collisions: u32,
-    /// Commands outside the limits.
+    /// Commands outside the joint or speed limits, counted by the simulated robot.
     pub limit_violations: u64,
     /// When the cup was lifted.
     pub lifted_at: Option<Instant>,
 }
 
-/// A handle on the installed world.
-pub struct World;
+/// The installed world.
+pub struct World {
+    /// The mock's cup world (to look at or to move the cup).
+    pub cup: CupWorld,
+}
 
 impl World {
     /// The verdict so far.
     pub fn verdict(&self, sim: &SimNao) -> Verdict {
-        let _ = sim;
+        let o = self.cup.outcome();
         Verdict {
-            success: false,
-            collisions: 0,
-            limit_violations: 0,
-            lifted_at: None,
+            success: self.cup.success(),
+            collisions: o.collisions,
+            limit_violations: sim.counters().limit_violations,
+            lifted_at: o.lifted_at,
         }
     }
 }
 
-/// Put the cup at `cup_in_torso` (standing torso frame) on a pedestal in front of the sim's NAO.
+/// Put the cup at `cup_in_torso` (standing torso frame) on its pedestal in front of the sim's
+/// NAO, with seeded clutter behind it.
 pub fn install(sim: &SimNao, cup_in_torso: Pose, seed: u64) -> CmdResult<World> {
-    let mug = grab_hal_mock::mug::mug();
-    let floor_z = -0.33;
-    let post_h = (cup_in_torso.translation.z - floor_z).max(0.01);
-    let mut post = Mesh::cylinder(0.025, post_h, 24);
-    post.vertices.iter_mut().for_each(|v| v.z -= post_h);
-    let objects = vec![
-        Object {
-            mesh: Mesh::cuboid(Vec3::new(2.0, 2.0, 0.01)),
-            world_from_object: Pose::from_translation(Vec3::new(0.0, 0.0, floor_z - 0.01)),
-            material: Material {
-                albedo: 0.4,
-                texture: Texture::Checker {
-                    scale: 0.05,
-                    contrast: 0.3,
-                },
-            },
-        },
-        Object {
-            mesh: post,
-            world_from_object: Pose::from_translation(cup_in_torso.translation),
-            material: Material {
-                albedo: 0.3,
-                texture: Texture::Flat,
-            },
-        },
-        Object {
-            mesh: mug,
-            world_from_object: cup_in_torso,
-            material: Material {
-                albedo: 0.85,
-                texture: Texture::Flat,
-            },
-        },
-    ];
-    let scene = Scene {
-        objects,
-        light: Vec3::new(0.3, 0.2, 0.9).normalize(),
-        ambient: 0.35,
-        gain: 1.0,
-        noise: 2.0,
-        background: 140.0,
+    let cup = CupWorld::new(CupWorldConfig {
+        cup_in_torso,
         seed,
-    };
-    let rig = grab_hal_mock::render::nao_rig(Vec3::Z);
-    sim.set_scene(Box::new(RenderedScene {
-        scene,
-        view: StereoView {
-            rig,
-            left_from_world: Pose::new(Mat3::IDENTITY, Vec3::ZERO),
-        },
-        world_from_torso: Some(Pose::IDENTITY),
-    }));
-    Ok(World)
+        ..CupWorldConfig::default()
+    });
+    cup.install(sim);
+    Ok(World { cup })
 }

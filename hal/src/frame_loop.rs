@@ -198,6 +198,8 @@ impl<C: StereoCamera, B: JointBus, K: Clock> FrameLoop<C, B, K> {
             let now = self.clock.now().map_err(CycleError::Clock)?;
             if let Some(cmd) = self.last_command {
                 self.write(&cmd)?;
+                // The repeat is a command too: the next one may move only one period from it.
+                self.last_now = Some(now);
                 return Ok(CycleReport {
                     now,
                     state_time: self.last_state_time.unwrap_or(now),

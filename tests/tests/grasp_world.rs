@@ -191,12 +191,10 @@ fn under_faults_the_limiter_still_keeps_the_mock_count_at_zero() {
     assert!(world.success(), "{:?}", world.outcome());
 }
 
-/// A stale state makes the frame loop repeat its last command without updating the time of its
-/// last cycle, so the next cycle's speed limit allows two bus periods' motion from a command
-/// sent one period ago: the mock counts that as a violation. Fails until the frame loop takes
-/// the repeat's time as its last cycle's (`hal/src/frame_loop.rs`).
+/// A stale state makes the frame loop repeat its last command; the next cycle's speed limit must
+/// count from that repeat (one bus period), not from the cycle before it, or the mock counts a
+/// violation.
 #[test]
-#[ignore]
 fn stale_states_do_not_let_the_limiter_allow_a_double_step() {
     let faults = Faults {
         stale_state: 0.05,

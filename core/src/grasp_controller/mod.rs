@@ -661,7 +661,9 @@ impl<'a> GraspController<'a> {
         self.motion(input.now, joints, &mut cmd, periods, dt);
         // Never ask a joint to move faster than its limit since the previous command (the hand's
         // open/close jumps become ramps; the follower is slower than this already).
-        let allowed = since_previous.min(100_000) as f32 * 1e-6;
+        // At most one motion period: a stale state answered by a repeat of the previous command
+        // (which this controller does not see) leaves one period since the robot got it.
+        let allowed = (since_previous as f32 * 1e-6).min(self.config.session.limits.dt);
         for i in 0..JOINT_COUNT {
             let from = input.previous.position[i];
             if from.is_finite() {
