@@ -9,7 +9,7 @@ use grab_hal_mock::sim::SimNao;
 use crate::cmd::CmdResult;
 
 /// The mock's verdict on a trial.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct Verdict {
     /// Held and lifted, no collision (the mock's own judgement).
     pub success: bool,
@@ -19,6 +19,8 @@ pub struct Verdict {
     pub limit_violations: u64,
     /// When the cup was lifted.
     pub lifted_at: Option<Instant>,
+    /// The mock's account (cup state, closes that missed, the last close's errors).
+    pub account: String,
 }
 
 /// The installed world.
@@ -36,6 +38,10 @@ impl World {
             collisions: o.collisions,
             limit_violations: sim.counters().limit_violations,
             lifted_at: o.lifted_at,
+            account: format!(
+                "cup {:?}; {} missed closes; last close {:?}",
+                o.state, o.missed_closes, o.last_close_errors
+            ),
         }
     }
 }

@@ -128,6 +128,8 @@ pub struct TrialResult {
     pub samples: Vec<CycleSample>,
     /// The arm that grasped, if one was chosen.
     pub arm: Option<Arm>,
+    /// The mock's account of the cup.
+    pub account: String,
     /// The first detection's pair (recorded trials only).
     pub detection: Option<DetectionSnapshot>,
     /// The top view of the first plan (recorded trials only).
@@ -425,6 +427,7 @@ pub fn run_trial(
         simulated_s: sim.time().as_micros() as f64 * 1e-6,
         samples,
         arm: timed.controller.arm(),
+        account: verdict.account.clone(),
         detection,
         plan_figure,
     })

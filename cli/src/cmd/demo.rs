@@ -218,10 +218,11 @@ fn run_one(args: &DemoArgs, shared: &Shared, faults: Faults) -> CmdResult {
             r.limit_violations
         ),
         _ => println!(
-            "  result: NOT grasped (final phase {}); {} collisions, {} limit violations",
+            "  result: NOT grasped (final phase {}); {} collisions, {} limit violations; the mock says: {}",
             r.final_phase.name(),
             r.collisions,
-            r.limit_violations
+            r.limit_violations,
+            r.account
         ),
     }
     let f = sorted(&r.compute_ms_per_frame);
@@ -397,6 +398,7 @@ fn run_trials(args: &DemoArgs, shared: &Shared, n: usize, faults: Faults) -> Cmd
                 "cup_in_torso": crate::formats::calib::pose_json(&r.cup_in_torso),
                 "losses": r.stats.losses,
                 "replan_failures": r.stats.replan_failures,
+                "mock": r.account,
             })
         })
         .collect();
