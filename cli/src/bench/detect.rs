@@ -106,6 +106,22 @@ pub fn register(b: &mut Bench) {
             .extra("scenes", set.len());
     }
     if b.wants(names[2]) {
+        // Contour points and rasterizations of one tracking frame (diagnostics).
+        let mut points = 0usize;
+        let mut rasters = 0u32;
+        for (j, (_, _, _, truth)) in set.iter().enumerate() {
+            let s = scorers[j].as_mut();
+            if let Some((l, r)) = s.contours(Shape::Full, truth) {
+                points += l.len() + r.len();
+            }
+            let before = s.rasterizations();
+            let start = Pose::new(
+                truth.rotation,
+                truth.translation + Vec3::new(0.003, -0.002, 0.002),
+            );
+            refine(s, Shape::Full, &start, &params.track);
+            rasters += s.rasterizations() - before;
+        }
         let mut i = 0;
         let t = time(b.budget_ms, || {
             let (_, _, _, truth) = &set[i % set.len()];
@@ -121,6 +137,11 @@ pub fn register(b: &mut Bench) {
         b.push_us(names[2], t)
             .extra("target_us", 100.0)
             .extra("paper_atom_us", 1800.0)
-            .extra("passes", params.track.passes);
+            .extra("passes", params.track.passes)
+            .extra("stereo_rasterizations", rasters as f64 / set.len() as f64)
+            .extra(
+                "contour_points_both_cameras",
+                points as f64 / set.len() as f64,
+            );
     }
 }

@@ -250,6 +250,15 @@ impl<const K: usize> GlobalSearch<K> {
                     },
                     |ox, oy, grid| {
                         let (bi, bv) = block_max(grid);
+                        // `keep` would change nothing (a full list whose worst is at least as
+                        // good: no nearby candidate can be worse either): skip making the pose.
+                        if !(bv > 0.0)
+                            || best
+                                .last()
+                                .is_some_and(|w| best.is_full() && bv <= w.response)
+                        {
+                            return;
+                        }
                         let (dx, dy) = (
                             (ox + (bi % BLOCK) as i32) as f32,
                             (oy + (bi / BLOCK) as i32) as f32,

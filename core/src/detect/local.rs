@@ -30,6 +30,18 @@ pub struct LocalParams {
     /// Poses that show different numbers of contour points are compared by their
     /// [`evidence`](super::evidence) above this response, not by their mean.
     pub evidence_threshold: f32,
+    /// Stop early once a whole pass moves the contour by less than about this many pixels
+    /// (see `contour_motion_px`); 0 runs every pass. Tracking stops this way: the response
+    /// of pixel-rounded contours is a little rough, so passes after the first few only jitter
+    /// by a pixel or two.
+    pub converged_px: f32,
+    /// Score the refined pose once more at the end for [`Refined::response`] (one block more);
+    /// without it the response is the best of the last DOF's blocks, at the pose before its
+    /// sub-pixel move (tracking, where a frame's blocks are few).
+    pub final_score: bool,
+    /// Contour points per camera to score (thinned evenly, see
+    /// [`StereoScorer::block_thinned`]); `usize::MAX` for all.
+    pub max_points: usize,
 }
 
 impl Default for LocalParams {
@@ -42,6 +54,9 @@ impl Default for LocalParams {
             passes: 4,
             coarse_passes: 0,
             evidence_threshold: EVIDENCE_THRESHOLD,
+            converged_px: 0.0,
+            final_score: true,
+            max_points: usize::MAX,
         }
     }
 }
@@ -72,7 +87,7 @@ enum Dof {
     Spin,
 }
 
-const FULL_DOFS: [Dof; 4] = [Dof::Depth, Dof::Tilt1, Dof::Tilt2, Dof::Spin];
+const FULL_DOFS: [Dof; 4] = [Dof::Tilt1, Dof::Depth, Dof::Tilt2, Dof::Spin];
 const PROXY_DOFS: [Dof; 3] = [Dof::Depth, Dof::Tilt1, Dof::Tilt2];
 
 fn apply(pose: &Pose, dof: Dof, amount: f32, up_in_model: glam::Vec3) -> Pose {
@@ -86,6 +101,17 @@ fn apply(pose: &Pose, dof: Dof, amount: f32, up_in_model: glam::Vec3) -> Pose {
         Dof::Tilt2 => rotate_about_origin(pose, t2, amount),
         Dof::Spin => rotate_about_origin(pose, up, amount),
     }
+}
+
+/// How far the contour moves from pose `a` to pose `b`, pixels, about: the origin's motion across
+/// the view, the depth change (as size and disparity change) and the turn at the object's rim.
+fn contour_motion_px(a: &Pose, b: &Pose, f: f32, radius: f32, baseline: f32) -> f32 {
+    let z = a.translation.length().max(0.05);
+    let d = b.translation - a.translation;
+    let along = d.dot(a.translation) / z;
+    let across = (d - a.translation * (along / z)).length();
+    let angle = super::pose_ops::rotation_angle_between(&a.rotation, &b.rotation);
+    f / z * (across + libm::fabsf(along) * radius.max(baseline) / z + angle * radius)
 }
 
 /// Vertex of the parabola through `(−1, a)`, `(0, b)`, `(1, c)`, clamped to ±0.5 (0 if flat or not a maximum).
@@ -162,10 +188,12 @@ fn refine_at<S: StereoScorer>(
     }
     let mut pose = *pose;
     let mut best = 0.0;
+    let mut best_points = 0;
     let mut blocks = 0;
     let half = (BLOCK / 2) as i32;
     let mut grids = [[0.0f32; BLOCK * BLOCK]; 3];
     for _ in 0..passes.max(1) {
+        let pass_start = pose;
         for (di, &dof) in dofs.iter().enumerate() {
             let step = steps[di];
             let mut counts = [0u32; 3];
@@ -175,7 +203,7 @@ fn refine_at<S: StereoScorer>(
                 .zip(counts.iter_mut())
             {
                 let candidate = apply(&pose, dof, s * step, up);
-                *n = scorer.block(shape, &candidate, -half, -half, g);
+                *n = scorer.block_thinned(shape, &candidate, -half, -half, params.max_points, g);
                 blocks += 1;
             }
             // Compare the three poses by evidence (they may show different numbers of points).
@@ -218,8 +246,10 @@ fn refine_at<S: StereoScorer>(
                 _ => 1.0,
             };
             let moved = apply(&pose, dof, sk * step, up);
-            pose = shift_in_image(&moved, &k, (ix - half) as f32 + sx, (iy - half) as f32 + sy);
+            let (tx, ty) = ((ix - half) as f32 + sx, (iy - half) as f32 + sy);
+            pose = shift_in_image(&moved, &k, tx, ty);
             best = bv / counts[bk].max(1) as f32 + tau;
+            best_points = counts[bk];
             // Adapt: the centre won → finer; a step won → longer, up to `max_step_factor` times
             // the initial size (so a far start can travel).
             let min = initial(dof) * params.min_step_fraction;
@@ -229,6 +259,23 @@ fn refine_at<S: StereoScorer>(
                 (step * 1.5).min(initial(dof) * params.max_step_factor.max(1.0))
             };
         }
+        if params.converged_px > 0.0
+            && contour_motion_px(&pass_start, &pose, f, radius, baseline) < params.converged_px
+        {
+            break;
+        }
+    }
+    if !params.final_score {
+        return Refined {
+            pose,
+            response: if best_points > 0 && best.is_finite() {
+                best.clamp(0.0, 1.0)
+            } else {
+                0.0
+            },
+            blocks,
+            points: best_points,
+        };
     }
     let (response, points) = score(scorer, shape, &pose);
     blocks += 1;

@@ -63,6 +63,22 @@ pub trait StereoScorer {
         out: &mut [f32; BLOCK * BLOCK],
     ) -> u32;
 
+    /// [`StereoScorer::block`] with each camera's contour thinned evenly to at most
+    /// `max_points` (fewer points, less work per block: tracking uses it). The default ignores
+    /// `max_points`.
+    fn block_thinned(
+        &mut self,
+        shape: Shape,
+        model_in_left: &Pose,
+        ox: i32,
+        oy: i32,
+        max_points: usize,
+        out: &mut [f32; BLOCK * BLOCK],
+    ) -> u32 {
+        let _ = max_points;
+        self.block(shape, model_in_left, ox, oy, out)
+    }
+
     /// Responses of `shape` at `model_in_left` for a window of `cols × rows` blocks: block
     /// `(c, r)` holds the shifts from `(ox + 8c, oy + 8r)`, and `visit` receives each block's
     /// origin and its responses (as [`StereoScorer::block`]). The global search scores whole

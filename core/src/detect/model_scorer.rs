@@ -6,7 +6,7 @@ use glam::Vec3;
 use super::{block_origins, Scan, Shape, StereoScorer, BLOCK};
 use crate::geometry::{Pose, StereoRig};
 use crate::model::blob::{Model, Part};
-use crate::model::raster::Rasterizer;
+use crate::model::raster::{RasterCount, Rasterizer};
 use crate::vision::cns::CnsImage;
 use crate::vision::contour::ContourPoint;
 use crate::vision::response::{response_8x8_prepared, PreparedContour};
@@ -149,9 +149,10 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
         })
     }
 
-    /// Rasterize `shape` at `pose` into both cameras' point buffers; returns the points written
-    /// per camera (and records the skipped ones), or `None` if the pose cannot be rasterized.
-    fn rasterize_both(&mut self, shape: Shape, pose: &Pose) -> Option<(usize, usize)> {
+    /// Rasterize `shape` at `pose` into both cameras' point buffers; returns the rasterizer's
+    /// counts per camera (and records the skipped points), or `None` if the pose cannot be
+    /// rasterized.
+    fn rasterize_both(&mut self, shape: Shape, pose: &Pose) -> Option<(RasterCount, RasterCount)> {
         let part = self.part(shape);
         let (l, r) = self
             .raster
@@ -166,7 +167,7 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
             .ok()?;
         self.rasterizations += 1;
         self.skipped = l.skipped + r.skipped;
-        Some((l.written, r.written))
+        Some((l, r))
     }
 
     /// The contours of `shape` at `pose` in both cameras (for pictures), or `None` if the pose cannot
@@ -177,23 +178,26 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
         pose: &Pose,
     ) -> Option<(&[ContourPoint], &[ContourPoint])> {
         let (l, r) = self.rasterize_both(shape, pose)?;
-        Some((&self.left_pts[..l], &self.right_pts[..r]))
+        Some((&self.left_pts[..l.written], &self.right_pts[..r.written]))
     }
 
-    /// Rasterize and prepare both contours (into `prep_left`/`prep_right`); `None` when there
-    /// is nothing to score. Returns the number of contour points in all, including those off the
-    /// images: the response is a mean over *all* of them, so a pose mostly outside the images
-    /// cannot score high on the few points that remain.
-    fn prepared(&mut self, shape: Shape, pose: &Pose) -> Option<usize> {
+    /// Rasterize and prepare both contours (into `prep_left`/`prep_right`), each thinned to at
+    /// most `max_points`; `None` when there is nothing to score. Returns the number of contour
+    /// points in all, including those off the images (thinned alike): the response is a mean
+    /// over *all* of them, so a pose mostly outside the images cannot score high on the few
+    /// points that remain.
+    fn prepared(&mut self, shape: Shape, pose: &Pose, max_points: usize) -> Option<usize> {
         let width = self.left.width();
-        let (lw, rw) = self.rasterize_both(shape, pose)?;
+        let (l, r) = self.rasterize_both(shape, pose)?;
         self.contrast = false;
-        if lw + rw < MIN_POINTS {
+        if l.written + r.written < MIN_POINTS {
             return None;
         }
+        let (lw, ls) = thin(&mut self.left_pts, l.written, max_points);
+        let (rw, rs) = thin(&mut self.right_pts, r.written, max_points);
         self.prep_left.prepare(&self.left_pts[..lw], width).ok()?;
         self.prep_right.prepare(&self.right_pts[..rw], width).ok()?;
-        Some(lw + rw + self.skipped)
+        Some(lw + rw + l.skipped / ls + r.skipped / rs)
     }
 
     /// The left contour alone, thinned to at most `max_points`; the right slot is empty, or with
@@ -213,12 +217,7 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
             .rasterize(part, self.model.table(), pose, &k, &mut self.left_pts)
             .ok()?;
         self.rasterizations += 1;
-        let stride = c.written.div_ceil(max_points.max(1)).max(1);
-        let mut kept = 0;
-        for i in (0..c.written).step_by(stride) {
-            self.left_pts[kept] = self.left_pts[i];
-            kept += 1;
-        }
+        let (kept, stride) = thin(&mut self.left_pts, c.written, max_points);
         if kept < MIN_POINTS / 2 {
             return None;
         }
@@ -272,6 +271,21 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
     }
 }
 
+/// Keep every `stride`-th of the first `written` points (in place) so that at most `max_points`
+/// remain; returns the points kept and the stride.
+fn thin(pts: &mut [ContourPoint], written: usize, max_points: usize) -> (usize, usize) {
+    let stride = written.div_ceil(max_points.max(1)).max(1);
+    if stride == 1 {
+        return (written, 1);
+    }
+    let mut kept = 0;
+    for i in (0..written).step_by(stride) {
+        pts[kept] = pts[i];
+        kept += 1;
+    }
+    (kept, stride)
+}
+
 impl<const V: usize, const P: usize> StereoScorer for ModelScorer<'_, V, P> {
     fn rig(&self) -> &StereoRig {
         &self.rig
@@ -307,7 +321,19 @@ impl<const V: usize, const P: usize> StereoScorer for ModelScorer<'_, V, P> {
         oy: i32,
         out: &mut [f32; BLOCK * BLOCK],
     ) -> u32 {
-        match self.prepared(shape, model_in_left) {
+        self.block_thinned(shape, model_in_left, ox, oy, usize::MAX, out)
+    }
+
+    fn block_thinned(
+        &mut self,
+        shape: Shape,
+        model_in_left: &Pose,
+        ox: i32,
+        oy: i32,
+        max_points: usize,
+        out: &mut [f32; BLOCK * BLOCK],
+    ) -> u32 {
+        match self.prepared(shape, model_in_left, max_points) {
             Some(n) => {
                 self.score_prepared(n, (ox, oy), out);
                 n as u32
@@ -337,7 +363,7 @@ impl<const V: usize, const P: usize> StereoScorer for ModelScorer<'_, V, P> {
                 scan.orientation_contrast,
             )
         } else {
-            self.prepared(shape, model_in_left)
+            self.prepared(shape, model_in_left, scan.max_points)
         };
         for (x, y) in block_origins(origin, blocks) {
             match prepared {

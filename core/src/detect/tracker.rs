@@ -26,11 +26,17 @@ pub struct DetectorParams {
 
 impl Default for DetectorParams {
     /// The paper's values: accept 0.65, lost below 0.5 for 15 frames, 2 patches per frame.
+    /// Tracking refines up to 2 passes (1 when the first moves the contour by less than 2 px)
+    /// on contours thinned to 64 points per camera, without a final re-score: about 24 blocks
+    /// a frame.
     fn default() -> Self {
         DetectorParams {
             global: GlobalParams::default(),
             track: LocalParams {
-                passes: 3,
+                passes: 2,
+                converged_px: 2.0,
+                final_score: false,
+                max_points: 64,
                 ..LocalParams::default()
             },
             accept: 0.65,
@@ -208,7 +214,7 @@ mod tests {
             let r = d.frame(&mut s);
             assert!(matches!(r.mode, Mode::Tracking { weak_frames: 0 }));
             let e = (r.pose.unwrap().translation - s.truth.translation).length();
-            assert!(e < 0.003);
+            assert!(e < 0.003, "{e}");
         }
         // The object vanishes: after 15 weak frames the detector searches again.
         s.truth.translation += Vec3::new(1.0, 0.0, 0.0);

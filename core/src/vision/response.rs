@@ -131,16 +131,17 @@ fn add_sums<const B: usize>(
                 prepared[n] = PreparedPoint::new(offset, p.nx, p.ny);
                 n += 1;
             } else {
-                // Partly (or wholly) outside: the scalar definition, shift by shift.
+                // Partly (or wholly) outside: the scalar definition over the shifts that land
+                // inside the image (the others add 0).
                 let (nx, ny) = PreparedPoint::new(0, p.nx, p.ny).nx_ny();
-                for dy in 0..bb {
-                    for dx in 0..bb {
-                        let (sx, sy) = (x + dx, y + dy);
-                        if sx >= 0 && sy >= 0 && sx < w && sy < h {
-                            let i = sy as usize * stride + 2 * sx as usize;
-                            sums[(dy * bb + dx) as usize] +=
-                                response_term(data[i], data[i + 1], nx, ny);
-                        }
+                let (dx0, dx1) = ((-x).clamp(0, bb), (w - x).clamp(0, bb));
+                let (dy0, dy1) = ((-y).clamp(0, bb), (h - y).clamp(0, bb));
+                for dy in dy0..dy1 {
+                    let row = (y + dy) as usize * stride;
+                    for dx in dx0..dx1 {
+                        let i = row + 2 * (x + dx) as usize;
+                        sums[(dy * bb + dx) as usize] +=
+                            response_term(data[i], data[i + 1], nx, ny);
                     }
                 }
             }
@@ -364,18 +365,34 @@ impl<const N: usize> PreparedContour<N> {
             max = (max.0.max(x), max.1.max(y));
         }
         let stride = cns_width.wrapping_mul(2);
-        for p in contour {
+        // Capacity N ≥ len was checked above. Fill by slice, not by `push`: a push per point
+        // stores the length each time and keeps the loop from running in registers.
+        let _ = self.points.extend_from_slice(contour);
+        let _ = self
+            .prepared
+            .resize(contour.len(), PreparedPoint::default());
+        // The scan of `CheckedPoints::scan`, in the same pass: the largest term bound belongs
+        // to the largest `|nx| + |ny|` (the bound grows with it).
+        let (mut max_offset, mut max_s) = (0usize, 0u32);
+        for (q, p) in self.prepared.iter_mut().zip(contour) {
             // Within the box: at most 65535 rows below its top and 2·65535 bytes right of its
             // left edge, so the offset fits as long as the image itself fits in memory; it is
             // only used once the whole box is known to lie inside the image.
             let off = ((p.y as i64 - min.1) as usize)
                 .wrapping_mul(stride)
                 .wrapping_add(2 * (p.x as i64 - min.0) as usize);
-            // Capacity N ≥ len was checked above.
-            let _ = self.points.push(*p);
-            let _ = self.prepared.push(PreparedPoint::new(off, p.nx, p.ny));
+            *q = PreparedPoint::new(off, p.nx, p.ny);
+            max_offset = max_offset.max(off);
+            let (nx, ny) = (p.nx.clamp(-64, 64), p.ny.clamp(-64, 64));
+            max_s = max_s.max(nx.unsigned_abs() as u32 + ny.unsigned_abs() as u32);
         }
-        self.scan = CheckedPoints::scan(&self.prepared);
+        let max_bound = if contour.is_empty() {
+            1
+        } else {
+            (max_s * max_s + 1) >> 1
+        };
+        self.scan = (max_offset, max_bound.max(1));
+        debug_assert_eq!(self.scan, CheckedPoints::scan(&self.prepared));
         self.min = min;
         self.max = max;
         Ok(())

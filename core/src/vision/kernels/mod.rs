@@ -88,6 +88,7 @@ impl<'a> CheckedPoints<'a> {
     }
 
     /// The largest offset and the largest [`term_bound`] of `pts` (0 and 1 when empty).
+    #[inline]
     pub(crate) fn scan(pts: &[PreparedPoint]) -> (usize, u32) {
         pts.iter()
             .fold((0, 1), |(o, b), p| (o.max(p.offset), b.max(term_bound(p))))
@@ -370,17 +371,22 @@ pub struct PreparedPoint {
 impl PreparedPoint {
     /// Prepare a point at `offset` with normal `(nx, ny)`: clamps both to ±64, so
     /// `pmaddubsw` never saturates (`2·255·64 = 32640`) and `|n·cns| ≤ 16384`.
+    #[inline]
     pub fn new(offset: usize, nx: i8, ny: i8) -> Self {
         let nx = nx.clamp(-64, 64);
         let ny = ny.clamp(-64, 64);
+        // Both bytes twice, and `128·(nx + ny)` twice, by one multiply each.
+        let pair = (nx as u8 as u32) | ((ny as u8 as u32) << 8);
+        let corr = (128 * (nx as i32 + ny as i32)) as u16 as u32;
         PreparedPoint {
             offset,
-            normal: u32::from_le_bytes([nx as u8, ny as u8, nx as u8, ny as u8]),
-            correction: ((128 * (nx as i16 + ny as i16)) as u16 as u32) * 0x0001_0001,
+            normal: pair * 0x0001_0001,
+            correction: corr * 0x0001_0001,
         }
     }
 
     /// The clamped normal.
+    #[inline]
     pub fn nx_ny(&self) -> (i32, i32) {
         (
             self.normal as u8 as i8 as i32,
