@@ -156,3 +156,105 @@ fn global_search_finds_fully_visible_mugs() {
     }
     assert!(found >= 5, "found {found} of {tried}");
 }
+
+/// The patch scan's `window_max` gives each block's best shift and response as `block_max` of
+/// the plain `window` does (both cameras and the left-only contrast scan), and thinned blocks
+/// are means over fewer points that still peak near the full contour's peak.
+#[test]
+fn window_maxima_match_the_blocks_and_thinning_keeps_the_peak() {
+    use grab_core::detect::{block_max, Scan, StereoScorer, BLOCK};
+    let blob = mug_model();
+    let model = Model::from_bytes(&blob).unwrap();
+    let scene = RandomScene::generate(3, &mug(), Vec3::Z, true);
+    let truth = scene.model_in_left().unwrap();
+    let (w, h) = (
+        scene.rig.left.width as usize,
+        scene.rig.left.height as usize,
+    );
+    let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
+    scene.render(0, &mut l, &mut r);
+    let bufs = cns_levels(&l, &r, w, h);
+    let mut s = scorer(&model, scene.rig, &bufs);
+    let contrast = Scan {
+        left_only: true,
+        max_points: 40,
+        orientation_contrast: true,
+    };
+    // Windows around the truth and near the image border (the padded-tile path).
+    let far = Pose::new(truth.rotation, truth.translation * 0.6);
+    for pose in [truth, far] {
+        for scan in [Scan::FULL, contrast] {
+            for shape in [Shape::Full, Shape::Proxy] {
+                let mut plain = Vec::new();
+                s.window(shape, &pose, (-300, -200), (70, 50), scan, |x, y, g| {
+                    let (i, v) = block_max(g);
+                    plain.push((x, y, i, v));
+                });
+                let mut fast = Vec::new();
+                s.window_max(shape, &pose, (-300, -200), (70, 50), scan, |x, y, i, v| {
+                    fast.push((x, y, i, v));
+                });
+                assert_eq!(plain.len(), fast.len());
+                for (a, b) in plain.iter().zip(&fast) {
+                    assert_eq!((a.0, a.1), (b.0, b.1));
+                    // The same value; the index too unless two shifts tie to the last bit.
+                    assert!((a.3 - b.3).abs() <= 1e-6, "{a:?} {b:?}");
+                    if a.2 != b.2 {
+                        assert!((a.3 - b.3).abs() <= 1e-6);
+                    }
+                }
+            }
+        }
+    }
+    // Thinned to 40 points per camera: fewer points, the peak stays within a pixel.
+    let (mut full, mut thin) = ([0.0; BLOCK * BLOCK], [0.0; BLOCK * BLOCK]);
+    let n_full = s.block(Shape::Full, &truth, -4, -4, &mut full);
+    let n_thin = s.block_thinned(Shape::Full, &truth, -4, -4, 40, &mut thin);
+    assert!(
+        n_thin < n_full && n_thin <= 2 * 40 + 4,
+        "{n_thin} of {n_full}"
+    );
+    let (fi, fv) = block_max(&full);
+    let (ti, tv) = block_max(&thin);
+    let (dx, dy) = (
+        (fi % 8) as i32 - (ti % 8) as i32,
+        (fi / 8) as i32 - (ti / 8) as i32,
+    );
+    assert!(dx.abs() <= 1 && dy.abs() <= 1, "{fi} {ti}");
+    assert!((fv - tv).abs() < 0.15, "{fv} {tv}");
+}
+
+/// Tracking as the detector does it (2 passes at most, thinned, no re-score) follows the mug
+/// from starts a few millimetres off, within the blocks of two passes.
+#[test]
+fn tracking_refinement_recovers_small_offsets() {
+    use grab_core::detect::pose_ops::pose_errors;
+    let blob = mug_model();
+    let model = Model::from_bytes(&blob).unwrap();
+    let params = grab_core::detect::tracker::DetectorParams::default();
+    let (mut ok, mut tried) = (0, 0);
+    for seed in 0..6u64 {
+        let scene = RandomScene::generate(seed, &mug(), Vec3::Z, true);
+        let truth = scene.model_in_left().unwrap();
+        let (w, h) = (
+            scene.rig.left.width as usize,
+            scene.rig.left.height as usize,
+        );
+        let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
+        scene.render(0, &mut l, &mut r);
+        let bufs = cns_levels(&l, &r, w, h);
+        let mut s = scorer(&model, scene.rig, &bufs);
+        let start = Pose::new(
+            truth.rotation,
+            truth.translation + Vec3::new(0.003, -0.002, 0.002),
+        );
+        let r = refine(s.as_mut(), Shape::Full, &start, &params.track);
+        assert!(r.blocks <= 2 * 12, "{} blocks", r.blocks);
+        tried += 1;
+        let e = pose_errors(&truth, &r.pose, Vec3::Z);
+        if e.translation < 0.003 && e.up.to_degrees() < 2.0 {
+            ok += 1;
+        }
+    }
+    assert!(ok * 6 >= tried * 5, "{ok} of {tried}");
+}

@@ -50,6 +50,23 @@ fn scenes(n: usize) -> Vec<(RandomScene, GrayBuf, GrayBuf, Pose)> {
     out
 }
 
+/// The mean over `scenes` of each scene's fastest of `runs` calls of `f(scene)`, µs: on a shared
+/// machine the fastest run is the one least disturbed, so this compares builds more steadily
+/// than the median.
+fn mean_of_fastest(scenes: usize, runs: usize, mut f: impl FnMut(usize)) -> f64 {
+    let mut sum = 0.0;
+    for j in 0..scenes {
+        let mut best = f64::MAX;
+        for _ in 0..runs {
+            let t = std::time::Instant::now();
+            f(j);
+            best = best.min(t.elapsed().as_secs_f64() * 1e6);
+        }
+        sum += best;
+    }
+    sum / scenes.max(1) as f64
+}
+
 /// Register the detector stages.
 pub fn register(b: &mut Bench) {
     let names = [
@@ -63,7 +80,7 @@ pub fn register(b: &mut Bench) {
     let blob = crate::cmd::model::builtin_mug_model().expect("the mug builds");
     let model = Model::from_bytes(&blob).expect("valid blob");
     let set = scenes(4);
-    let params = DetectorParams::default();
+    let params = crate::cmd::detect::tmp_params();
     if b.wants(names[0]) {
         let (_, l, r, _) = &set[0];
         let t = time(b.budget_ms, || {
@@ -99,7 +116,13 @@ pub fn register(b: &mut Bench) {
             runs += 1;
             i += 1;
         });
+        // Less noisy on a shared machine: each scene's fastest of a few runs.
+        let best = mean_of_fastest(set.len(), 7, |j| {
+            let mut search: Box<GlobalSearch<8>> = Box::new(GlobalSearch::new());
+            std::hint::black_box(search.step(scorers[j].as_mut(), &params.global, u32::MAX));
+        });
         b.push_us(names[1], t)
+            .extra("mean_of_fastest_us", best)
             .extra("target_us", 10_000.0)
             .extra("paper_atom_us", 320_000.0)
             .extra("blocks_per_search", blocks as f64 / runs.max(1) as f64)
@@ -134,7 +157,21 @@ pub fn register(b: &mut Bench) {
             std::hint::black_box(refine(scorer.as_mut(), Shape::Full, &start, &params.track));
             i += 1;
         });
+        let best = mean_of_fastest(set.len(), 300, |j| {
+            let (_, _, _, truth) = &set[j];
+            let start = Pose::new(
+                truth.rotation,
+                truth.translation + Vec3::new(0.003, -0.002, 0.002),
+            );
+            std::hint::black_box(refine(
+                scorers[j].as_mut(),
+                Shape::Full,
+                &start,
+                &params.track,
+            ));
+        });
         b.push_us(names[2], t)
+            .extra("mean_of_fastest_us", best)
             .extra("target_us", 100.0)
             .extra("paper_atom_us", 1800.0)
             .extra("passes", params.track.passes)

@@ -260,3 +260,52 @@ pub fn run(a: &DetectArgs) -> CmdResult {
     println!("{v}");
     Ok(())
 }
+
+/// TEMP: experiment overrides from the environment.
+pub fn tmp_params() -> DetectorParams {
+    let mut p = DetectorParams::default();
+    let get = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+    if let Some(v) = get("X_SCAN_POINTS") {
+        p.global.scan_points = v as usize;
+    }
+    if let Some(v) = get("X_PROXY_MAXP") {
+        p.global.proxy_refine.max_points = v as usize;
+    }
+    if let Some(v) = get("X_FULL_MAXP") {
+        p.global.full_refine.max_points = v as usize;
+    }
+    if let Some(v) = get("X_YAW") {
+        p.global.yaw_samples = v as u32;
+    }
+    if let Some(v) = get("X_YAW_KEEP") {
+        p.global.yaw_keep = v as u32;
+    }
+    if let Some(v) = get("X_PROXY_COARSE") {
+        p.global.proxy_refine.coarse_passes = v as u32;
+    }
+    if let Some(v) = get("X_FULL_COARSE") {
+        p.global.full_refine.coarse_passes = v as u32;
+    }
+    if let Some(v) = get("X_FULL_PASSES") {
+        p.global.full_refine.passes = v as u32;
+    }
+    if let Some(v) = get("X_FULL_CONV") {
+        p.global.full_refine.converged_px = v as f32;
+    }
+    if let Some(v) = get("X_PROXY_CONV") {
+        p.global.proxy_refine.converged_px = v as f32;
+    }
+    if let Some(v) = get("X_DEPTHS") {
+        let n = v as usize;
+        p.global.depths.clear();
+        let (near, far) = (0.15f32, 0.47f32);
+        for i in 0..n {
+            let t = i as f32 / (n - 1) as f32;
+            let _ = p
+                .global
+                .depths
+                .push(1.0 / (1.0 / near + t * (1.0 / far - 1.0 / near)));
+        }
+    }
+    p
+}

@@ -238,7 +238,7 @@ impl<const K: usize> GlobalSearch<K> {
                 let best = &mut self.best;
                 let sep = params.candidate_separation_px;
                 let scale = (1u32 << level) as f32;
-                scorer.window(
+                scorer.window_max(
                     Shape::Proxy,
                     &pose,
                     (-pw / 2, -ph / 2),
@@ -248,8 +248,7 @@ impl<const K: usize> GlobalSearch<K> {
                         max_points: params.scan_points,
                         orientation_contrast: params.scan_left_only,
                     },
-                    |ox, oy, grid| {
-                        let (bi, bv) = block_max(grid);
+                    |ox, oy, bi, bv| {
                         // `keep` would change nothing (a full list whose worst is at least as
                         // good: no nearby candidate can be worse either): skip making the pose.
                         if !(bv > 0.0)

@@ -407,6 +407,46 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_converged_refinement_stops_early() {
+        let truth = super::super::pose_ops::upright_pose(
+            Vec3::Z,
+            Vec3::new(0.0, -0.8, 0.6),
+            Vec3::new(0.03, 0.02, 0.28),
+            0.4,
+        );
+        let mut s = Bump {
+            rig: rig(),
+            truth,
+            handle: Vec3::new(0.06, 0.0, 0.05),
+        };
+        let start = Pose::new(
+            truth.rotation,
+            truth.translation + Vec3::new(0.004, 0.0, 0.0),
+        );
+        let all = LocalParams {
+            passes: 6,
+            ..LocalParams::default()
+        };
+        let early = LocalParams {
+            converged_px: 1.0,
+            final_score: false,
+            ..all
+        };
+        let a = refine(&mut s, Shape::Full, &start, &all);
+        let b = refine(&mut s, Shape::Full, &start, &early);
+        assert_eq!(a.blocks, 6 * 12 + 1);
+        assert!(b.blocks < a.blocks && b.blocks % 12 == 0, "{}", b.blocks);
+        assert!((b.pose.translation - truth.translation).length() < 0.002);
+        // Without the final score the response is the last block's best, close to the truth's.
+        assert!(
+            b.response > 0.9 && b.points == 6,
+            "{} {}",
+            b.response,
+            b.points
+        );
+    }
+
+    #[test]
     fn parabola() {
         assert_eq!(parabola_peak(1.0, 2.0, 1.0), 0.0);
         assert!((parabola_peak(1.0, 2.0, 1.5) - 0.1666).abs() < 1e-3);

@@ -101,6 +101,40 @@ pub trait StereoScorer {
             visit(x, y, &grid);
         }
     }
+
+    /// [`StereoScorer::window`], but `visit(ox, oy, index, value)` receives only each block's
+    /// best shift (as [`block_max`] of its responses). Scorers may rank the shifts without
+    /// making every response (the patch scan needs only the maxima); the default does what
+    /// [`window_max_by_blocks`] does.
+    fn window_max<F: FnMut(i32, i32, usize, f32)>(
+        &mut self,
+        shape: Shape,
+        model_in_left: &Pose,
+        origin: (i32, i32),
+        blocks: (u32, u32),
+        scan: Scan,
+        visit: F,
+    ) {
+        window_max_by_blocks(self, shape, model_in_left, origin, blocks, scan, visit);
+    }
+}
+
+/// [`StereoScorer::window`] reduced to each block's best shift, as [`block_max`] finds it:
+/// `visit(ox, oy, index, value)`. Kept apart from the trait so implementors can override
+/// [`StereoScorer::window_max`] and still reach the plain version.
+pub fn window_max_by_blocks<S: StereoScorer + ?Sized, F: FnMut(i32, i32, usize, f32)>(
+    scorer: &mut S,
+    shape: Shape,
+    model_in_left: &Pose,
+    origin: (i32, i32),
+    blocks: (u32, u32),
+    scan: Scan,
+    mut visit: F,
+) {
+    scorer.window(shape, model_in_left, origin, blocks, scan, |x, y, g| {
+        let (i, v) = block_max(g);
+        visit(x, y, i, v)
+    });
 }
 
 /// The block origins of a window of `blocks = (cols, rows)` blocks from `origin`, row by row.

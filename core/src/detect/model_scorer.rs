@@ -9,7 +9,7 @@ use crate::model::blob::{Model, Part};
 use crate::model::raster::{RasterCount, Rasterizer};
 use crate::vision::cns::CnsImage;
 use crate::vision::contour::ContourPoint;
-use crate::vision::response::{response_8x8_prepared, PreparedContour};
+use crate::vision::response::{response_8x8_prepared, PreparedContour, TERM_ONE};
 
 /// Scores poses of one model on one stereo pair. `V` bounds the projected vertices of a view
 /// cell, `P` the contour points per camera. Holds only borrowed data and fixed scratch.
@@ -237,6 +237,63 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
         Some(kept + c.skipped / stride)
     }
 
+    /// The best of the 8×8 shifts from `origin` of the prepared contours: `(index, response)`,
+    /// the response as [`ModelScorer::score_prepared`] gives it. The shifts are ranked by their
+    /// integer term sums (the responses are those sums over one common divisor, up to the cap
+    /// of a camera's mean at 1 and float rounding), so only the winner is divided.
+    fn best_prepared(&self, total: usize, origin: (i32, i32)) -> (usize, f32) {
+        let (l, r) = (&self.prep_left, &self.prep_right);
+        let a = if l.is_empty() {
+            Ok([0; 64])
+        } else {
+            l.sums_8x8(&self.left, origin)
+        };
+        let b = if r.is_empty() {
+            Ok([0; 64])
+        } else if self.contrast {
+            r.sums_8x8(&self.left, origin)
+        } else {
+            r.sums_8x8(&self.right, origin)
+        };
+        let (Ok(a), Ok(b)) = (a, b) else {
+            return (0, 0.0);
+        };
+        let sign = if self.contrast { -1 } else { 1 };
+        let (mut bi, mut bv) = (0usize, i64::MIN);
+        for i in 0..BLOCK * BLOCK {
+            let v = a[i] as i64 + sign * b[i] as i64;
+            if v > bv {
+                (bi, bv) = (i, v);
+            }
+        }
+        let mean = |sum: u32, n: usize| {
+            if n == 0 {
+                0.0
+            } else {
+                (sum as f32 / (TERM_ONE as f32 * n as f32)).min(1.0)
+            }
+        };
+        let (wl, wr) = if self.contrast {
+            (l.len() as f32, -(r.len() as f32))
+        } else {
+            (l.len() as f32, r.len() as f32)
+        };
+        let inv = 1.0 / total.max(1) as f32;
+        (
+            bi,
+            (mean(a[bi], l.len()) * wl + mean(b[bi], r.len()) * wr) * inv,
+        )
+    }
+
+    /// Rasterize and prepare for a window scored as `scan` says.
+    fn prepared_window(&mut self, shape: Shape, pose: &Pose, scan: Scan) -> Option<usize> {
+        if scan.left_only {
+            self.prepared_left(shape, pose, scan.max_points, scan.orientation_contrast)
+        } else {
+            self.prepared(shape, pose, scan.max_points)
+        }
+    }
+
     /// The responses of the prepared contours for the 8×8 shifts from `origin`, as a mean over
     /// `total` points.
     fn score_prepared(&self, total: usize, origin: (i32, i32), out: &mut [f32; BLOCK * BLOCK]) {
@@ -345,6 +402,25 @@ impl<const V: usize, const P: usize> StereoScorer for ModelScorer<'_, V, P> {
         }
     }
 
+    fn window_max<F: FnMut(i32, i32, usize, f32)>(
+        &mut self,
+        shape: Shape,
+        model_in_left: &Pose,
+        origin: (i32, i32),
+        blocks: (u32, u32),
+        scan: Scan,
+        mut visit: F,
+    ) {
+        let prepared = self.prepared_window(shape, model_in_left, scan);
+        for (x, y) in block_origins(origin, blocks) {
+            let (i, v) = match prepared {
+                Some(n) => self.best_prepared(n, (x, y)),
+                None => (0, 0.0),
+            };
+            visit(x, y, i, v);
+        }
+    }
+
     fn window<F: FnMut(i32, i32, &[f32; BLOCK * BLOCK])>(
         &mut self,
         shape: Shape,
@@ -355,16 +431,7 @@ impl<const V: usize, const P: usize> StereoScorer for ModelScorer<'_, V, P> {
         mut visit: F,
     ) {
         let mut grid = [0.0f32; BLOCK * BLOCK];
-        let prepared = if scan.left_only {
-            self.prepared_left(
-                shape,
-                model_in_left,
-                scan.max_points,
-                scan.orientation_contrast,
-            )
-        } else {
-            self.prepared(shape, model_in_left, scan.max_points)
-        };
+        let prepared = self.prepared_window(shape, model_in_left, scan);
         for (x, y) in block_origins(origin, blocks) {
             match prepared {
                 Some(n) => self.score_prepared(n, (x, y), &mut grid),

@@ -105,6 +105,14 @@ pub struct View<'a> {
 /// How many points are prepared on the stack at a time.
 const CHUNK: usize = 64;
 
+/// Bytes of one row of a padded 8×8 tile (8 CNS pixels).
+const TILE_ROW: usize = 16;
+/// Bytes of one padded 8×8 tile.
+const TILE: usize = 8 * TILE_ROW;
+/// Tiles filled before they are scored (few points cross the border; a small buffer is quick
+/// to initialise).
+const TILES: usize = 16;
+
 /// Add the per-point terms of `contour` for the `B × B` shifts from `origin` to `sums[dy·B+dx]`.
 fn add_sums<const B: usize>(
     kernel: Kernel,
@@ -120,9 +128,14 @@ fn add_sums<const B: usize>(
     let stride = cns.stride();
     let data = cns.data();
     let bb = B as i64;
+    // 8×8 blocks that cross the image border are copied into tiles padded with the CNS bytes
+    // (128, 128), whose term is 0 like that of a shift off the image: the kernel then scores
+    // them as it scores the inside points (one tile: 8 rows of 8 pixels, 16 bytes a row).
+    let mut tiles = [128u8; TILE * TILES];
     for chunk in contour.chunks(CHUNK) {
         let mut prepared = [PreparedPoint::default(); CHUNK];
-        let mut n = 0;
+        let mut tiled = [PreparedPoint::default(); TILES];
+        let (mut n, mut nt) = (0, 0);
         for p in chunk {
             let x = p.x as i64 + origin.0 as i64;
             let y = p.y as i64 + origin.1 as i64;
@@ -130,19 +143,40 @@ fn add_sums<const B: usize>(
                 let offset = (y as usize) * stride + 2 * x as usize;
                 prepared[n] = PreparedPoint::new(offset, p.nx, p.ny);
                 n += 1;
-            } else {
-                // Partly (or wholly) outside: the scalar definition over the shifts that land
-                // inside the image (the others add 0).
-                let (nx, ny) = PreparedPoint::new(0, p.nx, p.ny).nx_ny();
-                let (dx0, dx1) = ((-x).clamp(0, bb), (w - x).clamp(0, bb));
-                let (dy0, dy1) = ((-y).clamp(0, bb), (h - y).clamp(0, bb));
+                continue;
+            }
+            // Partly (or wholly) outside: only the shifts that land inside the image add.
+            let (dx0, dx1) = ((-x).clamp(0, bb), (w - x).clamp(0, bb));
+            let (dy0, dy1) = ((-y).clamp(0, bb), (h - y).clamp(0, bb));
+            if dx0 >= dx1 || dy0 >= dy1 {
+                continue;
+            }
+            if B == 8 {
+                let tile = &mut tiles[nt * TILE..(nt + 1) * TILE];
+                tile.fill(128);
+                let len = 2 * (dx1 - dx0) as usize;
                 for dy in dy0..dy1 {
-                    let row = (y + dy) as usize * stride;
-                    for dx in dx0..dx1 {
-                        let i = row + 2 * (x + dx) as usize;
-                        sums[(dy * bb + dx) as usize] +=
-                            response_term(data[i], data[i + 1], nx, ny);
-                    }
+                    let src = (y + dy) as usize * stride + 2 * (x + dx0) as usize;
+                    let dst = dy as usize * TILE_ROW + 2 * dx0 as usize;
+                    tile[dst..dst + len].copy_from_slice(&data[src..src + len]);
+                }
+                tiled[nt] = PreparedPoint::new(nt * TILE, p.nx, p.ny);
+                nt += 1;
+                if nt == TILES {
+                    let s: &mut [u32; 64] =
+                        (&mut sums[..64]).try_into().expect("B = 8 has 64 sums");
+                    accumulate_8x8(kernel, &tiles, TILE_ROW, &tiled[..nt], 0, s);
+                    nt = 0;
+                }
+                continue;
+            }
+            // The scalar definition, shift by shift.
+            let (nx, ny) = PreparedPoint::new(0, p.nx, p.ny).nx_ny();
+            for dy in dy0..dy1 {
+                let row = (y + dy) as usize * stride;
+                for dx in dx0..dx1 {
+                    let i = row + 2 * (x + dx) as usize;
+                    sums[(dy * bb + dx) as usize] += response_term(data[i], data[i + 1], nx, ny);
                 }
             }
         }
@@ -150,6 +184,9 @@ fn add_sums<const B: usize>(
         if B == 8 {
             let s: &mut [u32; 64] = (&mut sums[..64]).try_into().expect("B = 8 has 64 sums");
             accumulate_8x8(kernel, data, stride, pts, 0, s);
+            if nt > 0 {
+                accumulate_8x8(kernel, &tiles, TILE_ROW, &tiled[..nt], 0, s);
+            }
         } else {
             let s: &mut [u32; 256] = (&mut sums[..256]).try_into().expect("B = 16 has 256 sums");
             accumulate_16x16(kernel, data, stride, pts, 0, s);
@@ -451,6 +488,21 @@ impl<const N: usize> PreparedContour<N> {
     }
 }
 
+impl<const N: usize> PreparedContour<N> {
+    /// The raw sums of the per-point terms for the 8×8 shifts from `origin`, `sums[dy·8 + dx]`
+    /// (a point adds up to about [`TERM_ONE`]): what [`response_8x8_prepared`] divides by
+    /// `TERM_ONE · len`, for callers that only rank shifts (no division per shift).
+    pub fn sums_8x8(
+        &self,
+        cns: &CnsImage<'_>,
+        origin: (i32, i32),
+    ) -> Result<[u32; 64], ResponseError> {
+        let mut sums = [0u32; 64];
+        self.add_sums::<8>(Kernel::best(), cns, origin, &mut sums)?;
+        Ok(sums)
+    }
+}
+
 /// [`response_8x8`] of a [`PreparedContour`] (same values), with the fastest kernel.
 pub fn response_8x8_prepared<const N: usize>(
     cns: &CnsImage<'_>,
@@ -635,6 +687,24 @@ mod tests {
             core::array::from_fn(|i| ContourPoint::new(5, 3 + i as i16, 0.5, 0.75f32.sqrt()));
         let r = response_8x8(&cns, &tilted, (0, 0)).unwrap();
         assert!((r[0][5] - c * c / 4.0).abs() < 3e-3, "{}", r[0][5]);
+    }
+
+    #[test]
+    fn raw_sums_are_the_responses_before_the_division() {
+        let buf: [u8; 2 * 40 * 30] = core::array::from_fn(|i| (i * 37 % 251) as u8);
+        let cns = cns_from(&buf[..]);
+        let c: [ContourPoint; 9] = core::array::from_fn(|i| {
+            ContourPoint::new(2 + 4 * i as i16, 1 + 3 * i as i16, 0.6, -0.8)
+        });
+        let p = PreparedContour::<16>::new(&c, 40).unwrap();
+        // Inside, across the border and wholly outside.
+        for origin in [(3, 2), (-5, -3), (30, 20), (-60, 0)] {
+            let sums = p.sums_8x8(&cns, origin).unwrap();
+            let r = response_8x8_prepared(&cns, &p, origin).unwrap();
+            for i in 0..64 {
+                assert_eq!(mean(sums[i], c.len()), r[i / 8][i % 8], "{origin:?} {i}");
+            }
+        }
     }
 
     #[test]
