@@ -80,7 +80,7 @@ pub fn register(b: &mut Bench) {
     let blob = crate::cmd::model::builtin_mug_model().expect("the mug builds");
     let model = Model::from_bytes(&blob).expect("valid blob");
     let set = scenes(4);
-    let params = crate::cmd::detect::tmp_params();
+    let params = DetectorParams::default();
     if b.wants(names[0]) {
         let (_, l, r, _) = &set[0];
         let t = time(b.budget_ms, || {

@@ -316,7 +316,7 @@ pub fn run(a: &EvalArgs) -> CmdResult {
     if a.pictures {
         std::fs::create_dir_all(a.out.join("scenes"))?;
     }
-    let params = super::detect::tmp_params();
+    let params = DetectorParams::default();
     let mut outcomes = Vec::new();
     let mut per_scene = Vec::new();
     let (mut et, mut eu, mut ey) = (Vec::new(), Vec::new(), Vec::new());

@@ -18,6 +18,9 @@ use crate::geometry::Pose;
 /// Largest number of search distances.
 pub const MAX_DEPTHS: usize = 16;
 
+/// Search distances of the default parameters.
+pub const DEFAULT_DEPTHS: usize = 12;
+
 /// Settings of the global search.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GlobalParams {
@@ -50,16 +53,18 @@ pub struct GlobalParams {
 }
 
 impl Default for GlobalParams {
-    /// 64×48 patches, 16 distances 0.15–0.47 m scored in the left image with 48 points, a ±30 % depth sweep in 3 px disparity steps, 36 turns
-    /// of which the best 3 are refined.
+    /// 64×48 patches, 12 distances 0.15–0.47 m scored in the left image with 32 points, a
+    /// ±30 % depth sweep in 3 px disparity steps, 180 turns of which the best 3 are refined.
     fn default() -> Self {
         let mut depths = Vec::new();
-        // 16 distances from 0.15 m to 0.47 m, evenly spaced in 1/distance: the outline's size,
-        // like the disparity, goes with 1/distance, so each step moves it equally — about 4 px
-        // at the rim of a mug, within reach of the half-resolution scan.
+        // 12 distances from 0.15 m to 0.47 m, evenly spaced in 1/distance: the outline's size,
+        // like the disparity, goes with 1/distance, so each step moves it equally — about 5 px
+        // at the rim of a mug, within reach of the half-resolution scan and the depth sweep
+        // after it (16 distances found no more mugs on `grab eval`'s scenes and took a third
+        // longer).
         let (near, far) = (0.15f32, 0.47f32);
-        for i in 0..MAX_DEPTHS {
-            let t = i as f32 / (MAX_DEPTHS - 1) as f32;
+        for i in 0..DEFAULT_DEPTHS {
+            let t = i as f32 / (DEFAULT_DEPTHS - 1) as f32;
             let _ = depths.push(1.0 / (1.0 / near + t * (1.0 / far - 1.0 / near)));
         }
         GlobalParams {
@@ -81,7 +86,7 @@ impl Default for GlobalParams {
             },
             candidate_separation_px: 16.0,
             scan_left_only: true,
-            scan_points: 48,
+            scan_points: 32,
             sweep_fraction: 0.3,
             sweep_step_px: 3.0,
             yaw_keep: 3,
@@ -251,7 +256,8 @@ impl<const K: usize> GlobalSearch<K> {
                     |ox, oy, bi, bv| {
                         // `keep` would change nothing (a full list whose worst is at least as
                         // good: no nearby candidate can be worse either): skip making the pose.
-                        if !(bv > 0.0)
+                        // (`keep` drops responses that are not positive, NaN among them.)
+                        if bv.partial_cmp(&0.0) != Some(core::cmp::Ordering::Greater)
                             || best
                                 .last()
                                 .is_some_and(|w| best.is_full() && bv <= w.response)
