@@ -37,7 +37,8 @@ pub struct LocalParams {
     pub converged_px: f32,
     /// Score the refined pose once more at the end for [`Refined::response`] (one block more);
     /// without it the response is the best of the last DOF's blocks, at the pose before its
-    /// sub-pixel move (tracking, where a frame's blocks are few).
+    /// sub-pixel move (tracking, where a frame's blocks are few), and [`Refined::points`]
+    /// counts the (thinned) points of that block.
     pub final_score: bool,
     /// Contour points per camera to score (thinned evenly, see
     /// [`StereoScorer::block_thinned`]); `usize::MAX` for all.
@@ -87,6 +88,9 @@ enum Dof {
     Spin,
 }
 
+// Depth second: every DOF's 8×8 blocks also align the contour in the image, and depth judged
+// before that alignment, from a start a few pixels off, barely moves (tracking a mug that
+// recedes 1 mm a frame fell behind by a frame's motion each frame with depth first).
 const FULL_DOFS: [Dof; 4] = [Dof::Tilt1, Dof::Depth, Dof::Tilt2, Dof::Spin];
 const PROXY_DOFS: [Dof; 3] = [Dof::Depth, Dof::Tilt1, Dof::Tilt2];
 
