@@ -105,6 +105,14 @@ pub struct View<'a> {
 /// How many points are prepared on the stack at a time.
 const CHUNK: usize = 64;
 
+/// Bytes of one row of a padded 8×8 tile (8 CNS pixels).
+const TILE_ROW: usize = 16;
+/// Bytes of one padded 8×8 tile.
+const TILE: usize = 8 * TILE_ROW;
+/// Tiles filled before they are scored (few points cross the border; a small buffer is quick
+/// to initialise).
+const TILES: usize = 16;
+
 /// Add the per-point terms of `contour` for the `B × B` shifts from `origin` to `sums[dy·B+dx]`.
 fn add_sums<const B: usize>(
     kernel: Kernel,
@@ -120,9 +128,14 @@ fn add_sums<const B: usize>(
     let stride = cns.stride();
     let data = cns.data();
     let bb = B as i64;
+    // 8×8 blocks that cross the image border are copied into tiles padded with the CNS bytes
+    // (128, 128), whose term is 0 like that of a shift off the image: the kernel then scores
+    // them as it scores the inside points (one tile: 8 rows of 8 pixels, 16 bytes a row).
+    let mut tiles = [128u8; TILE * TILES];
     for chunk in contour.chunks(CHUNK) {
         let mut prepared = [PreparedPoint::default(); CHUNK];
-        let mut n = 0;
+        let mut tiled = [PreparedPoint::default(); TILES];
+        let (mut n, mut nt) = (0, 0);
         for p in chunk {
             let x = p.x as i64 + origin.0 as i64;
             let y = p.y as i64 + origin.1 as i64;
@@ -130,18 +143,40 @@ fn add_sums<const B: usize>(
                 let offset = (y as usize) * stride + 2 * x as usize;
                 prepared[n] = PreparedPoint::new(offset, p.nx, p.ny);
                 n += 1;
-            } else {
-                // Partly (or wholly) outside: the scalar definition, shift by shift.
-                let (nx, ny) = PreparedPoint::new(0, p.nx, p.ny).nx_ny();
-                for dy in 0..bb {
-                    for dx in 0..bb {
-                        let (sx, sy) = (x + dx, y + dy);
-                        if sx >= 0 && sy >= 0 && sx < w && sy < h {
-                            let i = sy as usize * stride + 2 * sx as usize;
-                            sums[(dy * bb + dx) as usize] +=
-                                response_term(data[i], data[i + 1], nx, ny);
-                        }
-                    }
+                continue;
+            }
+            // Partly (or wholly) outside: only the shifts that land inside the image add.
+            let (dx0, dx1) = ((-x).clamp(0, bb), (w - x).clamp(0, bb));
+            let (dy0, dy1) = ((-y).clamp(0, bb), (h - y).clamp(0, bb));
+            if dx0 >= dx1 || dy0 >= dy1 {
+                continue;
+            }
+            if B == 8 {
+                let tile = &mut tiles[nt * TILE..(nt + 1) * TILE];
+                tile.fill(128);
+                let len = 2 * (dx1 - dx0) as usize;
+                for dy in dy0..dy1 {
+                    let src = (y + dy) as usize * stride + 2 * (x + dx0) as usize;
+                    let dst = dy as usize * TILE_ROW + 2 * dx0 as usize;
+                    tile[dst..dst + len].copy_from_slice(&data[src..src + len]);
+                }
+                tiled[nt] = PreparedPoint::new(nt * TILE, p.nx, p.ny);
+                nt += 1;
+                if nt == TILES {
+                    let s: &mut [u32; 64] =
+                        (&mut sums[..64]).try_into().expect("B = 8 has 64 sums");
+                    accumulate_8x8(kernel, &tiles, TILE_ROW, &tiled[..nt], 0, s);
+                    nt = 0;
+                }
+                continue;
+            }
+            // The scalar definition, shift by shift.
+            let (nx, ny) = PreparedPoint::new(0, p.nx, p.ny).nx_ny();
+            for dy in dy0..dy1 {
+                let row = (y + dy) as usize * stride;
+                for dx in dx0..dx1 {
+                    let i = row + 2 * (x + dx) as usize;
+                    sums[(dy * bb + dx) as usize] += response_term(data[i], data[i + 1], nx, ny);
                 }
             }
         }
@@ -149,6 +184,9 @@ fn add_sums<const B: usize>(
         if B == 8 {
             let s: &mut [u32; 64] = (&mut sums[..64]).try_into().expect("B = 8 has 64 sums");
             accumulate_8x8(kernel, data, stride, pts, 0, s);
+            if nt > 0 {
+                accumulate_8x8(kernel, &tiles, TILE_ROW, &tiled[..nt], 0, s);
+            }
         } else {
             let s: &mut [u32; 256] = (&mut sums[..256]).try_into().expect("B = 16 has 256 sums");
             accumulate_16x16(kernel, data, stride, pts, 0, s);
@@ -364,18 +402,34 @@ impl<const N: usize> PreparedContour<N> {
             max = (max.0.max(x), max.1.max(y));
         }
         let stride = cns_width.wrapping_mul(2);
-        for p in contour {
+        // Capacity N ≥ len was checked above. Fill by slice, not by `push`: a push per point
+        // stores the length each time and keeps the loop from running in registers.
+        let _ = self.points.extend_from_slice(contour);
+        let _ = self
+            .prepared
+            .resize(contour.len(), PreparedPoint::default());
+        // The scan of `CheckedPoints::scan`, in the same pass: the largest term bound belongs
+        // to the largest `|nx| + |ny|` (the bound grows with it).
+        let (mut max_offset, mut max_s) = (0usize, 0u32);
+        for (q, p) in self.prepared.iter_mut().zip(contour) {
             // Within the box: at most 65535 rows below its top and 2·65535 bytes right of its
             // left edge, so the offset fits as long as the image itself fits in memory; it is
             // only used once the whole box is known to lie inside the image.
             let off = ((p.y as i64 - min.1) as usize)
                 .wrapping_mul(stride)
                 .wrapping_add(2 * (p.x as i64 - min.0) as usize);
-            // Capacity N ≥ len was checked above.
-            let _ = self.points.push(*p);
-            let _ = self.prepared.push(PreparedPoint::new(off, p.nx, p.ny));
+            *q = PreparedPoint::new(off, p.nx, p.ny);
+            max_offset = max_offset.max(off);
+            let (nx, ny) = (p.nx.clamp(-64, 64), p.ny.clamp(-64, 64));
+            max_s = max_s.max(nx.unsigned_abs() as u32 + ny.unsigned_abs() as u32);
         }
-        self.scan = CheckedPoints::scan(&self.prepared);
+        let max_bound = if contour.is_empty() {
+            1
+        } else {
+            (max_s * max_s + 1) >> 1
+        };
+        self.scan = (max_offset, max_bound.max(1));
+        debug_assert_eq!(self.scan, CheckedPoints::scan(&self.prepared));
         self.min = min;
         self.max = max;
         Ok(())
@@ -431,6 +485,21 @@ impl<const N: usize> PreparedContour<N> {
             accumulate_16x16_checked(kernel, data, stride, &pts, base, s);
         }
         Ok(())
+    }
+}
+
+impl<const N: usize> PreparedContour<N> {
+    /// The raw sums of the per-point terms for the 8×8 shifts from `origin`, `sums[dy·8 + dx]`
+    /// (a point adds up to about [`TERM_ONE`]): what [`response_8x8_prepared`] divides by
+    /// `TERM_ONE · len`, for callers that only rank shifts (no division per shift).
+    pub fn sums_8x8(
+        &self,
+        cns: &CnsImage<'_>,
+        origin: (i32, i32),
+    ) -> Result<[u32; 64], ResponseError> {
+        let mut sums = [0u32; 64];
+        self.add_sums::<8>(Kernel::best(), cns, origin, &mut sums)?;
+        Ok(sums)
     }
 }
 
@@ -618,6 +687,24 @@ mod tests {
             core::array::from_fn(|i| ContourPoint::new(5, 3 + i as i16, 0.5, 0.75f32.sqrt()));
         let r = response_8x8(&cns, &tilted, (0, 0)).unwrap();
         assert!((r[0][5] - c * c / 4.0).abs() < 3e-3, "{}", r[0][5]);
+    }
+
+    #[test]
+    fn raw_sums_are_the_responses_before_the_division() {
+        let buf: [u8; 2 * 40 * 30] = core::array::from_fn(|i| (i * 37 % 251) as u8);
+        let cns = cns_from(&buf[..]);
+        let c: [ContourPoint; 9] = core::array::from_fn(|i| {
+            ContourPoint::new(2 + 4 * i as i16, 1 + 3 * i as i16, 0.6, -0.8)
+        });
+        let p = PreparedContour::<16>::new(&c, 40).unwrap();
+        // Inside, across the border and wholly outside.
+        for origin in [(3, 2), (-5, -3), (30, 20), (-60, 0)] {
+            let sums = p.sums_8x8(&cns, origin).unwrap();
+            let r = response_8x8_prepared(&cns, &p, origin).unwrap();
+            for i in 0..64 {
+                assert_eq!(mean(sums[i], c.len()), r[i / 8][i % 8], "{origin:?} {i}");
+            }
+        }
     }
 
     #[test]
