@@ -316,6 +316,7 @@ pub fn run_trial(
     let mut frames_seen = 0u64;
     let mut acc_frame = [0.0f64; 4];
     let max_us = (opts.max_seconds * 1e6) as u64;
+    let mut holding_since: Option<grab_core::time::Instant> = None;
     loop {
         let before = timed.timer.acc;
         let report = lp.cycle(&mut timed);
@@ -400,8 +401,13 @@ pub fn run_trial(
             span_start = sim.time();
         }
         phase = now_phase;
-        let done = matches!(phase, Phase::Holding { .. });
-        if done || sim.time().as_micros() >= max_us {
+        // Hold the cup half a second after the lift, so the mock sees it stay in the hand.
+        if matches!(phase, Phase::Holding { .. }) && holding_since.is_none() {
+            holding_since = Some(sim.time());
+        }
+        let held_long =
+            holding_since.is_some_and(|t| sim.time().saturating_micros_since(t) >= 500_000);
+        if held_long || sim.time().as_micros() >= max_us {
             break;
         }
     }

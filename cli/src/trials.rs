@@ -59,7 +59,7 @@ impl Default for Workspace {
             gaze: [0.0, 0.5],
             margin_px: 4.0,
             support_depth: 0.3,
-            handle_side_deg: 40.0,
+            handle_side_deg: 50.0,
             tolerance_m: 0.003,
             tolerance_rad: 0.04,
         }
@@ -248,143 +248,36 @@ mod tests {
     use super::*;
 
     #[test]
-    fn explore_workspace() {
+    fn sampled_placements_pass_every_check_and_lie_in_the_overlap() {
         let s = WorkspaceSampler::new(Workspace::default()).unwrap();
-        let mut rng = Rng::new(1);
-        let (mut view, mut both) = (0, 0);
-        let (mut lo, mut hi) = (Vec3::MAX, Vec3::MIN);
-        let mut arms = [0; 2];
-        let n = 4000;
-        for _ in 0..n {
-            let c = s.draw(&mut rng);
-            if s.in_view(&c) {
-                view += 1;
-                if let Some((arm, _)) = s.grasp(&c) {
-                    both += 1;
-                    lo = lo.min(c.translation);
-                    hi = hi.max(c.translation);
-                    arms[(arm == Arm::Right) as usize] += 1;
-                    println!("both {}", c.translation);
-                }
-            }
-        }
-        println!("in view {view}/{n}, graspable too {both}; box {lo} .. {hi}; arms {arms:?}");
-        let (mut rlo, mut rhi, mut reach) = (Vec3::MAX, Vec3::MIN, 0);
-        let (mut vlo, mut vhi) = (Vec3::MAX, Vec3::MIN);
-        for _ in 0..n {
-            let c = s.draw(&mut rng);
-            if s.in_view(&c) {
-                vlo = vlo.min(c.translation);
-                vhi = vhi.max(c.translation);
-            }
-            if s.grasp(&c).is_some() {
-                reach += 1;
-                rlo = rlo.min(c.translation);
-                rhi = rhi.max(c.translation);
-            }
-        }
-        println!("reachable {reach}: {rlo} .. {rhi}; view box {vlo} .. {vhi}");
-        assert!(both > 0);
-    }
-}
-
-#[cfg(test)]
-mod trial_tests {
-    use super::*;
-    use crate::grasp_trial::{run_trial, Shared, TrialOptions};
-
-    #[test]
-    fn one_trial() {
-        let t0 = std::time::Instant::now();
-        let shared = Shared::new().unwrap();
-        println!("shared {:?}", t0.elapsed());
-        let mut rng = Rng::new(3);
-        let p = shared.sampler.sample(&mut rng, 100_000).unwrap();
-        println!(
-            "cup {:?} arm {:?} draws {}",
-            p.cup_in_torso.translation, p.grasp.0, p.draws
-        );
-        let r = run_trial(
-            &shared,
-            p.cup_in_torso,
-            &TrialOptions {
-                max_seconds: 20.0,
-                ..TrialOptions::new(3)
-            },
-        )
-        .unwrap();
-        for s in &r.phases {
-            println!(
-                "{:<12} {:>5} cycles {:>4} frames {:6.2} s {:8.1} ms",
-                s.name, s.cycles, s.frames, s.seconds, s.compute_ms
-            );
-        }
-        let mut f = r.compute_ms_per_frame.clone();
-        f.sort_by(f64::total_cmp);
-        println!(
-            "final {:?} stats {:?} total {:?}",
-            r.final_phase,
-            r.stats,
-            t0.elapsed()
-        );
-        if !f.is_empty() {
-            println!(
-                "per frame median {:.2} p99 {:.2} ms",
-                f[f.len() / 2],
-                f[f.len() * 99 / 100]
-            );
-        }
-        for (i, st) in r.stage_ms_per_frame.iter().enumerate() {
-            let mid: Vec<String> = st[55..75].iter().map(|v| format!("{v:.2}")).collect();
-            println!("stage {i} frames 55..75: {}", mid.join(" "));
-            let mut v = st.clone();
-            v.sort_by(f64::total_cmp);
-            let mean = v.iter().sum::<f64>() / v.len() as f64;
-            println!(
-                "stage {i}: median {:.3} p99 {:.3} mean {:.3} ms",
-                v[v.len() / 2],
-                v[v.len() * 99 / 100],
-                mean
-            );
-        }
-    }
-}
-
-#[cfg(test)]
-mod cns_timing {
-    #[test]
-    fn time_pyramid_parts() {
-        use grab_core::image::GrayImage;
-        use grab_core::vision::cns::{compute_cns, CnsConfig};
-        use grab_core::vision::pyramid::half_image;
-        let (w, h) = (640usize, 480usize);
-        let img: Vec<u8> = (0..w * h).map(|i| (i * 7 % 251) as u8).collect();
-        let g = GrayImage::new_checked(&img, w, h, w).unwrap();
-        let mut out = vec![0u8; 2 * w * h];
-        let mut half = vec![0u8; w * h / 4];
+        let mut rng = Rng::new(5);
         for _ in 0..3 {
-            let t = std::time::Instant::now();
-            for _ in 0..20 {
-                compute_cns(&g, &CnsConfig::default(), &mut out).unwrap();
-            }
-            let a = t.elapsed().as_secs_f64() / 20.0 * 1e3;
-            let t = std::time::Instant::now();
-            for _ in 0..200 {
-                half_image(&g, &mut half).unwrap();
-            }
-            let b = t.elapsed().as_secs_f64() / 200.0 * 1e3;
-            let t = std::time::Instant::now();
-            let rect = grab_core::vision::cns::Rect::new(170, 90, 300, 300);
-            for _ in 0..200 {
-                grab_core::vision::cns::compute_cns_rect(&g, &CnsConfig::default(), rect, &mut out)
-                    .unwrap();
-            }
-            let c = t.elapsed().as_secs_f64() / 200.0 * 1e3;
-            println!("rect 300x300 {c:.3} ms");
-            println!(
-                "cns vga {a:.3} ms, half vga {b:.3} ms, kernel {:?}",
-                grab_core::vision::kernels::Kernel::best()
-            );
+            let p = s
+                .sample(&mut rng, 1_000_000)
+                .expect("the overlap is not empty");
+            let c = &p.cup_in_torso;
+            assert!(s.in_view(c) && s.handle_in_silhouette(c) && s.robustly_graspable(c));
+            let t = c.translation;
+            assert!((0.19..0.28).contains(&t.x) && t.y.abs() < 0.08, "{t}");
         }
+    }
+
+    #[test]
+    fn poses_out_of_view_or_reach_are_rejected() {
+        let s = WorkspaceSampler::new(Workspace::default()).unwrap();
+        // Right in front of the chest: reachable, but under the cameras' view.
+        let near = Pose::from_translation(Vec3::new(0.12, 0.05, -0.05));
+        assert!(!s.in_view(&near));
+        // Far ahead: in view, out of reach.
+        let far = Pose::from_translation(Vec3::new(0.29, 0.0, -0.05));
+        assert!(s.grasp(&far).is_none());
+        // The handle pointing at the camera.
+        let at_camera = Pose::new(
+            Mat3::from_rotation_z(std::f32::consts::PI),
+            Vec3::new(0.23, 0.0, 0.0),
+        );
+        assert!(!s.handle_in_silhouette(&at_camera));
+        let sideways = Pose::new(Mat3::from_rotation_z(1.6), Vec3::new(0.23, 0.0, 0.0));
+        assert!(s.handle_in_silhouette(&sideways));
     }
 }

@@ -46,7 +46,7 @@ use crate::geometry::{Intrinsics, Pose, StereoRig};
 use crate::grasp::{leg_obstacles, object_obstacle, GraspRule, MUG_BODY};
 use crate::image::{ImageError, StereoPair};
 use crate::joints::{Arm, Joint, JOINT_COUNT, SPEED_LIMITS};
-use crate::kinematics::arm::{forward, inverse, IkRequest};
+use crate::kinematics::arm::{forward, forward_unchecked, inverse, IkRequest};
 use crate::kinematics::head::{head_cameras, EyeMount};
 use crate::model::blob::Model;
 use crate::motion::step_toward;
@@ -405,7 +405,8 @@ pub struct GraspController<'a> {
     no_path_frames: u32,
     last_plan: Option<PlanOutcome>,
     last_detection: Option<Detection>,
-    lift_from: Option<(Vec3, Vec3, f32)>,
+    /// The lift: start palm, lower-arm direction, height so far, and the line's direction.
+    lift_from: Option<(Vec3, Vec3, f32, Vec3)>,
     stats: GraspStats,
     /// The model's bounding box (model frame).
     bounds: (Vec3, Vec3),
@@ -477,6 +478,78 @@ fn model_bounds(model: &Model<'_>) -> (Vec3, Vec3) {
     } else {
         (Vec3::splat(-0.05), Vec3::splat(0.05))
     }
+}
+
+/// Inverse kinematics for a lift sample: the palm at `palm`, the lower arm within 0.3 rad of
+/// `dir`, the solution nearest to `q`.
+fn lift_ik(arm: Arm, palm: Vec3, dir: Vec3, q: &[f32; 5]) -> Option<[f32; 5]> {
+    let request = IkRequest {
+        max_dir_error: 0.3,
+        ..IkRequest::new(palm, dir)
+    };
+    let sols = inverse(arm, &request).ok()?;
+    let dist = |s: &[f32; 5]| (0..4).map(|k| (s[k] - q[k]).abs()).sum::<f32>();
+    sols.iter()
+        .map(|s| s.joints)
+        .min_by(|a, b| dist(a).total_cmp(&dist(b)))
+}
+
+/// The line the palm lifts along from the arm at `q`: of straight up, up and toward the
+/// shoulder, and up and back, the one the arm follows `lift` metres on one branch that raises
+/// the held object most (it was at `object` when the hand closed and moves with the hand;
+/// tilting it counts against the rise). Straight up if the arm follows none.
+fn lift_line(
+    arm: Arm,
+    q: &[f32; 5],
+    lift: f32,
+    object: Option<&Pose>,
+) -> Option<(Vec3, Vec3, f32, Vec3)> {
+    let p = forward(arm, q).ok()?;
+    let hand_from_object = object.map(|o| p.hand.inverse().compose(o));
+    let inward = (crate::kinematics::arm::shoulder_in_torso(arm) - p.palm)
+        .with_z(0.0)
+        .normalize_or_zero();
+    let candidates = [
+        Vec3::Z,
+        (Vec3::Z + inward * 0.7).normalize_or_zero(),
+        (Vec3::Z - Vec3::X * 0.7).normalize_or_zero(),
+        (Vec3::Z + inward * 1.5).normalize_or_zero(),
+        (Vec3::Z - inward * 0.7).normalize_or_zero(),
+        (Vec3::Z + Vec3::X * 0.7).normalize_or_zero(),
+    ];
+    // The rise of the object along a line (the palm's if no object is known), `None` if the
+    // arm cannot follow it on one branch (every 10 mm within 0.25 rad of the step before).
+    let rise = |u: Vec3| -> Option<f32> {
+        let mut prev = *q;
+        let steps = libm::ceilf(lift / 0.01).max(1.0) as u32;
+        for k in 1..=steps {
+            let h = lift * k as f32 / steps as f32;
+            let n = lift_ik(arm, p.palm + u * h, p.lower_arm_dir, &prev)?;
+            if (0..4).any(|j| (n[j] - prev[j]).abs() >= 0.25) {
+                return None;
+            }
+            prev = n;
+        }
+        Some(match (hand_from_object, object) {
+            (Some(hfo), Some(start)) => {
+                let end = forward_unchecked(arm, &prev).hand.compose(&hfo);
+                let tilt = rotation_angle_between(&end.rotation, &start.rotation);
+                // Tilting spills: each 0.1 rad counts as 5 mm less rise.
+                end.translation.z - start.translation.z - 0.05 * tilt
+            }
+            _ => u.z * lift,
+        })
+    };
+    let mut best: Option<(Vec3, f32)> = None;
+    for u in candidates {
+        if let Some(r) = rise(u) {
+            if best.is_none_or(|(_, b)| r > b) {
+                best = Some((u, r));
+            }
+        }
+    }
+    let up = best.map_or(Vec3::Z, |(u, _)| u);
+    Some((p.palm, p.lower_arm_dir, 0.0, up))
 }
 
 /// Arm → slot in the `[left, right]` arrays.
@@ -963,15 +1036,14 @@ impl<'a> GraspController<'a> {
                     for (k, j) in arm.joints().iter().enumerate() {
                         q[k] = cmd[j.index()];
                     }
-                    self.lift_from = forward(arm, &q)
-                        .ok()
-                        .map(|p| (p.palm, p.lower_arm_dir, 0.0));
+                    let object = self.object.map(|o| o.in_torso);
+                    self.lift_from = lift_line(arm, &q, self.config.lift, object.as_ref());
                     self.phase = Phase::Lift { arm };
                 }
             }
             Phase::Lift { arm } => {
                 cmd[arm.hand().index()] = 0.0;
-                let Some((palm, dir, done)) = self.lift_from else {
+                let Some((palm, dir, done, up)) = self.lift_from else {
                     self.phase = Phase::Holding { arm };
                     return;
                 };
@@ -980,16 +1052,7 @@ impl<'a> GraspController<'a> {
                 for (k, j) in arm.joints().iter().enumerate() {
                     q[k] = cmd[j.index()];
                 }
-                let request = IkRequest {
-                    max_dir_error: 0.35,
-                    ..IkRequest::new(palm + Vec3::Z * h, dir)
-                };
-                let next = inverse(arm, &request).ok().and_then(|sols| {
-                    let dist = |s: &[f32; 5]| (0..4).map(|k| (s[k] - q[k]).abs()).sum::<f32>();
-                    sols.iter()
-                        .map(|s| s.joints)
-                        .min_by(|a, b| dist(a).total_cmp(&dist(b)))
-                });
+                let next = lift_ik(arm, palm + up * h, dir, &q);
                 let limits = &self.config.session.limits;
                 match next {
                     Some(mut target) if (0..4).all(|k| (target[k] - q[k]).abs() < 0.2) => {
@@ -998,7 +1061,7 @@ impl<'a> GraspController<'a> {
                             let max = j.max_speed() * limits.speed_fraction * dt;
                             cmd[j.index()] = step_toward(q[k], target[k], max);
                         }
-                        self.lift_from = Some((palm, dir, h));
+                        self.lift_from = Some((palm, dir, h, up));
                         if h >= self.config.lift {
                             self.stats.lifted = Some(now);
                             self.phase = Phase::Holding { arm };
