@@ -265,8 +265,8 @@ pub fn run_trial(
     });
     let world = crate::cup_world::install(&sim, cup_in_torso, opts.seed)?;
     let maps: [ReachMap<'static, 13824>; 2] = [
-        shared.sampler.map(Arm::Left).clone(),
-        shared.sampler.map(Arm::Right).clone(),
+        *shared.sampler.map(Arm::Left),
+        *shared.sampler.map(Arm::Right),
     ];
     let mut left = Box::new(MapPlanSession::new(Arm::Left, SessionConfig::default()));
     let mut right = Box::new(MapPlanSession::new(Arm::Right, SessionConfig::default()));

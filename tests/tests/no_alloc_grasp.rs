@@ -29,8 +29,8 @@ fn the_grasp_loop_does_not_allocate() {
     let pairs = render_pairs(placement.cup_in_torso, 11, size, config.gaze, 8).unwrap();
     let model = Model::from_bytes(&shared.model_blob).unwrap();
     let maps = [
-        shared.sampler.map(Arm::Left).clone(),
-        shared.sampler.map(Arm::Right).clone(),
+        *shared.sampler.map(Arm::Left),
+        *shared.sampler.map(Arm::Right),
     ];
     let mut left = Box::new(MapPlanSession::new(Arm::Left, SessionConfig::default()));
     let mut right = Box::new(MapPlanSession::new(Arm::Right, SessionConfig::default()));

@@ -862,7 +862,8 @@ impl<'a> GraspController<'a> {
                     if corner & 4 == 0 { lo.z } else { hi.z },
                 );
                 let c = cam_from_model.transform_point(v);
-                if !(c.z > 0.02) {
+                // (NaN fails this too.)
+                if c.z.partial_cmp(&0.02) != Some(core::cmp::Ordering::Greater) {
                     return None;
                 }
                 let p = k.project(c)?;
@@ -871,7 +872,7 @@ impl<'a> GraspController<'a> {
             let m = TRACKING_MARGIN_PX;
             let (x0, y0) = ((x0 - m).max(0.0), (y0 - m).max(0.0));
             let (x1, y1) = ((x1 + m).min(k.width as f32), (y1 + m).min(k.height as f32));
-            if !(x1 > x0 && y1 > y0) {
+            if x1 <= x0 || y1 <= y0 {
                 return None;
             }
             out[cam] = Rect::new(
