@@ -478,6 +478,11 @@ pub fn accumulate_8x8_checked(
         blocks_in_bounds(data, stride, pts, base, 8),
         "accumulate_8x8 bounds"
     );
+    // (The group size only steers the SIMD kernels.)
+    #[cfg_attr(
+        not(any(target_arch = "x86", target_arch = "x86_64")),
+        allow(unused_variables)
+    )]
     let (g, p) = (pts.group, pts.pts);
     match kernel.or_scalar() {
         Kernel::Scalar => scalar::accumulate::<8>(data, stride, p, base, sums),
@@ -520,6 +525,11 @@ pub fn accumulate_16x16_checked(
         blocks_in_bounds(data, stride, pts, base, 16),
         "accumulate_16x16 bounds"
     );
+    // (The group size only steers the SIMD kernels.)
+    #[cfg_attr(
+        not(any(target_arch = "x86", target_arch = "x86_64")),
+        allow(unused_variables)
+    )]
     let (g, p) = (pts.group, pts.pts);
     match kernel.or_scalar() {
         Kernel::Scalar => scalar::accumulate::<16>(data, stride, p, base, sums),
