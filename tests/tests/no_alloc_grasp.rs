@@ -22,7 +22,7 @@ static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 #[test]
 fn the_grasp_loop_does_not_allocate() {
-    let size = (320, 240);
+    let size = (640, 480);
     let shared = Shared::new().unwrap();
     let placement = shared.sampler.sample(&mut Rng::new(11), 1_000_000).unwrap();
     let config = sim_config(size);
