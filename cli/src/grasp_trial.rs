@@ -130,6 +130,8 @@ pub struct TrialResult {
     pub arm: Option<Arm>,
     /// The mock's account of the cup.
     pub account: String,
+    /// The controller's last estimate of the cup (torso frame).
+    pub estimate: Option<Pose>,
     /// The first detection's pair (recorded trials only).
     pub detection: Option<DetectionSnapshot>,
     /// The top view of the first plan (recorded trials only).
@@ -434,6 +436,7 @@ pub fn run_trial(
         samples,
         arm: timed.controller.arm(),
         account: verdict.account.clone(),
+        estimate: timed.controller.object().map(|o| o.in_torso),
         detection,
         plan_figure,
     })

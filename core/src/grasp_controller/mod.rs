@@ -407,6 +407,8 @@ pub struct GraspController<'a> {
     last_detection: Option<Detection>,
     /// The lift: start palm, lower-arm direction, height so far, and the line's direction.
     lift_from: Option<(Vec3, Vec3, f32, Vec3)>,
+    /// The held object in the hand frame, and its height when the hand closed.
+    lift_carry: Option<(Pose, f32)>,
     stats: GraspStats,
     /// The model's bounding box (model frame).
     bounds: (Vec3, Vec3),
@@ -616,6 +618,7 @@ impl<'a> GraspController<'a> {
             last_plan: None,
             last_detection: None,
             lift_from: None,
+            lift_carry: None,
             stats: GraspStats::default(),
             bounds: model_bounds(resources.model),
         })
@@ -1039,6 +1042,12 @@ impl<'a> GraspController<'a> {
                     }
                     let object = self.object.map(|o| o.in_torso);
                     self.lift_from = lift_line(arm, &q, self.config.lift, object.as_ref());
+                    self.lift_carry = object.map(|o| {
+                        (
+                            forward_unchecked(arm, &q).hand.inverse().compose(&o),
+                            o.translation.z,
+                        )
+                    });
                     self.phase = Phase::Lift { arm };
                 }
             }
@@ -1048,7 +1057,9 @@ impl<'a> GraspController<'a> {
                     self.phase = Phase::Holding { arm };
                     return;
                 };
-                let h = (done + self.config.lift_speed * dt).min(self.config.lift);
+                // The palm goes on until the held object (as the hand carries it) has risen
+                // `lift`, at most three times that far.
+                let h = (done + self.config.lift_speed * dt).min(3.0 * self.config.lift);
                 let mut q = [0.0f32; 5];
                 for (k, j) in arm.joints().iter().enumerate() {
                     q[k] = cmd[j.index()];
@@ -1063,7 +1074,18 @@ impl<'a> GraspController<'a> {
                             cmd[j.index()] = step_toward(q[k], target[k], max);
                         }
                         self.lift_from = Some((palm, dir, h, up));
-                        if h >= self.config.lift {
+                        let risen = match self.lift_carry {
+                            Some((hand_from_object, z0)) => {
+                                forward_unchecked(arm, &target)
+                                    .hand
+                                    .compose(&hand_from_object)
+                                    .translation
+                                    .z
+                                    - z0
+                            }
+                            None => h,
+                        };
+                        if risen >= self.config.lift || h >= 3.0 * self.config.lift {
                             self.stats.lifted = Some(now);
                             self.phase = Phase::Holding { arm };
                         }
