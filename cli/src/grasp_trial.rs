@@ -39,6 +39,9 @@ pub struct TrialOptions {
     pub record: bool,
     /// Camera image size (VGA on the robot; smaller for quick tests).
     pub size: (usize, usize),
+    /// Move the resting cup by this much (torso frame, m) once the arm has approached for this
+    /// many seconds: the controller must re-plan.
+    pub nudge: Option<(f64, glam::Vec3)>,
 }
 
 impl TrialOptions {
@@ -50,6 +53,7 @@ impl TrialOptions {
             max_seconds: 30.0,
             record: false,
             size: (640, 480),
+            nudge: None,
         }
     }
 }
@@ -319,6 +323,8 @@ pub fn run_trial(
     let mut acc_frame = [0.0f64; 4];
     let max_us = (opts.max_seconds * 1e6) as u64;
     let mut holding_since: Option<grab_core::time::Instant> = None;
+    let mut nudge = opts.nudge;
+    let mut approach_since: Option<grab_core::time::Instant> = None;
     loop {
         let before = timed.timer.acc;
         let report = lp.cycle(&mut timed);
@@ -403,6 +409,19 @@ pub fn run_trial(
             span_start = sim.time();
         }
         phase = now_phase;
+        if let Some((after, offset)) = nudge {
+            if matches!(phase, Phase::Approach { .. }) {
+                let since = *approach_since.get_or_insert(sim.time());
+                if sim.time().seconds_since(since) >= after
+                    && world.cup.state() == grab_hal_mock::grasp_world::CupState::Resting
+                {
+                    let mut p = world.cup.cup_in_torso();
+                    p.translation += offset;
+                    world.cup.set_cup_in_torso(p);
+                    nudge = None;
+                }
+            }
+        }
         // Hold the cup half a second after the lift, so the mock sees it stay in the hand.
         if matches!(phase, Phase::Holding { .. }) && holding_since.is_none() {
             holding_since = Some(sim.time());

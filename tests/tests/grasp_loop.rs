@@ -12,6 +12,13 @@ use grab_core::joints::{Arm, POSITION_LIMITS};
 use grab_hal_mock::faults::Faults;
 use grab_hal_mock::rng::Rng;
 use grab_hal_mock::world::initial_posture;
+use proptest::prelude::*;
+
+/// The model and maps, built once for all tests of this file.
+fn shared() -> &'static Shared {
+    static SHARED: std::sync::OnceLock<Shared> = std::sync::OnceLock::new();
+    SHARED.get_or_init(|| Shared::new().unwrap())
+}
 
 fn placement(shared: &Shared, seed: u64) -> Pose {
     shared
@@ -21,12 +28,21 @@ fn placement(shared: &Shared, seed: u64) -> Pose {
         .cup_in_torso
 }
 
-#[test]
-fn cups_in_the_graspable_workspace_are_grasped_and_lifted() {
-    let shared = Shared::new().unwrap();
-    for seed in [1u64, 2, 3] {
-        let cup = placement(&shared, seed);
-        let r = run_trial(&shared, cup, &TrialOptions::new(seed)).unwrap();
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(3))]
+    /// Cups drawn at random from the graspable workspace are grasped and lifted, with no finger
+    /// contact and no command beyond the joint or speed limits.
+    #[test]
+    fn cups_in_the_graspable_workspace_are_grasped_and_lifted(seed in 0u64..1_000_000) {
+        grasped(seed);
+    }
+}
+
+fn grasped(seed: u64) {
+    let shared = shared();
+    {
+        let cup = placement(shared, seed);
+        let r = run_trial(shared, cup, &TrialOptions::new(seed)).unwrap();
         assert!(
             r.success,
             "seed {seed}: cup at {:?} not grasped: phase {}, {}",
@@ -42,18 +58,54 @@ fn cups_in_the_graspable_workspace_are_grasped_and_lifted() {
 }
 
 #[test]
-fn a_cup_out_of_reach_is_reported_and_the_arms_stay_put() {
-    let shared = Shared::new().unwrap();
-    // In full view of both cameras, handle sideways, but beyond either arm's reach.
-    let cup = Pose::new(Mat3::from_rotation_z(1.6), Vec3::new(0.29, 0.0, -0.04));
-    assert!(shared.sampler.in_view(&cup) && shared.sampler.grasp(&cup).is_none());
+fn a_cup_pushed_during_the_approach_is_replanned_and_grasped() {
+    let shared = shared();
+    let cup = placement(shared, 8);
+    // The hand opens for 0.7 s before the arm moves; push the cup 6 mm once the arm is on its way.
+    for offset in [Vec3::new(0.0, 0.006, 0.0), Vec3::new(0.006, 0.0, 0.0)] {
+        let r = run_trial(
+            shared,
+            cup,
+            &TrialOptions {
+                nudge: Some((1.2, offset)),
+                ..TrialOptions::new(8)
+            },
+        )
+        .unwrap();
+        assert!(r.stats.replans >= 3, "{:?}", r.stats);
+        assert!(
+            r.success,
+            "pushed by {offset}: phase {}, {}",
+            r.final_phase.name(),
+            r.account
+        );
+        assert_eq!((r.collisions, r.limit_violations), (0, 0));
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(3))]
+    /// Cups in full view but beyond either arm's reach: the controller says so and no arm joint
+    /// moves (so none can reach a limit).
+    #[test]
+    fn cups_out_of_reach_are_reported_and_the_arms_stay_put(
+        x in 0.275f32..0.30, y in -0.03f32..0.03, yaw in 0.0f32..std::f32::consts::TAU, seed in 0u64..1000,
+    ) {
+        let shared = shared();
+        let cup = Pose::new(Mat3::from_rotation_z(yaw), Vec3::new(x, y, -0.04));
+        prop_assume!(shared.sampler.in_view(&cup) && shared.sampler.grasp(&cup).is_none());
+        out_of_reach(shared, cup, seed);
+    }
+}
+
+fn out_of_reach(shared: &Shared, cup: Pose, seed: u64) {
     let r = run_trial(
-        &shared,
+        shared,
         cup,
         &TrialOptions {
             max_seconds: 4.0,
             record: true,
-            ..TrialOptions::new(9)
+            ..TrialOptions::new(seed)
         },
     )
     .unwrap();
@@ -82,11 +134,11 @@ fn a_cup_out_of_reach_is_reported_and_the_arms_stay_put() {
 
 #[test]
 fn under_faults_the_grasp_recovers_or_stops_safely() {
-    let shared = Shared::new().unwrap();
+    let shared = shared();
     for seed in [4u64, 5] {
-        let cup = placement(&shared, seed);
+        let cup = placement(shared, seed);
         let r = run_trial(
-            &shared,
+            shared,
             cup,
             &TrialOptions {
                 faults: Faults::rough(),
@@ -108,11 +160,11 @@ fn under_faults_the_grasp_recovers_or_stops_safely() {
 
 #[test]
 fn the_same_seed_gives_the_same_grasp() {
-    let shared = Shared::new().unwrap();
-    let cup = placement(&shared, 6);
+    let shared = shared();
+    let cup = placement(shared, 6);
     let run = || {
         let r = run_trial(
-            &shared,
+            shared,
             cup,
             &TrialOptions {
                 record: true,
