@@ -14,8 +14,10 @@
 //!    [`GraspConfig::replan_distance`] or [`GraspConfig::replan_angle`]) the plan is made anew
 //!    from where the arm is.
 //! 4. **Close** — at the grasp the hand closes (0 = closed) and the arm holds.
-//! 5. **Lift** — the palm rises [`GraspConfig::lift`] metres straight up (inverse kinematics per
-//!    period, lower arm kept), then **Holding**.
+//! 5. **Lift** — the held object (its pose when the hand closed, carried by the hand) rises
+//!    [`GraspConfig::lift`] metres: the palm moves along the line (straight up, or up and toward
+//!    the shoulder, or up and back) that the 5-DOF arm follows on one branch and that raises the
+//!    object most with the least tilt, inverse kinematics per period; then **Holding**.
 //!
 //! What goes wrong is a phase, not a panic: a lost object sends the controller back to
 //! **Search** with the arm holding where it is; no reachable grasp for any arm is
@@ -120,7 +122,7 @@ pub struct GraspConfig {
     pub hand_closed_below: f32,
     /// Give up waiting for the hand to close after this long, µs (then lift anyway).
     pub close_timeout_us: u64,
-    /// Lift height after closing, m.
+    /// How far the held object is lifted after closing, m.
     pub lift: f32,
     /// Lift speed, m/s.
     pub lift_speed: f32,
