@@ -110,7 +110,14 @@ fn out_of_reach(shared: &Shared, cup: Pose, seed: u64) {
     )
     .unwrap();
     assert!(!r.success);
-    assert_eq!(r.final_phase, Phase::Unreachable, "{:?}", r.stats);
+    // Unreachable, then (after 1.5 s of it) a fresh search in case the turn was misread, and so on.
+    assert!(
+        matches!(r.final_phase, Phase::Unreachable | Phase::Search),
+        "{:?} {:?}",
+        r.final_phase,
+        r.stats
+    );
+    assert!(r.samples.iter().any(|s| s.phase == Phase::Unreachable));
     assert_eq!((r.collisions, r.limit_violations), (0, 0));
     let rest = initial_posture();
     for s in &r.samples {

@@ -22,7 +22,8 @@
 //! What goes wrong is a phase, not a panic: a lost object sends the controller back to
 //! **Search** with the arm holding where it is; no reachable grasp for any arm is
 //! **Unreachable** (the arm holds, the detector keeps watching and the grasp is tried again when
-//! the object moves); a grasp without a path is **Blocked** (tried again every frame); frames
+//! the object moves; after [`GraspConfig::search_again_after`] frames the detector searches
+//! again, in case it took the object turned wrongly about up); a grasp without a path is **Blocked** (tried again every frame); frames
 //! that do not come (dropped, skewed, a bus timeout) only mean fewer detector updates — the arm
 //! goes on along its last checked trajectory. The arm only ever moves along trajectories whose
 //! samples were checked against the obstacles and joint limits, at most at the follower's speeds;
@@ -128,6 +129,9 @@ pub struct GraspConfig {
     pub lift_speed: f32,
     /// Frames without a path before the phase says [`Phase::Blocked`].
     pub blocked_frames: u32,
+    /// Frames an object stays [`Phase::Unreachable`] before the detector searches again (its
+    /// turn about up may be wrong).
+    pub search_again_after: u32,
 }
 
 impl GraspConfig {
@@ -154,6 +158,7 @@ impl GraspConfig {
             lift: 0.05,
             lift_speed: 0.05,
             blocked_frames: 30,
+            search_again_after: 45,
         }
     }
 }
@@ -319,6 +324,8 @@ pub struct GraspStats {
     pub detections: u32,
     /// Times tracking lost the object.
     pub losses: u32,
+    /// Times the object stayed unreachable and the detector searched again.
+    pub searches_again: u32,
     /// Plans made (per arm tried).
     pub replans: u32,
     /// Plans that failed.
@@ -405,6 +412,7 @@ pub struct GraspController<'a> {
     /// Where the last failed plan was tried (not tried again until the object moves).
     failed_for: Option<Pose>,
     no_path_frames: u32,
+    unreachable_frames: u32,
     last_plan: Option<PlanOutcome>,
     last_detection: Option<Detection>,
     /// The lift: start palm, lower-arm direction, height so far, and the line's direction.
@@ -617,6 +625,7 @@ impl<'a> GraspController<'a> {
             planned_for: None,
             failed_for: None,
             no_path_frames: 0,
+            unreachable_frames: 0,
             last_plan: None,
             last_detection: None,
             lift_from: None,
@@ -842,6 +851,21 @@ impl<'a> GraspController<'a> {
             }
         }
         self.plan(cmd);
+        // An object that stays unreachable may be seen turned wrongly about its up axis (a
+        // handle is easy to mistake): look again from scratch now and then.
+        if self.phase == Phase::Unreachable {
+            self.unreachable_frames += 1;
+            if self.unreachable_frames >= self.config.search_again_after {
+                self.unreachable_frames = 0;
+                self.stats.searches_again += 1;
+                self.detector.reset();
+                self.object = None;
+                self.failed_for = None;
+                self.phase = Phase::Search;
+            }
+        } else {
+            self.unreachable_frames = 0;
+        }
         timer.end(Stage::Plan);
     }
 
