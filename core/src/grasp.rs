@@ -425,6 +425,25 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
     }
 
     fn nearest_direction(&self, cell: [u32; 3], wanted: Vec3, max_angle: f32) -> Option<Vec3> {
+        self.nearest_direction_hinted(cell, wanted, max_angle, u32::MAX)
+            .map(|(d, _)| d)
+    }
+
+    fn grid(&self) -> Option<(Vec3, [Vec3; 3])> {
+        let r = self.standing_from_map.rotation;
+        let s = self.map.geometry().cell_size;
+        Some((self.center([0, 0, 0]), [r.x_axis * s, r.y_axis * s, r.z_axis * s]))
+    }
+
+    /// The index is the spiral's ([`DIRECTIONS`]); a hint in the set and within `max_angle`
+    /// starts the walk with its chord as the bound, so a good hint leaves few directions to try.
+    fn nearest_direction_hinted(
+        &self,
+        cell: [u32; 3],
+        wanted: Vec3,
+        max_angle: f32,
+        hint: u32,
+    ) -> Option<(Vec3, u32)> {
         let set = self.map.cell(CellIndex {
             i: cell[0],
             j: cell[1],
@@ -434,61 +453,59 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
         if w == Vec3::ZERO || set.is_empty() || max_angle.is_nan() {
             return None;
         }
-        // The spiral's heights grow with the index: walk out from the wanted height in both
-        // directions; a direction whose height differs by more than the chord to the best so far
-        // (at first, the chord of `max_angle`) cannot be nearer, so the walk stops there.
+        // The spiral's heights grow with the index: walk out from the wanted height over the
+        // set's members only (word-wise bit scans skip the absent directions), always taking the
+        // side whose next member is nearer in height; a direction whose height differs by more
+        // than the chord to the best so far (at first, the chord of `max_angle`) cannot be
+        // nearer, so the walk stops there.
         const N: usize = crate::reach::spiral::DIRECTION_COUNT;
         let cos_max = libm::cosf(max_angle.clamp(0.0, core::f32::consts::PI));
         let start = (((w.z + 1.0) * 0.5 * (N - 1) as f32 + 0.5) as usize).min(N - 1);
         let mut best: Option<usize> = None;
         let mut best_dot = cos_max;
-        let mut bound = 2.0 - 2.0 * best_dot + 1e-6;
-        let (mut up, mut down) = (start, start as isize - 1);
-        let (mut up_open, mut down_open) = (true, true);
-        while up_open || down_open {
-            if up_open {
-                let dz = if up < N {
-                    DIRECTIONS[up].z - w.z
-                } else {
-                    f32::MAX
-                };
-                if dz * dz > bound {
-                    up_open = false;
-                } else {
-                    if set.contains(up) {
-                        let d = DIRECTIONS[up].dot(w);
-                        if d > best_dot || (best.is_none() && d >= best_dot) {
-                            best_dot = d;
-                            best = Some(up);
-                            bound = 2.0 - 2.0 * best_dot + 1e-6;
-                        }
-                    }
-                    up += 1;
-                }
-            }
-            if down_open {
-                let dz = if down >= 0 {
-                    DIRECTIONS[down as usize].z - w.z
-                } else {
-                    f32::MAX
-                };
-                if dz * dz > bound {
-                    down_open = false;
-                } else {
-                    let i = down as usize;
-                    if set.contains(i) {
-                        let d = DIRECTIONS[i].dot(w);
-                        if d > best_dot || (best.is_none() && d >= best_dot) {
-                            best_dot = d;
-                            best = Some(i);
-                            bound = 2.0 - 2.0 * best_dot + 1e-6;
-                        }
-                    }
-                    down -= 1;
-                }
+        let h = hint as usize;
+        if set.contains(h) {
+            let d = DIRECTIONS[h].dot(w);
+            if d >= best_dot {
+                best_dot = d;
+                best = Some(h);
             }
         }
-        best.map(|i| self.standing_from_map.rotation * DIRECTIONS[i])
+        let mut bound = 2.0 - 2.0 * best_dot + 1e-6;
+        let mut up = set.next_at_or_above(start);
+        let mut down = start.checked_sub(1).and_then(|i| set.prev_at_or_below(i));
+        let gap = |i: Option<usize>| {
+            i.map_or(f32::INFINITY, |i| {
+                let dz = DIRECTIONS[i].z - w.z;
+                dz * dz
+            })
+        };
+        let (mut gap_up, mut gap_down) = (gap(up), gap(down));
+        loop {
+            let take_up = gap_up <= gap_down;
+            let (i, g) = match (take_up, up, down) {
+                (true, Some(i), _) => (i, gap_up),
+                (false, _, Some(i)) => (i, gap_down),
+                _ => break,
+            };
+            if g > bound {
+                break;
+            }
+            let d = DIRECTIONS[i].dot(w);
+            if d > best_dot || (best.is_none() && d >= best_dot) {
+                best_dot = d;
+                best = Some(i);
+                bound = 2.0 - 2.0 * best_dot + 1e-6;
+            }
+            if take_up {
+                up = set.next_at_or_above(i + 1);
+                gap_up = gap(up);
+            } else {
+                down = i.checked_sub(1).and_then(|j| set.prev_at_or_below(j));
+                gap_down = gap(down);
+            }
+        }
+        best.map(|i| (self.standing_from_map.rotation * DIRECTIONS[i], i as u32))
     }
 }
 

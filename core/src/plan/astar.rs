@@ -49,6 +49,30 @@ pub trait CellSpace {
     /// The reachable lower-arm direction of `cell` nearest to `wanted` (unit), if any lies within
     /// `max_angle` radians of it.
     fn nearest_direction(&self, cell: [u32; 3], wanted: Vec3, max_angle: f32) -> Option<Vec3>;
+
+    /// [`Self::nearest_direction`] with its answer's index (the space's own numbering of its
+    /// directions, `u32::MAX` if it has none) and a `hint`: the index of an earlier answer that is
+    /// probably near (the planner passes the direction of the cell it expands). The answer is that
+    /// of [`Self::nearest_direction`]; a good hint only finds it faster. The default ignores the
+    /// hint.
+    fn nearest_direction_hinted(
+        &self,
+        cell: [u32; 3],
+        wanted: Vec3,
+        max_angle: f32,
+        hint: u32,
+    ) -> Option<(Vec3, u32)> {
+        let _ = hint;
+        self.nearest_direction(cell, wanted, max_angle)
+            .map(|d| (d, u32::MAX))
+    }
+
+    /// `Some((origin, axes))` if the space is a regular grid: the centre of cell `(i, j, k)` is
+    /// `origin + i·axes[0] + j·axes[1] + k·axes[2]` (up to rounding), which the planner then
+    /// computes itself instead of asking [`Self::center`]. The default, `None`, makes it ask.
+    fn grid(&self) -> Option<(Vec3, [Vec3; 3])> {
+        None
+    }
 }
 
 /// The open hand's finger segments in the wrist frame (after WristYaw), from `shared/NAO.md`:
@@ -122,7 +146,16 @@ impl HandModel {
     /// touch an obstacle: a bounding-sphere test per obstacle first, the finger segments only for
     /// obstacles near the hand.
     fn fingers_hit(&self, to_torso: impl Fn(Vec3) -> Vec3, obstacles: &[Cylinder]) -> bool {
-        let (c, r) = self.bounds();
+        self.fingers_hit_within(self.bounds(), to_torso, obstacles)
+    }
+
+    /// [`Self::fingers_hit`] with the bounding sphere ([`Self::bounds`]) given.
+    fn fingers_hit_within(
+        &self,
+        (c, r): (Vec3, f32),
+        to_torso: impl Fn(Vec3) -> Vec3,
+        obstacles: &[Cylinder],
+    ) -> bool {
         let centre = to_torso(c);
         let mut segs: Option<[Segment; 3]> = None;
         for o in obstacles {
@@ -158,10 +191,22 @@ impl HandModel {
     /// Whether the hand with its palm at `palm` and lower-arm direction `dir` touches an obstacle
     /// (the wrist turned so that its z axis is as close to `up` as the forearm allows).
     pub fn collides(&self, palm: Vec3, dir: Vec3, up: Vec3, obstacles: &[Cylinder]) -> bool {
+        self.collides_within(self.bounds(), palm, dir, up, obstacles)
+    }
+
+    /// [`Self::collides`] with the bounding sphere ([`Self::bounds`]) computed once by the caller.
+    fn collides_within(
+        &self,
+        bounds: (Vec3, f32),
+        palm: Vec3,
+        dir: Vec3,
+        up: Vec3,
+        obstacles: &[Cylinder],
+    ) -> bool {
         let (x, y, z) = Self::wrist_axes(dir, up);
         let to_torso = |p: Vec3| x * p.x + y * p.y + z * p.z;
         let origin = palm - to_torso(self.palm_in_wrist);
-        self.fingers_hit(|p| origin + to_torso(p), obstacles)
+        self.fingers_hit_within(bounds, |p| origin + to_torso(p), obstacles)
     }
 }
 
@@ -364,12 +409,16 @@ impl Ends {
         request: &PlanRequest<'_>,
         cell: [u32; 3],
     ) -> Option<Vec3> {
-        let x = space.center(cell);
+        let reference = self.reference(space.center(cell));
+        space.nearest_direction(cell, reference, request.params.max_deviation)
+    }
+
+    /// The reference direction of a cell centred at `x`: the grasp direction blended into the
+    /// hand's by progress.
+    fn reference(&self, x: Vec3) -> Vec3 {
         let (a, b) = ((x - self.x_start).length(), (x - self.x_goal).length());
         let lambda = if a + b > 0.0 { a / (a + b) } else { 0.0 };
-        let reference =
-            (self.d_start * (1.0 - lambda) + self.d_goal * lambda).normalize_or(self.d_start);
-        space.nearest_direction(cell, reference, request.params.max_deviation)
+        (self.d_start * (1.0 - lambda) + self.d_goal * lambda).normalize_or(self.d_start)
     }
 
     /// Whether the open hand at the cell's centre with direction `d` touches an obstacle.
@@ -398,28 +447,74 @@ impl Ends {
     }
 }
 
-/// An open-list entry: a cell reached from `parent` with cost `g`; `exact` when the cell had
-/// been evaluated and `g` is its true cost, otherwise `g` and the key are lower bounds (the
-/// direction terms left out) and the cell is evaluated when the entry comes up.
+/// An open-list entry, 8 bytes: a cell (the top bit says whether the entry is exact) and, for an
+/// exact entry, the cell's cost `g` when pushed (an entry whose `g` is above the cell's current
+/// one is a stale duplicate). A lazy entry's key is a lower bound for a cell not evaluated yet;
+/// the cell is evaluated when the entry comes up.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Entry {
-    cell: u32,
-    parent: u32,
+    cell_and_flag: u32,
     g: f32,
-    exact: bool,
 }
 
+impl Entry {
+    const EXACT: u32 = 1 << 31;
+    /// Cell ids must stay below this.
+    const CELL_MASK: u32 = Self::EXACT - 1;
+
+    fn exact(cell: u32, g: f32) -> Self {
+        Entry {
+            cell_and_flag: cell | Self::EXACT,
+            g,
+        }
+    }
+
+    fn lazy(cell: u32) -> Self {
+        Entry {
+            cell_and_flag: cell,
+            g: 0.0,
+        }
+    }
+
+    fn cell(self) -> u32 {
+        self.cell_and_flag & Self::CELL_MASK
+    }
+
+    fn is_exact(self) -> bool {
+        self.cell_and_flag & Self::EXACT != 0
+    }
+}
+
+/// The 26 neighbour offsets of a cell.
+const NEIGHBOURS: [[i32; 3]; 26] = {
+    let mut out = [[0; 3]; 26];
+    let mut k = 0;
+    let mut i = 0;
+    while i < 27 {
+        let o = [i % 3 - 1, (i / 3) % 3 - 1, i / 9 - 1];
+        if o[0] != 0 || o[1] != 0 || o[2] != 0 {
+            out[k] = o;
+            k += 1;
+        }
+        i += 1;
+    }
+    out
+};
+
 /// The planner with its caller-provided fixed storage: up to `C` cells (`W = ⌈C/64⌉` words of
-/// bitset) and an open list of `OPEN` entries. It is large (about 30 bytes per cell): keep it in a
+/// bitset) and an open list of `OPEN` entries. It is large (about 35 bytes per cell): keep it in a
 /// `static` or a long-lived struct, not on a small stack.
 pub struct Planner<const C: usize, const W: usize, const OPEN: usize> {
     closed: BitSet<W>,
+    touched: BitSet<W>,
     evaluated: BitSet<W>,
     checked: BitSet<W>,
     usable: BitSet<W>,
     g: [f32; C],
     parent: [u32; C],
     dir: [Vec3; C],
+    /// The space's index of `dir` (a hint for the neighbours' lookups), `u32::MAX` if unknown.
+    dir_index: [u32; C],
     open: OpenList<Entry, OPEN>,
 }
 
@@ -449,12 +544,14 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
     pub fn new() -> Self {
         Planner {
             closed: BitSet::new(),
+            touched: BitSet::new(),
             evaluated: BitSet::new(),
             checked: BitSet::new(),
             usable: BitSet::new(),
             g: [f32::INFINITY; C],
             parent: [NO_PARENT; C],
             dir: [Vec3::ZERO; C],
+            dir_index: [u32::MAX; C],
             open: OpenList::new(),
         }
     }
@@ -553,7 +650,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         path.clear();
         let [nx, ny, nz] = space.dims();
         let cells = nx.saturating_mul(ny).saturating_mul(nz);
-        let capacity = (C as u32).min(BitSet::<W>::capacity());
+        let capacity = (C as u32).min(BitSet::<W>::capacity()).min(Entry::CELL_MASK);
         if cells > capacity || nx == 0 || ny == 0 || nz == 0 {
             return Err(PlanError::StorageTooSmall { cells, capacity });
         }
@@ -576,11 +673,12 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         let (d_start, d_goal) = (request.grasp.dir.normalize(), request.hand.dir.normalize());
 
         self.closed.clear();
+        self.touched.clear();
         self.evaluated.clear();
         self.checked.clear();
         self.usable.clear();
         self.open.clear();
-        // `g` and `parent` of a cell are (re)set when it is first evaluated in this search: no
+        // `g` and `parent` of a cell are (re)set when it is first touched in this search: no
         // clearing of the whole arrays per plan.
         let mut report = PlanReport {
             status: PlanStatus::NoPath { proven: false },
@@ -591,6 +689,8 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         };
         // The two ends are where the hand is and where the grasp is: usable by definition.
         for (c, d) in [(start, d_start), (goal, d_goal)] {
+            self.dir_index[c as usize] = u32::MAX;
+            self.touched.set(c);
             self.evaluated.set(c);
             self.checked.set(c);
             self.usable.set(c);
@@ -598,13 +698,43 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             self.g[c as usize] = f32::INFINITY;
             self.parent[c as usize] = NO_PARENT;
         }
-        // With direction terms in the cost or the heuristic, a neighbour's direction is looked up
-        // when it is generated (its key needs it) and only its finger check waits until it comes
-        // up; without them its whole evaluation waits (see below).
-        let eager_direction = p.f_c1 > 0.0 || p.f_h1 > 0.0;
         let ends = Ends::new(space, request).ok_or(PlanError::StartOutside)?;
-        let x_goal = space.center(goal_c);
-        let x_start = space.center(start_c);
+        // Cell centres from the grid's axes when the space is a regular grid (cheaper than a
+        // transform per cell).
+        let grid = space.grid();
+        let centre = |c: [u32; 3]| match grid {
+            Some((o, a)) => o + a[0] * c[0] as f32 + a[1] * c[1] as f32 + a[2] * c[2] as f32,
+            None => space.center(c),
+        };
+        // The direction lookup of a cell, hinted with a neighbour's direction (see
+        // `CellSpace::nearest_direction_hinted`).
+        let lookup = |c: [u32; 3], hint: u32| {
+            // The reference from the space's own centre, exactly as `usable_direction` makes it.
+            space.nearest_direction_hinted(
+                c,
+                ends.reference(space.center(c)),
+                p.max_deviation,
+                hint,
+            )
+        };
+        // The finger check's bounding sphere, once per plan instead of once per cell.
+        let hand_bounds = request.hand_model.bounds();
+        let collides = |c: [u32; 3], d: Vec3| {
+            request.hand_model.collides_within(
+                hand_bounds,
+                centre(c),
+                d,
+                p.hand_up,
+                request.obstacles,
+            )
+        };
+        // When the heuristic weighs direction more than the cost does (greedy sets), the lower
+        // bound of a neighbour's key before its direction is known is loose (see `dir_lower`), so a
+        // neighbour's direction is looked up when it is generated and only its finger check waits
+        // until it comes up; otherwise its direction lookup waits too (see below).
+        let eager_direction = p.f_h1 > p.f_c1;
+        let x_goal = centre(goal_c);
+        let x_start = centre(start_c);
         let h = |x: Vec3, d: Vec3| p.f_h0 * (x - x_goal).length() + p.f_h1 * (d - d_goal).length();
         // Before a neighbour's direction is known, its key is bounded below using the expanded
         // cell's direction: an edge turns the lower arm by a chord t ≤ T (the turn limit), which
@@ -623,73 +753,95 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         let edge = |x_a: Vec3, d_a: Vec3, x_b: Vec3, d_b: Vec3| {
             p.f_c0 * (x_b - x_a).length() + p.f_c1 * (d_b - d_a).length()
         };
+        let in_space = |n: [i32; 3]| {
+            n[0] >= 0
+                && n[1] >= 0
+                && n[2] >= 0
+                && n[0] < nx as i32
+                && n[1] < ny as i32
+                && n[2] < nz as i32
+        };
         self.g[start as usize] = 0.0;
-        let push =
-            |open: &mut OpenList<Entry, OPEN>, key: f32, e: Entry, r: &mut PlanReport| match open
-                .push(key, e)
-            {
+        let push = |open: &mut OpenList<Entry, OPEN>, key: f32, e: Entry, r: &mut PlanReport| {
+            match open.push(key, e) {
                 Pushed::Stored => {}
                 Pushed::Evicted(..) | Pushed::Rejected => r.dropped += 1,
-            };
+            }
+        };
         push(
             &mut self.open,
             h(x_start, d_start),
-            Entry {
-                cell: start,
-                parent: NO_PARENT,
-                g: 0.0,
-                exact: true,
-            },
+            Entry::exact(start, 0.0),
             &mut report,
         );
-        // Lazy evaluation: a neighbour not evaluated yet is pushed with lower bounds of its cost
-        // and key (see `dir_lower`); when such an entry comes up, the cell is
-        // evaluated (direction lookup, finger check) and pushed again with its true cost and key.
-        // Keys stay lower bounds of the true ones, so the search order and the answer are those of
-        // A* on the fully evaluated graph, with far fewer cells evaluated (most neighbours never
-        // come up).
+        // Lazy evaluation: a neighbour not evaluated yet is pushed with a lower bound of its key
+        // (see `dir_lower`), once per improvement of that bound (the bound is kept in `g` until
+        // the cell is evaluated). When such an entry comes up, the cell's direction is looked up
+        // and its true cost is taken over every expanded neighbour (each of which had pushed such
+        // an entry), and it is pushed again with its true key. Keys stay lower bounds of the true
+        // ones, so the search order and the answer are those of A* on the fully evaluated graph,
+        // with far fewer cells evaluated (most neighbours never come up).
         while let Some((_, e)) = self.open.pop() {
-            let cell = e.cell;
+            let cell = e.cell();
             if self.closed.get(cell) {
                 continue;
             }
             let c = unid(cell);
-            if !e.exact {
-                let parent = e.parent as usize;
-                if !self.evaluated.get(cell) {
-                    self.evaluated.set(cell);
-                    self.checked.set(cell);
-                    self.g[cell as usize] = f32::INFINITY;
-                    self.parent[cell as usize] = NO_PARENT;
-                    report.evaluated += 1;
-                    if blocked.is_some_and(|b| b.get(cell)) {
-                        // Never usable: leave the bit clear.
-                    } else if let Some(d) = ends.usable(space, request, c) {
-                        self.usable.set(cell);
-                        self.dir[cell as usize] = d;
+            if !e.is_exact() {
+                if self.evaluated.get(cell) {
+                    continue; // relaxed from every expanded neighbour when it was evaluated
+                }
+                self.evaluated.set(cell);
+                self.g[cell as usize] = f32::INFINITY;
+                self.parent[cell as usize] = NO_PARENT;
+                report.evaluated += 1;
+                if blocked.is_some_and(|b| b.get(cell)) {
+                    continue; // never usable: leave the bit clear
+                }
+                // The expanded neighbours: each pushed a lazy entry for this cell.
+                let mut parents = Vec::<([u32; 3], u32), 26>::new();
+                for off in NEIGHBOURS {
+                    let q = [c[0] as i32 + off[0], c[1] as i32 + off[1], c[2] as i32 + off[2]];
+                    if !in_space(q) {
+                        continue;
+                    }
+                    let qc = [q[0] as u32, q[1] as u32, q[2] as u32];
+                    let qi = id(qc);
+                    if self.closed.get(qi) {
+                        // 26 neighbours at most: never full.
+                        let _ = parents.push((qc, qi));
                     }
                 }
-                if !self.usable.get(cell) {
+                let hint = parents
+                    .iter()
+                    .map(|&(_, qi)| self.dir_index[qi as usize])
+                    .find(|&i| i != u32::MAX)
+                    .unwrap_or(u32::MAX);
+                let Some((d_n, d_index)) = lookup(c, hint) else {
                     continue;
+                };
+                self.usable.set(cell);
+                self.dir[cell as usize] = d_n;
+                self.dir_index[cell as usize] = d_index;
+                let x_n = centre(c);
+                let (mut best, mut best_parent) = (f32::INFINITY, NO_PARENT);
+                for &(qc, qi) in &parents {
+                    let d_q = self.dir[qi as usize];
+                    if d_n.dot(d_q) < cos_turn {
+                        continue;
+                    }
+                    let g_new = self.g[qi as usize] + edge(centre(qc), d_q, x_n, d_n);
+                    if g_new < best {
+                        (best, best_parent) = (g_new, qi);
+                    }
                 }
-                let (d_n, d_p) = (self.dir[cell as usize], self.dir[parent]);
-                if d_n.dot(d_p) < cos_turn {
-                    continue;
-                }
-                let x_n = space.center(c);
-                let g_new = self.g[parent] + edge(space.center(unid(e.parent)), d_p, x_n, d_n);
-                if g_new < self.g[cell as usize] {
-                    self.g[cell as usize] = g_new;
-                    self.parent[cell as usize] = e.parent;
+                if best < f32::INFINITY {
+                    self.g[cell as usize] = best;
+                    self.parent[cell as usize] = best_parent;
                     push(
                         &mut self.open,
-                        g_new + h(x_n, d_n),
-                        Entry {
-                            cell,
-                            parent: e.parent,
-                            g: g_new,
-                            exact: true,
-                        },
+                        best + h(x_n, d_n),
+                        Entry::exact(cell, best),
                         &mut report,
                     );
                 }
@@ -701,7 +853,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             if !self.checked.get(cell) {
                 // The finger check, deferred until the cell comes up.
                 self.checked.set(cell);
-                if Ends::collides(space, request, c, self.dir[cell as usize]) {
+                if collides(c, self.dir[cell as usize]) {
                     self.usable.unset(cell);
                     continue;
                 }
@@ -719,82 +871,71 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             }
             self.closed.set(cell);
             report.expanded += 1;
-            let (x_c, d_c) = (space.center(c), self.dir[cell as usize]);
+            let (x_c, d_c) = (centre(c), self.dir[cell as usize]);
+            let hint = self.dir_index[cell as usize];
             let g_c = self.g[cell as usize];
             let key_dir_lower = dir_lower((d_c - d_goal).length());
-            for dz in -1i32..=1 {
-                for dy in -1i32..=1 {
-                    for dx in -1i32..=1 {
-                        if dx == 0 && dy == 0 && dz == 0 {
-                            continue;
+            for off in NEIGHBOURS {
+                let n = [c[0] as i32 + off[0], c[1] as i32 + off[1], c[2] as i32 + off[2]];
+                if !in_space(n) {
+                    continue;
+                }
+                let nc = [n[0] as u32, n[1] as u32, n[2] as u32];
+                let ni = id(nc);
+                if self.closed.get(ni) {
+                    continue;
+                }
+                let x_n = centre(nc);
+                if !self.evaluated.get(ni) {
+                    if eager_direction {
+                        self.touched.set(ni);
+                        self.evaluated.set(ni);
+                        self.g[ni as usize] = f32::INFINITY;
+                        self.parent[ni as usize] = NO_PARENT;
+                        report.evaluated += 1;
+                        if blocked.is_some_and(|b| b.get(ni)) {
+                            continue; // never usable
                         }
-                        let n = [c[0] as i32 + dx, c[1] as i32 + dy, c[2] as i32 + dz];
-                        if n[0] < 0
-                            || n[1] < 0
-                            || n[2] < 0
-                            || n[0] >= nx as i32
-                            || n[1] >= ny as i32
-                            || n[2] >= nz as i32
-                        {
-                            continue;
-                        }
-                        let nc = [n[0] as u32, n[1] as u32, n[2] as u32];
-                        let ni = id(nc);
-                        if self.closed.get(ni) {
-                            continue;
-                        }
-                        let x_n = space.center(nc);
-                        if !self.evaluated.get(ni) && eager_direction {
-                            self.evaluated.set(ni);
-                            self.g[ni as usize] = f32::INFINITY;
-                            self.parent[ni as usize] = NO_PARENT;
-                            report.evaluated += 1;
-                            if blocked.is_some_and(|b| b.get(ni)) {
-                                // Never usable.
-                            } else if let Some(d) = ends.direction(space, request, nc) {
+                        match lookup(nc, hint) {
+                            Some((d, i)) => {
                                 self.usable.set(ni);
                                 self.dir[ni as usize] = d;
+                                self.dir_index[ni as usize] = i;
                             }
+                            None => continue,
                         }
-                        if !self.evaluated.get(ni) {
-                            let g_low = g_c + p.f_c0 * (x_n - x_c).length();
-                            push(
-                                &mut self.open,
-                                g_low + p.f_h0 * (x_n - x_goal).length() + key_dir_lower,
-                                Entry {
-                                    cell: ni,
-                                    parent: cell,
-                                    g: g_low,
-                                    exact: false,
-                                },
-                                &mut report,
-                            );
-                            continue;
+                    } else {
+                        let key = g_c
+                            + p.f_c0 * (x_n - x_c).length()
+                            + p.f_h0 * (x_n - x_goal).length()
+                            + key_dir_lower;
+                        // The bound is kept in `g` while the cell is unevaluated: push only
+                        // when it improves.
+                        if !self.touched.get(ni) || key < self.g[ni as usize] {
+                            self.touched.set(ni);
+                            self.g[ni as usize] = key;
+                            push(&mut self.open, key, Entry::lazy(ni), &mut report);
                         }
-                        if !self.usable.get(ni) {
-                            continue;
-                        }
-                        let d_n = self.dir[ni as usize];
-                        if d_n.dot(d_c) < cos_turn {
-                            continue;
-                        }
-                        let g_new = g_c + edge(x_c, d_c, x_n, d_n);
-                        if g_new < self.g[ni as usize] {
-                            self.g[ni as usize] = g_new;
-                            self.parent[ni as usize] = cell;
-                            push(
-                                &mut self.open,
-                                g_new + h(x_n, d_n),
-                                Entry {
-                                    cell: ni,
-                                    parent: cell,
-                                    g: g_new,
-                                    exact: true,
-                                },
-                                &mut report,
-                            );
-                        }
+                        continue;
                     }
+                }
+                if !self.usable.get(ni) {
+                    continue;
+                }
+                let d_n = self.dir[ni as usize];
+                if d_n.dot(d_c) < cos_turn {
+                    continue;
+                }
+                let g_new = g_c + edge(x_c, d_c, x_n, d_n);
+                if g_new < self.g[ni as usize] {
+                    self.g[ni as usize] = g_new;
+                    self.parent[ni as usize] = cell;
+                    push(
+                        &mut self.open,
+                        g_new + h(x_n, d_n),
+                        Entry::exact(ni, g_new),
+                        &mut report,
+                    );
                 }
             }
         }

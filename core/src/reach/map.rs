@@ -145,6 +145,42 @@ impl DirectionSet {
         }
     }
 
+    /// The smallest index `≥ i` in the set, if any (a word-wise scan, no per-bit loop).
+    pub fn next_at_or_above(&self, i: usize) -> Option<usize> {
+        let mut w = i >> 6;
+        if w >= 8 {
+            return None;
+        }
+        let mut bits = self.0[w] & (u64::MAX << (i & 63));
+        loop {
+            if bits != 0 {
+                return Some(w * 64 + bits.trailing_zeros() as usize);
+            }
+            w += 1;
+            if w == 8 {
+                return None;
+            }
+            bits = self.0[w];
+        }
+    }
+
+    /// The largest index `≤ i` in the set, if any (`i` past 511 counts as 511).
+    pub fn prev_at_or_below(&self, i: usize) -> Option<usize> {
+        let i = i.min(DIRECTION_COUNT - 1);
+        let mut w = i >> 6;
+        let mut bits = self.0[w] & (u64::MAX >> (63 - (i & 63)));
+        loop {
+            if bits != 0 {
+                return Some(w * 64 + 63 - bits.leading_zeros() as usize);
+            }
+            if w == 0 {
+                return None;
+            }
+            w -= 1;
+            bits = self.0[w];
+        }
+    }
+
     /// Number of directions.
     pub fn len(&self) -> usize {
         self.0.iter().map(|w| w.count_ones() as usize).sum()
@@ -595,6 +631,24 @@ impl<'a, const CAP: usize> ReachMap<'a, CAP> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// The word-wise neighbour searches agree with a bit-by-bit scan.
+        #[test]
+        fn next_and_prev_members_match_a_scan(
+            members in proptest::collection::vec(0usize..512, 0..40), i in 0usize..600,
+        ) {
+            let mut set = DirectionSet::EMPTY;
+            for m in &members {
+                set.insert(*m);
+            }
+            let next = (i..512).find(|&j| set.contains(j));
+            let prev = (0..=i.min(511)).rev().find(|&j| set.contains(j));
+            proptest::prop_assert_eq!(set.next_at_or_above(i), next);
+            proptest::prop_assert_eq!(set.prev_at_or_below(i), prev);
+        }
+    }
 
     fn small() -> (MapGeometry, [DirectionSet; 27]) {
         let g = MapGeometry {
