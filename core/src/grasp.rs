@@ -432,7 +432,10 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
     fn grid(&self) -> Option<(Vec3, [Vec3; 3])> {
         let r = self.standing_from_map.rotation;
         let s = self.map.geometry().cell_size;
-        Some((self.center([0, 0, 0]), [r.x_axis * s, r.y_axis * s, r.z_axis * s]))
+        Some((
+            self.center([0, 0, 0]),
+            [r.x_axis * s, r.y_axis * s, r.z_axis * s],
+        ))
     }
 
     /// The index is the spiral's ([`DIRECTIONS`]); a hint in the set and within `max_angle`
@@ -472,6 +475,39 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
             }
         }
         let mut bound = 2.0 - 2.0 * best_dot + 1e-6;
+        if let Some(mut b) = best {
+            // A hint was accepted: the band of heights it leaves (|Δz| below its chord) is
+            // narrow, so scan the set's members in it in index order, word by word, narrowing
+            // the band's top as better members turn up. Heights are `−1 + 2k/(N−1)`; the index
+            // range is widened by one for rounding (members outside the band fail the dot test).
+            let to_index = |z: f32| (z + 1.0) * 0.5 * (N - 1) as f32;
+            let reach = libm::sqrtf(bound);
+            let lo = (to_index(w.z - reach) as isize - 1).max(0) as usize;
+            let mut hi = ((to_index(w.z + reach) + 1.0) as usize + 1).min(N - 1);
+            let mut word = lo >> 6;
+            let mut bits = set.0[word] & (u64::MAX << (lo & 63));
+            loop {
+                while bits == 0 {
+                    word += 1;
+                    if word > hi >> 6 {
+                        return Some((self.standing_from_map.rotation * DIRECTIONS[b], b as u32));
+                    }
+                    bits = set.0[word];
+                }
+                let i = word * 64 + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                if i > hi {
+                    return Some((self.standing_from_map.rotation * DIRECTIONS[b], b as u32));
+                }
+                let d = DIRECTIONS[i].dot(w);
+                if d > best_dot {
+                    best_dot = d;
+                    b = i;
+                    let reach = libm::sqrtf(2.0 - 2.0 * best_dot + 1e-6);
+                    hi = hi.min((to_index(w.z + reach) + 1.0) as usize + 1);
+                }
+            }
+        }
         let mut up = set.next_at_or_above(start);
         let mut down = start.checked_sub(1).and_then(|i| set.prev_at_or_below(i));
         let gap = |i: Option<usize>| {

@@ -650,7 +650,9 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         path.clear();
         let [nx, ny, nz] = space.dims();
         let cells = nx.saturating_mul(ny).saturating_mul(nz);
-        let capacity = (C as u32).min(BitSet::<W>::capacity()).min(Entry::CELL_MASK);
+        let capacity = (C as u32)
+            .min(BitSet::<W>::capacity())
+            .min(Entry::CELL_MASK);
         if cells > capacity || nx == 0 || ny == 0 || nz == 0 {
             return Err(PlanError::StorageTooSmall { cells, capacity });
         }
@@ -762,12 +764,13 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 && n[2] < nz as i32
         };
         self.g[start as usize] = 0.0;
-        let push = |open: &mut OpenList<Entry, OPEN>, key: f32, e: Entry, r: &mut PlanReport| {
-            match open.push(key, e) {
+        let push =
+            |open: &mut OpenList<Entry, OPEN>, key: f32, e: Entry, r: &mut PlanReport| match open
+                .push(key, e)
+            {
                 Pushed::Stored => {}
                 Pushed::Evicted(..) | Pushed::Rejected => r.dropped += 1,
-            }
-        };
+            };
         push(
             &mut self.open,
             h(x_start, d_start),
@@ -781,7 +784,17 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // an entry), and it is pushed again with its true key. Keys stay lower bounds of the true
         // ones, so the search order and the answer are those of A* on the fully evaluated graph,
         // with far fewer cells evaluated (most neighbours never come up).
-        while let Some((_, e)) = self.open.pop() {
+        // An entry that would come up next anyway (its key is not above the list's smallest)
+        // skips the list: an evaluated cell's exact entry often does.
+        let mut pending: Option<Entry> = None;
+        loop {
+            let e = match pending.take() {
+                Some(e) => e,
+                None => match self.open.pop() {
+                    Some((_, e)) => e,
+                    None => break,
+                },
+            };
             let cell = e.cell();
             if self.closed.get(cell) {
                 continue;
@@ -801,7 +814,11 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 // The expanded neighbours: each pushed a lazy entry for this cell.
                 let mut parents = Vec::<([u32; 3], u32), 26>::new();
                 for off in NEIGHBOURS {
-                    let q = [c[0] as i32 + off[0], c[1] as i32 + off[1], c[2] as i32 + off[2]];
+                    let q = [
+                        c[0] as i32 + off[0],
+                        c[1] as i32 + off[1],
+                        c[2] as i32 + off[2],
+                    ];
                     if !in_space(q) {
                         continue;
                     }
@@ -838,12 +855,12 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 if best < f32::INFINITY {
                     self.g[cell as usize] = best;
                     self.parent[cell as usize] = best_parent;
-                    push(
-                        &mut self.open,
-                        best + h(x_n, d_n),
-                        Entry::exact(cell, best),
-                        &mut report,
-                    );
+                    let key = best + h(x_n, d_n);
+                    if self.open.peek_key().is_none_or(|top| key <= top) {
+                        pending = Some(Entry::exact(cell, best));
+                    } else {
+                        push(&mut self.open, key, Entry::exact(cell, best), &mut report);
+                    }
                 }
                 continue;
             }
@@ -876,7 +893,11 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             let g_c = self.g[cell as usize];
             let key_dir_lower = dir_lower((d_c - d_goal).length());
             for off in NEIGHBOURS {
-                let n = [c[0] as i32 + off[0], c[1] as i32 + off[1], c[2] as i32 + off[2]];
+                let n = [
+                    c[0] as i32 + off[0],
+                    c[1] as i32 + off[1],
+                    c[2] as i32 + off[2],
+                ];
                 if !in_space(n) {
                     continue;
                 }
