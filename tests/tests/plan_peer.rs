@@ -94,3 +94,50 @@ proptest! {
         compare(&cases[case_index % cases.len()], &[post], &mut planner);
     }
 }
+
+/// The planner's fast paths into the map space give the plain answers: a hinted direction lookup
+/// (with good, poor and absent hints) finds the same direction as the plain lookup, and the grid's
+/// axes give the cells' centres.
+#[test]
+fn map_space_hinted_lookups_and_grid_agree_with_the_plain_ones() {
+    use grab_core::plan::astar::CellSpace;
+    let map = ReachMap::<13824>::parse(LEFT).unwrap();
+    for shoulder in [ShoulderPosition::Stand, ShoulderPosition::LeanLeft] {
+        let space = MapSpace::new(&map, shoulder);
+        let (origin, axes) = space.grid().expect("the map is a grid");
+        let mut compared = 0;
+        for k in 0..4000u32 {
+            let cell = [k * 7 % 24, k * 11 % 24, k * 13 % 24];
+            let grid_centre = origin
+                + axes[0] * cell[0] as f32
+                + axes[1] * cell[1] as f32
+                + axes[2] * cell[2] as f32;
+            assert!((grid_centre - space.center(cell)).length() < 1e-5);
+            let t = k as f32 * 0.618;
+            let wanted = Vec3::new(t.cos(), (1.7 * t).sin(), (0.9 * t).cos()).normalize();
+            let max_angle = 0.2 + (k % 7) as f32 * 0.3;
+            let plain = space.nearest_direction(cell, wanted, max_angle);
+            let (_, good) = space
+                .nearest_direction_hinted(cell, wanted, max_angle, u32::MAX)
+                .unwrap_or((Vec3::ZERO, u32::MAX));
+            // The answer itself, a neighbour index, an arbitrary index, none, one past the end.
+            for hint in [good, good.wrapping_add(1), k * 37 % 512, u32::MAX, 512] {
+                let hinted = space
+                    .nearest_direction_hinted(cell, wanted, max_angle, hint)
+                    .map(|(d, _)| d);
+                match (plain, hinted) {
+                    (Some(a), Some(b)) => {
+                        assert!(
+                            (a.dot(wanted) - b.dot(wanted)).abs() < 1e-6,
+                            "cell {cell:?} hint {hint}"
+                        );
+                        compared += 1;
+                    }
+                    (None, None) => {}
+                    (a, b) => panic!("cell {cell:?} hint {hint}: plain {a:?}, hinted {b:?}"),
+                }
+            }
+        }
+        assert!(compared > 1000, "{compared}");
+    }
+}
