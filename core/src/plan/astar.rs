@@ -755,6 +755,15 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         let edge = |x_a: Vec3, d_a: Vec3, x_b: Vec3, d_b: Vec3| {
             p.f_c0 * (x_b - x_a).length() + p.f_c1 * (d_b - d_a).length()
         };
+        // On a grid, the distance of a step to neighbour `k` is the same from every cell.
+        let step_len: Option<[f32; 26]> = grid.map(|(_, a)| {
+            NEIGHBOURS
+                .map(|o| (a[0] * o[0] as f32 + a[1] * o[1] as f32 + a[2] * o[2] as f32).length())
+        });
+        let step_edge = |k: usize, x_a: Vec3, d_a: Vec3, x_b: Vec3, d_b: Vec3| match step_len {
+            Some(l) => p.f_c0 * l[k] + p.f_c1 * (d_b - d_a).length(),
+            None => edge(x_a, d_a, x_b, d_b),
+        };
         let in_space = |n: [i32; 3]| {
             n[0] >= 0
                 && n[1] >= 0
@@ -812,8 +821,8 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     continue; // never usable: leave the bit clear
                 }
                 // The expanded neighbours: each pushed a lazy entry for this cell.
-                let mut parents = Vec::<([u32; 3], u32), 26>::new();
-                for off in NEIGHBOURS {
+                let mut parents = Vec::<([u32; 3], u32, usize), 26>::new();
+                for (k, off) in NEIGHBOURS.iter().enumerate() {
                     let q = [
                         c[0] as i32 + off[0],
                         c[1] as i32 + off[1],
@@ -826,12 +835,12 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     let qi = id(qc);
                     if self.closed.get(qi) {
                         // 26 neighbours at most: never full.
-                        let _ = parents.push((qc, qi));
+                        let _ = parents.push((qc, qi, k));
                     }
                 }
                 let hint = parents
                     .iter()
-                    .map(|&(_, qi)| self.dir_index[qi as usize])
+                    .map(|&(_, qi, _)| self.dir_index[qi as usize])
                     .find(|&i| i != u32::MAX)
                     .unwrap_or(u32::MAX);
                 let Some((d_n, d_index)) = lookup(c, hint) else {
@@ -842,12 +851,13 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 self.dir_index[cell as usize] = d_index;
                 let x_n = centre(c);
                 let (mut best, mut best_parent) = (f32::INFINITY, NO_PARENT);
-                for &(qc, qi) in &parents {
+                for &(qc, qi, k) in &parents {
                     let d_q = self.dir[qi as usize];
                     if d_n.dot(d_q) < cos_turn {
                         continue;
                     }
-                    let g_new = self.g[qi as usize] + edge(centre(qc), d_q, x_n, d_n);
+                    // The step from q to this cell is the reverse of offset k: the same length.
+                    let g_new = self.g[qi as usize] + step_edge(k, centre(qc), d_q, x_n, d_n);
                     if g_new < best {
                         (best, best_parent) = (g_new, qi);
                     }
@@ -892,7 +902,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             let hint = self.dir_index[cell as usize];
             let g_c = self.g[cell as usize];
             let key_dir_lower = dir_lower((d_c - d_goal).length());
-            for off in NEIGHBOURS {
+            for (k, off) in NEIGHBOURS.iter().enumerate() {
                 let n = [
                     c[0] as i32 + off[0],
                     c[1] as i32 + off[1],
@@ -927,7 +937,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                         }
                     } else {
                         let key = g_c
-                            + p.f_c0 * (x_n - x_c).length()
+                            + step_edge(k, x_c, Vec3::ZERO, x_n, Vec3::ZERO)
                             + p.f_h0 * (x_n - x_goal).length()
                             + key_dir_lower;
                         // The bound is kept in `g` while the cell is unevaluated: push only
@@ -947,7 +957,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 if d_n.dot(d_c) < cos_turn {
                     continue;
                 }
-                let g_new = g_c + edge(x_c, d_c, x_n, d_n);
+                let g_new = g_c + step_edge(k, x_c, d_c, x_n, d_n);
                 if g_new < self.g[ni as usize] {
                     self.g[ni as usize] = g_new;
                     self.parent[ni as usize] = cell;
