@@ -399,6 +399,7 @@ fn run_trials(args: &DemoArgs, shared: &Shared, n: usize, faults: Faults) -> Cmd
                 "losses": r.stats.losses,
                 "replan_failures": r.stats.replan_failures,
                 "mock": r.account,
+                "reachable_from": r.stats.reachable_from.map(|(a, p)| format!("{} arm, {}", arm_name(a), p.name())),
                 "estimate_error": r.estimate.map(|e| {
                     let err = pose_errors(&r.cup_in_torso, &e, glam::Vec3::Z);
                     json!({"translation_mm": err.translation * 1e3, "up_deg": err.up.to_degrees(), "about_up_deg": err.about_up.to_degrees()})

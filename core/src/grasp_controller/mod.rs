@@ -23,7 +23,9 @@
 //! **Search** with the arm holding where it is; no reachable grasp for any arm is
 //! **Unreachable** (the arm holds, the detector keeps watching and the grasp is tried again when
 //! the object moves; after [`GraspConfig::search_again_after`] frames the detector searches
-//! again, in case it took the object turned wrongly about up); a grasp without a path is **Blocked** (tried again every frame); frames
+//! again, in case it took the object turned wrongly about up; [`GraspStats::reachable_from`] says
+//! whether sitting or leaning would bring it into reach — this controller moves only the arms and
+//! the head); a grasp without a path is **Blocked** (tried again every frame); frames
 //! that do not come (dropped, skewed, a bus timeout) only mean fewer detector updates — the arm
 //! goes on along its last checked trajectory. The arm only ever moves along trajectories whose
 //! samples were checked against the obstacles and joint limits, at most at the follower's speeds;
@@ -46,7 +48,9 @@ use crate::detect::model_scorer::ModelScorer;
 use crate::detect::pose_ops::rotation_angle_between;
 use crate::detect::tracker::{Detection, Detector, DetectorParams, Mode};
 use crate::geometry::{Intrinsics, Pose, StereoRig};
-use crate::grasp::{leg_obstacles, object_obstacle, GraspRule, MUG_BODY};
+use crate::grasp::{
+    leg_obstacles, object_obstacle, select_reachable_grasp, GraspCheck, GraspRule, MUG_BODY,
+};
 use crate::image::{ImageError, StereoPair};
 use crate::joints::{Arm, Joint, JOINT_COUNT, SPEED_LIMITS};
 use crate::kinematics::arm::{forward, forward_unchecked, inverse, IkRequest};
@@ -326,6 +330,10 @@ pub struct GraspStats {
     pub losses: u32,
     /// Times the object stayed unreachable and the detector searched again.
     pub searches_again: u32,
+    /// For the last unreachable object: an arm and another shoulder position (sit, lean) from
+    /// which it has a reachable grasp, `None` if none has. The controller only moves the arms
+    /// and the head, so it reports this instead of taking the posture.
+    pub reachable_from: Option<(Arm, ShoulderPosition)>,
     /// Plans made (per arm tried).
     pub replans: u32,
     /// Plans that failed.
@@ -914,6 +922,37 @@ impl<'a> GraspController<'a> {
         Some(out)
     }
 
+    /// The first arm and non-standing shoulder position with a reachable grasp of the object.
+    fn other_posture(
+        &self,
+        object: &Pose,
+        obstacles: &[Cylinder],
+        cmd: &[f32; JOINT_COUNT],
+    ) -> Option<(Arm, ShoulderPosition)> {
+        let hand_model = self.config.session.hand_model;
+        for shoulder in ShoulderPosition::ALL {
+            if shoulder == ShoulderPosition::Stand {
+                continue;
+            }
+            for arm in ARMS {
+                let Some(map) = self.maps[slot(arm)] else {
+                    continue;
+                };
+                let check = GraspCheck {
+                    hand_model: &hand_model,
+                    obstacles,
+                    approach: self.config.session.approach,
+                    realise: self.config.session.realise,
+                    wrist_yaw: cmd[arm.joints()[4].index()],
+                };
+                if select_reachable_grasp(map, self.rules, object, shoulder, &check).is_ok() {
+                    return Some((arm, shoulder));
+                }
+            }
+        }
+        None
+    }
+
     /// Plan when there is no trajectory or the object moved.
     fn plan(&mut self, cmd: &[f32; JOINT_COUNT]) {
         let Some(object) = self.object else { return };
@@ -1007,7 +1046,10 @@ impl<'a> GraspController<'a> {
                             self.phase = Phase::Blocked { arm };
                         }
                     }
-                    (None, _) => self.phase = Phase::Unreachable,
+                    (None, _) => {
+                        self.phase = Phase::Unreachable;
+                        self.stats.reachable_from = self.other_posture(&pose, &obstacles, cmd);
+                    }
                 }
             }
         }
