@@ -67,6 +67,37 @@ fn mean_of_fastest(scenes: usize, runs: usize, mut f: impl FnMut(usize)) -> f64 
     sum / scenes.max(1) as f64
 }
 
+/// This thread's CPU time so far, ns (`None` where there is none). Unlike the wall clock it does
+/// not run while another process has the core, so on a shared machine it compares builds more
+/// fairly.
+fn thread_cpu_ns() -> Option<u64> {
+    #[cfg(unix)]
+    {
+        use nix::time::{clock_gettime, ClockId};
+        let t = clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID).ok()?;
+        Some(t.tv_sec() as u64 * 1_000_000_000 + t.tv_nsec() as u64)
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
+}
+
+/// [`mean_of_fastest`] in thread CPU time, µs (`None` without [`thread_cpu_ns`]).
+fn mean_of_fastest_cpu(scenes: usize, runs: usize, mut f: impl FnMut(usize)) -> Option<f64> {
+    let mut sum = 0.0;
+    for j in 0..scenes {
+        let mut best = u64::MAX;
+        for _ in 0..runs {
+            let t = thread_cpu_ns()?;
+            f(j);
+            best = best.min(thread_cpu_ns()?.saturating_sub(t));
+        }
+        sum += best as f64 / 1e3;
+    }
+    Some(sum / scenes.max(1) as f64)
+}
+
 /// Register the detector stages.
 pub fn register(b: &mut Bench) {
     let names = [
@@ -121,8 +152,13 @@ pub fn register(b: &mut Bench) {
             let mut search: Box<GlobalSearch<8>> = Box::new(GlobalSearch::new());
             std::hint::black_box(search.step(scorers[j].as_mut(), &params.global, u32::MAX));
         });
+        let cpu = mean_of_fastest_cpu(set.len(), 7, |j| {
+            let mut search: Box<GlobalSearch<8>> = Box::new(GlobalSearch::new());
+            std::hint::black_box(search.step(scorers[j].as_mut(), &params.global, u32::MAX));
+        });
         b.push_us(names[1], t)
             .extra("mean_of_fastest_us", best)
+            .extra("mean_of_fastest_thread_cpu_us", cpu.unwrap_or(f64::NAN))
             .extra("target_us", 10_000.0)
             .extra("paper_atom_us", 320_000.0)
             .extra("blocks_per_search", blocks as f64 / runs.max(1) as f64)
@@ -170,8 +206,22 @@ pub fn register(b: &mut Bench) {
                 &params.track,
             ));
         });
+        let cpu = mean_of_fastest_cpu(set.len(), 300, |j| {
+            let (_, _, _, truth) = &set[j];
+            let start = Pose::new(
+                truth.rotation,
+                truth.translation + Vec3::new(0.003, -0.002, 0.002),
+            );
+            std::hint::black_box(refine(
+                scorers[j].as_mut(),
+                Shape::Full,
+                &start,
+                &params.track,
+            ));
+        });
         b.push_us(names[2], t)
             .extra("mean_of_fastest_us", best)
+            .extra("mean_of_fastest_thread_cpu_us", cpu.unwrap_or(f64::NAN))
             .extra("target_us", 100.0)
             .extra("paper_atom_us", 1800.0)
             .extra("passes", params.track.passes)

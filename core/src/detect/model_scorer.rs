@@ -200,9 +200,10 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
         Some(lw + rw + l.skipped / ls + r.skipped / rs)
     }
 
-    /// The left contour alone, thinned to at most `max_points`; the right slot is empty, or with
-    /// `contrast` the same points with normals turned by 90°. Returns the point total
-    /// (off-image points thinned alike).
+    /// The left contour alone, thinned to at most `max_points`; the right slot is empty. With
+    /// `contrast` the scores are the orientation contrast: the left contour's minus that of the
+    /// same points with normals turned by 90°. Returns the point total (off-image points thinned
+    /// alike).
     fn prepared_left(
         &mut self,
         shape: Shape,
@@ -224,16 +225,9 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
         let width = self.left.width();
         self.prep_left.prepare(&self.left_pts[..kept], width).ok()?;
         self.contrast = contrast;
-        if contrast {
-            for p in self.left_pts[..kept].iter_mut() {
-                (p.nx, p.ny) = (p.ny.saturating_neg(), p.nx);
-            }
-            self.prep_right
-                .prepare(&self.left_pts[..kept], width)
-                .ok()?;
-        } else {
-            self.prep_right.prepare(&[], width).ok()?;
-        }
+        // (With `contrast` the turned normals are scored in the same pass as the left contour:
+        // `PreparedContour::contrast_sums_8x8`.)
+        self.prep_right.prepare(&[], width).ok()?;
         Some(kept + c.skipped / stride)
     }
 
@@ -243,17 +237,24 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
     /// of a camera's mean at 1 and float rounding), so only the winner is divided.
     fn best_prepared(&self, total: usize, origin: (i32, i32)) -> (usize, f32) {
         let (l, r) = (&self.prep_left, &self.prep_right);
-        let a = if l.is_empty() {
-            Ok([0; 64])
+        let (a, b) = if self.contrast {
+            match l.contrast_sums_8x8(&self.left, origin) {
+                Ok((a, b)) => (Ok(a), Ok(b)),
+                Err(e) => (Err(e), Err(e)),
+            }
         } else {
-            l.sums_8x8(&self.left, origin)
-        };
-        let b = if r.is_empty() {
-            Ok([0; 64])
-        } else if self.contrast {
-            r.sums_8x8(&self.left, origin)
-        } else {
-            r.sums_8x8(&self.right, origin)
+            (
+                if l.is_empty() {
+                    Ok([0; 64])
+                } else {
+                    l.sums_8x8(&self.left, origin)
+                },
+                if r.is_empty() {
+                    Ok([0; 64])
+                } else {
+                    r.sums_8x8(&self.right, origin)
+                },
+            )
         };
         let (Ok(a), Ok(b)) = (a, b) else {
             return (0, 0.0);
@@ -273,15 +274,16 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
                 (sum as f32 / (TERM_ONE as f32 * n as f32)).min(1.0)
             }
         };
-        let (wl, wr) = if self.contrast {
-            (l.len() as f32, -(r.len() as f32))
+        // In contrast mode the turned sums belong to the left contour's points.
+        let (nr, wr) = if self.contrast {
+            (l.len(), -(l.len() as f32))
         } else {
-            (l.len() as f32, r.len() as f32)
+            (r.len(), r.len() as f32)
         };
         let inv = 1.0 / total.max(1) as f32;
         (
             bi,
-            (mean(a[bi], l.len()) * wl + mean(b[bi], r.len()) * wr) * inv,
+            (mean(a[bi], l.len()) * l.len() as f32 + mean(b[bi], nr) * wr) * inv,
         )
     }
 
@@ -298,24 +300,31 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
     /// `total` points.
     fn score_prepared(&self, total: usize, origin: (i32, i32), out: &mut [f32; BLOCK * BLOCK]) {
         let (l, r) = (&self.prep_left, &self.prep_right);
-        let a = if l.is_empty() {
-            Ok([[0.0; 8]; 8])
+        let (a, b) = if self.contrast {
+            match l.contrast_response_8x8(&self.left, origin) {
+                Ok((a, b)) => (Ok(a), Ok(b)),
+                Err(e) => (Err(e), Err(e)),
+            }
         } else {
-            response_8x8_prepared(&self.left, l, origin)
-        };
-        let b = if r.is_empty() {
-            Ok([[0.0; 8]; 8])
-        } else if self.contrast {
-            response_8x8_prepared(&self.left, r, origin)
-        } else {
-            response_8x8_prepared(&self.right, r, origin)
+            (
+                if l.is_empty() {
+                    Ok([[0.0; 8]; 8])
+                } else {
+                    response_8x8_prepared(&self.left, l, origin)
+                },
+                if r.is_empty() {
+                    Ok([[0.0; 8]; 8])
+                } else {
+                    response_8x8_prepared(&self.right, r, origin)
+                },
+            )
         };
         let (Ok(a), Ok(b)) = (a, b) else {
             *out = [0.0; BLOCK * BLOCK];
             return;
         };
         let (wl, wr) = if self.contrast {
-            (l.len() as f32, -(r.len() as f32))
+            (l.len() as f32, -(l.len() as f32))
         } else {
             (l.len() as f32, r.len() as f32)
         };

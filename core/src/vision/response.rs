@@ -49,7 +49,7 @@ use super::cns::CnsImage;
 use super::contour::{ContourPoint, NORMAL_SCALE};
 use super::kernels::{
     accumulate_16x16, accumulate_16x16_checked, accumulate_8x8, accumulate_8x8_checked,
-    response_term, CheckedPoints, Kernel, PreparedPoint,
+    accumulate_8x8_pair_checked, response_term, CheckedPoints, Kernel, PreparedPoint,
 };
 
 /// Longest contour accepted: keeps every 32-bit sum below `65536·8192 = 2²⁹`.
@@ -190,6 +190,68 @@ fn add_sums<const B: usize>(
         } else {
             let s: &mut [u32; 256] = (&mut sums[..256]).try_into().expect("B = 16 has 256 sums");
             accumulate_16x16(kernel, data, stride, pts, 0, s);
+        }
+    }
+    Ok(())
+}
+
+/// [`add_sums`] for 8×8 blocks of `contour` into `sums` and of the contour with turned normals
+/// ([`PreparedPoint::turned`]) into `turned`, in one pass over the CNS bytes (the orientation
+/// contrast's two halves); border-crossing points through padded tiles, as there.
+fn add_pair_sums_8x8(
+    kernel: Kernel,
+    cns: &CnsImage<'_>,
+    contour: &[ContourPoint],
+    origin: (i32, i32),
+    sums: &mut [u32; 64],
+    turned: &mut [u32; 64],
+) -> Result<(), ResponseError> {
+    if contour.len() > MAX_CONTOUR_POINTS {
+        return Err(ResponseError::ContourTooLong { len: contour.len() });
+    }
+    let (w, h) = (cns.width() as i64, cns.height() as i64);
+    let stride = cns.stride();
+    let data = cns.data();
+    let mut tiles = [128u8; TILE * TILES];
+    let mut prepared = [PreparedPoint::default(); CHUNK];
+    let mut tiled = [PreparedPoint::default(); TILES];
+    for chunk in contour.chunks(CHUNK) {
+        let (mut n, mut nt) = (0, 0);
+        for p in chunk {
+            let x = p.x as i64 + origin.0 as i64;
+            let y = p.y as i64 + origin.1 as i64;
+            if x >= 0 && y >= 0 && x + 8 <= w && y + 8 <= h {
+                let offset = (y as usize) * stride + 2 * x as usize;
+                prepared[n] = PreparedPoint::new(offset, p.nx, p.ny);
+                n += 1;
+                continue;
+            }
+            let (dx0, dx1) = ((-x).clamp(0, 8), (w - x).clamp(0, 8));
+            let (dy0, dy1) = ((-y).clamp(0, 8), (h - y).clamp(0, 8));
+            if dx0 >= dx1 || dy0 >= dy1 {
+                continue;
+            }
+            let tile = &mut tiles[nt * TILE..(nt + 1) * TILE];
+            tile.fill(128);
+            let len = 2 * (dx1 - dx0) as usize;
+            for dy in dy0..dy1 {
+                let src = (y + dy) as usize * stride + 2 * (x + dx0) as usize;
+                let dst = dy as usize * TILE_ROW + 2 * dx0 as usize;
+                tile[dst..dst + len].copy_from_slice(&data[src..src + len]);
+            }
+            tiled[nt] = PreparedPoint::new(nt * TILE, p.nx, p.ny);
+            nt += 1;
+            if nt == TILES {
+                let c = CheckedPoints::new(&tiled[..nt]);
+                accumulate_8x8_pair_checked(kernel, &tiles, TILE_ROW, &c, 0, sums, turned);
+                nt = 0;
+            }
+        }
+        let c = CheckedPoints::new(&prepared[..n]);
+        accumulate_8x8_pair_checked(kernel, data, stride, &c, 0, sums, turned);
+        if nt > 0 {
+            let c = CheckedPoints::new(&tiled[..nt]);
+            accumulate_8x8_pair_checked(kernel, &tiles, TILE_ROW, &c, 0, sums, turned);
         }
     }
     Ok(())
@@ -500,6 +562,85 @@ impl<const N: usize> PreparedContour<N> {
         let mut sums = [0u32; 64];
         self.add_sums::<8>(Kernel::best(), cns, origin, &mut sums)?;
         Ok(sums)
+    }
+}
+
+impl<const N: usize> PreparedContour<N> {
+    /// The raw sums of the contour ([`PreparedContour::sums_8x8`]) and of the same contour with
+    /// every normal turned by 90° (`(nx, ny) → (−ny, nx)`), for the 8×8 shifts from `origin`:
+    /// the two halves of the orientation contrast `Σ(n·cns)² − Σ(n⊥·cns)²`, found in one pass.
+    ///
+    /// ```
+    /// use grab_core::vision::cns::CnsImage;
+    /// use grab_core::vision::contour::ContourPoint;
+    /// use grab_core::vision::response::PreparedContour;
+    /// let buf: [u8; 2 * 32 * 32] = core::array::from_fn(|i| (i * 7 % 256) as u8);
+    /// let cns = CnsImage::new_checked(&buf, 32, 32).unwrap();
+    /// let c: [ContourPoint; 5] = core::array::from_fn(|i| ContourPoint::new(3 + i as i16, 9, 0.6, 0.8));
+    /// let turned = c.map(|p| ContourPoint { nx: p.ny.saturating_neg(), ny: p.nx, ..p });
+    /// let (p, t) = (PreparedContour::<8>::new(&c, 32).unwrap(), PreparedContour::<8>::new(&turned, 32).unwrap());
+    /// for origin in [(0, 0), (10, 4), (-5, 30)] {
+    ///     let (a, b) = p.contrast_sums_8x8(&cns, origin).unwrap();
+    ///     assert_eq!((a, b), (p.sums_8x8(&cns, origin).unwrap(), t.sums_8x8(&cns, origin).unwrap()));
+    /// }
+    /// ```
+    pub fn contrast_sums_8x8(
+        &self,
+        cns: &CnsImage<'_>,
+        origin: (i32, i32),
+    ) -> Result<([u32; 64], [u32; 64]), ResponseError> {
+        self.contrast_sums_8x8_with(Kernel::best(), cns, origin)
+    }
+
+    /// [`PreparedContour::contrast_sums_8x8`] with an explicit kernel.
+    pub fn contrast_sums_8x8_with(
+        &self,
+        kernel: Kernel,
+        cns: &CnsImage<'_>,
+        origin: (i32, i32),
+    ) -> Result<([u32; 64], [u32; 64]), ResponseError> {
+        if cns.width() != self.width {
+            return Err(ResponseError::WidthMismatch {
+                prepared: self.width,
+                image: cns.width(),
+            });
+        }
+        let (mut sums, mut turned) = ([0u32; 64], [0u32; 64]);
+        if self.is_empty() {
+            return Ok((sums, turned));
+        }
+        let (w, h) = (cns.width() as i64, cns.height() as i64);
+        let (x0, y0) = (self.min.0 + origin.0 as i64, self.min.1 + origin.1 as i64);
+        let (x1, y1) = (self.max.0 + origin.0 as i64, self.max.1 + origin.1 as i64);
+        if x0 < 0 || y0 < 0 || x1 + 8 > w || y1 + 8 > h {
+            add_pair_sums_8x8(kernel, cns, &self.points, origin, &mut sums, &mut turned)?;
+            return Ok((sums, turned));
+        }
+        let base = y0 as usize * cns.stride() + 2 * x0 as usize;
+        // `prepare` rescans whenever `prepared` changes, so its scan still holds.
+        let pts = CheckedPoints::from_scan(&self.prepared, self.scan);
+        accumulate_8x8_pair_checked(
+            kernel,
+            cns.data(),
+            cns.stride(),
+            &pts,
+            base,
+            &mut sums,
+            &mut turned,
+        );
+        Ok((sums, turned))
+    }
+
+    /// The responses of the contour and of the contour with turned normals (as
+    /// [`PreparedContour::contrast_sums_8x8`], each a mean over the contour's points as
+    /// [`response_8x8_prepared`] makes it).
+    pub fn contrast_response_8x8(
+        &self,
+        cns: &CnsImage<'_>,
+        origin: (i32, i32),
+    ) -> Result<([[f32; 8]; 8], [[f32; 8]; 8]), ResponseError> {
+        let (a, b) = self.contrast_sums_8x8(cns, origin)?;
+        Ok((block::<8>(&a, self.len()), block::<8>(&b, self.len())))
     }
 }
 
@@ -823,6 +964,40 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// The one-pass contrast sums are the sums of the contour and of the turned contour,
+        /// bit for bit, with every kernel, inside the image and across its border.
+        #[test]
+        fn contrast_sums_are_the_sums_of_both_normals_with_every_kernel(
+            seed in any::<u64>(),
+            pts in proptest::collection::vec((-10i16..45, -10i16..35, any::<i8>(), any::<i8>()), 0..70),
+            ox in -20i32..30, oy in -20i32..25,
+        ) {
+            let mut buf = [0u8; 2 * W * H];
+            let mut z = seed;
+            for b in buf.iter_mut() {
+                z = z.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                *b = (z >> 56) as u8;
+            }
+            let cns = cns_from(&buf);
+            let contour: heapless::Vec<ContourPoint, 70> =
+                pts.iter().map(|&(x, y, nx, ny)| ContourPoint { x, y, nx, ny }).collect();
+            let turned: heapless::Vec<ContourPoint, 70> = contour
+                .iter()
+                .map(|p| ContourPoint { nx: p.ny.saturating_neg(), ny: p.nx, ..*p })
+                .collect();
+            let (mut want_a, mut want_b) = ([0u32; 64], [0u32; 64]);
+            add_sums::<8>(Kernel::Scalar, &cns, &contour, (ox, oy), &mut want_a).unwrap();
+            add_sums::<8>(Kernel::Scalar, &cns, &turned, (ox, oy), &mut want_b).unwrap();
+            let prepared = PreparedContour::<70>::new(&contour, W).unwrap();
+            for k in Kernel::available() {
+                let got = prepared.contrast_sums_8x8_with(k, &cns, (ox, oy)).unwrap();
+                prop_assert_eq!(got, (want_a, want_b), "{:?}", k);
+            }
+            let (ra, rb) = prepared.contrast_response_8x8(&cns, (ox, oy)).unwrap();
+            prop_assert_eq!(ra, block::<8>(&want_a, contour.len()));
+            prop_assert_eq!(rb, block::<8>(&want_b, contour.len()));
+        }
 
         #[test]
         fn responses_are_in_unit_range_equal_across_kernels_and_near_f64(

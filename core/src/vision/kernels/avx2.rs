@@ -384,6 +384,28 @@ pub(super) fn accumulate_8x8(
     unsafe { accumulate_8x8_avx2(data, stride, pts, group_len, base, sums) }
 }
 
+/// Add the 8×8 response terms of `pts` to `sums` and of the turned points to `turned` (see
+/// [`super::accumulate_8x8_pair_checked`]; bounds checked there).
+pub(super) fn accumulate_8x8_pair(
+    data: &[u8],
+    stride: usize,
+    pts: &[PreparedPoint],
+    group_len: usize,
+    base: usize,
+    sums: &mut [u32; 64],
+    turned: &mut [u32; 64],
+) {
+    if !has_avx2() {
+        scalar::accumulate::<8>(data, stride, pts, base, sums);
+        for p in pts {
+            scalar::accumulate::<8>(data, stride, &[p.turned()], base, turned);
+        }
+        return;
+    }
+    // SAFETY: AVX2 is available; the dispatcher checked every point's 8×8 block is in `data`.
+    unsafe { accumulate_8x8_pair_avx2(data, stride, pts, group_len, base, sums, turned) }
+}
+
 /// Add the 16×16 response terms (see [`super::accumulate_16x16`]; bounds checked there).
 pub(super) fn accumulate_16x16(
     data: &[u8],
@@ -459,6 +481,71 @@ unsafe fn accumulate_8x8_avx2(
         add_lanes(wide[r][0], sums, y0, y1);
         add_lanes(wide[r][1], sums, y0 + 4, y1 + 4);
     }
+}
+
+/// Widen the 16-bit sums of a group (`acc[r]`: rows 2r and 2r+1) into `wide`.
+#[target_feature(enable = "avx2")]
+fn widen_8x8(acc: &[__m256i; 4], wide: &mut [[__m256i; 2]; 4]) {
+    let zero = _mm256_setzero_si256();
+    for r in 0..4 {
+        wide[r][0] = _mm256_add_epi32(wide[r][0], _mm256_unpacklo_epi16(acc[r], zero));
+        wide[r][1] = _mm256_add_epi32(wide[r][1], _mm256_unpackhi_epi16(acc[r], zero));
+    }
+}
+
+/// Add widened 8×8 sums to `sums` in row order.
+#[target_feature(enable = "avx2")]
+fn store_8x8(wide: &[[__m256i; 2]; 4], sums: &mut [u32]) {
+    for r in 0..4 {
+        let (y0, y1) = (16 * r, 16 * r + 8);
+        add_lanes(wide[r][0], sums, y0, y1);
+        add_lanes(wide[r][1], sums, y0 + 4, y1 + 4);
+    }
+}
+
+#[target_feature(enable = "avx2")]
+unsafe fn accumulate_8x8_pair_avx2(
+    data: &[u8],
+    stride: usize,
+    pts: &[PreparedPoint],
+    group_len: usize,
+    base: usize,
+    sums: &mut [u32],
+    turned: &mut [u32],
+) {
+    let zero = _mm256_setzero_si256();
+    // The normal bytes (nx, ny) become (ny, nx), then the first is negated: (−ny, nx).
+    let swap = _mm256_set1_epi32(0x0203_0001);
+    let negate_first = _mm256_set1_epi32(0x01FF_01FF);
+    let offset = _mm256_set1_epi8(-128);
+    let mut wide = [[zero; 2]; 4];
+    let mut wide_t = [[zero; 2]; 4];
+    for group in pts.chunks(group_len) {
+        let mut acc = [zero; 4];
+        let mut acc_t = [zero; 4];
+        for p in group {
+            let normal = _mm256_set1_epi32(p.normal as i32);
+            let corr = _mm256_set1_epi32(p.correction as i32);
+            let normal_t = _mm256_sign_epi8(_mm256_shuffle_epi8(normal, swap), negate_first);
+            // `128·(nx' + ny')` of the turned normal, as `PreparedPoint::new` makes it (exact:
+            // at most 2·128·64 in size).
+            let corr_t = _mm256_maddubs_epi16(offset, normal_t);
+            for r in 0..4 {
+                // SAFETY: the 8×8 block of `p` lies in `data` (caller): rows 2r and 2r+1
+                // (< 8) have 16 readable bytes at `base + offset + row·stride`.
+                let bytes = unsafe {
+                    let row = data.as_ptr().add(base + p.offset + 2 * r * stride);
+                    _mm256_loadu2_m128i(row.add(stride) as *const __m128i, row as *const __m128i)
+                };
+                acc[r] = _mm256_add_epi16(acc[r], terms16(bytes, normal, corr));
+                acc_t[r] = _mm256_add_epi16(acc_t[r], terms16(bytes, normal_t, corr_t));
+            }
+        }
+        widen_8x8(&acc, &mut wide);
+        widen_8x8(&acc_t, &mut wide_t);
+    }
+    store_8x8(&wide, sums);
+    store_8x8(&wide_t, turned);
 }
 
 #[target_feature(enable = "avx2")]

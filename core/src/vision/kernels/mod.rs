@@ -393,6 +393,19 @@ impl PreparedPoint {
             (self.normal >> 8) as u8 as i8 as i32,
         )
     }
+
+    /// The same point with its (clamped) normal turned by 90°: `(nx, ny) → (−ny, nx)`.
+    ///
+    /// ```
+    /// use grab_core::vision::kernels::PreparedPoint;
+    /// let p = PreparedPoint::new(7, 100, -20).turned();
+    /// assert_eq!((p.offset, p.nx_ny()), (7, (20, 64)));
+    /// ```
+    #[inline]
+    pub fn turned(&self) -> PreparedPoint {
+        let (nx, ny) = self.nx_ny();
+        PreparedPoint::new(self.offset, (-ny) as i8, nx as i8)
+    }
 }
 
 /// The per-point, per-shift term of the response, as every kernel computes it: `dot = n·(cns −
@@ -494,6 +507,44 @@ pub fn accumulate_8x8_checked(
         Kernel::Avx2 => avx2::accumulate_8x8(data, stride, p, g, base, sums),
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
         _ => scalar::accumulate::<8>(data, stride, p, base, sums),
+    }
+}
+
+/// [`accumulate_8x8_checked`] of `pts` into `sums` and, in the same pass, of the same points
+/// with their normals turned by 90° ([`PreparedPoint::turned`]) into `turned`: the two halves of
+/// the orientation contrast, sharing every CNS load (AVX2; the other kernels make two passes).
+/// Same bounds contract (checked; panics otherwise — a caller bug).
+pub fn accumulate_8x8_pair_checked(
+    kernel: Kernel,
+    data: &[u8],
+    stride: usize,
+    pts: &CheckedPoints<'_>,
+    base: usize,
+    sums: &mut [u32; 64],
+    turned: &mut [u32; 64],
+) {
+    assert!(
+        blocks_in_bounds(data, stride, pts, base, 8),
+        "accumulate_8x8_pair bounds"
+    );
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    if kernel.or_scalar() == Kernel::Avx2 {
+        return avx2::accumulate_8x8_pair(data, stride, pts.pts, pts.group, base, sums, turned);
+    }
+    // Two passes: the points, then the turned points a chunk at a time (a turned normal has
+    // the same term bound, so the same group size).
+    accumulate_8x8_checked(kernel, data, stride, pts, base, sums);
+    let mut chunk = [PreparedPoint::default(); 64];
+    for part in pts.pts.chunks(chunk.len()) {
+        for (q, p) in chunk.iter_mut().zip(part) {
+            *q = p.turned();
+        }
+        let c = CheckedPoints {
+            pts: &chunk[..part.len()],
+            max_offset: pts.max_offset,
+            group: pts.group,
+        };
+        accumulate_8x8_checked(kernel, data, stride, &c, base, turned);
     }
 }
 
