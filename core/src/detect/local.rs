@@ -43,6 +43,15 @@ pub struct LocalParams {
     /// Contour points per camera to score (thinned evenly, see
     /// [`StereoScorer::block_thinned`]); `usize::MAX` for all.
     pub max_points: usize,
+    /// Before refining, scan the image shifts within this many 8×8 blocks each way of the start
+    /// (a window of `2n × 2n` blocks) at the coarsest level, at the start's distance and at
+    /// [`LocalParams::start_scan_depth`] nearer and farther, and start from the best; 0 scans
+    /// nothing. It widens the basin of convergence from a few pixels to `8n` coarse pixels: a
+    /// start off by half the object's diameter is beyond what the 8×8 blocks of the DOF steps see.
+    pub start_scan_blocks: u32,
+    /// The start scan's relative distance change (`1/(1+f)` and `1+f` times the start's
+    /// distance along its viewing ray, besides the start's own).
+    pub start_scan_depth: f32,
 }
 
 impl Default for LocalParams {
@@ -58,6 +67,8 @@ impl Default for LocalParams {
             converged_px: 0.0,
             final_score: true,
             max_points: usize::MAX,
+            start_scan_blocks: 0,
+            start_scan_depth: 0.1,
         }
     }
 }
@@ -143,6 +154,35 @@ pub fn refine<S: StereoScorer>(
     pose: &Pose,
     params: &LocalParams,
 ) -> Refined {
+    if params.start_scan_blocks == 0 {
+        return refine_levels(scorer, shape, pose, params);
+    }
+    // A restart: from the best shift of the scan and from the start itself, the better by
+    // evidence wins (a start turned by 20° often scores best shifted, but refines better
+    // unshifted).
+    scorer.set_level(scorer.levels().max(1) - 1);
+    let (scanned, n) = start_scan(scorer, shape, pose, params);
+    let a = refine_levels(scorer, shape, &scanned, params);
+    let b = refine_levels(scorer, shape, pose, params);
+    let tau = params.evidence_threshold;
+    let r = if evidence(b.response, b.points, tau) > evidence(a.response, a.points, tau) {
+        b
+    } else {
+        a
+    };
+    Refined {
+        blocks: n + a.blocks + b.blocks,
+        ..r
+    }
+}
+
+/// [`refine`] without the start scan.
+fn refine_levels<S: StereoScorer>(
+    scorer: &mut S,
+    shape: Shape,
+    pose: &Pose,
+    params: &LocalParams,
+) -> Refined {
     let mut pose = *pose;
     let mut blocks = 0;
     if params.coarse_passes > 0 {
@@ -160,6 +200,63 @@ pub fn refine<S: StereoScorer>(
         blocks: blocks + r.blocks,
         ..r
     }
+}
+
+/// The best start near `pose` at the scorer's current level: every shift of a `2n × 2n`-block
+/// window centred on it ([`LocalParams::start_scan_blocks`]), at three distances along its ray;
+/// returns that pose and the blocks scored. Poses are compared by their [`evidence`]: at another
+/// distance the contour has other points.
+fn start_scan<S: StereoScorer>(
+    scorer: &mut S,
+    shape: Shape,
+    pose: &Pose,
+    params: &LocalParams,
+) -> (Pose, u32) {
+    let k = scorer.rig().left;
+    let n = params.start_scan_blocks.min(16);
+    let half = (n as i32) * BLOCK as i32;
+    let f = params.start_scan_depth.clamp(0.0, 1.0);
+    let d0 = pose.translation.length();
+    let tau = params.evidence_threshold;
+    let scan = super::Scan {
+        left_only: false,
+        // Not thinned: with 64 points per camera fewer starts converged (`grab eval`).
+        max_points: params.max_points,
+        orientation_contrast: false,
+    };
+    let mut best = (*pose, f32::MIN);
+    let mut blocks = 0;
+    for factor in [1.0, 1.0 / (1.0 + f), 1.0 + f] {
+        let at = if factor == 1.0 {
+            *pose
+        } else {
+            move_along_ray(pose, d0 * (factor - 1.0))
+        };
+        // The window's points are those of the pose itself (the shifts move them all alike).
+        let mut grid = [0.0f32; BLOCK * BLOCK];
+        let points = scorer.block_thinned(shape, &at, 0, 0, scan.max_points, &mut grid);
+        blocks += 1;
+        let mut found = (0i32, 0i32, f32::MIN);
+        scorer.window_max(
+            shape,
+            &at,
+            (-half, -half),
+            (2 * n, 2 * n),
+            scan,
+            |ox, oy, i, v| {
+                // Ties keep the earlier block; the centre is preferred on exact ties only by order.
+                if v > found.2 {
+                    found = (ox + (i % BLOCK) as i32, oy + (i / BLOCK) as i32, v);
+                }
+            },
+        );
+        blocks += 4 * n * n;
+        let e = evidence(found.2, points, tau);
+        if found.2 > f32::MIN && e > best.1 {
+            best = (shift_in_image(&at, &k, found.0 as f32, found.1 as f32), e);
+        }
+    }
+    (best.0, blocks)
 }
 
 /// [`refine`] at the scorer's current level with `passes` passes.
@@ -448,6 +545,50 @@ pub(crate) mod tests {
             b.response,
             b.points
         );
+    }
+
+    #[test]
+    fn a_start_scan_reaches_a_far_start() {
+        let truth = super::super::pose_ops::upright_pose(
+            Vec3::Z,
+            Vec3::new(0.0, -0.8, 0.6),
+            Vec3::new(0.03, 0.02, 0.28),
+            0.4,
+        );
+        let mut s = Bump {
+            rig: rig(),
+            truth,
+            handle: Vec3::new(0.06, 0.0, 0.05),
+        };
+        // 30 mm across the view: about 58 px, far outside the bump (σ = 6 px).
+        let start = Pose::new(
+            truth.rotation,
+            truth.translation + Vec3::new(0.03, 0.0, 0.0),
+        );
+        let plain = LocalParams {
+            passes: 8,
+            ..LocalParams::default()
+        };
+        let scanned = LocalParams {
+            start_scan_blocks: 8,
+            ..plain
+        };
+        let a = refine(&mut s, Shape::Full, &start, &plain);
+        let b = refine(&mut s, Shape::Full, &start, &scanned);
+        assert!(
+            (b.pose.translation - truth.translation).length() < 0.002,
+            "{:?}",
+            b.pose.translation - truth.translation
+        );
+        assert!(
+            b.response > 0.95 && b.response >= a.response,
+            "{} {}",
+            b.response,
+            a.response
+        );
+        // The scan (three distances: a block for the points and 16×16 blocks each) and both
+        // refinements.
+        assert_eq!(b.blocks, 3 * (1 + 256) + 2 * a.blocks);
     }
 
     #[test]
