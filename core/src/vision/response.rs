@@ -52,6 +52,9 @@ use super::kernels::{
     accumulate_8x8_pair_checked, response_term, CheckedPoints, Kernel, PreparedPoint,
 };
 
+/// An 8×8 block of responses, `[dy][dx]`.
+pub type Block8 = [[f32; 8]; 8];
+
 /// Longest contour accepted: keeps every 32-bit sum below `65536·8192 = 2²⁹`.
 pub const MAX_CONTOUR_POINTS: usize = 65536;
 
@@ -638,7 +641,7 @@ impl<const N: usize> PreparedContour<N> {
         &self,
         cns: &CnsImage<'_>,
         origin: (i32, i32),
-    ) -> Result<([[f32; 8]; 8], [[f32; 8]; 8]), ResponseError> {
+    ) -> Result<(Block8, Block8), ResponseError> {
         let (a, b) = self.contrast_sums_8x8(cns, origin)?;
         Ok((block::<8>(&a, self.len()), block::<8>(&b, self.len())))
     }
