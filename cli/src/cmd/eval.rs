@@ -72,6 +72,11 @@ pub struct EvalArgs {
     /// Fully visible scenes used for the convergence table.
     #[arg(long, default_value_t = 10)]
     convergence_scenes: usize,
+    /// The convergence table's refinement: the search's full refinement with this start scan
+    /// (`LocalParams::start_scan_blocks`: blocks each way scanned before refining, and a restart
+    /// from the unscanned start; 0: none, as the search itself).
+    #[arg(long, default_value_t = 3)]
+    start_scan_blocks: u32,
     /// Also write `OUT/scenes/NNN.png`, each detection over its pair.
     #[arg(long)]
     pictures: bool,
@@ -422,7 +427,10 @@ pub fn run(a: &EvalArgs) -> CmdResult {
     let mut conv = Value::Null;
     if a.convergence_tries > 0 && !convergence_pool.is_empty() {
         let t = Instant::now();
-        let refine_params = params.global.full_refine;
+        let refine_params = LocalParams {
+            start_scan_blocks: a.start_scan_blocks,
+            ..params.global.full_refine
+        };
         let mut sum = vec![vec![0u32; OFFSETS_MM.len()]; ANGLES_DEG.len()];
         for (si, scene) in convergence_pool.iter().enumerate() {
             let table = convergence(
@@ -460,6 +468,7 @@ pub fn run(a: &EvalArgs) -> CmdResult {
             "probability": prob,
             "scenes": convergence_pool.len(),
             "tries_per_cell_and_scene": a.convergence_tries,
+            "start_scan_blocks": a.start_scan_blocks,
             "converged_if": {"translation_mm": CONVERGED_MM, "up_deg": CONVERGED_UP_DEG},
             "figure": path.display().to_string(),
             "seconds": t.elapsed().as_secs_f64(),

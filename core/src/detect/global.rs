@@ -82,9 +82,9 @@ impl Default for GlobalParams {
                 coarse_passes: 4,
                 passes: 4,
                 max_step_factor: 3.0,
-                // A start scan (and a restart from the unscanned start): `grab eval`'s
-                // refinements from 40 mm off converge in 0.97 instead of 0.35 of the starts.
-                start_scan_blocks: 3,
+                // No start scan here: the search's starts are already within a few pixels, and
+                // the scan (3 blocks each way, `grab eval`'s convergence table: 0.91 instead of
+                // 0.35 of the starts 40 mm off converge) would double the refinements' time.
                 ..LocalParams::default()
             },
             candidate_separation_px: 16.0,
