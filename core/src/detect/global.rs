@@ -82,6 +82,9 @@ impl Default for GlobalParams {
                 coarse_passes: 4,
                 passes: 4,
                 max_step_factor: 3.0,
+                // No start scan here: the search's starts are already within a few pixels, and
+                // the scan (3 blocks each way, `grab eval`'s convergence table: 0.91 instead of
+                // 0.35 of the starts 40 mm off converge) would double the refinements' time.
                 ..LocalParams::default()
             },
             candidate_separation_px: 16.0,
