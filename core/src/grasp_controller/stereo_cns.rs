@@ -98,6 +98,31 @@ impl CnsLayout {
         at..at + 2 * w * h
     }
 
+    /// Both images of `pair`, if they have this layout's size and `buffer` is long enough; checked
+    /// before anything is written.
+    fn check<'p, 'd>(
+        &self,
+        pair: &'p StereoPair<'d>,
+        buffer: &[u8],
+    ) -> Result<[&'p GrayImage<'d>; 2], ImageError> {
+        if buffer.len() < self.len {
+            return Err(ImageError::BufferTooShort {
+                needed: self.len,
+                got: buffer.len(),
+            });
+        }
+        let (w, h) = self.sizes[0];
+        let images = [&pair.left.image, &pair.right.image];
+        if images.iter().any(|i| i.width() != w || i.height() != h) {
+            // (The image error type has no "wrong size": report the size this layout needs.)
+            return Err(ImageError::TooSmall {
+                min_width: w,
+                min_height: h,
+            });
+        }
+        Ok(images)
+    }
+
     /// Compute all six CNS images of `pair` into `buffer` (at least [`Self::buffer_len`] bytes).
     /// The pair must have this layout's size.
     pub fn compute(
@@ -106,23 +131,8 @@ impl CnsLayout {
         config: &CnsConfig,
         buffer: &mut [u8],
     ) -> Result<(), ImageError> {
-        if buffer.len() < self.len {
-            return Err(ImageError::BufferTooShort {
-                needed: self.len,
-                got: buffer.len(),
-            });
-        }
-        let (w, h) = self.sizes[0];
-        for (cam, image) in [&pair.left.image, &pair.right.image]
-            .into_iter()
-            .enumerate()
-        {
-            if image.width() != w || image.height() != h {
-                return Err(ImageError::TooSmall {
-                    min_width: w,
-                    min_height: h,
-                });
-            }
+        let images = self.check(pair, buffer)?;
+        for (cam, image) in images.into_iter().enumerate() {
             let r = self.cns_range(0, cam);
             compute_cns(image, config, &mut buffer[r])?;
             // Halve the camera image, then the half, each into its gray slot (before the CNS
@@ -158,23 +168,8 @@ impl CnsLayout {
         regions: [Rect; 2],
         buffer: &mut [u8],
     ) -> Result<(), ImageError> {
-        if buffer.len() < self.len {
-            return Err(ImageError::BufferTooShort {
-                needed: self.len,
-                got: buffer.len(),
-            });
-        }
-        let (w, h) = self.sizes[0];
-        for (cam, image) in [&pair.left.image, &pair.right.image]
-            .into_iter()
-            .enumerate()
-        {
-            if image.width() != w || image.height() != h {
-                return Err(ImageError::TooSmall {
-                    min_width: w,
-                    min_height: h,
-                });
-            }
+        let images = self.check(pair, buffer)?;
+        for (cam, image) in images.into_iter().enumerate() {
             let r = self.cns_range(0, cam);
             compute_cns_rect(image, config, regions[cam], &mut buffer[r])?;
         }
