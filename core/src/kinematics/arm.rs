@@ -220,6 +220,9 @@ pub type IkSolutions = heapless::Vec<IkSolution, 2>;
 
 /// Samples of ElbowYaw over its range before refinement.
 const EY_SAMPLES: usize = 256;
+/// Sampled local minima refined per branch. Samples next to an invalid stretch count as minima
+/// when the cost rises away from it, so a branch cut into pieces by limits has several.
+const TOP_MINIMA: usize = 3;
 /// Golden-section iterations per refined minimum (shrinks a 2-sample bracket to ~1e-7 rad).
 const REFINE_ITERATIONS: usize = 48;
 
@@ -260,9 +263,9 @@ fn solve_trig(a: f32, b: f32, c: f32, sign: f32) -> Option<f32> {
     Some(wrap(libm::atan2f(b, a) + sign * delta))
 }
 
-/// The left arm's position joints `[sp, sr, ey, er]` that put the palm at `p` (shoulder frame) for
-/// this ElbowYaw and branch, within the limits.
-fn palm_branch(p: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> Option<[f32; 4]> {
+/// ElbowRoll for this ElbowYaw and ElbowRoll branch (`branch & 1`) within its limits, and the palm
+/// in the upper-arm frame (after ShoulderRoll) that they give.
+fn elbow(p: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> Option<(f32, Vec3)> {
     let (s_ey, c_ey) = libm::sincosf(ey);
     // |p|² = a² + b² + L² + h² + 2aL·cos er + 2bL·cos ey·sin er − 2bh·sin ey.
     let k0 = A * A + B * B + L * L + H * H;
@@ -276,12 +279,27 @@ fn palm_branch(p: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> Opt
         return None;
     }
     let (s_er, c_er) = libm::sincosf(er);
-    // The palm in the upper-arm frame (after ShoulderRoll).
     let pl = Vec3::new(
         A + L * c_er,
         B + L * c_ey * s_er - H * s_ey,
         L * s_ey * s_er + H * c_ey,
     );
+    Some((er, pl))
+}
+
+/// How far the ShoulderRoll equation of [`palm_branch`] is from having no solution:
+/// `hypot(pl.x, pl.y) − |p.y|`, negative where it has none, NaN where the elbow has none.
+fn sr_margin(p: Vec3, ey: f32, er_branch: usize, limits: &[(f32, f32); 5]) -> f32 {
+    match elbow(p, ey, er_branch, limits) {
+        Some((_, pl)) => libm::hypotf(pl.x, pl.y) - p.y.abs(),
+        None => f32::NAN,
+    }
+}
+
+/// The left arm's position joints `[sp, sr, ey, er]` that put the palm at `p` (shoulder frame) for
+/// this ElbowYaw and branch, within the limits.
+fn palm_branch(p: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> Option<[f32; 4]> {
+    let (er, pl) = elbow(p, ey, branch, limits)?;
     // ShoulderPitch keeps y: (Rz(sr)·pl).y = p.y.
     let sr = solve_trig(pl.y, pl.x, p.y, if branch & 2 == 0 { 1.0 } else { -1.0 })?;
     if !within(sr, limits[1]) {
@@ -311,6 +329,27 @@ fn branch_cost(p: Vec3, d: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5
         Some(q) => dir_cost(&q, d),
         None => f32::INFINITY,
     }
+}
+
+/// Where a branch valid at ElbowYaw `valid` and invalid at `invalid` ends (bisected, on the valid
+/// side).
+fn valid_end(
+    p: Vec3,
+    d: Vec3,
+    branch: usize,
+    limits: &[(f32, f32); 5],
+    mut valid: f32,
+    mut invalid: f32,
+) -> f32 {
+    for _ in 0..24 {
+        let mid = 0.5 * (valid + invalid);
+        if branch_cost(p, d, mid, branch, limits).is_finite() {
+            valid = mid;
+        } else {
+            invalid = mid;
+        }
+    }
+    valid
 }
 
 /// Golden-section search for the minimum of a branch's cost over `[lo, hi]`.
@@ -420,7 +459,7 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
     // limit (a branch can be valid on an interval narrower than the grid spacing there).
     let (ey_lo, ey_hi) = limits[2];
     let step = (ey_hi - ey_lo) / (EY_SAMPLES - 1) as f32;
-    let mut samples = [0.0f32; EY_SAMPLES + 12];
+    let mut samples = [0.0f32; EY_SAMPLES + 20];
     let mut count = 0;
     for i in 0..EY_SAMPLES {
         samples[count] = ey_lo + step * i as f32;
@@ -443,8 +482,39 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
             }
         }
     }
+    // Where the two ShoulderRoll solutions of an ElbowRoll branch meet (the palm's circle about
+    // the shoulder's y axis just touches the plane y = p.y), both start to exist. A joint limit can
+    // cut them off again within a stretch narrower than the grid spacing, so no grid sample sees
+    // them: put a sample just inside each meeting point (found by bisecting the circle's margin).
+    let grid = count;
+    for er_branch in 0..2 {
+        let mut prev = sr_margin(p, samples[0], er_branch, &limits);
+        for i in 1..grid {
+            let m = sr_margin(p, samples[i], er_branch, &limits);
+            if prev.is_finite() && m.is_finite() && (prev >= 0.0) != (m >= 0.0) {
+                let (mut inside, mut outside) = if m >= 0.0 {
+                    (samples[i], samples[i - 1])
+                } else {
+                    (samples[i - 1], samples[i])
+                };
+                for _ in 0..24 {
+                    let mid = 0.5 * (inside + outside);
+                    if sr_margin(p, mid, er_branch, &limits) >= 0.0 {
+                        inside = mid;
+                    } else {
+                        outside = mid;
+                    }
+                }
+                if count < samples.len() {
+                    samples[count] = inside;
+                    count += 1;
+                }
+            }
+            prev = m;
+        }
+    }
     let samples = &mut samples[..count];
-    // Insertion sort (at most 76 values).
+    // Insertion sort (at most 84 values).
     for i in 1..samples.len() {
         let mut j = i;
         while j > 0 && samples[j] < samples[j - 1] {
@@ -453,20 +523,20 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
         }
     }
     // Costs of every sample on every branch.
-    let mut costs = [[f32::INFINITY; EY_SAMPLES + 12]; 4];
+    let mut costs = [[f32::INFINITY; EY_SAMPLES + 20]; 4];
     for (i, &ey) in samples.iter().enumerate() {
         for (branch, row) in costs.iter_mut().enumerate() {
             row[i] = branch_cost(p, d, ey, branch, &limits);
         }
     }
-    // Brackets to refine, per branch: around its two best sampled local minima (a branch's cost
+    // Brackets to refine, per branch: around its best sampled local minima (a branch's cost
     // can have more than one valley), and between each limit boundary (found by bisection where
     // the branch becomes valid or invalid between two samples) and the valid neighbour — near a
     // joint limit the valid stretch can be narrower than the sample spacing.
-    let mut brackets: heapless::Vec<(usize, f32, f32, f32), 16> = heapless::Vec::new();
+    let mut brackets: heapless::Vec<(usize, f32, f32, f32), 32> = heapless::Vec::new();
     let ns = samples.len();
     for (branch, row) in costs.iter().enumerate() {
-        let mut top = [(f32::INFINITY, usize::MAX); 2];
+        let mut top = [(f32::INFINITY, usize::MAX); TOP_MINIMA];
         for i in 0..ns {
             let c = row[i];
             let left = if i > 0 { row[i - 1] } else { f32::INFINITY };
@@ -476,18 +546,30 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
                 f32::INFINITY
             };
             if c.is_finite() && c <= left && c <= right {
-                if c < top[0].0 {
-                    top[1] = top[0];
-                    top[0] = (c, i);
-                } else if c < top[1].0 {
-                    top[1] = (c, i);
+                // Keep the lowest TOP_MINIMA, sorted.
+                let mut j = TOP_MINIMA;
+                while j > 0 && c < top[j - 1].0 {
+                    j -= 1;
+                }
+                if j < TOP_MINIMA {
+                    top.copy_within(j..TOP_MINIMA - 1, j + 1);
+                    top[j] = (c, i);
                 }
             }
         }
         for (c, i) in top {
             if c.is_finite() {
-                let lo = samples[i.saturating_sub(1)];
-                let hi = samples[(i + 1).min(ns - 1)];
+                // Up to the neighbouring samples, or to where the branch ends before them: the
+                // golden section cannot tell which way to go between two invalid points.
+                let end = |j: usize| {
+                    if row[j].is_finite() {
+                        samples[j]
+                    } else {
+                        valid_end(p, d, branch, &limits, samples[i], samples[j])
+                    }
+                };
+                let lo = end(i.saturating_sub(1));
+                let hi = end((i + 1).min(ns - 1));
                 let _ = brackets.push((branch, lo, hi, samples[i]));
             }
         }
@@ -496,20 +578,11 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
             if a == b {
                 continue;
             }
-            // Bisect for the boundary, keeping `valid` on the valid side.
-            let (mut valid, mut invalid) = if a {
-                (samples[i], samples[i + 1])
+            let valid = if a {
+                valid_end(p, d, branch, &limits, samples[i], samples[i + 1])
             } else {
-                (samples[i + 1], samples[i])
+                valid_end(p, d, branch, &limits, samples[i + 1], samples[i])
             };
-            for _ in 0..24 {
-                let mid = 0.5 * (valid + invalid);
-                if branch_cost(p, d, mid, branch, &limits).is_finite() {
-                    valid = mid;
-                } else {
-                    invalid = mid;
-                }
-            }
             let other = if a { samples[i] } else { samples[i + 1] };
             let (lo, hi) = if valid < other {
                 (valid, other)
@@ -656,6 +729,41 @@ mod tests {
             l[4].0..l[4].1,
         )
             .prop_map(|(a, b, c, d, e)| [a, b, c, d, e])
+    }
+
+    #[test]
+    fn ik_finds_a_branch_cut_short_by_shoulder_roll_limit() {
+        // ShoulderRoll 0.4 mrad below its limit: this elbow branch is valid on only 2.3 mrad of
+        // ElbowYaw (from where the two ShoulderRoll solutions meet to where the limit cuts it),
+        // narrower than the 16 mrad sample spacing. Found by the proptest below.
+        let q = [0.0, 1.326_054_7, 1.767_166_7, -0.976_738_2, 0.0];
+        let pose = forward(Arm::Left, &q).unwrap();
+        let sols = inverse(Arm::Left, &IkRequest::new(pose.palm, pose.lower_arm_dir)).unwrap();
+        assert!(!sols.is_empty());
+        assert!(sols[0].palm_error <= 1e-4, "{:?}", sols[0]);
+        assert!(sols[0].dir_error <= 2e-3, "{:?}", sols[0]);
+    }
+
+    #[test]
+    #[ignore = "known miss: a valid stretch of ElbowYaw narrower than the sample spacing, cut off \
+                by ShoulderPitch/ShoulderRoll limits on both sides (about 1 in 20 000 random \
+                configurations); needs samples where those limits are crossed"]
+    fn ik_finds_slivers_between_two_limits() {
+        for (arm, q) in [
+            (
+                Arm::Left,
+                [2.080_205_7, 1.321_049_7, 1.926_026, -1.094_213, 0.0],
+            ),
+            (
+                Arm::Right,
+                [0.0, -1.201_483_7, -2.005_565, 1.027_356_1, 0.0],
+            ),
+        ] {
+            let pose = forward(arm, &q).unwrap();
+            let sols = inverse(arm, &IkRequest::new(pose.palm, pose.lower_arm_dir)).unwrap();
+            assert!(!sols.is_empty(), "{q:?}");
+            assert!(sols[0].dir_error <= 2e-3, "{q:?}: {:?}", sols[0]);
+        }
     }
 
     proptest! {
