@@ -4,6 +4,7 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use grab_core::robot::JointCommand;
@@ -11,6 +12,16 @@ use grab_hal::bus::{Error as _, ErrorKind, JointBus};
 use grab_hal_mock::lola_sim::{LolaSim, LolaSimConfig, Numbers, SimFault, SimState};
 use grab_hal_nao::bus::{LolaBus, LolaConfig, LolaEvent};
 use grab_hal_nao::lola::{DecodeError, LolaState};
+
+/// The tests here run against the simulator's real-time clock: one at a time, so two of them
+/// never share the two cores of a CI machine (their deadlines are a few milliseconds).
+static REAL_TIME: Mutex<()> = Mutex::new(());
+
+fn one_at_a_time() -> MutexGuard<'static, ()> {
+    REAL_TIME
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
 
 fn socket(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("grab-lola-{}-{name}", std::process::id()));
@@ -45,6 +56,7 @@ fn same(client: &LolaState, sent: &SimState) -> bool {
 
 #[test]
 fn decoded_states_round_trip_what_the_simulator_sent() {
+    let _real_time = one_at_a_time();
     let path = socket("roundtrip");
     let sim = LolaSim::spawn(LolaSimConfig {
         keep_states: 1_000,
@@ -88,6 +100,7 @@ fn c_robot(s: &LolaState) -> &str {
 
 #[test]
 fn faults_are_errors_answered_with_safe_commands_and_logged() {
+    let _real_time = one_at_a_time();
     let scale = 2.0; // 6 ms period: headroom for a shared machine
     let mut faults = BTreeMap::new();
     faults.insert(20, SimFault::Truncate(500));
@@ -195,7 +208,10 @@ fn faults_are_errors_answered_with_safe_commands_and_logged() {
 
 #[test]
 fn a_late_controller_gets_the_safe_command_sent_for_it() {
-    let scale = 2.0; // 6 ms period, 4 ms answer budget
+    let _real_time = one_at_a_time();
+    // Real time (12 ms period, 8 ms answer budget): a faster clock leaves too little slack
+    // for a loaded CI machine's scheduling.
+    let scale = 1.0;
     let path = socket("late");
     let sim = LolaSim::spawn(LolaSimConfig {
         max_states: Some(120),
@@ -210,8 +226,8 @@ fn a_late_controller_gets_the_safe_command_sent_for_it() {
         let Ok(s) = bus.read_state() else { continue };
         cycles += 1;
         if cycles % 10 == 0 && cycles <= 100 {
-            // Miss the budget (4 ms); the safe command must go out before the next state (6 ms).
-            std::thread::sleep(Duration::from_micros(4_500));
+            // Miss the budget (8 ms); the safe command must go out before the next state (12 ms).
+            std::thread::sleep(Duration::from_micros(9_000));
             slow += 1;
         }
         bus.write_command(&JointCommand::hold_measured(&s)).unwrap();
@@ -239,6 +255,7 @@ fn a_late_controller_gets_the_safe_command_sent_for_it() {
 
 #[test]
 fn the_bus_waits_for_a_robot_that_comes_up_later() {
+    let _real_time = one_at_a_time();
     let path = socket("later");
     let config = LolaConfig {
         read_timeout: Duration::from_millis(30),
