@@ -161,9 +161,76 @@ pub struct Series<'a> {
     pub points: Vec<(f64, f64)>,
 }
 
+/// The plot area of an SVG figure: size, margins and the data ranges its axes span.
+struct PlotFrame {
+    w: f64,
+    h: f64,
+    ml: f64,
+    mr: f64,
+    mt: f64,
+    mb: f64,
+    x: (f64, f64),
+    y: (f64, f64),
+}
+
+impl PlotFrame {
+    fn px(&self, x: f64) -> f64 {
+        self.ml + (x - self.x.0) / (self.x.1 - self.x.0) * (self.w - self.ml - self.mr)
+    }
+
+    fn py(&self, y: f64) -> f64 {
+        self.h - self.mb - (y - self.y.0) / (self.y.1 - self.y.0) * (self.h - self.mt - self.mb)
+    }
+
+    /// The `<svg>` opening, white background and title.
+    fn header(&self, title: &str) -> String {
+        format!(
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{}\" y=\"22\" font-size=\"15\">{}</text>\n",
+            self.w,
+            self.h,
+            self.ml,
+            xml(title)
+        )
+    }
+
+    /// Both axes with six ticks each (y labels by `y_tick`) and the axis labels.
+    fn axes(&self, x_label: &str, y_label: &str, y_tick: impl Fn(f64) -> String) -> String {
+        let (w, h, ml, mr, mt, mb) = (self.w, self.h, self.ml, self.mr, self.mt, self.mb);
+        let mut s = format!(
+            "<line x1=\"{ml}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n<line x1=\"{ml}\" y1=\"{mt}\" x2=\"{ml}\" y2=\"{}\" stroke=\"black\"/>\n",
+            h - mb,
+            w - mr,
+            h - mb,
+            h - mb
+        );
+        for k in 0..=5 {
+            let xv = self.x.0 + (self.x.1 - self.x.0) * k as f64 / 5.0;
+            let yv = self.y.0 + (self.y.1 - self.y.0) * k as f64 / 5.0;
+            s += &format!(
+                "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n<text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{}</text>\n",
+                self.px(xv),
+                h - mb + 16.0,
+                tick(xv),
+                ml - 6.0,
+                self.py(yv) + 4.0,
+                y_tick(yv)
+            );
+        }
+        s += &format!(
+            "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n<text x=\"16\" y=\"{:.1}\" transform=\"rotate(-90 16 {:.1})\" text-anchor=\"middle\">{}</text>\n",
+            (ml + w - mr) / 2.0,
+            h - 12.0,
+            xml(x_label),
+            (mt + h - mb) / 2.0,
+            (mt + h - mb) / 2.0,
+            xml(y_label)
+        );
+        s
+    }
+}
+
 /// A simple SVG line plot with axes, ticks and a legend.
 pub fn line_plot_svg(title: &str, x_label: &str, y_label: &str, series: &[Series<'_>]) -> String {
-    let (w, h, ml, mr, mt, mb) = (720.0, 420.0, 70.0, 160.0, 40.0, 50.0);
     let pts = series.iter().flat_map(|s| s.points.iter());
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for &(x, y) in pts {
@@ -182,61 +249,36 @@ pub fn line_plot_svg(title: &str, x_label: &str, y_label: &str, series: &[Series
         y1 = y0 + 1.0;
     }
     let pad = 0.05 * (y1 - y0);
-    let (y0, y1) = (y0 - pad, y1 + pad);
-    let px = |x: f64| ml + (x - x0) / (x1 - x0) * (w - ml - mr);
-    let py = |y: f64| h - mb - (y - y0) / (y1 - y0) * (h - mt - mb);
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{}\" y=\"22\" font-size=\"15\">{}</text>\n",
-        ml,
-        xml(title)
-    );
-    s += &format!(
-        "<line x1=\"{ml}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n<line x1=\"{ml}\" y1=\"{mt}\" x2=\"{ml}\" y2=\"{}\" stroke=\"black\"/>\n",
-        h - mb,
-        w - mr,
-        h - mb,
-        h - mb
-    );
-    for k in 0..=5 {
-        let xv = x0 + (x1 - x0) * k as f64 / 5.0;
-        let yv = y0 + (y1 - y0) * k as f64 / 5.0;
-        s += &format!(
-            "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n<text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{}</text>\n",
-            px(xv),
-            h - mb + 16.0,
-            tick(xv),
-            ml - 6.0,
-            py(yv) + 4.0,
-            tick(yv)
-        );
-    }
-    s += &format!(
-        "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n<text x=\"16\" y=\"{:.1}\" transform=\"rotate(-90 16 {:.1})\" text-anchor=\"middle\">{}</text>\n",
-        (ml + w - mr) / 2.0,
-        h - 12.0,
-        xml(x_label),
-        (mt + h - mb) / 2.0,
-        (mt + h - mb) / 2.0,
-        xml(y_label)
-    );
+    let f = PlotFrame {
+        w: 720.0,
+        h: 420.0,
+        ml: 70.0,
+        mr: 160.0,
+        mt: 40.0,
+        mb: 50.0,
+        x: (x0, x1),
+        y: (y0 - pad, y1 + pad),
+    };
+    let mut s = f.header(title);
+    s += &f.axes(x_label, y_label, tick);
     for (i, ser) in series.iter().enumerate() {
         let path: Vec<String> = ser
             .points
             .iter()
-            .map(|&(x, y)| format!("{:.1},{:.1}", px(x), py(y)))
+            .map(|&(x, y)| format!("{:.1},{:.1}", f.px(x), f.py(y)))
             .collect();
         s += &format!(
             "<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\" points=\"{}\"/>\n",
             ser.color,
             path.join(" ")
         );
-        let ly = mt + 18.0 * i as f64;
+        let ly = f.mt + 18.0 * i as f64;
         s += &format!(
             "<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{}\" stroke-width=\"3\"/><text x=\"{}\" y=\"{}\">{}</text>\n",
-            w - mr + 10.0,
-            w - mr + 30.0,
+            f.w - f.mr + 10.0,
+            f.w - f.mr + 30.0,
             ser.color,
-            w - mr + 35.0,
+            f.w - f.mr + 35.0,
             ly + 4.0,
             xml(ser.name)
         );
@@ -265,7 +307,6 @@ pub fn histogram_svg(
         1.0
     };
     let finite: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
-    let (w, h, ml, mr, mt, mb) = (720.0, 420.0, 70.0, 40.0, 40.0, 50.0);
     let lo = finite.iter().copied().fold(f64::MAX, f64::min);
     let hi = finite.iter().copied().fold(f64::MIN, f64::max);
     let (b0, nb) = if finite.is_empty() {
@@ -280,46 +321,31 @@ pub fn histogram_svg(
         counts[i] += 1;
     }
     let cmax = counts.iter().copied().max().unwrap_or(0).max(1) as f64;
-    let (x0, x1) = (b0, b0 + nb as f64 * bin);
-    let px = |x: f64| ml + (x - x0) / (x1 - x0) * (w - ml - mr);
-    let py = |c: f64| h - mb - c / cmax * (h - mt - mb);
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{ml}\" y=\"22\" font-size=\"15\">{}</text>\n",
-        xml(title)
-    );
+    let f = PlotFrame {
+        w: 720.0,
+        h: 420.0,
+        ml: 70.0,
+        mr: 40.0,
+        mt: 40.0,
+        mb: 50.0,
+        x: (b0, b0 + nb as f64 * bin),
+        y: (0.0, cmax),
+    };
+    let mut s = f.header(title);
     for (i, &c) in counts.iter().enumerate() {
         if c == 0 {
             continue;
         }
-        let (xa, xb) = (px(x0 + i as f64 * bin), px(x0 + (i + 1) as f64 * bin));
+        let (xa, xb) = (f.px(b0 + i as f64 * bin), f.px(b0 + (i + 1) as f64 * bin));
         s += &format!(
             "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"#7aa6d6\" stroke=\"#2b5d8f\"/>\n",
             xa,
-            py(c as f64),
+            f.py(c as f64),
             (xb - xa).max(1.0),
-            py(0.0) - py(c as f64)
+            f.py(0.0) - f.py(c as f64)
         );
     }
-    s += &format!(
-        "<line x1=\"{ml}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>\n<line x1=\"{ml}\" y1=\"{mt}\" x2=\"{ml}\" y2=\"{}\" stroke=\"black\"/>\n",
-        h - mb,
-        w - mr,
-        h - mb,
-        h - mb
-    );
-    for k in 0..=5 {
-        let xv = x0 + (x1 - x0) * k as f64 / 5.0;
-        let cv = cmax * k as f64 / 5.0;
-        s += &format!(
-            "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n<text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{:.0}</text>\n",
-            px(xv),
-            h - mb + 16.0,
-            tick(xv),
-            ml - 6.0,
-            py(cv) + 4.0,
-            cv
-        );
-    }
+    s += &f.axes(x_label, y_label, |c| format!("{c:.0}"));
     if !finite.is_empty() {
         let mean = finite.iter().sum::<f64>() / finite.len() as f64;
         let sd =
@@ -334,24 +360,17 @@ pub fn histogram_svg(
             ),
         ] {
             s += &format!(
-                "<line x1=\"{0:.1}\" y1=\"{mt}\" x2=\"{0:.1}\" y2=\"{1}\" stroke=\"#d62728\"{dash}/>\n<text x=\"{2:.1}\" y=\"{3}\" fill=\"#d62728\">{4}</text>\n",
-                px(x),
-                h - mb,
-                px(x) + 4.0,
-                mt + 14.0,
+                "<line x1=\"{0:.1}\" y1=\"{1}\" x2=\"{0:.1}\" y2=\"{2}\" stroke=\"#d62728\"{dash}/>\n<text x=\"{3:.1}\" y=\"{4}\" fill=\"#d62728\">{5}</text>\n",
+                f.px(x),
+                f.mt,
+                f.h - f.mb,
+                f.px(x) + 4.0,
+                f.mt + 14.0,
                 xml(&label)
             );
         }
     }
-    s += &format!(
-        "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n<text x=\"16\" y=\"{:.1}\" transform=\"rotate(-90 16 {:.1})\" text-anchor=\"middle\">{}</text>\n</svg>\n",
-        (ml + w - mr) / 2.0,
-        h - 12.0,
-        xml(x_label),
-        (mt + h - mb) / 2.0,
-        (mt + h - mb) / 2.0,
-        xml(y_label)
-    );
+    s += "</svg>\n";
     s
 }
 

@@ -273,6 +273,27 @@ pub(crate) fn world_triangles(scene: &Scene) -> Vec<WorldTri> {
 
 pub(crate) const NEAR: f32 = 0.005;
 
+/// A camera-frame triangle clipped against `z = NEAR` (Sutherland–Hodgman): the polygon's
+/// corners (up to 4) and their count, to be drawn as the fan `0, j, j + 1`.
+pub(crate) fn clip_near(t: [Vec3; 3]) -> ([Vec3; 4], usize) {
+    let mut poly = [Vec3::ZERO; 4];
+    let mut np = 0;
+    for i in 0..3 {
+        let (a, b) = (t[i], t[(i + 1) % 3]);
+        let (ia, ib) = (a.z >= NEAR, b.z >= NEAR);
+        if ia {
+            poly[np] = a;
+            np += 1;
+        }
+        if ia != ib {
+            let s = (NEAR - a.z) / (b.z - a.z);
+            poly[np] = a + (b - a) * s;
+            np += 1;
+        }
+    }
+    (poly, np)
+}
+
 /// Render one camera into `out` (`k.width·k.height` bytes) without noise: the noiseless
 /// radiance in grey levels as f32 (for tests and the stereo renderer).
 /// Z-buffer pass: per pixel the nearest triangle's index (`u32::MAX`: none), its 1/z, and the
@@ -299,22 +320,7 @@ fn rasterize_ids(
         }
         let n = n / len;
         cam_tris.push((c, n, n.dot(c[0])));
-        // Clip against z = NEAR (Sutherland–Hodgman), then fan.
-        let mut poly = [Vec3::ZERO; 4];
-        let mut np = 0;
-        for i in 0..3 {
-            let (a, b) = (c[i], c[(i + 1) % 3]);
-            let (ia, ib) = (a.z >= NEAR, b.z >= NEAR);
-            if ia {
-                poly[np] = a;
-                np += 1;
-            }
-            if ia != ib {
-                let s = (NEAR - a.z) / (b.z - a.z);
-                poly[np] = a + (b - a) * s;
-                np += 1;
-            }
-        }
+        let (poly, np) = clip_near(c);
         for f in 1..np.saturating_sub(1) {
             raster_tri(
                 [poly[0], poly[f], poly[f + 1]],

@@ -25,8 +25,8 @@ use grab_core::geometry::{Intrinsics, Pose};
 use super::{CupWorld, CupWorldConfig, FLOOR_Z, PEDESTAL_RADIUS};
 use crate::mug;
 use crate::render::{
-    left_from_torso, nao_rig, radiance_and_depth, raster_region, world_triangles, Material, Mesh,
-    Object, Scene, Texture, NEAR,
+    clip_near, left_from_torso, nao_rig, radiance_and_depth, raster_region, world_triangles,
+    Material, Mesh, Object, Scene, Texture, NEAR,
 };
 use crate::rng::Rng;
 use crate::scene::{FrameRequest, SceneSource};
@@ -506,22 +506,7 @@ impl CupView {
             if back {
                 continue;
             }
-            // Clip against z = NEAR, then fan.
-            let mut poly = [Vec3::ZERO; 4];
-            let mut np = 0;
-            for i in 0..3 {
-                let (a, b) = (t[i], t[(i + 1) % 3]);
-                let (ia, ib) = (a.z >= NEAR, b.z >= NEAR);
-                if ia {
-                    poly[np] = a;
-                    np += 1;
-                }
-                if ia != ib {
-                    let s = (NEAR - a.z) / (b.z - a.z);
-                    poly[np] = a + (b - a) * s;
-                    np += 1;
-                }
-            }
+            let (poly, np) = clip_near(t);
             for j in 1..np.saturating_sub(1) {
                 raster_region(
                     [poly[0], poly[j], poly[j + 1]],
