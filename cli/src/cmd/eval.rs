@@ -16,6 +16,7 @@
 //! - the probability that refinement converges from start poses offset by Δangle and
 //!   Δtranslation (the paper's Fig. 9), written as an SVG table.
 
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -77,12 +78,28 @@ pub struct EvalArgs {
     /// from the unscanned start; 0: none, as the search itself).
     #[arg(long, default_value_t = 3)]
     start_scan_blocks: u32,
+    /// The convergence table's refinement also restarts from the start turned upright (its up
+    /// axis along the calibration's, `LocalParams::upright_restart`: the prior the global search
+    /// uses), the better by evidence wins.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    upright_restart: bool,
+    /// The convergence table's rotation offsets (rows), degrees, comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = ANGLES_DEG)]
+    convergence_angles: Vec<f32>,
+    /// The convergence table's translation offsets (columns), mm, comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = OFFSETS_MM)]
+    convergence_offsets: Vec<f32>,
+    /// Also write each convergence start as a JSON line to this file: its scene, offsets,
+    /// the errors of the start and of the refined pose, and the refined response.
+    #[arg(long)]
+    convergence_log: Option<PathBuf>,
     /// Also write `OUT/scenes/NNN.png`, each detection over its pair.
     #[arg(long)]
     pictures: bool,
 }
 
 struct Scene {
+    name: String,
     rig: StereoRig,
     left: GrayBuf,
     right: GrayBuf,
@@ -127,6 +144,7 @@ fn read_scene(dir: &Path, min_visible: f32) -> CmdResult<Scene> {
         }
     };
     Ok(Scene {
+        name: dir.display().to_string(),
         rig,
         left,
         right,
@@ -219,37 +237,78 @@ fn unit(state: &mut u64) -> Vec3 {
     }
 }
 
-/// Δangle (deg) and Δtranslation (mm) of the convergence table.
+/// Δangle (deg) and Δtranslation (mm) of the default convergence table.
 const ANGLES_DEG: [f32; 6] = [0.0, 5.0, 10.0, 20.0, 30.0, 45.0];
 const OFFSETS_MM: [f32; 7] = [0.0, 5.0, 10.0, 20.0, 30.0, 40.0, 50.0];
 /// A refinement has converged when it ends this close to the truth.
 const CONVERGED_MM: f32 = 5.0;
 const CONVERGED_UP_DEG: f32 = 5.0;
 
-/// Success counts `[angle][offset]` of refinements started around the truth of `scene`.
+/// The rows and columns of a convergence table and where to log its starts.
+struct ConvergenceCells<'a> {
+    angles_deg: &'a [f32],
+    offsets_mm: &'a [f32],
+    log: Option<&'a mut dyn std::io::Write>,
+}
+
+/// Errors of `pose` against `truth` for the convergence log: translation (and its part along
+/// the viewing ray), up and turn about up.
+fn log_errors(truth: &Pose, pose: &Pose, up: Vec3) -> Value {
+    let e = pose_errors(truth, pose, up);
+    let ray = truth.translation.normalize_or(Vec3::Z);
+    json!({
+        "translation_mm": e.translation * 1000.0,
+        "along_ray_mm": (pose.translation - truth.translation).dot(ray) * 1000.0,
+        "up_deg": e.up.to_degrees(),
+        "about_up_deg": e.about_up.to_degrees(),
+    })
+}
+
+/// Success counts `[angle][offset]` of refinements started around the truth of `scene`. Each
+/// cell draws its starts from its own generator (seeded by `seed` and the cell's offsets), so a
+/// cell's starts do not depend on which other cells are in the table.
 fn convergence(
     model: &Model<'_>,
     scene: &Scene,
     tries: u32,
     refine_params: &LocalParams,
     seed: u64,
+    cells: &mut ConvergenceCells<'_>,
 ) -> CmdResult<Vec<Vec<u32>>> {
     let truth = scene.truth.expect("positives only");
     let levels = CnsLevels::compute(&scene.left, &scene.right)?;
     let mut scorer = levels.scorer(model, scene.rig)?;
-    let mut state = seed;
-    let mut table = vec![vec![0u32; OFFSETS_MM.len()]; ANGLES_DEG.len()];
-    for (ai, a) in ANGLES_DEG.iter().enumerate() {
-        for (oi, o) in OFFSETS_MM.iter().enumerate() {
-            for _ in 0..tries {
+    let mut table = vec![vec![0u32; cells.offsets_mm.len()]; cells.angles_deg.len()];
+    for (ai, &a) in cells.angles_deg.iter().enumerate() {
+        for (oi, &o) in cells.offsets_mm.iter().enumerate() {
+            let mut state = seed
+                ^ (u64::from(a.to_bits()) << 32 | u64::from(o.to_bits()))
+                    .wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            for t in 0..tries {
                 let axis = unit(&mut state);
                 let dir = unit(&mut state);
                 let rot = Mat3::from_axis_angle(axis, a.to_radians());
                 let start = Pose::new(rot * truth.rotation, truth.translation + dir * (o / 1000.0));
                 let got = refine(scorer.as_mut(), Shape::Full, &start, refine_params);
                 let e = pose_errors(&truth, &got.pose, model.up());
-                if e.translation * 1000.0 <= CONVERGED_MM && e.up.to_degrees() <= CONVERGED_UP_DEG {
+                let converged =
+                    e.translation * 1000.0 <= CONVERGED_MM && e.up.to_degrees() <= CONVERGED_UP_DEG;
+                if converged {
                     table[ai][oi] += 1;
+                }
+                if let Some(w) = cells.log.as_mut() {
+                    let line = json!({
+                        "scene": scene.name,
+                        "angle_deg": a,
+                        "offset_mm": o,
+                        "try": t,
+                        "start": log_errors(&truth, &start, model.up()),
+                        "refined": log_errors(&truth, &got.pose, model.up()),
+                        "response": got.response,
+                        "points": got.points,
+                        "converged": converged,
+                    });
+                    writeln!(w, "{line}")?;
                 }
             }
         }
@@ -258,11 +317,17 @@ fn convergence(
 }
 
 /// The convergence table as an SVG: one coloured cell per (Δangle, Δtranslation).
-fn convergence_svg(prob: &[Vec<f64>], tries: u32, scenes: usize) -> String {
+fn convergence_svg(
+    prob: &[Vec<f64>],
+    angles_deg: &[f32],
+    offsets_mm: &[f32],
+    tries: u32,
+    scenes: usize,
+) -> String {
     let (cw, ch, ml, mt) = (70.0, 36.0, 90.0, 60.0);
     let (w, h) = (
-        ml + cw * OFFSETS_MM.len() as f64 + 20.0,
-        mt + ch * ANGLES_DEG.len() as f64 + 50.0,
+        ml + cw * offsets_mm.len() as f64 + 20.0,
+        mt + ch * angles_deg.len() as f64 + 50.0,
     );
     let mut s = format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"10\" y=\"22\" font-size=\"15\">{}</text>\n",
@@ -270,14 +335,14 @@ fn convergence_svg(prob: &[Vec<f64>], tries: u32, scenes: usize) -> String {
             "Refinement converges (≤{CONVERGED_MM} mm, up ≤{CONVERGED_UP_DEG}°): {tries} starts × {scenes} scenes per cell"
         ))
     );
-    for (oi, o) in OFFSETS_MM.iter().enumerate() {
+    for (oi, o) in offsets_mm.iter().enumerate() {
         s += &format!(
             "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{o} mm</text>\n",
             ml + cw * (oi as f64 + 0.5),
             mt - 8.0
         );
     }
-    for (ai, a) in ANGLES_DEG.iter().enumerate() {
+    for (ai, a) in angles_deg.iter().enumerate() {
         let y = mt + ch * ai as f64;
         s += &format!(
             "<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{a}°</text>\n",
@@ -429,9 +494,17 @@ pub fn run(a: &EvalArgs) -> CmdResult {
         let t = Instant::now();
         let refine_params = LocalParams {
             start_scan_blocks: a.start_scan_blocks,
+            upright_restart: a.upright_restart,
             ..params.global.full_refine
         };
-        let mut sum = vec![vec![0u32; OFFSETS_MM.len()]; ANGLES_DEG.len()];
+        let mut sum = vec![vec![0u32; a.convergence_offsets.len()]; a.convergence_angles.len()];
+        let mut log_file = match &a.convergence_log {
+            Some(p) => Some(std::io::BufWriter::new(
+                std::fs::File::create(p)
+                    .map_err(|e| cli_err!("cannot create {}: {e}", p.display()))?,
+            )),
+            None => None,
+        };
         for (si, scene) in convergence_pool.iter().enumerate() {
             let table = convergence(
                 &model,
@@ -439,6 +512,11 @@ pub fn run(a: &EvalArgs) -> CmdResult {
                 a.convergence_tries,
                 &refine_params,
                 0x9E37_79B9 ^ si as u64,
+                &mut ConvergenceCells {
+                    angles_deg: &a.convergence_angles,
+                    offsets_mm: &a.convergence_offsets,
+                    log: log_file.as_mut().map(|w| w as &mut dyn std::io::Write),
+                },
             )?;
             for (row, trow) in sum.iter_mut().zip(table) {
                 for (c, tc) in row.iter_mut().zip(trow) {
@@ -452,6 +530,9 @@ pub fn run(a: &EvalArgs) -> CmdResult {
             );
         }
         eprintln!();
+        if let Some(w) = log_file.as_mut() {
+            w.flush()?;
+        }
         let total = (a.convergence_tries as usize * convergence_pool.len()) as f64;
         let prob: Vec<Vec<f64>> = sum
             .iter()
@@ -460,15 +541,22 @@ pub fn run(a: &EvalArgs) -> CmdResult {
         let path = a.out.join("convergence.svg");
         write_text(
             &path,
-            &convergence_svg(&prob, a.convergence_tries, convergence_pool.len()),
+            &convergence_svg(
+                &prob,
+                &a.convergence_angles,
+                &a.convergence_offsets,
+                a.convergence_tries,
+                convergence_pool.len(),
+            ),
         )?;
         conv = json!({
-            "angles_deg": ANGLES_DEG,
-            "offsets_mm": OFFSETS_MM,
+            "angles_deg": a.convergence_angles,
+            "offsets_mm": a.convergence_offsets,
             "probability": prob,
             "scenes": convergence_pool.len(),
             "tries_per_cell_and_scene": a.convergence_tries,
             "start_scan_blocks": a.start_scan_blocks,
+            "upright_restart": a.upright_restart,
             "converged_if": {"translation_mm": CONVERGED_MM, "up_deg": CONVERGED_UP_DEG},
             "figure": path.display().to_string(),
             "seconds": t.elapsed().as_secs_f64(),

@@ -52,6 +52,14 @@ pub struct LocalParams {
     /// The start scan's relative distance change (`1/(1+f)` and `1+f` times the start's
     /// distance along its viewing ray, besides the start's own).
     pub start_scan_depth: f32,
+    /// Also refine from the start turned upright: its model up axis turned onto the rig's up
+    /// direction ([`StereoRig::up_in_left`](crate::geometry::StereoRig::up_in_left)), its origin
+    /// and turn about up kept (with the start scan: scanned and unscanned, as the start itself);
+    /// the better by evidence wins. The object is assumed roughly upright, as the global search
+    /// assumes: from a start tilted by 20° the tilts barely move while depth and image shift fit
+    /// the tilted contour to whatever edges are near (a wrong local optimum, response ≈ 0.3), and
+    /// the upright start is within the object's real tilt of a few degrees.
+    pub upright_restart: bool,
 }
 
 impl Default for LocalParams {
@@ -69,6 +77,7 @@ impl Default for LocalParams {
             max_points: usize::MAX,
             start_scan_blocks: 0,
             start_scan_depth: 0.1,
+            upright_restart: false,
         }
     }
 }
@@ -154,26 +163,53 @@ pub fn refine<S: StereoScorer>(
     pose: &Pose,
     params: &LocalParams,
 ) -> Refined {
-    if params.start_scan_blocks == 0 {
+    if params.start_scan_blocks == 0 && !params.upright_restart {
         return refine_levels(scorer, shape, pose, params);
     }
-    // A restart: from the best shift of the scan and from the start itself, the better by
-    // evidence wins (a start turned by 20° often scores best shifted, but refines better
-    // unshifted).
-    scorer.set_level(scorer.levels().max(1) - 1);
-    let (scanned, n) = start_scan(scorer, shape, pose, params);
-    let a = refine_levels(scorer, shape, &scanned, params);
-    let b = refine_levels(scorer, shape, pose, params);
+    // Restarts: from the start and (with `upright_restart`) from it turned upright; each from the
+    // best shift of its scan (with a start scan) and from itself. The better by evidence wins (a
+    // start turned by 20° often scores best shifted, but refines better unshifted); the first
+    // wins ties.
     let tau = params.evidence_threshold;
-    let r = if evidence(b.response, b.points, tau) > evidence(a.response, a.points, tau) {
-        b
-    } else {
-        a
-    };
-    Refined {
-        blocks: n + a.blocks + b.blocks,
-        ..r
+    let upright = params
+        .upright_restart
+        .then(|| turned_upright(pose, scorer.up_in_model(), scorer.rig().up_in_left));
+    let mut best: Option<Refined> = None;
+    let mut blocks = 0;
+    for start in core::iter::once(*pose).chain(upright) {
+        let mut consider = |r: Refined| {
+            blocks += r.blocks;
+            if best.is_none_or(|b| {
+                evidence(r.response, r.points, tau) > evidence(b.response, b.points, tau)
+            }) {
+                best = Some(r);
+            }
+        };
+        if params.start_scan_blocks > 0 {
+            scorer.set_level(scorer.levels().max(1) - 1);
+            let (scanned, n) = start_scan(scorer, shape, &start, params);
+            let mut r = refine_levels(scorer, shape, &scanned, params);
+            r.blocks += n;
+            consider(r);
+        }
+        consider(refine_levels(scorer, shape, &start, params));
     }
+    match best {
+        Some(r) => Refined { blocks, ..r },
+        // Unreachable: the start itself is always refined.
+        None => refine_levels(scorer, shape, pose, params),
+    }
+}
+
+/// `pose` turned about its origin so that its model up axis `up_in_model` points along
+/// `up_in_camera` (by the shortest arc: the turn about up is kept).
+fn turned_upright(pose: &Pose, up_in_model: glam::Vec3, up_in_camera: glam::Vec3) -> Pose {
+    let now = (pose.rotation * up_in_model).normalize_or(up_in_camera);
+    let fix = glam::Mat3::from_quat(glam::Quat::from_rotation_arc(
+        now,
+        up_in_camera.normalize_or(glam::Vec3::NEG_Y),
+    ));
+    Pose::new(fix * pose.rotation, pose.translation)
 }
 
 /// [`refine`] without the start scan.
@@ -589,6 +625,59 @@ pub(crate) mod tests {
         // The scan (three distances: a block for the points and 16×16 blocks each) and both
         // refinements.
         assert_eq!(b.blocks, 3 * (1 + 256) + 2 * a.blocks);
+    }
+
+    #[test]
+    fn an_upright_restart_recovers_a_tilted_start() {
+        let up_cam = Vec3::new(0.0, -0.8, 0.6);
+        let truth =
+            super::super::pose_ops::upright_pose(Vec3::Z, up_cam, Vec3::new(0.03, 0.02, 0.28), 0.4);
+        let mut s = Bump {
+            rig: rig(),
+            truth,
+            handle: Vec3::new(0.06, 0.0, 0.05),
+        };
+        // Tilted by 40° about an axis across the view, 3 mm off: too far for two passes.
+        let [_, t1, _] = object_axes(&truth, Vec3::Z);
+        let start = rotate_about_origin(
+            &Pose::new(
+                truth.rotation,
+                truth.translation + Vec3::new(0.003, 0.0, 0.0),
+            ),
+            t1,
+            0.7,
+        );
+        let plain = LocalParams {
+            passes: 2,
+            ..LocalParams::default()
+        };
+        let restarted = LocalParams {
+            upright_restart: true,
+            ..plain
+        };
+        let a = refine(&mut s, Shape::Full, &start, &plain);
+        let b = refine(&mut s, Shape::Full, &start, &restarted);
+        let up_error = |p: &Pose| super::super::pose_ops::pose_errors(&truth, p, Vec3::Z).up;
+        assert!(up_error(&a.pose) > 0.1, "{}", up_error(&a.pose));
+        assert!(up_error(&b.pose) < 0.02, "{}", up_error(&b.pose));
+        assert!((b.pose.translation - truth.translation).length() < 0.002);
+        assert!(b.response > a.response, "{} {}", b.response, a.response);
+        // Both starts refined alike.
+        assert_eq!(b.blocks, 2 * a.blocks);
+    }
+
+    #[test]
+    fn turning_upright_keeps_the_origin_and_the_turn_about_up() {
+        let up_cam = Vec3::new(0.0, -0.8, 0.6);
+        let truth =
+            super::super::pose_ops::upright_pose(Vec3::Z, up_cam, Vec3::new(0.03, 0.02, 0.28), 0.4);
+        let [_, t1, t2] = object_axes(&truth, Vec3::Z);
+        let tilted = rotate_about_origin(&rotate_about_origin(&truth, t1, 0.3), t2, -0.2);
+        let u = turned_upright(&tilted, Vec3::Z, up_cam);
+        let e = super::super::pose_ops::pose_errors(&truth, &u, Vec3::Z);
+        assert!(e.up < 1e-3 && e.translation == 0.0, "{e:?}");
+        assert!(e.about_up.abs() < 0.05, "{e:?}");
+        assert!(u.is_valid(1e-4));
     }
 
     #[test]
