@@ -87,7 +87,11 @@ impl Default for GlobalParams {
                 // 0.35 of the starts 40 mm off converge) would double the refinements' time.
                 ..LocalParams::default()
             },
-            candidate_separation_px: 16.0,
+            // About a mug's radius at the far end of the search: with 16 px the 8 candidates
+            // of a near scene could all lie on one distractor cylinder (`grab eval`: 34 of 35
+            // fully visible mugs found instead of 33; 32 px found 33, 64 px found fewer of the
+            // partly visible ones).
+            candidate_separation_px: 48.0,
             scan_left_only: true,
             scan_points: 32,
             sweep_fraction: 0.3,
