@@ -14,6 +14,12 @@ pub struct DetectorParams {
     pub global: GlobalParams,
     /// Refinement per frame while tracking.
     pub track: LocalParams,
+    /// A second refinement of a weak tracked frame (response below [`lost`](Self::lost)), from
+    /// the same start; the better response wins. The default is the search's full refinement
+    /// with a start scan and an upright restart: it recovers a pose that jumped (a knocked or
+    /// pushed object, a frame that tracking misfitted) in one frame instead of searching again,
+    /// and costs nothing while tracking goes well. `None`: weak frames are only counted.
+    pub recover: Option<LocalParams>,
     /// Response above which a search result is accepted and tracking starts.
     pub accept: f32,
     /// Response below which a tracked frame counts as weak.
@@ -25,13 +31,21 @@ pub struct DetectorParams {
 }
 
 impl Default for DetectorParams {
-    /// The paper's values: accept 0.65, lost below 0.5 for 15 frames, 2 patches per frame.
+    /// The paper's values: accept 0.65, lost below 0.5 for 15 frames, 2 patches per frame;
+    /// weak frames refined again to recover (see [`recover`](Self::recover)).
     /// Tracking refines up to 2 passes (1 when the first moves the contour by less than 2 px)
     /// on contours thinned to 64 points per camera, without a final re-score: about 24 blocks
     /// a frame.
     fn default() -> Self {
+        let global = GlobalParams::default();
+        let recover = LocalParams {
+            start_scan_blocks: 3,
+            upright_restart: true,
+            ..global.full_refine
+        };
         DetectorParams {
-            global: GlobalParams::default(),
+            global,
+            recover: Some(recover),
             track: LocalParams {
                 passes: 2,
                 converged_px: 2.0,
@@ -118,7 +132,15 @@ impl<const K: usize> Detector<K> {
     /// Process one stereo pair (through `scorer`).
     pub fn frame<S: StereoScorer>(&mut self, scorer: &mut S) -> Detection {
         if let Some(pose) = self.pose {
-            let r = refine(scorer, Shape::Full, &pose, &self.params.track);
+            let mut r = refine(scorer, Shape::Full, &pose, &self.params.track);
+            if let (true, Some(recover)) = (r.response < self.params.lost, &self.params.recover) {
+                let again = refine(scorer, Shape::Full, &pose, recover);
+                let blocks = r.blocks + again.blocks;
+                if again.response > r.response {
+                    r = again;
+                }
+                r.blocks = blocks;
+            }
             if r.response < self.params.lost {
                 self.weak += 1;
             } else {
@@ -186,6 +208,46 @@ mod tests {
     use crate::detect::local::tests::{rig, Bump};
     use crate::detect::pose_ops::{rotation_angle_between, upright_pose};
     use glam::Vec3;
+
+    #[test]
+    fn a_weak_frame_recovers_a_pose_that_jumped_instead_of_searching() {
+        let up = Vec3::new(0.0, -0.8, 0.6);
+        let truth = upright_pose(Vec3::Z, up, Vec3::new(-0.02, 0.03, 0.27), 0.5);
+        let mut s = Bump {
+            rig: rig(),
+            truth,
+            handle: Vec3::new(0.06, 0.0, 0.05),
+        };
+        let run = |recover: Option<LocalParams>, s: &mut Bump| {
+            let params = DetectorParams {
+                patches_per_frame: u32::MAX,
+                recover,
+                ..DetectorParams::default()
+            };
+            let mut d: Detector<4> = Detector::new(params);
+            assert!(d.frame(s).pose.is_some());
+            // The tracked pose is knocked: 25° of tilt and 15 mm off, as a pushed mug would be.
+            let [_, t1, _] = super::super::pose_ops::object_axes(&truth, Vec3::Z);
+            let knocked = super::super::pose_ops::rotate_about_origin(
+                &Pose::new(
+                    truth.rotation,
+                    truth.translation + Vec3::new(0.015, 0.0, 0.0),
+                ),
+                t1,
+                0.44,
+            );
+            d.pose = Some(knocked);
+            let r = d.frame(s);
+            (r, d.weak)
+        };
+        let (plain, weak) = run(None, &mut s);
+        assert!(plain.response < 0.5 && weak == 1, "{plain:?}");
+        let (recovered, weak) = run(DetectorParams::default().recover, &mut s);
+        assert_eq!(weak, 0, "{recovered:?}");
+        assert!(recovered.blocks > plain.blocks);
+        let e = (recovered.pose.unwrap().translation - truth.translation).length();
+        assert!(e < 0.003, "{e}");
+    }
 
     #[test]
     fn search_finds_then_tracks_a_moving_object_and_loses_it() {
