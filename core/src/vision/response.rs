@@ -198,34 +198,41 @@ fn add_sums<const B: usize>(
     Ok(())
 }
 
-/// [`add_sums`] for 8×8 blocks of `contour` into `sums` and of the contour with turned normals
-/// ([`PreparedPoint::turned`]) into `turned`, in one pass over the CNS bytes (the orientation
-/// contrast's two halves); border-crossing points through padded tiles, as there.
+/// [`add_sums`] for 8×8 blocks of a prepared contour into `sums` and of the contour with turned
+/// normals ([`PreparedPoint::turned`]) into `turned`, in one pass over the CNS bytes (the
+/// orientation contrast's two halves), for a contour whose box crosses the image border: the
+/// points whose blocks lie inside keep their prepared normals (offsets moved by the box's
+/// corner `min + origin`), the others go through padded tiles, as in [`add_sums`].
 fn add_pair_sums_8x8(
     kernel: Kernel,
     cns: &CnsImage<'_>,
-    contour: &[ContourPoint],
+    (contour, prepared): (&[ContourPoint], &[PreparedPoint]),
+    min: (i64, i64),
     origin: (i32, i32),
     sums: &mut [u32; 64],
     turned: &mut [u32; 64],
-) -> Result<(), ResponseError> {
-    if contour.len() > MAX_CONTOUR_POINTS {
-        return Err(ResponseError::ContourTooLong { len: contour.len() });
-    }
+) {
     let (w, h) = (cns.width() as i64, cns.height() as i64);
     let stride = cns.stride();
     let data = cns.data();
-    let mut tiles = [128u8; TILE * TILES];
-    let mut prepared = [PreparedPoint::default(); CHUNK];
+    // The byte offset of the box's corner, wrapped when it lies left of or above the image: a
+    // prepared offset (from the corner) added to it gives an inside point's offset exactly.
+    let (cx, cy) = (min.0 + origin.0 as i64, min.1 + origin.1 as i64);
+    let corner = (cy.wrapping_mul(stride as i64)).wrapping_add(2 * cx) as usize;
+    // Made only when a block crosses the border (a 2 KiB fill otherwise paid by every call).
+    let mut tiles: Option<[u8; TILE * TILES]> = None;
+    let mut inside = [PreparedPoint::default(); CHUNK];
     let mut tiled = [PreparedPoint::default(); TILES];
-    for chunk in contour.chunks(CHUNK) {
+    for (chunk, chunk_prepared) in contour.chunks(CHUNK).zip(prepared.chunks(CHUNK)) {
         let (mut n, mut nt) = (0, 0);
-        for p in chunk {
+        for (p, q) in chunk.iter().zip(chunk_prepared) {
             let x = p.x as i64 + origin.0 as i64;
             let y = p.y as i64 + origin.1 as i64;
             if x >= 0 && y >= 0 && x + 8 <= w && y + 8 <= h {
-                let offset = (y as usize) * stride + 2 * x as usize;
-                prepared[n] = PreparedPoint::new(offset, p.nx, p.ny);
+                inside[n] = PreparedPoint {
+                    offset: corner.wrapping_add(q.offset),
+                    ..*q
+                };
                 n += 1;
                 continue;
             }
@@ -234,7 +241,8 @@ fn add_pair_sums_8x8(
             if dx0 >= dx1 || dy0 >= dy1 {
                 continue;
             }
-            let tile = &mut tiles[nt * TILE..(nt + 1) * TILE];
+            let all = tiles.get_or_insert([128u8; TILE * TILES]);
+            let tile = &mut all[nt * TILE..(nt + 1) * TILE];
             tile.fill(128);
             let len = 2 * (dx1 - dx0) as usize;
             for dy in dy0..dy1 {
@@ -242,22 +250,24 @@ fn add_pair_sums_8x8(
                 let dst = dy as usize * TILE_ROW + 2 * dx0 as usize;
                 tile[dst..dst + len].copy_from_slice(&data[src..src + len]);
             }
-            tiled[nt] = PreparedPoint::new(nt * TILE, p.nx, p.ny);
+            tiled[nt] = PreparedPoint {
+                offset: nt * TILE,
+                ..*q
+            };
             nt += 1;
             if nt == TILES {
                 let c = CheckedPoints::new(&tiled[..nt]);
-                accumulate_8x8_pair_checked(kernel, &tiles, TILE_ROW, &c, 0, sums, turned);
+                accumulate_8x8_pair_checked(kernel, all, TILE_ROW, &c, 0, sums, turned);
                 nt = 0;
             }
         }
-        let c = CheckedPoints::new(&prepared[..n]);
+        let c = CheckedPoints::new(&inside[..n]);
         accumulate_8x8_pair_checked(kernel, data, stride, &c, 0, sums, turned);
-        if nt > 0 {
+        if let (true, Some(all)) = (nt > 0, tiles.as_ref()) {
             let c = CheckedPoints::new(&tiled[..nt]);
-            accumulate_8x8_pair_checked(kernel, &tiles, TILE_ROW, &c, 0, sums, turned);
+            accumulate_8x8_pair_checked(kernel, all, TILE_ROW, &c, 0, sums, turned);
         }
     }
-    Ok(())
 }
 
 /// `sum / (2048·points)` capped at 1; 0 for no points. (A division, not a multiplication by a
@@ -616,7 +626,16 @@ impl<const N: usize> PreparedContour<N> {
         let (x0, y0) = (self.min.0 + origin.0 as i64, self.min.1 + origin.1 as i64);
         let (x1, y1) = (self.max.0 + origin.0 as i64, self.max.1 + origin.1 as i64);
         if x0 < 0 || y0 < 0 || x1 + 8 > w || y1 + 8 > h {
-            add_pair_sums_8x8(kernel, cns, &self.points, origin, &mut sums, &mut turned)?;
+            let contour = (&self.points[..], &self.prepared[..]);
+            add_pair_sums_8x8(
+                kernel,
+                cns,
+                contour,
+                self.min,
+                origin,
+                &mut sums,
+                &mut turned,
+            );
             return Ok((sums, turned));
         }
         let base = y0 as usize * cns.stride() + 2 * x0 as usize;
