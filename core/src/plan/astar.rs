@@ -25,7 +25,7 @@
 use glam::Vec3;
 use heapless::Vec;
 
-use super::collision::{finger_hits, Cylinder, Segment};
+use super::collision::{finger_hits, Cylinder, NearAxis, Segment};
 use super::open_list::{OpenList, Pushed};
 use super::spline::Waypoint;
 
@@ -140,6 +140,13 @@ impl HandModel {
             .map(|f| (f.a - c).length().max((f.b - c).length()))
             .fold(0.0, f32::max);
         (c, r + self.finger_radius)
+    }
+
+    /// The distance from the palm point beyond which no part of a finger lies (finger radius
+    /// included), whatever the hand's orientation.
+    pub fn reach_from_palm(&self) -> f32 {
+        let (c, r) = self.bounds();
+        (c - self.palm_in_wrist).length() + r
     }
 
     /// Whether the fingers, placed by `to_torso` (a point of the wrist frame to the torso frame),
@@ -370,6 +377,9 @@ impl<const W: usize> Default for BitSet<W> {
 }
 
 const NO_PARENT: u32 = u32::MAX;
+
+/// Obstacles the planner's per-cell prune covers (with more, every finger check is made in full).
+const MAX_PRUNED_OBSTACLES: usize = 16;
 
 /// The lower-arm direction a cell gets in the plan of `request`, or `None` if the cell is not
 /// usable: no reachable direction near its reference (the grasp direction blended into the hand's
@@ -721,14 +731,24 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         };
         // The finger check's bounding sphere, once per plan instead of once per cell.
         let hand_bounds = request.hand_model.bounds();
+        // A per-plan prune: the hand at a cell whose centre is farther from every obstacle's axis
+        // than the hand reaches from its palm (plus a margin for rounding) touches nothing, so
+        // most cells need one point-to-axis distance per obstacle and no hand frame. The prune
+        // only skips checks the full one would pass (it is conservative).
+        let reach = request.hand_model.reach_from_palm() + 1e-4;
+        let mut near_tests = Vec::<NearAxis, MAX_PRUNED_OBSTACLES>::new();
+        for o in request.obstacles.iter().take(MAX_PRUNED_OBSTACLES) {
+            let _ = near_tests.push(NearAxis::new(o, reach + o.radius));
+        }
+        let all_pruned = request.obstacles.len() <= MAX_PRUNED_OBSTACLES;
         let collides = |c: [u32; 3], d: Vec3| {
-            request.hand_model.collides_within(
-                hand_bounds,
-                centre(c),
-                d,
-                p.hand_up,
-                request.obstacles,
-            )
+            let x = centre(c);
+            if all_pruned && !near_tests.iter().any(|t| t.is_near(x)) {
+                return false;
+            }
+            request
+                .hand_model
+                .collides_within(hand_bounds, x, d, p.hand_up, request.obstacles)
         };
         // When the heuristic weighs direction more than the cost does (greedy sets), the lower
         // bound of a neighbour's key before its direction is known is loose (see `dir_lower`), so a
@@ -763,6 +783,18 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         let step_edge = |k: usize, x_a: Vec3, d_a: Vec3, x_b: Vec3, d_b: Vec3| match step_len {
             Some(l) => p.f_c0 * l[k] + p.f_c1 * (d_b - d_a).length(),
             None => edge(x_a, d_a, x_b, d_b),
+        };
+        // Neighbour ids as offsets of the cell's id, and whether a cell's neighbours all lie in
+        // the space (most do): then no bounds test per neighbour.
+        let delta: [u32; 26] =
+            NEIGHBOURS.map(|o| (o[0] + nx as i32 * (o[1] + ny as i32 * o[2])) as u32);
+        let is_inner = |c: [u32; 3]| {
+            c[0].wrapping_sub(1) < nx.saturating_sub(2)
+                && c[1].wrapping_sub(1) < ny.saturating_sub(2)
+                && c[2].wrapping_sub(1) < nz.saturating_sub(2)
+        };
+        let offset = |c: [u32; 3], o: &[i32; 3]| {
+            [c[0] as i32 + o[0], c[1] as i32 + o[1], c[2] as i32 + o[2]]
         };
         let in_space = |n: [i32; 3]| {
             n[0] >= 0
@@ -822,18 +854,14 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 }
                 // The expanded neighbours: each pushed a lazy entry for this cell.
                 let mut parents = Vec::<([u32; 3], u32, usize), 26>::new();
+                let inner = is_inner(c);
                 for (k, off) in NEIGHBOURS.iter().enumerate() {
-                    let q = [
-                        c[0] as i32 + off[0],
-                        c[1] as i32 + off[1],
-                        c[2] as i32 + off[2],
-                    ];
-                    if !in_space(q) {
+                    let qi = cell.wrapping_add(delta[k]);
+                    if !inner && !in_space(offset(c, off)) {
                         continue;
                     }
-                    let qc = [q[0] as u32, q[1] as u32, q[2] as u32];
-                    let qi = id(qc);
                     if self.closed.get(qi) {
+                        let qc = offset(c, off).map(|v| v as u32);
                         // 26 neighbours at most: never full.
                         let _ = parents.push((qc, qi, k));
                     }
@@ -902,20 +930,16 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             let hint = self.dir_index[cell as usize];
             let g_c = self.g[cell as usize];
             let key_dir_lower = dir_lower((d_c - d_goal).length());
+            let inner = is_inner(c);
             for (k, off) in NEIGHBOURS.iter().enumerate() {
-                let n = [
-                    c[0] as i32 + off[0],
-                    c[1] as i32 + off[1],
-                    c[2] as i32 + off[2],
-                ];
-                if !in_space(n) {
+                let ni = cell.wrapping_add(delta[k]);
+                if !inner && !in_space(offset(c, off)) {
                     continue;
                 }
-                let nc = [n[0] as u32, n[1] as u32, n[2] as u32];
-                let ni = id(nc);
                 if self.closed.get(ni) {
                     continue;
                 }
+                let nc = offset(c, off).map(|v| v as u32);
                 let x_n = centre(nc);
                 if !self.evaluated.get(ni) {
                     if eager_direction {

@@ -104,6 +104,51 @@ pub fn finger_hits(finger: &Segment, finger_radius: f32, cylinder: &Cylinder) ->
     d2.is_nan() || d2 < r * r
 }
 
+/// A conservative test of whether a point lies within `reach` of a cylinder's axis, prepared
+/// once (the axis and `1/|axis|²`) for many points: the planner's per-cell prune (a hand placed
+/// at a cell touches nothing when every obstacle's axis is farther from the cell than the hand's
+/// reach plus the obstacle's radius).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NearAxis {
+    a: Vec3,
+    d: Vec3,
+    inv_dd: f32,
+    reach_sq: f32,
+}
+
+impl NearAxis {
+    /// The test for points within `reach` of `cylinder`'s axis (`reach` should include the
+    /// cylinder's radius).
+    pub fn new(cylinder: &Cylinder, reach: f32) -> Self {
+        let d = cylinder.axis.b - cylinder.axis.a;
+        let dd = d.dot(d);
+        NearAxis {
+            a: cylinder.axis.a,
+            d,
+            inv_dd: if dd > 1e-12 { 1.0 / dd } else { 0.0 },
+            reach_sq: reach * reach,
+        }
+    }
+
+    /// Whether `p` may be within the reach (NaN anywhere counts as near: the safe answer).
+    ///
+    /// ```
+    /// use grab_core::plan::collision::{Cylinder, NearAxis};
+    /// use glam::Vec3;
+    /// let near = NearAxis::new(&Cylinder::upright(Vec3::ZERO, 0.1, 0.02), 0.05);
+    /// assert!(near.is_near(Vec3::new(0.04, 0.0, 0.05)));
+    /// assert!(!near.is_near(Vec3::new(0.06, 0.0, 0.05)));
+    /// assert!(near.is_near(Vec3::NAN));
+    /// ```
+    pub fn is_near(&self, p: Vec3) -> bool {
+        let r = p - self.a;
+        let t = (r.dot(self.d) * self.inv_dd).clamp(0.0, 1.0);
+        let e = r - self.d * t;
+        let d2 = e.dot(e);
+        d2.is_nan() || d2 <= self.reach_sq
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -142,6 +187,22 @@ mod tests {
             prop_assert!(d2 <= bf + 1e-5, "{d2} > {bf}");
             prop_assert!(bf - d2 < 2e-2, "{d2} << {bf}");
             prop_assert!(((p - q).length_squared() - d2).abs() < 1e-5);
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+        /// `is_near` is the exact point-to-axis distance test.
+        #[test]
+        fn near_axis_matches_the_distance(a in v(), b in v(), p in v(), reach in 0.0f32..1.0) {
+            let cyl = Cylinder { axis: Segment { a, b }, radius: 0.0 };
+            let near = NearAxis::new(&cyl, reach);
+            let d = segment_distance_sq(&Segment { a: p, b: p }, &cyl.axis).0.sqrt();
+            if d < reach - 1e-4 {
+                prop_assert!(near.is_near(p));
+            } else if d > reach + 1e-4 {
+                prop_assert!(!near.is_near(p));
+            }
         }
     }
 

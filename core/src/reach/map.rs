@@ -205,9 +205,12 @@ impl DirectionSet {
     }
 
     fn from_le_bytes(b: &[u8]) -> DirectionSet {
+        // A fixed-size view: eight word loads without a bounds check each.
+        let Ok(a) = <&[u8; CELL_BYTES]>::try_from(b) else {
+            return DirectionSet::EMPTY;
+        };
         DirectionSet(core::array::from_fn(|w| {
-            let mut x = [0u8; 8];
-            x.copy_from_slice(&b[w * 8..w * 8 + 8]);
+            let x: [u8; 8] = core::array::from_fn(|k| a[w * 8 + k]);
             u64::from_le_bytes(x)
         }))
     }
