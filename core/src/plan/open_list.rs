@@ -127,14 +127,13 @@ impl<T: Copy, const N: usize> OpenList<T, N> {
 
     /// Remove and return the entry with the smallest key.
     pub fn pop(&mut self) -> Option<(f32, T)> {
-        let n = self.heap.len();
-        if n == 0 {
-            return None;
-        }
-        self.heap.swap(0, n - 1);
-        let top = self.heap.pop();
+        let last = self.heap.pop()?;
+        let Some(first) = self.heap.first_mut() else {
+            return Some(last);
+        };
+        let top = core::mem::replace(first, last);
         self.sift_down(0);
-        top
+        Some(top)
     }
 
     fn note_dropped(&mut self, key: f32) {
@@ -144,35 +143,45 @@ impl<T: Copy, const N: usize> OpenList<T, N> {
         });
     }
 
+    // Both sifts move a hole instead of swapping: one copy per level.
     fn sift_up(&mut self, mut i: usize) {
+        let h = self.heap.as_mut_slice();
+        let Some(&item) = h.get(i) else {
+            return;
+        };
         while i > 0 {
             let p = (i - 1) / 2;
-            if self.heap[i].0 < self.heap[p].0 {
-                self.heap.swap(i, p);
+            if item.0 < h[p].0 {
+                h[i] = h[p];
                 i = p;
             } else {
                 break;
             }
         }
+        h[i] = item;
     }
 
     fn sift_down(&mut self, mut i: usize) {
-        let n = self.heap.len();
+        let h = self.heap.as_mut_slice();
+        let n = h.len();
+        let Some(&item) = h.get(i) else {
+            return;
+        };
         loop {
-            let (l, r) = (2 * i + 1, 2 * i + 2);
-            let mut m = i;
-            if l < n && self.heap[l].0 < self.heap[m].0 {
-                m = l;
-            }
-            if r < n && self.heap[r].0 < self.heap[m].0 {
-                m = r;
-            }
-            if m == i {
+            let l = 2 * i + 1;
+            if l >= n {
                 break;
             }
-            self.heap.swap(i, m);
-            i = m;
+            let r = l + 1;
+            let c = if r < n && h[r].0 < h[l].0 { r } else { l };
+            if h[c].0 < item.0 {
+                h[i] = h[c];
+                i = c;
+            } else {
+                break;
+            }
         }
+        h[i] = item;
     }
 }
 
