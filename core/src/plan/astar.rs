@@ -378,6 +378,42 @@ impl<const W: usize> Default for BitSet<W> {
 
 const NO_PARENT: u32 = u32::MAX;
 
+/// The planner's per-cell state, one byte a cell: one load answers every question the search
+/// asks about a neighbour (the bits are cleared per plan for the space's cells only).
+#[derive(Clone, Debug)]
+struct CellFlags<const C: usize>([u8; C]);
+
+impl<const C: usize> CellFlags<C> {
+    /// Expanded.
+    const CLOSED: u8 = 1;
+    /// Has a lower bound or a cost in `g` from this search.
+    const TOUCHED: u8 = 2;
+    /// Its direction was looked up.
+    const EVALUATED: u8 = 4;
+    /// Its finger check was made.
+    const CHECKED: u8 = 8;
+    /// Has a direction and (if checked) the fingers touch nothing.
+    const USABLE: u8 = 16;
+
+    fn clear(&mut self, cells: usize) {
+        let n = cells.min(C);
+        self.0[..n].fill(0);
+    }
+    fn get(&self, i: u32, f: u8) -> bool {
+        self.0.get(i as usize).is_some_and(|b| b & f != 0)
+    }
+    fn set(&mut self, i: u32, f: u8) {
+        if let Some(b) = self.0.get_mut(i as usize) {
+            *b |= f;
+        }
+    }
+    fn unset(&mut self, i: u32, f: u8) {
+        if let Some(b) = self.0.get_mut(i as usize) {
+            *b &= !f;
+        }
+    }
+}
+
 /// Obstacles the planner's per-cell prune covers (with more, every finger check is made in full).
 const MAX_PRUNED_OBSTACLES: usize = 16;
 
@@ -515,11 +551,8 @@ const NEIGHBOURS: [[i32; 3]; 26] = {
 /// bitset) and an open list of `OPEN` entries. It is large (about 35 bytes per cell): keep it in a
 /// `static` or a long-lived struct, not on a small stack.
 pub struct Planner<const C: usize, const W: usize, const OPEN: usize> {
-    closed: BitSet<W>,
-    touched: BitSet<W>,
-    evaluated: BitSet<W>,
-    checked: BitSet<W>,
-    usable: BitSet<W>,
+    /// Per cell: expanded, touched, evaluated, checked, usable (see [`CellFlags`]).
+    flags: CellFlags<C>,
     g: [f32; C],
     parent: [u32; C],
     dir: [Vec3; C],
@@ -553,11 +586,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
     /// Empty storage.
     pub fn new() -> Self {
         Planner {
-            closed: BitSet::new(),
-            touched: BitSet::new(),
-            evaluated: BitSet::new(),
-            checked: BitSet::new(),
-            usable: BitSet::new(),
+            flags: CellFlags([0; C]),
             g: [f32::INFINITY; C],
             parent: [NO_PARENT; C],
             dir: [Vec3::ZERO; C],
@@ -621,25 +650,25 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
 
     /// Whether the last search evaluated cell `id` (looked up its direction and checked the fingers).
     pub fn was_evaluated(&self, id: CellId) -> bool {
-        self.evaluated.get(id)
+        self.flags.get(id, CellFlags::<C>::EVALUATED)
     }
 
     /// Whether the last search found cell `id` usable (only meaningful if it was evaluated): it
     /// has a direction and, if its finger check was made ([`Self::was_checked`]), the fingers
     /// touch nothing.
     pub fn was_usable(&self, id: CellId) -> bool {
-        self.usable.get(id)
+        self.flags.get(id, CellFlags::<C>::USABLE)
     }
 
     /// Whether the last search made the finger check of cell `id` (checks wait until a cell comes
     /// up in the open list).
     pub fn was_checked(&self, id: CellId) -> bool {
-        self.checked.get(id)
+        self.flags.get(id, CellFlags::<C>::CHECKED)
     }
 
     /// Whether the last search expanded cell `id`.
     pub fn was_expanded(&self, id: CellId) -> bool {
-        self.closed.get(id)
+        self.flags.get(id, CellFlags::<C>::CLOSED)
     }
 
     /// The direction the last search gave cell `id` (meaningful if it was usable).
@@ -684,11 +713,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         let (start, goal) = (id(start_c), id(goal_c));
         let (d_start, d_goal) = (request.grasp.dir.normalize(), request.hand.dir.normalize());
 
-        self.closed.clear();
-        self.touched.clear();
-        self.evaluated.clear();
-        self.checked.clear();
-        self.usable.clear();
+        self.flags.clear(cells as usize);
         self.open.clear();
         // `g` and `parent` of a cell are (re)set when it is first touched in this search: no
         // clearing of the whole arrays per plan.
@@ -702,10 +727,10 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // The two ends are where the hand is and where the grasp is: usable by definition.
         for (c, d) in [(start, d_start), (goal, d_goal)] {
             self.dir_index[c as usize] = u32::MAX;
-            self.touched.set(c);
-            self.evaluated.set(c);
-            self.checked.set(c);
-            self.usable.set(c);
+            self.flags.set(c, CellFlags::<C>::TOUCHED);
+            self.flags.set(c, CellFlags::<C>::EVALUATED);
+            self.flags.set(c, CellFlags::<C>::CHECKED);
+            self.flags.set(c, CellFlags::<C>::USABLE);
             self.dir[c as usize] = d;
             self.g[c as usize] = f32::INFINITY;
             self.parent[c as usize] = NO_PARENT;
@@ -837,15 +862,15 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 },
             };
             let cell = e.cell();
-            if self.closed.get(cell) {
+            if self.flags.get(cell, CellFlags::<C>::CLOSED) {
                 continue;
             }
             let c = unid(cell);
             if !e.is_exact() {
-                if self.evaluated.get(cell) {
+                if self.flags.get(cell, CellFlags::<C>::EVALUATED) {
                     continue; // relaxed from every expanded neighbour when it was evaluated
                 }
-                self.evaluated.set(cell);
+                self.flags.set(cell, CellFlags::<C>::EVALUATED);
                 self.g[cell as usize] = f32::INFINITY;
                 self.parent[cell as usize] = NO_PARENT;
                 report.evaluated += 1;
@@ -860,7 +885,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     if !inner && !in_space(offset(c, off)) {
                         continue;
                     }
-                    if self.closed.get(qi) {
+                    if self.flags.get(qi, CellFlags::<C>::CLOSED) {
                         let qc = offset(c, off).map(|v| v as u32);
                         // 26 neighbours at most: never full.
                         let _ = parents.push((qc, qi, k));
@@ -874,7 +899,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 let Some((d_n, d_index)) = lookup(c, hint) else {
                     continue;
                 };
-                self.usable.set(cell);
+                self.flags.set(cell, CellFlags::<C>::USABLE);
                 self.dir[cell as usize] = d_n;
                 self.dir_index[cell as usize] = d_index;
                 let x_n = centre(c);
@@ -905,11 +930,11 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             if e.g > self.g[cell as usize] {
                 continue; // a stale duplicate
             }
-            if !self.checked.get(cell) {
+            if !self.flags.get(cell, CellFlags::<C>::CHECKED) {
                 // The finger check, deferred until the cell comes up.
-                self.checked.set(cell);
+                self.flags.set(cell, CellFlags::<C>::CHECKED);
                 if collides(c, self.dir[cell as usize]) {
-                    self.usable.unset(cell);
+                    self.flags.unset(cell, CellFlags::<C>::USABLE);
                     continue;
                 }
             }
@@ -924,7 +949,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             if report.expanded >= p.max_expansions {
                 return Ok(report);
             }
-            self.closed.set(cell);
+            self.flags.set(cell, CellFlags::<C>::CLOSED);
             report.expanded += 1;
             let (x_c, d_c) = (centre(c), self.dir[cell as usize]);
             let hint = self.dir_index[cell as usize];
@@ -936,15 +961,15 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 if !inner && !in_space(offset(c, off)) {
                     continue;
                 }
-                if self.closed.get(ni) {
+                if self.flags.get(ni, CellFlags::<C>::CLOSED) {
                     continue;
                 }
                 let nc = offset(c, off).map(|v| v as u32);
                 let x_n = centre(nc);
-                if !self.evaluated.get(ni) {
+                if !self.flags.get(ni, CellFlags::<C>::EVALUATED) {
                     if eager_direction {
-                        self.touched.set(ni);
-                        self.evaluated.set(ni);
+                        self.flags.set(ni, CellFlags::<C>::TOUCHED);
+                        self.flags.set(ni, CellFlags::<C>::EVALUATED);
                         self.g[ni as usize] = f32::INFINITY;
                         self.parent[ni as usize] = NO_PARENT;
                         report.evaluated += 1;
@@ -953,7 +978,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                         }
                         match lookup(nc, hint) {
                             Some((d, i)) => {
-                                self.usable.set(ni);
+                                self.flags.set(ni, CellFlags::<C>::USABLE);
                                 self.dir[ni as usize] = d;
                                 self.dir_index[ni as usize] = i;
                             }
@@ -966,15 +991,16 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                             + key_dir_lower;
                         // The bound is kept in `g` while the cell is unevaluated: push only
                         // when it improves.
-                        if !self.touched.get(ni) || key < self.g[ni as usize] {
-                            self.touched.set(ni);
+                        if !self.flags.get(ni, CellFlags::<C>::TOUCHED) || key < self.g[ni as usize]
+                        {
+                            self.flags.set(ni, CellFlags::<C>::TOUCHED);
                             self.g[ni as usize] = key;
                             push(&mut self.open, key, Entry::lazy(ni), &mut report);
                         }
                         continue;
                     }
                 }
-                if !self.usable.get(ni) {
+                if !self.flags.get(ni, CellFlags::<C>::USABLE) {
                     continue;
                 }
                 let d_n = self.dir[ni as usize];
