@@ -25,7 +25,7 @@
 use glam::Vec3;
 use heapless::Vec;
 
-use super::collision::{finger_hits, Cylinder, Segment};
+use super::collision::{finger_hits, Cylinder, NearAxis, Segment};
 use super::open_list::{OpenList, Pushed};
 use super::spline::Waypoint;
 
@@ -140,6 +140,13 @@ impl HandModel {
             .map(|f| (f.a - c).length().max((f.b - c).length()))
             .fold(0.0, f32::max);
         (c, r + self.finger_radius)
+    }
+
+    /// The distance from the palm point beyond which no part of a finger lies (finger radius
+    /// included), whatever the hand's orientation.
+    pub fn reach_from_palm(&self) -> f32 {
+        let (c, r) = self.bounds();
+        (c - self.palm_in_wrist).length() + r
     }
 
     /// Whether the fingers, placed by `to_torso` (a point of the wrist frame to the torso frame),
@@ -371,6 +378,45 @@ impl<const W: usize> Default for BitSet<W> {
 
 const NO_PARENT: u32 = u32::MAX;
 
+/// The planner's per-cell state, one byte a cell: one load answers every question the search
+/// asks about a neighbour (the bits are cleared per plan for the space's cells only).
+#[derive(Clone, Debug)]
+struct CellFlags<const C: usize>([u8; C]);
+
+impl<const C: usize> CellFlags<C> {
+    /// Expanded.
+    const CLOSED: u8 = 1;
+    /// Has a lower bound or a cost in `g` from this search.
+    const TOUCHED: u8 = 2;
+    /// Its direction was looked up.
+    const EVALUATED: u8 = 4;
+    /// Its finger check was made.
+    const CHECKED: u8 = 8;
+    /// Has a direction and (if checked) the fingers touch nothing.
+    const USABLE: u8 = 16;
+
+    fn clear(&mut self, cells: usize) {
+        let n = cells.min(C);
+        self.0[..n].fill(0);
+    }
+    fn get(&self, i: u32, f: u8) -> bool {
+        self.0.get(i as usize).is_some_and(|b| b & f != 0)
+    }
+    fn set(&mut self, i: u32, f: u8) {
+        if let Some(b) = self.0.get_mut(i as usize) {
+            *b |= f;
+        }
+    }
+    fn unset(&mut self, i: u32, f: u8) {
+        if let Some(b) = self.0.get_mut(i as usize) {
+            *b &= !f;
+        }
+    }
+}
+
+/// Obstacles the planner's per-cell prune covers (with more, every finger check is made in full).
+const MAX_PRUNED_OBSTACLES: usize = 16;
+
 /// The lower-arm direction a cell gets in the plan of `request`, or `None` if the cell is not
 /// usable: no reachable direction near its reference (the grasp direction blended into the hand's
 /// by progress), or the open hand there touches an obstacle. Depends on the cell only.
@@ -505,11 +551,8 @@ const NEIGHBOURS: [[i32; 3]; 26] = {
 /// bitset) and an open list of `OPEN` entries. It is large (about 35 bytes per cell): keep it in a
 /// `static` or a long-lived struct, not on a small stack.
 pub struct Planner<const C: usize, const W: usize, const OPEN: usize> {
-    closed: BitSet<W>,
-    touched: BitSet<W>,
-    evaluated: BitSet<W>,
-    checked: BitSet<W>,
-    usable: BitSet<W>,
+    /// Per cell: expanded, touched, evaluated, checked, usable (see [`CellFlags`]).
+    flags: CellFlags<C>,
     g: [f32; C],
     parent: [u32; C],
     dir: [Vec3; C],
@@ -543,11 +586,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
     /// Empty storage.
     pub fn new() -> Self {
         Planner {
-            closed: BitSet::new(),
-            touched: BitSet::new(),
-            evaluated: BitSet::new(),
-            checked: BitSet::new(),
-            usable: BitSet::new(),
+            flags: CellFlags([0; C]),
             g: [f32::INFINITY; C],
             parent: [NO_PARENT; C],
             dir: [Vec3::ZERO; C],
@@ -611,25 +650,25 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
 
     /// Whether the last search evaluated cell `id` (looked up its direction and checked the fingers).
     pub fn was_evaluated(&self, id: CellId) -> bool {
-        self.evaluated.get(id)
+        self.flags.get(id, CellFlags::<C>::EVALUATED)
     }
 
     /// Whether the last search found cell `id` usable (only meaningful if it was evaluated): it
     /// has a direction and, if its finger check was made ([`Self::was_checked`]), the fingers
     /// touch nothing.
     pub fn was_usable(&self, id: CellId) -> bool {
-        self.usable.get(id)
+        self.flags.get(id, CellFlags::<C>::USABLE)
     }
 
     /// Whether the last search made the finger check of cell `id` (checks wait until a cell comes
     /// up in the open list).
     pub fn was_checked(&self, id: CellId) -> bool {
-        self.checked.get(id)
+        self.flags.get(id, CellFlags::<C>::CHECKED)
     }
 
     /// Whether the last search expanded cell `id`.
     pub fn was_expanded(&self, id: CellId) -> bool {
-        self.closed.get(id)
+        self.flags.get(id, CellFlags::<C>::CLOSED)
     }
 
     /// The direction the last search gave cell `id` (meaningful if it was usable).
@@ -674,11 +713,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         let (start, goal) = (id(start_c), id(goal_c));
         let (d_start, d_goal) = (request.grasp.dir.normalize(), request.hand.dir.normalize());
 
-        self.closed.clear();
-        self.touched.clear();
-        self.evaluated.clear();
-        self.checked.clear();
-        self.usable.clear();
+        self.flags.clear(cells as usize);
         self.open.clear();
         // `g` and `parent` of a cell are (re)set when it is first touched in this search: no
         // clearing of the whole arrays per plan.
@@ -692,10 +727,10 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // The two ends are where the hand is and where the grasp is: usable by definition.
         for (c, d) in [(start, d_start), (goal, d_goal)] {
             self.dir_index[c as usize] = u32::MAX;
-            self.touched.set(c);
-            self.evaluated.set(c);
-            self.checked.set(c);
-            self.usable.set(c);
+            self.flags.set(c, CellFlags::<C>::TOUCHED);
+            self.flags.set(c, CellFlags::<C>::EVALUATED);
+            self.flags.set(c, CellFlags::<C>::CHECKED);
+            self.flags.set(c, CellFlags::<C>::USABLE);
             self.dir[c as usize] = d;
             self.g[c as usize] = f32::INFINITY;
             self.parent[c as usize] = NO_PARENT;
@@ -721,14 +756,24 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         };
         // The finger check's bounding sphere, once per plan instead of once per cell.
         let hand_bounds = request.hand_model.bounds();
+        // A per-plan prune: the hand at a cell whose centre is farther from every obstacle's axis
+        // than the hand reaches from its palm (plus a margin for rounding) touches nothing, so
+        // most cells need one point-to-axis distance per obstacle and no hand frame. The prune
+        // only skips checks the full one would pass (it is conservative).
+        let reach = request.hand_model.reach_from_palm() + 1e-4;
+        let mut near_tests = Vec::<NearAxis, MAX_PRUNED_OBSTACLES>::new();
+        for o in request.obstacles.iter().take(MAX_PRUNED_OBSTACLES) {
+            let _ = near_tests.push(NearAxis::new(o, reach + o.radius));
+        }
+        let all_pruned = request.obstacles.len() <= MAX_PRUNED_OBSTACLES;
         let collides = |c: [u32; 3], d: Vec3| {
-            request.hand_model.collides_within(
-                hand_bounds,
-                centre(c),
-                d,
-                p.hand_up,
-                request.obstacles,
-            )
+            let x = centre(c);
+            if all_pruned && !near_tests.iter().any(|t| t.is_near(x)) {
+                return false;
+            }
+            request
+                .hand_model
+                .collides_within(hand_bounds, x, d, p.hand_up, request.obstacles)
         };
         // When the heuristic weighs direction more than the cost does (greedy sets), the lower
         // bound of a neighbour's key before its direction is known is loose (see `dir_lower`), so a
@@ -763,6 +808,18 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         let step_edge = |k: usize, x_a: Vec3, d_a: Vec3, x_b: Vec3, d_b: Vec3| match step_len {
             Some(l) => p.f_c0 * l[k] + p.f_c1 * (d_b - d_a).length(),
             None => edge(x_a, d_a, x_b, d_b),
+        };
+        // Neighbour ids as offsets of the cell's id, and whether a cell's neighbours all lie in
+        // the space (most do): then no bounds test per neighbour.
+        let delta: [u32; 26] =
+            NEIGHBOURS.map(|o| (o[0] + nx as i32 * (o[1] + ny as i32 * o[2])) as u32);
+        let is_inner = |c: [u32; 3]| {
+            c[0].wrapping_sub(1) < nx.saturating_sub(2)
+                && c[1].wrapping_sub(1) < ny.saturating_sub(2)
+                && c[2].wrapping_sub(1) < nz.saturating_sub(2)
+        };
+        let offset = |c: [u32; 3], o: &[i32; 3]| {
+            [c[0] as i32 + o[0], c[1] as i32 + o[1], c[2] as i32 + o[2]]
         };
         let in_space = |n: [i32; 3]| {
             n[0] >= 0
@@ -805,15 +862,15 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 },
             };
             let cell = e.cell();
-            if self.closed.get(cell) {
+            if self.flags.get(cell, CellFlags::<C>::CLOSED) {
                 continue;
             }
             let c = unid(cell);
             if !e.is_exact() {
-                if self.evaluated.get(cell) {
+                if self.flags.get(cell, CellFlags::<C>::EVALUATED) {
                     continue; // relaxed from every expanded neighbour when it was evaluated
                 }
-                self.evaluated.set(cell);
+                self.flags.set(cell, CellFlags::<C>::EVALUATED);
                 self.g[cell as usize] = f32::INFINITY;
                 self.parent[cell as usize] = NO_PARENT;
                 report.evaluated += 1;
@@ -822,18 +879,14 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 }
                 // The expanded neighbours: each pushed a lazy entry for this cell.
                 let mut parents = Vec::<([u32; 3], u32, usize), 26>::new();
+                let inner = is_inner(c);
                 for (k, off) in NEIGHBOURS.iter().enumerate() {
-                    let q = [
-                        c[0] as i32 + off[0],
-                        c[1] as i32 + off[1],
-                        c[2] as i32 + off[2],
-                    ];
-                    if !in_space(q) {
+                    let qi = cell.wrapping_add(delta[k]);
+                    if !inner && !in_space(offset(c, off)) {
                         continue;
                     }
-                    let qc = [q[0] as u32, q[1] as u32, q[2] as u32];
-                    let qi = id(qc);
-                    if self.closed.get(qi) {
+                    if self.flags.get(qi, CellFlags::<C>::CLOSED) {
+                        let qc = offset(c, off).map(|v| v as u32);
                         // 26 neighbours at most: never full.
                         let _ = parents.push((qc, qi, k));
                     }
@@ -846,7 +899,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 let Some((d_n, d_index)) = lookup(c, hint) else {
                     continue;
                 };
-                self.usable.set(cell);
+                self.flags.set(cell, CellFlags::<C>::USABLE);
                 self.dir[cell as usize] = d_n;
                 self.dir_index[cell as usize] = d_index;
                 let x_n = centre(c);
@@ -877,11 +930,11 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             if e.g > self.g[cell as usize] {
                 continue; // a stale duplicate
             }
-            if !self.checked.get(cell) {
+            if !self.flags.get(cell, CellFlags::<C>::CHECKED) {
                 // The finger check, deferred until the cell comes up.
-                self.checked.set(cell);
+                self.flags.set(cell, CellFlags::<C>::CHECKED);
                 if collides(c, self.dir[cell as usize]) {
-                    self.usable.unset(cell);
+                    self.flags.unset(cell, CellFlags::<C>::USABLE);
                     continue;
                 }
             }
@@ -896,31 +949,27 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             if report.expanded >= p.max_expansions {
                 return Ok(report);
             }
-            self.closed.set(cell);
+            self.flags.set(cell, CellFlags::<C>::CLOSED);
             report.expanded += 1;
             let (x_c, d_c) = (centre(c), self.dir[cell as usize]);
             let hint = self.dir_index[cell as usize];
             let g_c = self.g[cell as usize];
             let key_dir_lower = dir_lower((d_c - d_goal).length());
+            let inner = is_inner(c);
             for (k, off) in NEIGHBOURS.iter().enumerate() {
-                let n = [
-                    c[0] as i32 + off[0],
-                    c[1] as i32 + off[1],
-                    c[2] as i32 + off[2],
-                ];
-                if !in_space(n) {
+                let ni = cell.wrapping_add(delta[k]);
+                if !inner && !in_space(offset(c, off)) {
                     continue;
                 }
-                let nc = [n[0] as u32, n[1] as u32, n[2] as u32];
-                let ni = id(nc);
-                if self.closed.get(ni) {
+                if self.flags.get(ni, CellFlags::<C>::CLOSED) {
                     continue;
                 }
+                let nc = offset(c, off).map(|v| v as u32);
                 let x_n = centre(nc);
-                if !self.evaluated.get(ni) {
+                if !self.flags.get(ni, CellFlags::<C>::EVALUATED) {
                     if eager_direction {
-                        self.touched.set(ni);
-                        self.evaluated.set(ni);
+                        self.flags.set(ni, CellFlags::<C>::TOUCHED);
+                        self.flags.set(ni, CellFlags::<C>::EVALUATED);
                         self.g[ni as usize] = f32::INFINITY;
                         self.parent[ni as usize] = NO_PARENT;
                         report.evaluated += 1;
@@ -929,7 +978,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                         }
                         match lookup(nc, hint) {
                             Some((d, i)) => {
-                                self.usable.set(ni);
+                                self.flags.set(ni, CellFlags::<C>::USABLE);
                                 self.dir[ni as usize] = d;
                                 self.dir_index[ni as usize] = i;
                             }
@@ -942,15 +991,16 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                             + key_dir_lower;
                         // The bound is kept in `g` while the cell is unevaluated: push only
                         // when it improves.
-                        if !self.touched.get(ni) || key < self.g[ni as usize] {
-                            self.touched.set(ni);
+                        if !self.flags.get(ni, CellFlags::<C>::TOUCHED) || key < self.g[ni as usize]
+                        {
+                            self.flags.set(ni, CellFlags::<C>::TOUCHED);
                             self.g[ni as usize] = key;
                             push(&mut self.open, key, Entry::lazy(ni), &mut report);
                         }
                         continue;
                     }
                 }
-                if !self.usable.get(ni) {
+                if !self.flags.get(ni, CellFlags::<C>::USABLE) {
                     continue;
                 }
                 let d_n = self.dir[ni as usize];
