@@ -45,6 +45,11 @@ pub struct DemoArgs {
     /// own thread; use 1 for timings free of a neighbour.
     #[arg(long)]
     jobs: Option<usize>,
+    /// Without --trials: run trial I of the seed's experiment instead of trial 0, e.g. one that
+    /// `trials.json` lists as failed (`grab demo --seed S --trial I` repeats it exactly, with
+    /// pictures).
+    #[arg(long, default_value_t = 0, conflicts_with = "trials")]
+    trial: u64,
 }
 
 /// Run the demo.
@@ -98,7 +103,7 @@ fn median_p99(v: &[f64]) -> Value {
 }
 
 fn run_one(args: &DemoArgs, shared: &Shared, faults: Faults) -> CmdResult {
-    let (cup, sim_seed) = trial_setup(shared, args.seed, 0)?;
+    let (cup, sim_seed) = trial_setup(shared, args.seed, args.trial)?;
     let opts = TrialOptions {
         faults,
         max_seconds: args.max_seconds,
@@ -183,8 +188,13 @@ fn run_one(args: &DemoArgs, shared: &Shared, faults: Faults) -> CmdResult {
     let t = cup.translation;
     let handle = cup.rotation.x_axis;
     println!(
-        "grab demo — the whole grasp on the simulated NAO, seed {}",
-        args.seed
+        "grab demo — the whole grasp on the simulated NAO, seed {}{}",
+        args.seed,
+        if args.trial > 0 {
+            format!(", trial {}", args.trial)
+        } else {
+            String::new()
+        }
     );
     println!(
         "  cup at ({:.3}, {:.3}, {:.3}) m in the torso frame, handle toward {:.0}° (0 = forward, 90 = left){}",
@@ -241,7 +251,11 @@ fn run_one(args: &DemoArgs, shared: &Shared, faults: Faults) -> CmdResult {
         println!("  picture: {} ({what})", p.display());
     }
     if !r.success {
-        return Err(cli_err!("the grasp failed (seed {})", args.seed));
+        return Err(cli_err!(
+            "the grasp failed (seed {}, trial {})",
+            args.seed,
+            args.trial
+        ));
     }
     Ok(())
 }
@@ -392,6 +406,7 @@ fn run_trials(args: &DemoArgs, shared: &Shared, n: usize, faults: Faults) -> Cmd
         .map(|(i, r)| {
             json!({
                 "trial": i,
+                "repeat_with": format!("grab demo --seed {} --trial {i}{}", args.seed, if args.faults { " --faults" } else { "" }),
                 "final_phase": r.final_phase.name(),
                 "collisions": r.collisions,
                 "limit_violations": r.limit_violations,
