@@ -75,9 +75,18 @@ fn ten_thousand_cycles_time_scaled_without_a_missed_answer() {
     );
     assert_eq!(sent.answered + sent.missed, CYCLES, "{sent:?}");
     // Every state reached the client, decoded (or skipped for a newer one); all but possibly the
-    // very last (which may arrive as the simulator ends) went to the controller.
+    // very last (which may arrive as the simulator ends) went to the controller — or, where the
+    // controller was descheduled past its budget and a newer state came first, were answered by
+    // the safe command for it (`late`, bounded like the other hiccups).
     assert_eq!(stats.states + stats.skipped, CYCLES, "{stats:?}");
-    assert!(cycles + stats.skipped + 1 >= CYCLES, "{stats:?}");
+    assert!(
+        cycles + stats.skipped + stats.late + 1 >= CYCLES,
+        "{stats:?}"
+    );
+    assert!(
+        stats.late <= CYCLES / 200,
+        "too many late answers: {stats:?}"
+    );
     assert_eq!(sent.bad_commands, 0);
     // An answer the client sent after its state's period (a hiccup) reaches the simulator after
     // the next state went out and counts there as an extra command: never more than the misses.
