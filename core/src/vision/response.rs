@@ -156,13 +156,7 @@ fn add_sums<const B: usize>(
             }
             if B == 8 {
                 let tile = &mut tiles[nt * TILE..(nt + 1) * TILE];
-                tile.fill(128);
-                let len = 2 * (dx1 - dx0) as usize;
-                for dy in dy0..dy1 {
-                    let src = (y + dy) as usize * stride + 2 * (x + dx0) as usize;
-                    let dst = dy as usize * TILE_ROW + 2 * dx0 as usize;
-                    tile[dst..dst + len].copy_from_slice(&data[src..src + len]);
-                }
+                fill_tile(tile, cns, (x, y), (dx0, dx1), (dy0, dy1));
                 tiled[nt] = PreparedPoint::new(nt * TILE, p.nx, p.ny);
                 nt += 1;
                 if nt == TILES {
@@ -196,6 +190,25 @@ fn add_sums<const B: usize>(
         }
     }
     Ok(())
+}
+
+/// Fill one 8×8 tile for the block at `(x, y)`: the shifts `dx0..dx1` × `dy0..dy1` (the ones
+/// inside the image) copied from `cns`, every other shift the neutral bytes (128, 128).
+fn fill_tile(
+    tile: &mut [u8],
+    cns: &CnsImage<'_>,
+    (x, y): (i64, i64),
+    (dx0, dx1): (i64, i64),
+    (dy0, dy1): (i64, i64),
+) {
+    let (data, stride) = (cns.data(), cns.stride());
+    tile.fill(128);
+    let len = 2 * (dx1 - dx0) as usize;
+    for dy in dy0..dy1 {
+        let src = (y + dy) as usize * stride + 2 * (x + dx0) as usize;
+        let dst = dy as usize * TILE_ROW + 2 * dx0 as usize;
+        tile[dst..dst + len].copy_from_slice(&data[src..src + len]);
+    }
 }
 
 /// [`add_sums`] for 8×8 blocks of a prepared contour into `sums` and of the contour with turned
@@ -243,13 +256,7 @@ fn add_pair_sums_8x8(
             }
             let all = tiles.get_or_insert([128u8; TILE * TILES]);
             let tile = &mut all[nt * TILE..(nt + 1) * TILE];
-            tile.fill(128);
-            let len = 2 * (dx1 - dx0) as usize;
-            for dy in dy0..dy1 {
-                let src = (y + dy) as usize * stride + 2 * (x + dx0) as usize;
-                let dst = dy as usize * TILE_ROW + 2 * dx0 as usize;
-                tile[dst..dst + len].copy_from_slice(&data[src..src + len]);
-            }
+            fill_tile(tile, cns, (x, y), (dx0, dx1), (dy0, dy1));
             tiled[nt] = PreparedPoint {
                 offset: nt * TILE,
                 ..*q
