@@ -193,7 +193,8 @@ pub fn register(b: &mut Bench) {
             std::hint::black_box(refine(scorer.as_mut(), Shape::Full, &start, &params.track));
             i += 1;
         });
-        let best = mean_of_fastest(set.len(), 300, |j| {
+        // One tracking frame of scene `j`, from last frame's pose 3 mm off.
+        let mut track_frame = |j: usize| {
             let (_, _, _, truth) = &set[j];
             let start = Pose::new(
                 truth.rotation,
@@ -205,20 +206,9 @@ pub fn register(b: &mut Bench) {
                 &start,
                 &params.track,
             ));
-        });
-        let cpu = mean_of_fastest_cpu(set.len(), 300, |j| {
-            let (_, _, _, truth) = &set[j];
-            let start = Pose::new(
-                truth.rotation,
-                truth.translation + Vec3::new(0.003, -0.002, 0.002),
-            );
-            std::hint::black_box(refine(
-                scorers[j].as_mut(),
-                Shape::Full,
-                &start,
-                &params.track,
-            ));
-        });
+        };
+        let best = mean_of_fastest(set.len(), 300, &mut track_frame);
+        let cpu = mean_of_fastest_cpu(set.len(), 300, &mut track_frame);
         b.push_us(names[2], t)
             .extra("mean_of_fastest_us", best)
             .extra("mean_of_fastest_thread_cpu_us", cpu.unwrap_or(f64::NAN))

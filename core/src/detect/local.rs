@@ -438,6 +438,21 @@ pub(crate) mod tests {
         pub handle: Vec3,
     }
 
+    /// The camera's up direction (the head pitched down) that the bump scenes use.
+    pub const UP_IN_CAMERA: Vec3 = Vec3::new(0.0, -0.8, 0.6);
+
+    impl Bump {
+        /// A bump around an upright object at `position` (left camera), turned `yaw` about up,
+        /// with its handle point 6 cm out and 5 cm up.
+        pub fn upright(position: Vec3, yaw: f32) -> Bump {
+            Bump {
+                rig: rig(),
+                truth: super::super::pose_ops::upright_pose(Vec3::Z, UP_IN_CAMERA, position, yaw),
+                handle: Vec3::new(0.06, 0.0, 0.05),
+            }
+        }
+    }
+
     impl StereoScorer for Bump {
         fn rig(&self) -> &StereoRig {
             &self.rig
@@ -502,17 +517,8 @@ pub(crate) mod tests {
 
     #[test]
     fn refinement_converges_on_a_smooth_bump() {
-        let truth = super::super::pose_ops::upright_pose(
-            Vec3::Z,
-            Vec3::new(0.0, -0.8, 0.6),
-            Vec3::new(0.03, 0.02, 0.28),
-            0.4,
-        );
-        let mut s = Bump {
-            rig: rig(),
-            truth,
-            handle: Vec3::new(0.06, 0.0, 0.05),
-        };
+        let mut s = Bump::upright(Vec3::new(0.03, 0.02, 0.28), 0.4);
+        let truth = s.truth;
         // Start 15 mm off and 12° turned.
         let start = rotate_about_origin(
             &Pose::new(
@@ -545,17 +551,8 @@ pub(crate) mod tests {
 
     #[test]
     fn a_converged_refinement_stops_early() {
-        let truth = super::super::pose_ops::upright_pose(
-            Vec3::Z,
-            Vec3::new(0.0, -0.8, 0.6),
-            Vec3::new(0.03, 0.02, 0.28),
-            0.4,
-        );
-        let mut s = Bump {
-            rig: rig(),
-            truth,
-            handle: Vec3::new(0.06, 0.0, 0.05),
-        };
+        let mut s = Bump::upright(Vec3::new(0.03, 0.02, 0.28), 0.4);
+        let truth = s.truth;
         let start = Pose::new(
             truth.rotation,
             truth.translation + Vec3::new(0.004, 0.0, 0.0),
@@ -585,17 +582,8 @@ pub(crate) mod tests {
 
     #[test]
     fn a_start_scan_reaches_a_far_start() {
-        let truth = super::super::pose_ops::upright_pose(
-            Vec3::Z,
-            Vec3::new(0.0, -0.8, 0.6),
-            Vec3::new(0.03, 0.02, 0.28),
-            0.4,
-        );
-        let mut s = Bump {
-            rig: rig(),
-            truth,
-            handle: Vec3::new(0.06, 0.0, 0.05),
-        };
+        let mut s = Bump::upright(Vec3::new(0.03, 0.02, 0.28), 0.4);
+        let truth = s.truth;
         // 30 mm across the view: about 58 px, far outside the bump (σ = 6 px).
         let start = Pose::new(
             truth.rotation,
@@ -629,14 +617,8 @@ pub(crate) mod tests {
 
     #[test]
     fn an_upright_restart_recovers_a_tilted_start() {
-        let up_cam = Vec3::new(0.0, -0.8, 0.6);
-        let truth =
-            super::super::pose_ops::upright_pose(Vec3::Z, up_cam, Vec3::new(0.03, 0.02, 0.28), 0.4);
-        let mut s = Bump {
-            rig: rig(),
-            truth,
-            handle: Vec3::new(0.06, 0.0, 0.05),
-        };
+        let mut s = Bump::upright(Vec3::new(0.03, 0.02, 0.28), 0.4);
+        let truth = s.truth;
         // Tilted by 40° about an axis across the view, 3 mm off: too far for two passes.
         let [_, t1, _] = object_axes(&truth, Vec3::Z);
         let start = rotate_about_origin(

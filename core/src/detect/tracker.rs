@@ -205,19 +205,14 @@ impl<const K: usize> Detector<K> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::detect::local::tests::{rig, Bump};
-    use crate::detect::pose_ops::{rotation_angle_between, upright_pose};
+    use crate::detect::local::tests::Bump;
+    use crate::detect::pose_ops::rotation_angle_between;
     use glam::Vec3;
 
     #[test]
     fn a_weak_frame_recovers_a_pose_that_jumped_instead_of_searching() {
-        let up = Vec3::new(0.0, -0.8, 0.6);
-        let truth = upright_pose(Vec3::Z, up, Vec3::new(-0.02, 0.03, 0.27), 0.5);
-        let mut s = Bump {
-            rig: rig(),
-            truth,
-            handle: Vec3::new(0.06, 0.0, 0.05),
-        };
+        let mut s = Bump::upright(Vec3::new(-0.02, 0.03, 0.27), 0.5);
+        let truth = s.truth;
         let run = |recover: Option<LocalParams>, s: &mut Bump| {
             let params = DetectorParams {
                 patches_per_frame: u32::MAX,
@@ -251,13 +246,8 @@ mod tests {
 
     #[test]
     fn search_finds_then_tracks_a_moving_object_and_loses_it() {
-        let up = Vec3::new(0.0, -0.8, 0.6);
-        let truth = upright_pose(Vec3::Z, up, Vec3::new(-0.04, 0.03, 0.27), 2.0);
-        let mut s = Bump {
-            rig: rig(),
-            truth,
-            handle: Vec3::new(0.06, 0.0, 0.05),
-        };
+        let mut s = Bump::upright(Vec3::new(-0.04, 0.03, 0.27), 2.0);
+        let truth = s.truth;
         let params = DetectorParams {
             patches_per_frame: 7,
             ..DetectorParams::default()
