@@ -260,3 +260,15 @@ fn replanning_every_frame_follows_a_moving_object() {
     );
     assert!(steps > 30);
 }
+
+/// Found by `planned_trajectories_are_valid` (random seed): the follower finds no IK solution at
+/// u 1.29 of 1.64 on a planned path. It fails at 60fd192 too (older than this session's IK change).
+#[test]
+#[ignore = "known failure: trajectory follower Unreachable { u: 1.297 } on a planned path; not fixed yet"]
+fn regression_follower_unreachable_at_yaw_3_15() {
+    let object = Pose::new(
+        Mat3::from_rotation_z(3.153_411_6),
+        Vec3::new(0.196_397, 0.022_911_882, -0.036_723_18),
+    );
+    let _ = plan_and_follow(object);
+}
