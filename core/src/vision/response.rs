@@ -232,21 +232,23 @@ fn add_pair_sums_8x8(
     // prepared offset (from the corner) added to it gives an inside point's offset exactly.
     let (cx, cy) = (min.0 + origin.0 as i64, min.1 + origin.1 as i64);
     let corner = (cy.wrapping_mul(stride as i64)).wrapping_add(2 * cx) as usize;
-    // Made only when a block crosses the border (a 2 KiB fill otherwise paid by every call).
-    let mut tiles: Option<[u8; TILE * TILES]> = None;
-    let mut inside = [PreparedPoint::default(); CHUNK];
-    let mut tiled = [PreparedPoint::default(); TILES];
+    // Filled as needed, tile by tile: heapless vectors leave their unused storage
+    // uninitialised, where arrays would fill 2 KiB of tiles and 1.5 KiB of points every call
+    // (this path runs for most blocks of the patch scan, whose proxies cross the border).
+    let mut tiles = heapless::Vec::<u8, { TILE * TILES }>::new();
+    let mut inside = heapless::Vec::<PreparedPoint, CHUNK>::new();
+    let mut tiled = heapless::Vec::<PreparedPoint, TILES>::new();
     for (chunk, chunk_prepared) in contour.chunks(CHUNK).zip(prepared.chunks(CHUNK)) {
-        let (mut n, mut nt) = (0, 0);
+        inside.clear();
         for (p, q) in chunk.iter().zip(chunk_prepared) {
             let x = p.x as i64 + origin.0 as i64;
             let y = p.y as i64 + origin.1 as i64;
             if x >= 0 && y >= 0 && x + 8 <= w && y + 8 <= h {
-                inside[n] = PreparedPoint {
+                // At most CHUNK points per chunk: never full.
+                let _ = inside.push(PreparedPoint {
                     offset: corner.wrapping_add(q.offset),
                     ..*q
-                };
-                n += 1;
+                });
                 continue;
             }
             let (dx0, dx1) = ((-x).clamp(0, 8), (w - x).clamp(0, 8));
@@ -254,26 +256,24 @@ fn add_pair_sums_8x8(
             if dx0 >= dx1 || dy0 >= dy1 {
                 continue;
             }
-            let all = tiles.get_or_insert([128u8; TILE * TILES]);
-            let tile = &mut all[nt * TILE..(nt + 1) * TILE];
-            fill_tile(tile, cns, (x, y), (dx0, dx1), (dy0, dy1));
-            tiled[nt] = PreparedPoint {
-                offset: nt * TILE,
-                ..*q
-            };
-            nt += 1;
-            if nt == TILES {
-                let c = CheckedPoints::new(&tiled[..nt]);
-                accumulate_8x8_pair_checked(kernel, all, TILE_ROW, &c, 0, sums, turned);
-                nt = 0;
+            let at = tiled.len() * TILE;
+            // `tiled` is flushed when full, so `tiles` has room for one more tile.
+            let _ = tiles.resize(at + TILE, 128);
+            fill_tile(&mut tiles[at..], cns, (x, y), (dx0, dx1), (dy0, dy1));
+            let _ = tiled.push(PreparedPoint { offset: at, ..*q });
+            if tiled.is_full() {
+                let c = CheckedPoints::new(&tiled);
+                accumulate_8x8_pair_checked(kernel, &tiles, TILE_ROW, &c, 0, sums, turned);
+                tiled.clear();
+                tiles.clear();
             }
         }
-        let c = CheckedPoints::new(&inside[..n]);
+        let c = CheckedPoints::new(&inside);
         accumulate_8x8_pair_checked(kernel, data, stride, &c, 0, sums, turned);
-        if let (true, Some(all)) = (nt > 0, tiles.as_ref()) {
-            let c = CheckedPoints::new(&tiled[..nt]);
-            accumulate_8x8_pair_checked(kernel, all, TILE_ROW, &c, 0, sums, turned);
-        }
+    }
+    if !tiled.is_empty() {
+        let c = CheckedPoints::new(&tiled);
+        accumulate_8x8_pair_checked(kernel, &tiles, TILE_ROW, &c, 0, sums, turned);
     }
 }
 
@@ -580,8 +580,18 @@ impl<const N: usize> PreparedContour<N> {
         origin: (i32, i32),
     ) -> Result<[u32; 64], ResponseError> {
         let mut sums = [0u32; 64];
-        self.add_sums::<8>(Kernel::best(), cns, origin, &mut sums)?;
+        self.add_sums_8x8(cns, origin, &mut sums)?;
         Ok(sums)
+    }
+
+    /// [`PreparedContour::sums_8x8`], added to `sums`.
+    pub fn add_sums_8x8(
+        &self,
+        cns: &CnsImage<'_>,
+        origin: (i32, i32),
+        sums: &mut [u32; 64],
+    ) -> Result<(), ResponseError> {
+        self.add_sums::<8>(Kernel::best(), cns, origin, sums)
     }
 }
 
@@ -619,45 +629,43 @@ impl<const N: usize> PreparedContour<N> {
         cns: &CnsImage<'_>,
         origin: (i32, i32),
     ) -> Result<([u32; 64], [u32; 64]), ResponseError> {
+        let (mut sums, mut turned) = ([0u32; 64], [0u32; 64]);
+        self.add_contrast_sums_8x8_with(kernel, cns, origin, &mut sums, &mut turned)?;
+        Ok((sums, turned))
+    }
+
+    /// [`PreparedContour::contrast_sums_8x8_with`], added to `sums` and `turned` (no arrays
+    /// returned by value: the patch scan calls this for every block).
+    pub fn add_contrast_sums_8x8_with(
+        &self,
+        kernel: Kernel,
+        cns: &CnsImage<'_>,
+        origin: (i32, i32),
+        sums: &mut [u32; 64],
+        turned: &mut [u32; 64],
+    ) -> Result<(), ResponseError> {
         if cns.width() != self.width {
             return Err(ResponseError::WidthMismatch {
                 prepared: self.width,
                 image: cns.width(),
             });
         }
-        let (mut sums, mut turned) = ([0u32; 64], [0u32; 64]);
         if self.is_empty() {
-            return Ok((sums, turned));
+            return Ok(());
         }
         let (w, h) = (cns.width() as i64, cns.height() as i64);
         let (x0, y0) = (self.min.0 + origin.0 as i64, self.min.1 + origin.1 as i64);
         let (x1, y1) = (self.max.0 + origin.0 as i64, self.max.1 + origin.1 as i64);
         if x0 < 0 || y0 < 0 || x1 + 8 > w || y1 + 8 > h {
             let contour = (&self.points[..], &self.prepared[..]);
-            add_pair_sums_8x8(
-                kernel,
-                cns,
-                contour,
-                self.min,
-                origin,
-                &mut sums,
-                &mut turned,
-            );
-            return Ok((sums, turned));
+            add_pair_sums_8x8(kernel, cns, contour, self.min, origin, sums, turned);
+            return Ok(());
         }
         let base = y0 as usize * cns.stride() + 2 * x0 as usize;
         // `prepare` rescans whenever `prepared` changes, so its scan still holds.
         let pts = CheckedPoints::from_scan(&self.prepared, self.scan);
-        accumulate_8x8_pair_checked(
-            kernel,
-            cns.data(),
-            cns.stride(),
-            &pts,
-            base,
-            &mut sums,
-            &mut turned,
-        );
-        Ok((sums, turned))
+        accumulate_8x8_pair_checked(kernel, cns.data(), cns.stride(), &pts, base, sums, turned);
+        Ok(())
     }
 
     /// The responses of the contour and of the contour with turned normals (as
