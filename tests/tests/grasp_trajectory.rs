@@ -261,14 +261,37 @@ fn replanning_every_frame_follows_a_moving_object() {
     assert!(steps > 30);
 }
 
-/// Found by `planned_trajectories_are_valid` (random seed): the follower finds no IK solution at
-/// u 1.29 of 1.64 on a planned path. It fails at 60fd192 too (older than this session's IK change).
+/// Found by `planned_trajectories_are_valid` (random seed): the path left the workspace for about
+/// 7 mm just before the pre-grasp pose (u 1.292–1.337 of 1.64), between the two samples per segment
+/// the re-plan used to check, so the follower met a sample without an IK solution.
 #[test]
-#[ignore = "known failure: trajectory follower Unreachable { u: 1.297 } on a planned path; not fixed yet"]
+
 fn regression_follower_unreachable_at_yaw_3_15() {
     let object = Pose::new(
         Mat3::from_rotation_z(3.153_411_6),
         Vec3::new(0.196_397, 0.022_911_882, -0.036_723_18),
+    );
+    // The re-plan now sees the gap: it either arrives another way or reports no path (here, after
+    // its attempts, no path), never a trajectory the follower cannot follow.
+    match plan_and_follow(object).expect("graspable") {
+        Ok(samples) => assert!(samples > 10),
+        Err(e) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
+    }
+}
+
+/// Found by `planned_trajectories_are_valid` (random seed, after the case above was fixed): the
+/// follower stalls at u 0.954 of 1.015, on the approach. It rides the IK branch nearest to its
+/// joints, which here has ElbowYaw at its limit and a direction error growing to 0.095 rad; where
+/// that branch ends the only solution (direction error 0.003) is 0.2 rad of ElbowYaw away, more
+/// than a step may move. The grasp's own joints are on that other branch: the re-plan checks each
+/// sample on its own (nearest to its segment's first waypoint, jumps up to 0.8 rad allowed), not
+/// the branch the follower will be on. It fails before this session's changes too.
+#[test]
+#[ignore = "known failure: the follower stalls where its IK branch ends on the approach; not fixed yet"]
+fn regression_follower_stalls_where_its_ik_branch_ends() {
+    let object = Pose::new(
+        Mat3::from_rotation_z(1.674_327_3),
+        Vec3::new(0.165_903_9, 0.031_796_172, -0.097_579_695),
     );
     let _ = plan_and_follow(object);
 }

@@ -177,7 +177,8 @@ proptest! {
                     prop_assert!((w[0].palm - w[1].palm).length() <= 0.02 * 3f32.sqrt() + 1e-5 + 0.02);
                 }
                 // No waypoint between the ends lets a finger touch an obstacle.
-                for w in &path[1..path.len() - 1] {
+                // (Start and goal in one cell give the one-waypoint path.)
+                for w in path.iter().skip(1).take(path.len().saturating_sub(2)) {
                     prop_assert!(!hand.collides(w.palm, w.dir, params.hand_up, &obstacles));
                 }
             }

@@ -169,8 +169,10 @@ pub struct Step {
     pub done: bool,
 }
 
-/// Samples per segment checked at re-planning.
-pub const SAMPLES_PER_SEGMENT: usize = 2;
+/// Samples per segment checked at re-planning. Two missed a 7 mm stretch out of reach just
+/// before a pre-grasp pose (a proptest case of `tests/grasp_trajectory.rs`); the samples are
+/// cached per segment shape, so re-planning an unchanged path costs no inverse kinematics.
+pub const SAMPLES_PER_SEGMENT: usize = 6;
 
 fn spline_error(e: SplineError) -> ReplanError {
     match e {
