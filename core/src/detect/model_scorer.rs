@@ -9,7 +9,7 @@ use crate::model::blob::{Model, Part};
 use crate::model::raster::{RasterCount, Rasterizer};
 use crate::vision::cns::CnsImage;
 use crate::vision::contour::ContourPoint;
-use crate::vision::kernels::Kernel;
+use crate::vision::kernels::{first_max_index, Kernel};
 use crate::vision::response::{response_8x8_prepared, PreparedContour, TERM_ONE};
 
 /// Scores poses of one model on one stereo pair. `V` bounds the projected vertices of a view
@@ -255,8 +255,7 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
         if scored.is_err() {
             return (0, 0.0);
         }
-        let sign = if self.contrast { -1 } else { 1 };
-        let bi = first_max_index(&a, &b, sign, l.len() + r.len());
+        let bi = first_max_index(&a, &b, self.contrast, l.len() + r.len());
         let mean = |sum: u32, n: usize| {
             if n == 0 {
                 0.0
@@ -325,42 +324,6 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
             }
         }
     }
-}
-
-/// The first index of the largest `a[i] + sign·b[i]` over a block's 64 sums, `sign` ±1.
-/// Branchless: the value and `63 − i` share one key (`v·64 + 63 − i`), so the largest key is the
-/// largest value at its smallest index, found by a plain max reduction (a compare-and-branch per
-/// shift mispredicts often on the scan's noisy sums: 6 % of the search). `points` bounds the
-/// sums, `a[i] + b[i] ≤ 8192·points` (a point adds at most 8192, see
-/// [`crate::vision::kernels::term_bound`]): below 4096 points the keys fit 32 bits, and eight
-/// lanes of running maxima vectorise.
-fn first_max_index(
-    a: &[u32; BLOCK * BLOCK],
-    b: &[u32; BLOCK * BLOCK],
-    sign: i64,
-    points: usize,
-) -> usize {
-    const _: () = assert!(BLOCK * BLOCK == 64, "the index takes the key's low 6 bits");
-    let key = if points < 4096 {
-        // |v| ≤ 4095·8192 < 2²⁵: `v·64 + 63` fits an i32.
-        let s = sign as i32;
-        let mut m = [i32::MIN; 8];
-        for row in 0..8 {
-            for (j, m) in m.iter_mut().enumerate() {
-                let i = 8 * row + j;
-                let v = a[i] as i32 + s * b[i] as i32;
-                *m = (*m).max(v * 64 + (63 - i as i32));
-            }
-        }
-        m.into_iter().max().unwrap_or(i32::MIN) as i64
-    } else {
-        // |v| < 2³³: `v·64 + 63` fits an i64.
-        (0..BLOCK * BLOCK)
-            .map(|i| (a[i] as i64 + sign * b[i] as i64) * 64 + (63 - i as i64))
-            .max()
-            .unwrap_or(i64::MIN)
-    };
-    (63 - key.rem_euclid(64)) as usize
 }
 
 /// Keep every `stride`-th of the first `written` points (in place) so that at most `max_points`
@@ -473,73 +436,6 @@ impl<const V: usize, const P: usize> StereoScorer for ModelScorer<'_, V, P> {
                 None => grid = [0.0; BLOCK * BLOCK],
             }
             visit(x, y, &grid);
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use proptest::prelude::*;
-
-    /// The plain first-maximum loop the branchless key reduction replaces.
-    fn first_max_reference(a: &[u32; 64], b: &[u32; 64], sign: i64) -> usize {
-        let (mut bi, mut bv) = (0usize, i64::MIN);
-        for i in 0..64 {
-            let v = a[i] as i64 + sign * b[i] as i64;
-            if v > bv {
-                (bi, bv) = (i, v);
-            }
-        }
-        bi
-    }
-
-    #[test]
-    fn first_max_index_takes_the_first_of_equal_maxima_and_extremes() {
-        for points in [1, 4095, 4096] {
-            let (mut a, b) = ([7u32; 64], [0u32; 64]);
-            assert_eq!(first_max_index(&a, &b, 1, points), 0);
-            a[40] = 9;
-            a[50] = 9;
-            assert_eq!(first_max_index(&a, &b, 1, points), 40);
-            // The largest sums that many points can make (`a[i] + b[i] ≤ 8192·points`).
-            let top = (points * 8192) as u32;
-            let (a, mut b) = ([top; 64], [0u32; 64]);
-            assert_eq!(first_max_index(&a, &b, -1, points), 0);
-            b[63] = top;
-            assert_eq!(first_max_index(&[0; 64], &b, 1, points), 63);
-            assert_eq!(first_max_index(&[0; 64], &b, -1, points), 0);
-            let (mut a, mut b) = ([top / 2; 64], [0u32; 64]);
-            b[63] = top / 2;
-            a[0] = top / 2 - 1;
-            assert_eq!(first_max_index(&a, &b, 1, points), 63);
-            assert_eq!(first_max_index(&a, &b, -1, points), 1);
-        }
-        let (a, b) = ([u32::MAX; 64], [u32::MAX; 64]);
-        assert_eq!(first_max_index(&a, &b, 1, 1 << 20), 0);
-        assert_eq!(first_max_index(&a, &b, -1, 1 << 20), 0);
-    }
-
-    proptest! {
-        #[test]
-        fn first_max_index_equals_the_first_maximum(
-            a in proptest::collection::vec(any::<u32>(), 64),
-            b in proptest::collection::vec(any::<u32>(), 64),
-            small in any::<bool>(),
-            contrast in any::<bool>(),
-        ) {
-            // Sums of a few points (below 2000: ties are likely; the 32-bit keys) or any sums
-            // at all (standing for a million points: the 64-bit keys).
-            let (mut x, mut y) = ([0u32; 64], [0u32; 64]);
-            for i in 0..64 {
-                (x[i], y[i]) = if small { (a[i] % 2000, b[i] % 2000) } else { (a[i], b[i]) };
-            }
-            let points = if small { 1 } else { 1 << 20 };
-            let sign = if contrast { -1 } else { 1 };
-            prop_assert_eq!(
-                first_max_index(&x, &y, sign, points),
-                first_max_reference(&x, &y, sign)
-            );
         }
     }
 }

@@ -587,3 +587,43 @@ unsafe fn accumulate_16x16_avx2(
         add_lanes(wide[dy][1], sums, 16 * dy + 4, 16 * dy + 12);
     }
 }
+
+/// [`super::first_max_key32`] in one register: eight lanes of running maxima of the keys
+/// `v·64 + 63 − i`, then the largest lane.
+pub(super) fn first_max_key(a: &[u32; 64], b: &[u32; 64], subtract: bool) -> i32 {
+    if !has_avx2() {
+        return super::first_max_key32(Kernel::Scalar, a, b, subtract);
+    }
+    // SAFETY: AVX2 is available.
+    unsafe { first_max_key_avx2(a, b, subtract) }
+}
+
+#[target_feature(enable = "avx2")]
+fn first_max_key_avx2(a: &[u32; 64], b: &[u32; 64], subtract: bool) -> i32 {
+    // `63 − i` of the lanes of row 0; each row is 8 lower.
+    let low = _mm256_setr_epi32(63, 62, 61, 60, 59, 58, 57, 56);
+    let mut m = _mm256_set1_epi32(i32::MIN);
+    for r in 0..8 {
+        // SAFETY: row r is `a[8r .. 8r + 8]` (and of `b`), inside the 64 sums.
+        let (va, vb) = unsafe {
+            (
+                _mm256_loadu_si256(a.as_ptr().add(8 * r) as *const __m256i),
+                _mm256_loadu_si256(b.as_ptr().add(8 * r) as *const __m256i),
+            )
+        };
+        let v = if subtract {
+            _mm256_sub_epi32(va, vb)
+        } else {
+            _mm256_add_epi32(va, vb)
+        };
+        // The low six bits of `v·64` are zero: the index goes in by an or.
+        let index = _mm256_sub_epi32(low, _mm256_set1_epi32(8 * r as i32));
+        m = _mm256_max_epi32(m, _mm256_or_si256(_mm256_slli_epi32(v, 6), index));
+    }
+    let half = _mm_max_epi32(_mm256_castsi256_si128(m), _mm256_extracti128_si256(m, 1));
+    let pairs = _mm_max_epi32(half, _mm_shuffle_epi32(half, 0b01_00_11_10));
+    _mm_cvtsi128_si32(_mm_max_epi32(
+        pairs,
+        _mm_shuffle_epi32(pairs, 0b10_11_00_01),
+    ))
+}

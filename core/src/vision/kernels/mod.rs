@@ -595,6 +595,60 @@ pub fn accumulate_16x16_checked(
     }
 }
 
+/// The first index of the largest `a[i] + b[i]` (or `a[i] − b[i]` with `subtract`) over a
+/// block's 64 sums — the best shift of an 8×8 block, ties to the first as a plain loop makes
+/// them. `points` bounds the sums: `a[i] + b[i] ≤ 8192·points` (a point adds at most 8192 to
+/// each, see [`term_bound`]).
+///
+/// Branchless: the value and `63 − i` share one key (`v·64 + 63 − i`), so the largest key is
+/// the largest value at its smallest index, found by a max reduction (a compare-and-branch per
+/// shift mispredicts often on the patch scan's noisy sums). Below 4096 points the keys fit 32
+/// bits: eight lanes, with AVX2 one register.
+///
+/// ```
+/// use grab_core::vision::kernels::first_max_index;
+/// let mut a = [3u32; 64];
+/// a[9] = 7;
+/// a[20] = 7;
+/// let mut b = [0u32; 64];
+/// b[9] = 1;
+/// assert_eq!(first_max_index(&a, &b, false, 1), 9);
+/// assert_eq!(first_max_index(&a, &b, true, 1), 20);
+/// ```
+pub fn first_max_index(a: &[u32; 64], b: &[u32; 64], subtract: bool, points: usize) -> usize {
+    let key = if points < 4096 {
+        first_max_key32(Kernel::best(), a, b, subtract) as i64
+    } else {
+        // |v| < 2³³: `v·64 + 63` fits an i64.
+        let sign = if subtract { -1 } else { 1 };
+        (0..64)
+            .map(|i| (a[i] as i64 + sign * b[i] as i64) * 64 + (63 - i as i64))
+            .max()
+            .unwrap_or(i64::MIN)
+    };
+    (63 - key.rem_euclid(64)) as usize
+}
+
+/// The largest 32-bit key `v·64 + 63 − i` of [`first_max_index`] (sums below `4096·8192`).
+fn first_max_key32(kernel: Kernel, a: &[u32; 64], b: &[u32; 64], subtract: bool) -> i32 {
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    if kernel.or_scalar() == Kernel::Avx2 {
+        return avx2::first_max_key(a, b, subtract);
+    }
+    let _ = kernel;
+    // |v| ≤ 4095·8192 < 2²⁵: `v·64 + 63` fits an i32. Eight running maxima vectorise.
+    let s = if subtract { -1 } else { 1 };
+    let mut m = [i32::MIN; 8];
+    for row in 0..8 {
+        for (j, m) in m.iter_mut().enumerate() {
+            let i = 8 * row + j;
+            let v = a[i] as i32 + s * b[i] as i32;
+            *m = (*m).max(v * 64 + (63 - i as i32));
+        }
+    }
+    m.into_iter().max().unwrap_or(i32::MIN)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -691,6 +745,72 @@ mod tests {
         // Unit normals pack more than the worst-case seven.
         assert!(CheckedPoints::new(&pts[150..]).group() >= 15);
         assert_eq!(CheckedPoints::new(&[]).group(), 65535);
+    }
+
+    /// The plain first-maximum loop [`first_max_index`] replaces.
+    fn first_max_reference(a: &[u32; 64], b: &[u32; 64], subtract: bool) -> usize {
+        let sign = if subtract { -1 } else { 1 };
+        let (mut bi, mut bv) = (0usize, i64::MIN);
+        for i in 0..64 {
+            let v = a[i] as i64 + sign * b[i] as i64;
+            if v > bv {
+                (bi, bv) = (i, v);
+            }
+        }
+        bi
+    }
+
+    #[test]
+    fn first_max_index_takes_the_first_of_equal_maxima_and_extremes() {
+        for points in [1, 4095, 4096] {
+            let (mut a, b) = ([7u32; 64], [0u32; 64]);
+            assert_eq!(first_max_index(&a, &b, false, points), 0);
+            a[40] = 9;
+            a[50] = 9;
+            assert_eq!(first_max_index(&a, &b, false, points), 40);
+            // The largest sums that many points can make (`a[i] + b[i] ≤ 8192·points`).
+            let top = (points * 8192) as u32;
+            let (a, mut b) = ([top; 64], [0u32; 64]);
+            assert_eq!(first_max_index(&a, &b, true, points), 0);
+            b[63] = top;
+            assert_eq!(first_max_index(&[0; 64], &b, false, points), 63);
+            assert_eq!(first_max_index(&[0; 64], &b, true, points), 0);
+            let (mut a, mut b) = ([top / 2; 64], [0u32; 64]);
+            b[63] = top / 2;
+            a[0] = top / 2 - 1;
+            assert_eq!(first_max_index(&a, &b, false, points), 63);
+            assert_eq!(first_max_index(&a, &b, true, points), 1);
+        }
+        let (a, b) = ([u32::MAX; 64], [u32::MAX; 64]);
+        assert_eq!(first_max_index(&a, &b, false, 1 << 20), 0);
+        assert_eq!(first_max_index(&a, &b, true, 1 << 20), 0);
+    }
+
+    proptest::proptest! {
+        /// Every kernel's keys pick the first maximum, as the plain loop does.
+        #[test]
+        fn first_max_index_equals_the_first_maximum_with_every_kernel(
+            a in proptest::collection::vec(proptest::prelude::any::<u32>(), 64),
+            b in proptest::collection::vec(proptest::prelude::any::<u32>(), 64),
+            small: bool,
+            subtract: bool,
+        ) {
+            // Sums of a few points (below 2000: ties are likely; the 32-bit keys) or any sums
+            // at all (standing for a million points: the 64-bit keys).
+            let (mut x, mut y) = ([0u32; 64], [0u32; 64]);
+            for i in 0..64 {
+                (x[i], y[i]) = if small { (a[i] % 2000, b[i] % 2000) } else { (a[i], b[i]) };
+            }
+            let want = first_max_reference(&x, &y, subtract);
+            if small {
+                for k in Kernel::available() {
+                    let key = first_max_key32(k, &x, &y, subtract) as i64;
+                    proptest::prop_assert_eq!((63 - key.rem_euclid(64)) as usize, want, "{:?}", k);
+                }
+            }
+            let points = if small { 1 } else { 1 << 20 };
+            proptest::prop_assert_eq!(first_max_index(&x, &y, subtract, points), want);
+        }
     }
 
     #[test]
