@@ -396,6 +396,42 @@ pub fn check_sample(
 ) -> Option<[f32; 5]> {
     let standing_from_torso = ctx.shoulder.standing_from_torso();
     let to_torso: Pose = standing_from_torso.inverse();
+    let cand = sample_candidates(cache, ctx, key, sample, pulls);
+    pick(
+        &cand,
+        ctx,
+        near,
+        params,
+        &standing_from_torso,
+        &to_torso,
+        Some(wrist),
+    )
+    .map(|r| r.joints)
+}
+
+/// Whether the follower can reach a path sample at all: an inverse-kinematics solution at its
+/// palm (pulled toward the shoulder by up to `pulls`, as the follower pulls it), whatever the
+/// direction error, the joint jump or the hand's clearance. Shares [`check_sample`]'s cache.
+pub fn sample_reachable(
+    cache: &mut SampleCache,
+    ctx: &ArmContext<'_>,
+    key: u64,
+    sample: &Waypoint,
+    pulls: &[f32],
+) -> bool {
+    sample_candidates(cache, ctx, key, sample, pulls).count > 0
+}
+
+/// The inverse-kinematics solutions of a sample (cached under `key`): at the palm, or pulled
+/// toward the shoulder by the first of `pulls` that has any.
+fn sample_candidates(
+    cache: &mut SampleCache,
+    ctx: &ArmContext<'_>,
+    key: u64,
+    sample: &Waypoint,
+    pulls: &[f32],
+) -> Candidate {
+    let to_torso: Pose = ctx.shoulder.standing_from_torso().inverse();
     let slot = (key >> 40) as usize % SAMPLE_ENTRIES;
     if cache.keys[slot] != key || !cache.values[slot].tried {
         cache.keys[slot] = key;
@@ -426,17 +462,7 @@ pub fn check_sample(
         }
         cache.values[slot] = cand;
     }
-    let cand = cache.values[slot];
-    pick(
-        &cand,
-        ctx,
-        near,
-        params,
-        &standing_from_torso,
-        &to_torso,
-        Some(wrist),
-    )
-    .map(|r| r.joints)
+    cache.values[slot]
 }
 
 #[cfg(test)]

@@ -28,7 +28,8 @@ use super::astar::{
 };
 use super::collision::Cylinder;
 use super::realise::{
-    check_sample, realise, sample_key, ArmContext, RealiseCache, RealiseParams, SampleCache,
+    check_sample, realise, sample_key, sample_reachable, ArmContext, RealiseCache, RealiseParams,
+    SampleCache,
 };
 use super::spline::{BezierPath, SplineError, Waypoint};
 use super::trajectory::{ArmSolver, MotionLimits, TrajectoryError, TrajectoryFollower};
@@ -169,10 +170,14 @@ pub struct Step {
     pub done: bool,
 }
 
-/// Samples per segment checked at re-planning. Two missed a 7 mm stretch out of reach just
-/// before a pre-grasp pose (a proptest case of `tests/grasp_trajectory.rs`); the samples are
-/// cached per segment shape, so re-planning an unchanged path costs no inverse kinematics.
-pub const SAMPLES_PER_SEGMENT: usize = 6;
+/// Samples per segment checked in full at re-planning (inverse kinematics near the segment's
+/// start, the open hand clear by the planning clearance). Before, between and after them one
+/// more sample each is checked only for an inverse-kinematics solution at all: two samples
+/// alone missed a 7 mm stretch out of reach just before a pre-grasp pose (a proptest case of
+/// `tests/grasp_trajectory.rs`), while more full samples blocked cells the follower passes (their
+/// clearance is stricter than the follower's check). All are cached per segment shape, so
+/// re-planning an unchanged path costs no inverse kinematics.
+pub const SAMPLES_PER_SEGMENT: usize = 2;
 
 fn spline_error(e: SplineError) -> ReplanError {
     match e {
@@ -543,7 +548,8 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
         self.start_following(arm, shoulder, &grasp, scene)
     }
 
-    /// Check [`SAMPLES_PER_SEGMENT`] samples of every segment of the spline through the waypoints
+    /// Check [`SAMPLES_PER_SEGMENT`] samples (and the reach-only ones around them) of every
+    /// segment of the spline through the waypoints
     /// (the last `fixed` waypoints, the approach, were checked at selection). `Ok(Some(cell))`: a
     /// sample failed, block that cell; `Ok(None)`: all passed.
     fn check_samples(
@@ -559,24 +565,30 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
             let lo = i.saturating_sub(1);
             let hi = (i + 3).min(n);
             let near = self.joints[i];
-            for k in 1..=SAMPLES_PER_SEGMENT {
-                let s = k as f32 / (SAMPLES_PER_SEGMENT + 1) as f32;
+            // The full samples at k/(S+1) are the even ones of 2S+1 at j/(2S+2).
+            let parts = 2 * SAMPLES_PER_SEGMENT + 2;
+            for j in 1..parts {
+                let s = j as f32 / parts as f32;
                 let u = path.knot(i) + (path.knot(i + 1) - path.knot(i)) * s;
                 let (sample, _) = path.eval(u);
                 let key = sample_key(&self.waypoints[lo..hi], s);
                 // WristYaw as `step` will move it: interpolated between the waypoints'.
                 let wrist = self.joints[i][4] + (self.joints[i + 1][4] - self.joints[i][4]) * s;
-                let ok = check_sample(
-                    &mut self.samples,
-                    ctx,
-                    key,
-                    &sample,
-                    &near,
-                    wrist,
-                    &SAMPLE_PULL,
-                    &self.config.realise,
-                )
-                .is_some();
+                let ok = if j % 2 == 0 {
+                    check_sample(
+                        &mut self.samples,
+                        ctx,
+                        key,
+                        &sample,
+                        &near,
+                        wrist,
+                        &SAMPLE_PULL,
+                        &self.config.realise,
+                    )
+                    .is_some()
+                } else {
+                    sample_reachable(&mut self.samples, ctx, key, &sample, &SAMPLE_PULL)
+                };
                 if !ok {
                     // Block an interior end of the segment (the later one first).
                     return match (self.cells[i + 1], self.cells[i]) {
