@@ -280,18 +280,33 @@ fn regression_follower_unreachable_at_yaw_3_15() {
 }
 
 /// Found by `planned_trajectories_are_valid` (random seed, after the case above was fixed): the
-/// follower stalls at u 0.954 of 1.015, on the approach. It rides the IK branch nearest to its
-/// joints, which here has ElbowYaw at its limit and a direction error growing to 0.095 rad; where
-/// that branch ends the only solution (direction error 0.003) is 0.2 rad of ElbowYaw away, more
-/// than a step may move. The grasp's own joints are on that other branch: the re-plan checks each
-/// sample on its own (nearest to its segment's first waypoint, jumps up to 0.8 rad allowed), not
-/// the branch the follower will be on. It fails before this session's changes too.
+/// follower stalled at u 0.954 of 1.015, on the approach. From u 0.55 it rode an approximate IK
+/// solution with ShoulderRoll at its limit (always the nearest to its joints), also once the exact
+/// solution was back within the limits; then ElbowYaw reached its limit too, the direction error
+/// grew to 0.095 rad, and where that solution ended the exact one was 0.2 rad away, more than a
+/// step may move. The follower now returns to the best-direction solution whenever it is about as
+/// near as the nearest.
 #[test]
-#[ignore = "known failure: the follower stalls where its IK branch ends on the approach; not fixed yet"]
 fn regression_follower_stalls_where_its_ik_branch_ends() {
     let object = Pose::new(
         Mat3::from_rotation_z(1.674_327_3),
         Vec3::new(0.165_903_9, 0.031_796_172, -0.097_579_695),
+    );
+    let samples = plan_and_follow(object).expect("graspable");
+    assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
+}
+
+/// Found by `planned_trajectories_are_valid` (random seed, 1 of 1500 cases): the session stops
+/// the follower with `Collision { u: 1.49 }` (of 1.75): a sample between the ones the re-plan
+/// checked (with a clearance) brings the open hand into an obstacle. The session refuses the
+/// sample, so nothing collides, but the trajectory does not reach the grasp. It fails before
+/// this session's changes too.
+#[test]
+#[ignore = "known failure: a sample between the checked ones collides; the session stops there"]
+fn regression_sample_between_checks_collides() {
+    let object = Pose::new(
+        Mat3::from_rotation_z(1.135_664),
+        Vec3::new(0.181_275_96, -0.019_683_003, -0.011_799_443),
     );
     let _ = plan_and_follow(object);
 }

@@ -179,6 +179,10 @@ pub struct Step {
 /// re-planning an unchanged path costs no inverse kinematics.
 pub const SAMPLES_PER_SEGMENT: usize = 2;
 
+/// How much farther (sum of the four position joints' differences, rad) the best-direction IK
+/// solution of a sample may be than the nearest one for the follower to take it instead.
+const BACK_TO_BEST: f32 = 0.03;
+
 fn spline_error(e: SplineError) -> ReplanError {
     match e {
         SplineError::TooManyWaypoints => ReplanError::PathTooLong,
@@ -209,10 +213,20 @@ impl PostureSolver {
         };
         let sols = inverse(arm, &req).ok()?;
         let dist = |q: &[f32; 5]| (0..4).map(|k| (q[k] - near[k]).abs()).sum::<f32>();
-        let mut q = sols
+        let nearest = sols
             .iter()
             .map(|s| s.joints)
             .min_by(|a, b| dist(a).total_cmp(&dist(b)))?;
+        // The best direction comes first. Where it is about as near as the nearest, take it: an
+        // approximate solution (a joint held at its limit) must not keep the follower once the
+        // exact one is back within reach of a step, or the follower rides it to where it ends
+        // (a proptest case of `tests/grasp_trajectory.rs` stalled so on the approach).
+        let best = sols[0].joints;
+        let mut q = if dist(&best) <= dist(&nearest) + BACK_TO_BEST {
+            best
+        } else {
+            nearest
+        };
         q[4] = wrist_yaw_toward(arm, &q, self.hand_up, self.wrist_ref);
         Some(q)
     }
