@@ -531,6 +531,59 @@ impl Entry {
     }
 }
 
+/// A cell's coordinates from its id (`x + nx·(y + ny·z)`) without a division per call: the
+/// quotients by `nx` and `ny` as a multiplication by a reciprocal scaled by 2³², which is exact for
+/// every id when `ids · max(nx, ny) < 2³²` (for `i = q·d + r`, `⌊i·m/2³²⌋` with
+/// `m = ⌊2³²/d⌋ + 1` is `q + ⌊r/d + i·e/(d·2³²)⌋` with `0 < e ≤ d`, and the sum stays below 1);
+/// larger spaces divide.
+#[derive(Clone, Copy, Debug)]
+struct CellCoords {
+    nx: u32,
+    ny: u32,
+    recip_nx: u64,
+    recip_ny: u64,
+    exact: bool,
+}
+
+impl CellCoords {
+    fn new(nx: u32, ny: u32, cells: u32) -> Self {
+        let (nx, ny) = (nx.max(1), ny.max(1));
+        CellCoords {
+            nx,
+            ny,
+            recip_nx: (1u64 << 32) / nx as u64 + 1,
+            recip_ny: (1u64 << 32) / ny as u64 + 1,
+            exact: (cells as u64) * (nx.max(ny) as u64) < 1 << 32,
+        }
+    }
+
+    fn of(&self, i: u32) -> [u32; 3] {
+        let (y_z, z) = if self.exact {
+            let y_z = ((i as u64 * self.recip_nx) >> 32) as u32;
+            (y_z, ((y_z as u64 * self.recip_ny) >> 32) as u32)
+        } else {
+            (i / self.nx, i / self.nx / self.ny)
+        };
+        [i - y_z * self.nx, y_z - z * self.ny, z]
+    }
+}
+
+/// The set bits of a neighbour mask, lowest first.
+#[derive(Clone, Copy, Debug)]
+struct BitIter(u32);
+
+impl Iterator for BitIter {
+    type Item = usize;
+    fn next(&mut self) -> Option<usize> {
+        if self.0 == 0 {
+            return None;
+        }
+        let k = self.0.trailing_zeros() as usize;
+        self.0 &= self.0 - 1;
+        Some(k)
+    }
+}
+
 /// The 26 neighbour offsets of a cell.
 const NEIGHBOURS: [[i32; 3]; 26] = {
     let mut out = [[0; 3]; 26];
@@ -548,7 +601,7 @@ const NEIGHBOURS: [[i32; 3]; 26] = {
 };
 
 /// The planner with its caller-provided fixed storage: up to `C` cells (`W = ⌈C/64⌉` words of
-/// bitset) and an open list of `OPEN` entries. It is large (about 35 bytes per cell): keep it in a
+/// bitset) and an open list of `OPEN` entries. It is large (about 43 bytes per cell): keep it in a
 /// `static` or a long-lived struct, not on a small stack.
 pub struct Planner<const C: usize, const W: usize, const OPEN: usize> {
     /// Per cell: expanded, touched, evaluated, checked, usable (see [`CellFlags`]).
@@ -558,6 +611,12 @@ pub struct Planner<const C: usize, const W: usize, const OPEN: usize> {
     dir: [Vec3; C],
     /// The space's index of `dir` (a hint for the neighbours' lookups), `u32::MAX` if unknown.
     dir_index: [u32; C],
+    /// The heuristic of a touched cell: its distance term until the cell is evaluated, the whole
+    /// heuristic (6) after (computed once a cell instead of once per neighbour test).
+    h: [f32; C],
+    /// Of a touched, unevaluated cell: bit `k` is set when its neighbour at `NEIGHBOURS[k]` was
+    /// expanded (the parents its evaluation relaxes from, without testing all 26).
+    expanded_near: [u32; C],
     open: OpenList<Entry, OPEN>,
 }
 
@@ -591,6 +650,8 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             parent: [NO_PARENT; C],
             dir: [Vec3::ZERO; C],
             dir_index: [u32::MAX; C],
+            h: [0.0; C],
+            expanded_near: [0; C],
             open: OpenList::new(),
         }
     }
@@ -709,7 +770,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             .cell_of(request.hand.palm)
             .ok_or(PlanError::GoalOutside)?;
         let id = |c: [u32; 3]| c[0] + nx * (c[1] + ny * c[2]);
-        let unid = |i: u32| [i % nx, (i / nx) % ny, i / (nx * ny)];
+        let coords = CellCoords::new(nx, ny, cells);
         let (start, goal) = (id(start_c), id(goal_c));
         let (d_start, d_goal) = (request.grasp.dir.normalize(), request.hand.dir.normalize());
 
@@ -782,7 +843,13 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         let eager_direction = p.f_h1 > p.f_c1;
         let x_goal = centre(goal_c);
         let x_start = centre(start_c);
-        let h = |x: Vec3, d: Vec3| p.f_h0 * (x - x_goal).length() + p.f_h1 * (d - d_goal).length();
+        // The heuristic (6) in two terms: a cell's distance term is kept in `h` from its first
+        // touch, the direction term is added when its direction is known (the same sum as
+        // `h_dist(x) + h_dir(d)` at once).
+        let h_dist = |x: Vec3| p.f_h0 * (x - x_goal).length();
+        let h_dir = |d: Vec3| p.f_h1 * (d - d_goal).length();
+        self.h[start as usize] = h_dist(x_start) + h_dir(d_start);
+        self.h[goal as usize] = h_dist(x_goal) + h_dir(d_goal);
         // Before a neighbour's direction is known, its key is bounded below using the expanded
         // cell's direction: an edge turns the lower arm by a chord t ≤ T (the turn limit), which
         // costs f_c1·t and lowers the heuristic's direction term by at most f_h1·t (triangle
@@ -797,18 +864,26 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             }
         };
         let cos_turn = libm::cosf(p.max_turn);
-        let edge = |x_a: Vec3, d_a: Vec3, x_b: Vec3, d_b: Vec3| {
-            p.f_c0 * (x_b - x_a).length() + p.f_c1 * (d_b - d_a).length()
+        let offset = |c: [u32; 3], o: &[i32; 3]| {
+            [c[0] as i32 + o[0], c[1] as i32 + o[1], c[2] as i32 + o[2]]
         };
-        // On a grid, the distance of a step to neighbour `k` is the same from every cell.
+        // The edge cost (9) of the step from cell `a` by neighbour offset `k` (`b = a + offset`;
+        // the reverse step has the same cost). On a grid, the distance of a step to neighbour `k`
+        // is the same from every cell: then the cells' centres are not needed.
         let step_len: Option<[f32; 26]> = grid.map(|(_, a)| {
             NEIGHBOURS
                 .map(|o| (a[0] * o[0] as f32 + a[1] * o[1] as f32 + a[2] * o[2] as f32).length())
         });
-        let step_edge = |k: usize, x_a: Vec3, d_a: Vec3, x_b: Vec3, d_b: Vec3| match step_len {
+        let step_edge = |k: usize, a: [u32; 3], d_a: Vec3, d_b: Vec3| match step_len {
             Some(l) => p.f_c0 * l[k] + p.f_c1 * (d_b - d_a).length(),
-            None => edge(x_a, d_a, x_b, d_b),
+            None => {
+                let b = offset(a, &NEIGHBOURS[k]).map(|v| v as u32);
+                p.f_c0 * (centre(b) - centre(a)).length() + p.f_c1 * (d_b - d_a).length()
+            }
         };
+        // The edge cost with no direction change (the lazy bounds' cost part), per offset.
+        let flat_step: Option<[f32; 26]> =
+            step_len.map(|l| l.map(|l| p.f_c0 * l + p.f_c1 * Vec3::ZERO.length()));
         // Neighbour ids as offsets of the cell's id, and whether a cell's neighbours all lie in
         // the space (most do): then no bounds test per neighbour.
         let delta: [u32; 26] =
@@ -817,9 +892,6 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             c[0].wrapping_sub(1) < nx.saturating_sub(2)
                 && c[1].wrapping_sub(1) < ny.saturating_sub(2)
                 && c[2].wrapping_sub(1) < nz.saturating_sub(2)
-        };
-        let offset = |c: [u32; 3], o: &[i32; 3]| {
-            [c[0] as i32 + o[0], c[1] as i32 + o[1], c[2] as i32 + o[2]]
         };
         let in_space = |n: [i32; 3]| {
             n[0] >= 0
@@ -839,7 +911,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             };
         push(
             &mut self.open,
-            h(x_start, d_start),
+            self.h[start as usize],
             Entry::exact(start, 0.0),
             &mut report,
         );
@@ -847,9 +919,10 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // (see `dir_lower`), once per improvement of that bound (the bound is kept in `g` until
         // the cell is evaluated). When such an entry comes up, the cell's direction is looked up
         // and its true cost is taken over every expanded neighbour (each of which had pushed such
-        // an entry), and it is pushed again with its true key. Keys stay lower bounds of the true
-        // ones, so the search order and the answer are those of A* on the fully evaluated graph,
-        // with far fewer cells evaluated (most neighbours never come up).
+        // an entry and marked itself in `expanded_near`), and it is pushed again with its true
+        // key. Keys stay lower bounds of the true ones, so the search order and the answer are
+        // those of A* on the fully evaluated graph, with far fewer cells evaluated (most
+        // neighbours never come up).
         // An entry that would come up next anyway (its key is not above the list's smallest)
         // skips the list: an evaluated cell's exact entry often does.
         let mut pending: Option<Entry> = None;
@@ -865,7 +938,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             if self.flags.get(cell, CellFlags::<C>::CLOSED) {
                 continue;
             }
-            let c = unid(cell);
+            let c = coords.of(cell);
             if !e.is_exact() {
                 if self.flags.get(cell, CellFlags::<C>::EVALUATED) {
                     continue; // relaxed from every expanded neighbour when it was evaluated
@@ -877,23 +950,13 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 if blocked.is_some_and(|b| b.get(cell)) {
                     continue; // never usable: leave the bit clear
                 }
-                // The expanded neighbours: each pushed a lazy entry for this cell.
-                let mut parents = Vec::<([u32; 3], u32, usize), 26>::new();
-                let inner = is_inner(c);
-                for (k, off) in NEIGHBOURS.iter().enumerate() {
-                    let qi = cell.wrapping_add(delta[k]);
-                    if !inner && !in_space(offset(c, off)) {
-                        continue;
-                    }
-                    if self.flags.get(qi, CellFlags::<C>::CLOSED) {
-                        let qc = offset(c, off).map(|v| v as u32);
-                        // 26 neighbours at most: never full.
-                        let _ = parents.push((qc, qi, k));
-                    }
-                }
+                // The expanded neighbours (each pushed a lazy entry for this cell), in offset
+                // order.
+                let near = self.expanded_near.get(cell as usize).copied().unwrap_or(0);
+                let parents = BitIter(near);
                 let hint = parents
-                    .iter()
-                    .map(|&(_, qi, _)| self.dir_index[qi as usize])
+                    .clone()
+                    .map(|k| self.dir_index[cell.wrapping_add(delta[k]) as usize])
                     .find(|&i| i != u32::MAX)
                     .unwrap_or(u32::MAX);
                 let Some((d_n, d_index)) = lookup(c, hint) else {
@@ -902,23 +965,25 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 self.flags.set(cell, CellFlags::<C>::USABLE);
                 self.dir[cell as usize] = d_n;
                 self.dir_index[cell as usize] = d_index;
-                let x_n = centre(c);
                 let (mut best, mut best_parent) = (f32::INFINITY, NO_PARENT);
-                for &(qc, qi, k) in &parents {
+                for k in parents {
+                    let qi = cell.wrapping_add(delta[k]);
                     let d_q = self.dir[qi as usize];
                     if d_n.dot(d_q) < cos_turn {
                         continue;
                     }
-                    // The step from q to this cell is the reverse of offset k: the same length.
-                    let g_new = self.g[qi as usize] + step_edge(k, centre(qc), d_q, x_n, d_n);
+                    // The step from q to this cell is the reverse of offset k: the same cost.
+                    let g_new = self.g[qi as usize] + step_edge(k, c, d_q, d_n);
                     if g_new < best {
                         (best, best_parent) = (g_new, qi);
                     }
                 }
+                let h_n = self.h[cell as usize] + h_dir(d_n);
+                self.h[cell as usize] = h_n;
                 if best < f32::INFINITY {
                     self.g[cell as usize] = best;
                     self.parent[cell as usize] = best_parent;
-                    let key = best + h(x_n, d_n);
+                    let key = best + h_n;
                     if self.open.peek_key().is_none_or(|top| key <= top) {
                         pending = Some(Entry::exact(cell, best));
                     } else {
@@ -943,7 +1008,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 let optimal =
                     p.is_admissible() && self.open.best_dropped().is_none_or(|k| report.cost <= k);
                 report.status = PlanStatus::Found { optimal };
-                self.write_path(space, request, goal, start, unid, path);
+                self.write_path(space, request, goal, start, |i| coords.of(i), path);
                 return Ok(report);
             }
             if report.expanded >= p.max_expansions {
@@ -951,7 +1016,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             }
             self.flags.set(cell, CellFlags::<C>::CLOSED);
             report.expanded += 1;
-            let (x_c, d_c) = (centre(c), self.dir[cell as usize]);
+            let d_c = self.dir[cell as usize];
             let hint = self.dir_index[cell as usize];
             let g_c = self.g[cell as usize];
             let key_dir_lower = dir_lower((d_c - d_goal).length());
@@ -961,12 +1026,14 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 if !inner && !in_space(offset(c, off)) {
                     continue;
                 }
-                if self.flags.get(ni, CellFlags::<C>::CLOSED) {
+                let Some(&state) = self.flags.0.get(ni as usize) else {
+                    continue;
+                };
+                if state & CellFlags::<C>::CLOSED != 0 {
                     continue;
                 }
-                let nc = offset(c, off).map(|v| v as u32);
-                let x_n = centre(nc);
-                if !self.flags.get(ni, CellFlags::<C>::EVALUATED) {
+                if state & CellFlags::<C>::EVALUATED == 0 {
+                    let nc = offset(c, off).map(|v| v as u32);
                     if eager_direction {
                         self.flags.set(ni, CellFlags::<C>::TOUCHED);
                         self.flags.set(ni, CellFlags::<C>::EVALUATED);
@@ -981,19 +1048,32 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                                 self.flags.set(ni, CellFlags::<C>::USABLE);
                                 self.dir[ni as usize] = d;
                                 self.dir_index[ni as usize] = i;
+                                self.h[ni as usize] = h_dist(centre(nc)) + h_dir(d);
                             }
                             None => continue,
                         }
                     } else {
-                        let key = g_c
-                            + step_edge(k, x_c, Vec3::ZERO, x_n, Vec3::ZERO)
-                            + p.f_h0 * (x_n - x_goal).length()
-                            + key_dir_lower;
+                        // This cell is the neighbour's parent at the reverse offset.
+                        let me = 1u32 << (NEIGHBOURS.len() - 1 - k);
+                        let touched = state & CellFlags::<C>::TOUCHED != 0;
+                        if touched {
+                            self.expanded_near[ni as usize] |= me;
+                        } else {
+                            self.flags.set(ni, CellFlags::<C>::TOUCHED);
+                            self.expanded_near[ni as usize] = me;
+                            self.h[ni as usize] = h_dist(centre(nc));
+                        }
+                        let flat = match flat_step {
+                            Some(f) => f[k],
+                            None => {
+                                p.f_c0 * (centre(nc) - centre(c)).length()
+                                    + p.f_c1 * Vec3::ZERO.length()
+                            }
+                        };
+                        let key = g_c + flat + self.h[ni as usize] + key_dir_lower;
                         // The bound is kept in `g` while the cell is unevaluated: push only
                         // when it improves.
-                        if !self.flags.get(ni, CellFlags::<C>::TOUCHED) || key < self.g[ni as usize]
-                        {
-                            self.flags.set(ni, CellFlags::<C>::TOUCHED);
+                        if !touched || key < self.g[ni as usize] {
                             self.g[ni as usize] = key;
                             push(&mut self.open, key, Entry::lazy(ni), &mut report);
                         }
@@ -1007,13 +1087,13 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 if d_n.dot(d_c) < cos_turn {
                     continue;
                 }
-                let g_new = g_c + step_edge(k, x_c, d_c, x_n, d_n);
+                let g_new = g_c + step_edge(k, c, d_c, d_n);
                 if g_new < self.g[ni as usize] {
                     self.g[ni as usize] = g_new;
                     self.parent[ni as usize] = cell;
                     push(
                         &mut self.open,
-                        g_new + h(x_n, d_n),
+                        g_new + self.h[ni as usize],
                         Entry::exact(ni, g_new),
                         &mut report,
                     );
