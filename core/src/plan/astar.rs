@@ -195,6 +195,41 @@ impl HandModel {
         self.fingers_hit(|p| hand.transform_point(p), obstacles)
     }
 
+    /// [`Self::collides_within`] with the bounding-sphere test of each obstacle prepared
+    /// (`near[i]` for `obstacles[i]`, reaching the sphere's radius plus the obstacle's; the
+    /// sphere's centre in the wrist frame is `centre`): the same finger segments and tests for
+    /// the obstacles near the hand.
+    fn collides_near(
+        &self,
+        centre: Vec3,
+        palm: Vec3,
+        dir: Vec3,
+        up: Vec3,
+        obstacles: &[Cylinder],
+        near: &[NearAxis],
+    ) -> bool {
+        let (x, y, z) = Self::wrist_axes(dir, up);
+        let to_torso = |p: Vec3| x * p.x + y * p.y + z * p.z;
+        let origin = palm - to_torso(self.palm_in_wrist);
+        let centre = origin + to_torso(centre);
+        let mut segs: Option<[Segment; 3]> = None;
+        for (o, t) in obstacles.iter().zip(near) {
+            if !t.is_near(centre) {
+                continue;
+            }
+            let segs = segs.get_or_insert_with(|| {
+                self.fingers.map(|f| Segment {
+                    a: origin + to_torso(f.a),
+                    b: origin + to_torso(f.b),
+                })
+            });
+            if segs.iter().any(|s| finger_hits(s, self.finger_radius, o)) {
+                return true;
+            }
+        }
+        false
+    }
+
     /// Whether the hand with its palm at `palm` and lower-arm direction `dir` touches an obstacle
     /// (the wrist turned so that its z axis is as close to `up` as the forearm allows).
     pub fn collides(&self, palm: Vec3, dir: Vec3, up: Vec3, obstacles: &[Cylinder]) -> bool {
@@ -797,6 +832,11 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             self.parent[c as usize] = NO_PARENT;
         }
         let ends = Ends::new(space, request).ok_or(PlanError::StartOutside)?;
+        // The start's direction is the grasp's, not one of the space's: the start cell's direction
+        // nearest to it stands in as the hint for its neighbours' lookups (only a hint).
+        self.dir_index[start as usize] = space
+            .nearest_direction_hinted(start_c, d_start, core::f32::consts::PI, u32::MAX)
+            .map_or(u32::MAX, |(_, i)| i);
         // Cell centres from the grid's axes when the space is a regular grid (cheaper than a
         // transform per cell).
         let grid = space.grid();
@@ -827,14 +867,31 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             let _ = near_tests.push(NearAxis::new(o, reach + o.radius));
         }
         let all_pruned = request.obstacles.len() <= MAX_PRUNED_OBSTACLES;
+        // The finger check's per-obstacle bounding-sphere test as a prepared point-to-axis test
+        // (cheaper than a segment-to-segment distance), with the same margin: an obstacle it
+        // passes cannot touch a finger, so the answer is that of the full check.
+        let mut sphere_tests = Vec::<NearAxis, MAX_PRUNED_OBSTACLES>::new();
+        for o in request.obstacles.iter().take(MAX_PRUNED_OBSTACLES) {
+            let _ = sphere_tests.push(NearAxis::new(o, hand_bounds.1 + 1e-4 + o.radius));
+        }
         let collides = |c: [u32; 3], d: Vec3| {
             let x = centre(c);
-            if all_pruned && !near_tests.iter().any(|t| t.is_near(x)) {
+            if !all_pruned {
+                return request
+                    .hand_model
+                    .collides_within(hand_bounds, x, d, p.hand_up, request.obstacles);
+            }
+            if !near_tests.iter().any(|t| t.is_near(x)) {
                 return false;
             }
-            request
-                .hand_model
-                .collides_within(hand_bounds, x, d, p.hand_up, request.obstacles)
+            request.hand_model.collides_near(
+                hand_bounds.0,
+                x,
+                d,
+                p.hand_up,
+                request.obstacles,
+                &sphere_tests,
+            )
         };
         // When the heuristic weighs direction more than the cost does (greedy sets), the lower
         // bound of a neighbour's key before its direction is known is loose (see `dir_lower`), so a
@@ -874,12 +931,17 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             NEIGHBOURS
                 .map(|o| (a[0] * o[0] as f32 + a[1] * o[1] as f32 + a[2] * o[2] as f32).length())
         });
-        let step_edge = |k: usize, a: [u32; 3], d_a: Vec3, d_b: Vec3| match step_len {
-            Some(l) => p.f_c0 * l[k] + p.f_c1 * (d_b - d_a).length(),
-            None => {
-                let b = offset(a, &NEIGHBOURS[k]).map(|v| v as u32);
-                p.f_c0 * (centre(b) - centre(a)).length() + p.f_c1 * (d_b - d_a).length()
-            }
+        // (Off the grid: the centres' distance; a closure the hot path calls only then.)
+        let off_grid_step = |k: usize, a: [u32; 3]| {
+            let b = offset(a, &NEIGHBOURS[k]).map(|v| v as u32);
+            (centre(b) - centre(a)).length()
+        };
+        let step_edge = |k: usize, a: [u32; 3], d_a: Vec3, d_b: Vec3| {
+            let l = match &step_len {
+                Some(l) => l[k],
+                None => off_grid_step(k, a),
+            };
+            p.f_c0 * l + p.f_c1 * (d_b - d_a).length()
         };
         // The edge cost with no direction change (the lazy bounds' cost part), per offset.
         let flat_step: Option<[f32; 26]> =
