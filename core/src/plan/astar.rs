@@ -840,7 +840,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // Cell centres from the grid's axes when the space is a regular grid (cheaper than a
         // transform per cell).
         let grid = space.grid();
-        let centre = |c: [u32; 3]| match grid {
+        let centre = |c: [u32; 3]| match &grid {
             Some((o, a)) => o + a[0] * c[0] as f32 + a[1] * c[1] as f32 + a[2] * c[2] as f32,
             None => space.center(c),
         };
@@ -1125,7 +1125,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                             self.expanded_near[ni as usize] = me;
                             self.h[ni as usize] = h_dist(centre(nc));
                         }
-                        let flat = match flat_step {
+                        let flat = match &flat_step {
                             Some(f) => f[k],
                             None => {
                                 p.f_c0 * (centre(nc) - centre(c)).length()
