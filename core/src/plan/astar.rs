@@ -528,14 +528,13 @@ impl Ends {
     }
 }
 
-/// An open-list entry, 8 bytes: a cell (the top bit says whether the entry is exact) and, for an
-/// exact entry, the cell's cost `g` when pushed (an entry whose `g` is above the cell's current
-/// one is a stale duplicate). A lazy entry's key is a lower bound for a cell not evaluated yet;
-/// the cell is evaluated when the entry comes up.
+/// An open-list entry, 4 bytes: a cell, the top bit saying whether the entry is exact. An exact
+/// entry's key is the cell's `g + h` when pushed (one above the cell's current `g + h` is a stale
+/// duplicate); a lazy entry's key is a lower bound for a cell not evaluated yet, which is
+/// evaluated when the entry comes up.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Entry {
     cell_and_flag: u32,
-    g: f32,
 }
 
 impl Entry {
@@ -543,17 +542,15 @@ impl Entry {
     /// Cell ids must stay below this.
     const CELL_MASK: u32 = Self::EXACT - 1;
 
-    fn exact(cell: u32, g: f32) -> Self {
+    fn exact(cell: u32) -> Self {
         Entry {
             cell_and_flag: cell | Self::EXACT,
-            g,
         }
     }
 
     fn lazy(cell: u32) -> Self {
         Entry {
             cell_and_flag: cell,
-            g: 0.0,
         }
     }
 
@@ -974,7 +971,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         push(
             &mut self.open,
             self.h[start as usize],
-            Entry::exact(start, 0.0),
+            Entry::exact(start),
             &mut report,
         );
         // Lazy evaluation: a neighbour not evaluated yet is pushed with a lower bound of its key
@@ -987,12 +984,12 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // neighbours never come up).
         // An entry that would come up next anyway (its key is not above the list's smallest)
         // skips the list: an evaluated cell's exact entry often does.
-        let mut pending: Option<Entry> = None;
+        let mut pending: Option<(f32, Entry)> = None;
         loop {
-            let e = match pending.take() {
-                Some(e) => e,
+            let (key, e) = match pending.take() {
+                Some(p) => p,
                 None => match self.open.pop() {
-                    Some((_, e)) => e,
+                    Some(p) => p,
                     None => break,
                 },
             };
@@ -1047,14 +1044,16 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     self.parent[cell as usize] = best_parent;
                     let key = best + h_n;
                     if self.open.peek_key().is_none_or(|top| key <= top) {
-                        pending = Some(Entry::exact(cell, best));
+                        pending = Some((key, Entry::exact(cell)));
                     } else {
-                        push(&mut self.open, key, Entry::exact(cell, best), &mut report);
+                        push(&mut self.open, key, Entry::exact(cell), &mut report);
                     }
                 }
                 continue;
             }
-            if e.g > self.g[cell as usize] {
+            // The cell's key now: its `g` only falls, so a larger key is from a stale duplicate
+            // (the exact keys were pushed as this same sum).
+            if key > self.g[cell as usize] + self.h[cell as usize] {
                 continue; // a stale duplicate
             }
             if !self.flags.get(cell, CellFlags::<C>::CHECKED) {
@@ -1156,7 +1155,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     push(
                         &mut self.open,
                         g_new + self.h[ni as usize],
-                        Entry::exact(ni, g_new),
+                        Entry::exact(ni),
                         &mut report,
                     );
                 }
