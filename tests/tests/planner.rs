@@ -292,3 +292,48 @@ fn bad_requests_are_errors() {
         Err(PlanError::StorageTooSmall { .. })
     ));
 }
+
+/// A case the property test found while the open list's entries lost their `g`: two exact
+/// entries of one cell with the same key (their costs differed in the last bit), the first of
+/// which failed its finger check; the second must not expand the cell.
+#[test]
+fn an_entry_left_from_before_a_failed_finger_check_does_not_expand_the_cell() {
+    let obstacles = [Cylinder::upright(
+        Vec3::new(0.154_659_69, -0.055_085_056, -0.12),
+        0.25,
+        0.024_002_055,
+    )];
+    let grid = Grid::new();
+    let params = PlannerParams {
+        max_turn: 40f32.to_radians(),
+        max_deviation: 45f32.to_radians(),
+        ..PlannerParams::with_factors(PlannerParams::TABLE_I_1)
+    };
+    let hand = HandModel::nao_open();
+    let req = PlanRequest {
+        grasp: Waypoint {
+            palm: grid.center([1, 1, 9]),
+            dir: Vec3::new(1.0, 0.2, 0.0).normalize(),
+        },
+        hand: Waypoint {
+            palm: grid.center([1, 1, 2]),
+            dir: Vec3::new(0.8, -0.3, 0.4).normalize(),
+        },
+        obstacles: &obstacles,
+        hand_model: &hand,
+        params: &params,
+    };
+    let mut planner = Box::new(BigPlanner::new());
+    let mut path = heapless::Vec::<Waypoint, 1000>::new();
+    let report = planner.plan(&grid, &req, &mut path).unwrap();
+    let best = dijkstra(&grid, &req).expect("a path");
+    assert_eq!(report.status, PlanStatus::Found { optimal: true });
+    assert!(
+        (report.cost - best).abs() <= 1e-4 * best.max(1.0),
+        "A* {} vs Dijkstra {best}",
+        report.cost
+    );
+    for w in &path[1..path.len() - 1] {
+        assert!(!hand.collides(w.palm, w.dir, params.hand_up, &obstacles));
+    }
+}

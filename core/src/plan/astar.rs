@@ -874,9 +874,13 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         let collides = |c: [u32; 3], d: Vec3| {
             let x = centre(c);
             if !all_pruned {
-                return request
-                    .hand_model
-                    .collides_within(hand_bounds, x, d, p.hand_up, request.obstacles);
+                return request.hand_model.collides_within(
+                    hand_bounds,
+                    x,
+                    d,
+                    p.hand_up,
+                    request.obstacles,
+                );
             }
             if !near_tests.iter().any(|t| t.is_near(x)) {
                 return false;
@@ -1014,7 +1018,6 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 let near = self.expanded_near.get(cell as usize).copied().unwrap_or(0);
                 let parents = BitIter(near);
                 let hint = parents
-                    .clone()
                     .map(|k| self.dir_index[cell.wrapping_add(delta[k]) as usize])
                     .find(|&i| i != u32::MAX)
                     .unwrap_or(u32::MAX);
@@ -1063,6 +1066,8 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     self.flags.unset(cell, CellFlags::<C>::USABLE);
                     continue;
                 }
+            } else if !self.flags.get(cell, CellFlags::<C>::USABLE) {
+                continue; // its check failed when an earlier entry came up
             }
             if cell == goal {
                 report.cost = self.g[cell as usize];
@@ -1204,6 +1209,116 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             if cell == NO_PARENT || guard > C {
                 return;
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn neighbour_offsets_are_symmetric() {
+        // The lazy evaluation marks the expanded cell at the reverse offset `25 − k`.
+        for k in 0..26 {
+            assert_eq!(NEIGHBOURS[25 - k], NEIGHBOURS[k].map(|v| -v), "{k}");
+        }
+    }
+
+    #[test]
+    fn bit_iter_yields_set_bits_lowest_first() {
+        let bits = (1u32 << 25) | (1 << 7) | (1 << 3) | 1;
+        assert_eq!(BitIter(bits).collect::<std::vec::Vec<_>>(), [0, 3, 7, 25]);
+        assert_eq!(BitIter(0).next(), None);
+    }
+
+    #[test]
+    fn cell_coords_match_division() {
+        // The reciprocals for small spaces (every id), the fallback for a large one.
+        for [nx, ny, nz] in [
+            [24u32, 24, 24],
+            [1, 1, 1],
+            [7, 3, 11],
+            [1, 40, 2],
+            [255, 1, 9],
+        ] {
+            let cells = nx * ny * nz;
+            let coords = CellCoords::new(nx, ny, cells);
+            assert!(coords.exact);
+            for i in 0..cells {
+                assert_eq!(coords.of(i), [i % nx, (i / nx) % ny, i / (nx * ny)], "{i}");
+            }
+        }
+        let (nx, ny) = (70_000u32, 30_000u32);
+        let coords = CellCoords::new(nx, ny, u32::MAX);
+        assert!(!coords.exact);
+        for i in [0, 69_999, 70_000, 2_099_999_999, u32::MAX] {
+            assert_eq!(coords.of(i), [i % nx, (i / nx) % ny, i / (nx * ny)], "{i}");
+        }
+    }
+
+    #[test]
+    fn collides_near_agrees_with_collides_on_a_sweep_with_hits_and_misses() {
+        let hand = HandModel::nao_open();
+        let obstacles = [Cylinder::upright(Vec3::new(0.1, 0.0, -0.1), 0.2, 0.03)];
+        let bounds = hand.bounds();
+        let near = [NearAxis::new(
+            &obstacles[0],
+            bounds.1 + 1e-4 + obstacles[0].radius,
+        )];
+        let (mut hits, mut misses) = (0, 0);
+        for i in 0..4000u32 {
+            let t = i as f32 * 0.37;
+            let palm = Vec3::new(
+                0.1 * t.sin(),
+                0.15 * (1.3 * t).cos(),
+                0.05 * (0.7 * t).sin(),
+            );
+            let dir = Vec3::new((2.1 * t).cos(), (1.7 * t).sin(), 0.5 * (0.3 * t).cos());
+            let got = hand.collides_near(bounds.0, palm, dir, Vec3::Z, &obstacles, &near);
+            assert_eq!(got, hand.collides(palm, dir, Vec3::Z, &obstacles), "{i}");
+            if got {
+                hits += 1;
+            } else {
+                misses += 1;
+            }
+        }
+        assert!(hits > 200 && misses > 200, "{hits} {misses}");
+    }
+
+    proptest! {
+        /// The planner's finger check (bounding spheres as prepared point-to-axis tests) gives
+        /// the full check's answer.
+        #[test]
+        fn collides_near_agrees_with_collides(
+            palm in (-0.1f32..0.1, -0.1f32..0.1, -0.1f32..0.1),
+            dir in (-1f32..1.0, -1f32..1.0, -1f32..1.0),
+            up in (-1f32..1.0, -1f32..1.0, 0.2f32..1.0),
+            radius in 0.005f32..0.05,
+            tilt in -0.5f32..0.5,
+        ) {
+            let hand = HandModel::nao_open();
+            let dir = Vec3::new(dir.0, dir.1, dir.2);
+            prop_assume!(dir.length() > 0.1);
+            let up = Vec3::new(up.0, up.1, up.2).normalize();
+            let palm = Vec3::new(palm.0, palm.1, palm.2);
+            let obstacles = [
+                Cylinder {
+                    axis: Segment { a: Vec3::new(0.0, 0.0, -0.1), b: Vec3::new(tilt, 0.0, 0.1) },
+                    radius,
+                },
+                Cylinder::upright(Vec3::new(0.05, -0.04, -0.2), 0.3, 0.01),
+            ];
+            let bounds = hand.bounds();
+            let near: std::vec::Vec<NearAxis> = obstacles
+                .iter()
+                .map(|o| NearAxis::new(o, bounds.1 + 1e-4 + o.radius))
+                .collect();
+            prop_assert_eq!(
+                hand.collides_near(bounds.0, palm, dir, up, &obstacles, &near),
+                hand.collides(palm, dir, up, &obstacles)
+            );
         }
     }
 }
