@@ -22,7 +22,9 @@ use crate::plan::collision::Cylinder;
 use crate::plan::realise::{realise_at, ArmContext, RealiseParams, Realised};
 use crate::reach::map::{CellIndex, ReachMap};
 use crate::reach::shoulder::ShoulderPosition;
-use crate::reach::spiral::DIRECTIONS;
+use crate::reach::spiral::{
+    DIRECTIONS, NEAREST_OTHERS, NEAREST_OTHERS_MASK, NEAREST_OTHERS_RADIUS,
+};
 
 /// One grasp rule, in the object's model frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -438,8 +440,11 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
         ))
     }
 
-    /// The index is the spiral's ([`DIRECTIONS`]); a hint in the set and within `max_angle`
-    /// starts the walk with its chord as the bound, so a good hint leaves few directions to try.
+    /// The index is the spiral's ([`DIRECTIONS`]). A hint in the set and within `max_angle` (or,
+    /// for a hint not in the set, its nearest neighbour in the set) bounds the answer's chord: if
+    /// the hint's list of nearest directions ([`NEAREST_OTHERS`]) reaches twice as far, only the
+    /// set's members in it are tried; otherwise the walk starts with that chord as the bound. A
+    /// good hint leaves few directions to try.
     fn nearest_direction_hinted(
         &self,
         cell: [u32; 3],
@@ -463,7 +468,6 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
         // nearer, so the walk stops there.
         const N: usize = crate::reach::spiral::DIRECTION_COUNT;
         let cos_max = libm::cosf(max_angle.clamp(0.0, core::f32::consts::PI));
-        let start = (((w.z + 1.0) * 0.5 * (N - 1) as f32 + 0.5) as usize).min(N - 1);
         let mut best: Option<usize> = None;
         let mut best_dot = cos_max;
         let h = hint as usize;
@@ -473,7 +477,39 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
                 best_dot = d;
                 best = Some(h);
             }
+        } else if let Some(list) = NEAREST_OTHERS.get(h) {
+            // A hint not in the set: its nearest neighbour in the set, if near enough, instead.
+            if let Some(&j) = list.iter().find(|&&j| set.contains(j as usize)) {
+                let d = DIRECTIONS[j as usize].dot(w);
+                if d >= best_dot {
+                    best_dot = d;
+                    best = Some(j as usize);
+                }
+            }
         }
+        if let Some(s) = best {
+            // Any member nearer to `w` than `s` (chord c) lies within 2c of `s` (triangle
+            // inequality): when `s`'s list holds every direction that near, the answer is `s` or
+            // one of the set's members in it.
+            let c = libm::sqrtf((2.0 - 2.0 * best_dot).max(0.0));
+            if 2.0 * c + 1e-4 < NEAREST_OTHERS_RADIUS[s] {
+                let mut b = s;
+                for (word, (&m, &near)) in set.0.iter().zip(&NEAREST_OTHERS_MASK[s]).enumerate() {
+                    let mut bits = m & near;
+                    while bits != 0 {
+                        let j = word * 64 + bits.trailing_zeros() as usize;
+                        bits &= bits - 1;
+                        let d = DIRECTIONS[j].dot(w);
+                        if d > best_dot {
+                            best_dot = d;
+                            b = j;
+                        }
+                    }
+                }
+                return Some((self.standing_from_map.rotation * DIRECTIONS[b], b as u32));
+            }
+        }
+        let start = (((w.z + 1.0) * 0.5 * (N - 1) as f32 + 0.5) as usize).min(N - 1);
         let mut bound = 2.0 - 2.0 * best_dot + 1e-6;
         if let Some(mut b) = best {
             // A hint was accepted: the band of heights it leaves (|Δz| below its chord) is

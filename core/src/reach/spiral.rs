@@ -96,6 +96,76 @@ const fn to_f32() -> [Vec3; N] {
     out
 }
 
+/// How many other directions [`NEAREST_OTHERS`] lists per direction.
+pub const NEAR_COUNT: usize = 24;
+
+/// Per direction, the [`NEAR_COUNT`] other directions nearest to it (nearest first), and a radius
+/// (a chord) within which every other direction is listed: the chord to the next nearest,
+/// shrunk by 0.1 % for the f32 table's rounding. Computed at compile time in f64.
+const fn nearest_others() -> ([[u16; NEAR_COUNT]; N], [f32; N]) {
+    let mut lists = [[0u16; NEAR_COUNT]; N];
+    let mut radius = [0f32; N];
+    let mut i = 0;
+    while i < N {
+        // The NEAR_COUNT + 1 smallest squared chords, increasing, by insertion.
+        let mut d2 = [f64::INFINITY; NEAR_COUNT + 1];
+        let mut idx = [0u16; NEAR_COUNT + 1];
+        let a = SPIRAL_F64[i];
+        let mut j = 0;
+        while j < N {
+            let b = SPIRAL_F64[j];
+            let e = (a[0] - b[0]) * (a[0] - b[0])
+                + (a[1] - b[1]) * (a[1] - b[1])
+                + (a[2] - b[2]) * (a[2] - b[2]);
+            if j != i && e < d2[NEAR_COUNT] {
+                let mut p = NEAR_COUNT;
+                while p > 0 && d2[p - 1] > e {
+                    d2[p] = d2[p - 1];
+                    idx[p] = idx[p - 1];
+                    p -= 1;
+                }
+                d2[p] = e;
+                idx[p] = j as u16;
+            }
+            j += 1;
+        }
+        let mut k = 0;
+        while k < NEAR_COUNT {
+            lists[i][k] = idx[k];
+            k += 1;
+        }
+        radius[i] = (const_sqrt(d2[NEAR_COUNT]) * 0.999) as f32;
+        i += 1;
+    }
+    (lists, radius)
+}
+
+const NEAREST_OTHERS_AND_RADIUS: ([[u16; NEAR_COUNT]; N], [f32; N]) = nearest_others();
+
+/// Per direction, the [`NEAR_COUNT`] other directions nearest to it, nearest first.
+pub static NEAREST_OTHERS: [[u16; NEAR_COUNT]; N] = NEAREST_OTHERS_AND_RADIUS.0;
+
+/// Per direction, a chord within which every other direction is in its [`NEAREST_OTHERS`] list.
+pub static NEAREST_OTHERS_RADIUS: [f32; N] = NEAREST_OTHERS_AND_RADIUS.1;
+
+const fn nearest_others_masks() -> [[u64; 8]; N] {
+    let mut out = [[0u64; 8]; N];
+    let mut i = 0;
+    while i < N {
+        let mut k = 0;
+        while k < NEAR_COUNT {
+            let j = NEAREST_OTHERS_AND_RADIUS.0[i][k] as usize;
+            out[i][j / 64] |= 1 << (j % 64);
+            k += 1;
+        }
+        i += 1;
+    }
+    out
+}
+
+/// [`NEAREST_OTHERS`] as sets (bit `j` of word `j / 64`), to intersect with a cell's set.
+pub static NEAREST_OTHERS_MASK: [[u64; 8]; N] = nearest_others_masks();
+
 /// The 512 unit directions, by increasing z.
 pub static DIRECTIONS: [Vec3; N] = to_f32();
 
@@ -189,6 +259,30 @@ pub fn nearest_brute_force(v: Vec3) -> Option<usize> {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn nearest_others_lists_every_direction_within_its_radius() {
+        for i in 0..N {
+            let list = &NEAREST_OTHERS[i];
+            let r = NEAREST_OTHERS_RADIUS[i];
+            assert!(r > 0.3, "{i}: {r}");
+            let mut last = 0.0;
+            let mask = NEAREST_OTHERS_MASK[i];
+            assert_eq!(mask.iter().map(|w| w.count_ones()).sum::<u32>(), NEAR_COUNT as u32);
+            for &j in list {
+                assert!(mask[j as usize / 64] >> (j % 64) & 1 == 1);
+                let c = (DIRECTIONS[j as usize] - DIRECTIONS[i]).length();
+                assert!(j as usize != i && c + 1e-6 >= last, "{i}: not nearest first");
+                last = c;
+            }
+            for j in 0..N {
+                let c = (DIRECTIONS[j] - DIRECTIONS[i]).length();
+                if j != i && c < r {
+                    assert!(list.contains(&(j as u16)), "{i}: {j} at {c} < {r} not listed");
+                }
+            }
+        }
+    }
 
     #[test]
     fn table_matches_libm() {
