@@ -937,13 +937,16 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             let b = offset(a, &NEIGHBOURS[k]).map(|v| v as u32);
             (centre(b) - centre(a)).length()
         };
-        let step_edge = |k: usize, a: [u32; 3], d_a: Vec3, d_b: Vec3| {
-            let l = match &step_len {
-                Some(l) => l[k],
-                None => off_grid_step(k, a),
-            };
-            p.f_c0 * l + p.f_c1 * (d_b - d_a).length()
-        };
+        // (A macro, not a closure: the compiler did not inline the closure into the hot loops.)
+        macro_rules! step_edge {
+            ($k:expr, $a:expr, $d_a:expr, $d_b:expr) => {{
+                let l = match &step_len {
+                    Some(l) => l[$k],
+                    None => off_grid_step($k, $a),
+                };
+                p.f_c0 * l + p.f_c1 * ($d_b - $d_a).length()
+            }};
+        }
         // The edge cost with no direction change (the lazy bounds' cost part), per offset.
         let flat_step: Option<[f32; 26]> =
             step_len.map(|l| l.map(|l| p.f_c0 * l + p.f_c1 * Vec3::ZERO.length()));
@@ -1035,7 +1038,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                         continue;
                     }
                     // The step from q to this cell is the reverse of offset k: the same cost.
-                    let g_new = self.g[qi as usize] + step_edge(k, c, d_q, d_n);
+                    let g_new = self.g[qi as usize] + step_edge!(k, c, d_q, d_n);
                     if g_new < best {
                         (best, best_parent) = (g_new, qi);
                     }
@@ -1153,7 +1156,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 if d_n.dot(d_c) < cos_turn {
                     continue;
                 }
-                let g_new = g_c + step_edge(k, c, d_c, d_n);
+                let g_new = g_c + step_edge!(k, c, d_c, d_n);
                 if g_new < self.g[ni as usize] {
                     self.g[ni as usize] = g_new;
                     self.parent[ni as usize] = cell;
