@@ -837,10 +837,18 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // Cell centres from the grid's axes when the space is a regular grid (cheaper than a
         // transform per cell).
         let grid = space.grid();
-        let centre = |c: [u32; 3]| match &grid {
-            Some((o, a)) => o + a[0] * c[0] as f32 + a[1] * c[1] as f32 + a[2] * c[2] as f32,
-            None => space.center(c),
-        };
+        // (A macro so that it is inlined everywhere; a closure was not.)
+        macro_rules! centre {
+            ($c:expr) => {{
+                let c: [u32; 3] = $c;
+                match &grid {
+                    Some((o, a)) => {
+                        *o + a[0] * c[0] as f32 + a[1] * c[1] as f32 + a[2] * c[2] as f32
+                    }
+                    None => space.center(c),
+                }
+            }};
+        }
         // The direction lookup of a cell, hinted with a neighbour's direction (see
         // `CellSpace::nearest_direction_hinted`).
         let lookup = |c: [u32; 3], hint: u32| {
@@ -872,7 +880,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             let _ = sphere_tests.push(NearAxis::new(o, hand_bounds.1 + 1e-4 + o.radius));
         }
         let collides = |c: [u32; 3], d: Vec3| {
-            let x = centre(c);
+            let x = centre!(c);
             if !all_pruned {
                 return request.hand_model.collides_within(
                     hand_bounds,
@@ -899,8 +907,8 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // neighbour's direction is looked up when it is generated and only its finger check waits
         // until it comes up; otherwise its direction lookup waits too (see below).
         let eager_direction = p.f_h1 > p.f_c1;
-        let x_goal = centre(goal_c);
-        let x_start = centre(start_c);
+        let x_goal = centre!(goal_c);
+        let x_start = centre!(start_c);
         // The heuristic (6) in two terms: a cell's distance term is kept in `h` from its first
         // touch, the direction term is added when its direction is known (the same sum as
         // `h_dist(x) + h_dir(d)` at once).
@@ -935,7 +943,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // (Off the grid: the centres' distance; a closure the hot path calls only then.)
         let off_grid_step = |k: usize, a: [u32; 3]| {
             let b = offset(a, &NEIGHBOURS[k]).map(|v| v as u32);
-            (centre(b) - centre(a)).length()
+            (centre!(b) - centre!(a)).length()
         };
         // (A macro, not a closure: the compiler did not inline the closure into the hot loops.)
         macro_rules! step_edge {
@@ -1117,7 +1125,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                                 self.flags.set(ni, CellFlags::<C>::USABLE);
                                 self.dir[ni as usize] = d;
                                 self.dir_index[ni as usize] = i;
-                                self.h[ni as usize] = h_dist(centre(nc)) + h_dir(d);
+                                self.h[ni as usize] = h_dist(centre!(nc)) + h_dir(d);
                             }
                             None => continue,
                         }
@@ -1130,12 +1138,12 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                         } else {
                             self.flags.set(ni, CellFlags::<C>::TOUCHED);
                             self.expanded_near[ni as usize] = me;
-                            self.h[ni as usize] = h_dist(centre(nc));
+                            self.h[ni as usize] = h_dist(centre!(nc));
                         }
                         let flat = match &flat_step {
                             Some(f) => f[k],
                             None => {
-                                p.f_c0 * (centre(nc) - centre(c)).length()
+                                p.f_c0 * (centre!(nc) - centre!(c)).length()
                                     + p.f_c1 * Vec3::ZERO.length()
                             }
                         };
