@@ -268,17 +268,26 @@ mod tests {
             assert!(r > 0.3, "{i}: {r}");
             let mut last = 0.0;
             let mask = NEAREST_OTHERS_MASK[i];
-            assert_eq!(mask.iter().map(|w| w.count_ones()).sum::<u32>(), NEAR_COUNT as u32);
+            assert_eq!(
+                mask.iter().map(|w| w.count_ones()).sum::<u32>(),
+                NEAR_COUNT as u32
+            );
             for &j in list {
                 assert!(mask[j as usize / 64] >> (j % 64) & 1 == 1);
                 let c = (DIRECTIONS[j as usize] - DIRECTIONS[i]).length();
-                assert!(j as usize != i && c + 1e-6 >= last, "{i}: not nearest first");
+                assert!(
+                    j as usize != i && c + 1e-6 >= last,
+                    "{i}: not nearest first"
+                );
                 last = c;
             }
             for j in 0..N {
                 let c = (DIRECTIONS[j] - DIRECTIONS[i]).length();
                 if j != i && c < r {
-                    assert!(list.contains(&(j as u16)), "{i}: {j} at {c} < {r} not listed");
+                    assert!(
+                        list.contains(&(j as u16)),
+                        "{i}: {j} at {c} < {r} not listed"
+                    );
                 }
             }
         }
