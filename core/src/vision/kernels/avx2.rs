@@ -41,6 +41,18 @@ struct Widened {
 struct Scratch {
     ring: [HRow; 4],
     wide: [Widened; 2],
+    pending: [[Pending; STRIP / 16]; 2],
+}
+
+/// A chunk's integer results waiting for the float stage: `D = 16·(M∗X²) − (M∗X)²` of the even
+/// and the odd pixels (32 bits) and the Sobel sums (16 bits, pixel order).
+#[derive(Clone, Copy)]
+#[repr(C, align(32))]
+struct Pending {
+    d_even: __m256i,
+    d_odd: __m256i,
+    sx: __m256i,
+    sy: __m256i,
 }
 
 /// The CNS bytes of the interior region (see [`super::cns_interior`], which checked it).
@@ -61,6 +73,8 @@ pub(super) fn cns_interior(img: &GrayImage<'_>, reg: f32, region: Interior, out:
                 z4: [0; STRIP + 16],
             },
         ],
+        // SAFETY: an all-zero `__m256i` is a valid value.
+        pending: unsafe { core::mem::zeroed() },
     };
     let mut sx = x0;
     while sx < x1 {
@@ -130,6 +144,7 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
             widen(img.row(y + 2), s.sx, s.n, w1);
             let (a, bb) = (&*ring.add(ra), &*ring.add(rb));
             let (c_row, e_row) = (&mut *ring.add(rc), &mut *ring.add(re));
+            let [p_top, p_bottom] = &mut b.pending;
             for c in 0..chunks {
                 let (i, slot) = (chunk_pos(c, s.n), 16 * c);
                 let hc = hpass16(w0, i);
@@ -139,11 +154,15 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
                 let ha = load_h(a, slot);
                 let hb = load_h(bb, slot);
                 let mid = shared(&hb, &hc);
-                let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
-                let top = vertical(&mid, &ha, &hb, &ha, &hc);
-                _mm256_storeu_si256(o as *mut __m256i, finish(top, regv));
-                let bottom = vertical(&mid, &hc, &he, &hb, &he);
-                _mm256_storeu_si256(o.add(2 * w) as *mut __m256i, finish(bottom, regv));
+                p_top[c] = integer(vertical(&mid, &ha, &hb, &ha, &hc));
+                p_bottom[c] = integer(vertical(&mid, &hc, &he, &hb, &he));
+            }
+            for (r, pend) in b.pending.iter().enumerate() {
+                for c in 0..chunks {
+                    let i = chunk_pos(c, s.n);
+                    let o = out.as_mut_ptr().add(2 * ((y + r) * w + s.sx + i));
+                    _mm256_storeu_si256(o as *mut __m256i, normalise(pend[c], regv));
+                }
             }
             (ra, rb, rc, re) = (rc, re, ra, rb);
             y += 2;
@@ -159,7 +178,7 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
                 let mid = shared(&hb, &hc);
                 let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
                 let v = vertical(&mid, &ha, &hb, &ha, &hc);
-                _mm256_storeu_si256(o as *mut __m256i, finish(v, regv));
+                _mm256_storeu_si256(o as *mut __m256i, normalise(integer(v), regv));
             }
         }
     }
@@ -288,17 +307,19 @@ unsafe fn shared(b: &H, c: &H) -> H {
     }
 }
 
-/// `1.5·2²³ + 128`: added to the f32 product `S·k` (|S·k| < 2²²), the sum is rounded to an
-/// integer — ties to even, the same integer `cvtps2dq` makes of the product — and the low 16 bits
-/// of the float are `round(S·k) + 128` as a signed 16-bit value.
-const ROUND_MAGIC: f32 = 12_583_040.0;
+/// `2⁻¹⁶`: the kernel converts the Sobel sums from the high half of 32-bit lanes, i.e. as
+/// `2¹⁶·S`, and folds the inverse into the normaliser's constants. Scaling by a power of two is
+/// exact for these normal floats, so every product `(2¹⁶·S)·(2⁻¹⁶·k)` is the very float `S·k`
+/// of the reference.
+const UNSCALE: f32 = 1.0 / 65536.0;
 
-/// [`scalar::scaled_rsqrt`] in 8 lanes, the same IEEE operations in the same order.
+/// `2⁻¹⁶ ·` [`scalar::scaled_rsqrt`] in 8 lanes: the reference's IEEE operations in its order,
+/// with `2⁻¹⁶` folded into both Newton constants (see [`UNSCALE`]).
 #[inline(always)]
 unsafe fn scaled_rsqrt8(d: __m256) -> __m256 {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
-        let h = _mm256_mul_ps(_mm256_set1_ps(RSQRT_KH), d);
+        let h = _mm256_mul_ps(_mm256_set1_ps(RSQRT_KH * UNSCALE), d);
         let guess = _mm256_sub_epi32(
             _mm256_set1_epi32(RSQRT_MAGIC),
             _mm256_srli_epi32(_mm256_castps_si256(d), 1),
@@ -307,64 +328,83 @@ unsafe fn scaled_rsqrt8(d: __m256) -> __m256 {
         _mm256_mul_ps(
             y,
             _mm256_sub_ps(
-                _mm256_set1_ps(RSQRT_KC),
+                _mm256_set1_ps(RSQRT_KC * UNSCALE),
                 _mm256_mul_ps(h, _mm256_mul_ps(y, y)),
             ),
         )
     }
 }
 
-/// 8 pixels (the even or the odd ones of a chunk): each 32-bit lane becomes the 16-bit pair
-/// `(round(Sx·k) + 128, round(Sy·k) + 128)` before clamping.
+/// 8 pixels (the even or the odd ones of a chunk): `round(Sx·k)` and `round(Sy·k)` as 32-bit
+/// integers (`cvtps2dq` rounds ties to even, as [`scalar::round_ties_even`]) from `D` and the
+/// Sobel sums `2¹⁶·Sx`, `2¹⁶·Sy` (high halves of the lanes, low halves zero).
 #[inline(always)]
-unsafe fn half(mx2: __m256i, mxsq: __m256i, sx: __m256i, sy: __m256i, reg: __m256) -> __m256i {
+unsafe fn half(d: __m256i, sx: __m256i, sy: __m256i, reg: __m256) -> (__m256i, __m256i) {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
-        // 16·(M∗X²) − (M∗X)² < 2²⁴: exact in f32, as in `scalar::cns_pixel`.
-        let d = _mm256_add_ps(_mm256_cvtepi32_ps(_mm256_sub_epi32(mx2, mxsq)), reg);
+        // D < 2²⁴: exact in f32, as in `scalar::cns_pixel`.
+        let d = _mm256_add_ps(_mm256_cvtepi32_ps(d), reg);
         let k = scaled_rsqrt8(d);
-        let magic = _mm256_set1_ps(ROUND_MAGIC);
-        let round = |s: __m256i| {
-            _mm256_castps_si256(_mm256_add_ps(
-                _mm256_mul_ps(_mm256_cvtepi32_ps(s), k),
-                magic,
-            ))
-        };
-        let (x, y) = (round(sx), round(sy));
-        _mm256_blend_epi16(x, _mm256_slli_epi32(y, 16), 0xAA)
+        // `2¹⁶·S` has at most 11 significant bits: exact in f32.
+        let round = |s: __m256i| _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_cvtepi32_ps(s), k));
+        (round(sx), round(sy))
     }
 }
 
-/// The 32 CNS bytes (x, y per pixel, pixel order) of a chunk's vertical sums.
+/// Keep the even / odd pixel of each 16-bit pair, zero the other word (a blend bit takes the
+/// zero word).
 #[inline(always)]
-unsafe fn finish(v: V, reg: __m256) -> __m256i {
+unsafe fn even_words(a: __m256i) -> __m256i {
+    // SAFETY: AVX2 is available (the caller's contract).
+    unsafe { _mm256_blend_epi16(a, _mm256_setzero_si256(), 0xAA) }
+}
+
+/// See [`even_words`].
+#[inline(always)]
+unsafe fn odd_words(a: __m256i) -> __m256i {
+    // SAFETY: AVX2 is available (the caller's contract).
+    unsafe { _mm256_blend_epi16(a, _mm256_setzero_si256(), 0x55) }
+}
+
+/// The integer stage of a chunk's normalisation.
+#[inline(always)]
+unsafe fn integer(v: V) -> Pending {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
-        let low = _mm256_set1_epi32(0xFFFF);
-        // `pmaddwd` by the 16-bit pairs (1, 0) / (0, 1): the even / odd lane of each pair,
-        // sign-extended to 32 bits.
-        let (even, odd) = (_mm256_set1_epi32(1), _mm256_set1_epi32(0x1_0000));
-        // (M∗X)² of the even / odd pixels: M∗X times itself with the other half masked off.
-        let mxsq_even = _mm256_madd_epi16(v.mx, _mm256_and_si256(v.mx, low));
-        let mxsq_odd = _mm256_madd_epi16(v.mx, _mm256_andnot_si256(low, v.mx));
-        let e = half(
-            v.mx2_even,
-            mxsq_even,
-            _mm256_madd_epi16(v.sx, even),
-            _mm256_madd_epi16(v.sy, even),
+        // (M∗X)² of the even / odd pixels.
+        let mxsq_even = _mm256_madd_epi16(v.mx, even_words(v.mx));
+        let mxsq_odd = _mm256_madd_epi16(v.mx, odd_words(v.mx));
+        Pending {
+            d_even: _mm256_sub_epi32(v.mx2_even, mxsq_even),
+            d_odd: _mm256_sub_epi32(v.mx2_odd, mxsq_odd),
+            sx: v.sx,
+            sy: v.sy,
+        }
+    }
+}
+
+/// The 32 CNS bytes (x, y per pixel, pixel order) of a chunk.
+#[inline(always)]
+unsafe fn normalise(p: Pending, reg: __m256) -> __m256i {
+    // SAFETY: AVX2 is available (the caller's contract).
+    unsafe {
+        // Sobel sums in the high halves: `2¹⁶·S` (see `half`).
+        let (xe, ye) = half(
+            p.d_even,
+            _mm256_slli_epi32(p.sx, 16),
+            _mm256_slli_epi32(p.sy, 16),
             reg,
         );
-        let o = half(
-            v.mx2_odd,
-            mxsq_odd,
-            _mm256_madd_epi16(v.sx, odd),
-            _mm256_madd_epi16(v.sy, odd),
-            reg,
-        );
-        // e = pixels [0 2 4 6 | 8 10 12 14], o = the odd ones: the 32-bit unpacks give
-        // [0 1 2 3 | 8 9 10 11] and [4 5 6 7 | 12 13 14 15], which the in-lane pack puts in
-        // order while clamping to 0..=255.
-        _mm256_packus_epi16(_mm256_unpacklo_epi32(e, o), _mm256_unpackhi_epi32(e, o))
+        let (xo, yo) = half(p.d_odd, odd_words(p.sx), odd_words(p.sy), reg);
+        // Per 128-bit lane (pixels 0..8, and 8..16 alike) the packs give the bytes
+        // x0 x2 x4 x6 y0 y2 y4 y6 x1 x3 x5 x7 y1 y3 y5 y7, saturated to −128..=127; the byte
+        // shuffle puts them in pixel order and flipping the top bit adds 128, so each byte is
+        // `round(S·k) + 128` clamped to 0..=255.
+        let bytes = _mm256_packs_epi16(_mm256_packs_epi32(xe, ye), _mm256_packs_epi32(xo, yo));
+        let order = _mm256_broadcastsi128_si256(_mm_setr_epi8(
+            0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15,
+        ));
+        _mm256_xor_si256(_mm256_shuffle_epi8(bytes, order), _mm256_set1_epi8(-128))
     }
 }
 
