@@ -157,11 +157,14 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
                 p_top[c] = integer(vertical(&mid, &ha, &hb, &ha, &hc));
                 p_bottom[c] = integer(vertical(&mid, &hc, &he, &hb, &he));
             }
-            for (r, pend) in b.pending.iter().enumerate() {
+            for (r, pend) in b.pending.iter_mut().enumerate() {
+                for p in pend[..chunks].iter_mut() {
+                    normaliser(p, regv);
+                }
                 for c in 0..chunks {
                     let i = chunk_pos(c, s.n);
                     let o = out.as_mut_ptr().add(2 * ((y + r) * w + s.sx + i));
-                    _mm256_storeu_si256(o as *mut __m256i, normalise(pend[c], regv));
+                    _mm256_storeu_si256(o as *mut __m256i, quantise(&pend[c]));
                 }
             }
             (ra, rb, rc, re) = (rc, re, ra, rb);
@@ -178,7 +181,9 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
                 let mid = shared(&hb, &hc);
                 let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
                 let v = vertical(&mid, &ha, &hb, &ha, &hc);
-                _mm256_storeu_si256(o as *mut __m256i, normalise(integer(v), regv));
+                let mut p = integer(v);
+                normaliser(&mut p, regv);
+                _mm256_storeu_si256(o as *mut __m256i, quantise(&p));
             }
         }
     }
@@ -335,19 +340,18 @@ unsafe fn scaled_rsqrt8(d: __m256) -> __m256 {
     }
 }
 
-/// 8 pixels (the even or the odd ones of a chunk): `round(Sx·k)` and `round(Sy·k)` as 32-bit
-/// integers (`cvtps2dq` rounds ties to even, as [`scalar::round_ties_even`]) from `D` and the
-/// Sobel sums `2¹⁶·Sx`, `2¹⁶·Sy` (high halves of the lanes, low halves zero).
+/// The float stage, first half: replace `D` by `2⁻¹⁶·k` (see [`UNSCALE`]), `k` = the
+/// reference's [`scalar::scaled_rsqrt`]`(D + reg)`.
 #[inline(always)]
-unsafe fn half(d: __m256i, sx: __m256i, sy: __m256i, reg: __m256) -> (__m256i, __m256i) {
+unsafe fn normaliser(p: &mut Pending, reg: __m256) {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
         // D < 2²⁴: exact in f32, as in `scalar::cns_pixel`.
-        let d = _mm256_add_ps(_mm256_cvtepi32_ps(d), reg);
-        let k = scaled_rsqrt8(d);
-        // `2¹⁶·S` has at most 11 significant bits: exact in f32.
-        let round = |s: __m256i| _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_cvtepi32_ps(s), k));
-        (round(sx), round(sy))
+        let k = |d: __m256i| {
+            _mm256_castps_si256(scaled_rsqrt8(_mm256_add_ps(_mm256_cvtepi32_ps(d), reg)))
+        };
+        p.d_even = k(p.d_even);
+        p.d_odd = k(p.d_odd);
     }
 }
 
@@ -383,19 +387,23 @@ unsafe fn integer(v: V) -> Pending {
     }
 }
 
-/// The 32 CNS bytes (x, y per pixel, pixel order) of a chunk.
+/// The float stage, second half: the 32 CNS bytes (x, y per pixel, pixel order) of a chunk
+/// whose `D` lanes [`normaliser`] replaced by `2⁻¹⁶·k`.
 #[inline(always)]
-unsafe fn normalise(p: Pending, reg: __m256) -> __m256i {
+unsafe fn quantise(p: &Pending) -> __m256i {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
-        // Sobel sums in the high halves: `2¹⁶·S` (see `half`).
-        let (xe, ye) = half(
-            p.d_even,
-            _mm256_slli_epi32(p.sx, 16),
-            _mm256_slli_epi32(p.sy, 16),
-            reg,
-        );
-        let (xo, yo) = half(p.d_odd, odd_words(p.sx), odd_words(p.sy), reg);
+        // `round(S·k)` of 8 pixels from `2¹⁶·S` (high halves of the lanes, low halves zero, at
+        // most 11 significant bits: exact in f32) and `2⁻¹⁶·k`; `cvtps2dq` rounds ties to even,
+        // as [`scalar::round_ties_even`].
+        let round = |s: __m256i, k: __m256i| {
+            _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_cvtepi32_ps(s), _mm256_castsi256_ps(k)))
+        };
+        let (ke, ko) = (p.d_even, p.d_odd);
+        let xe = round(_mm256_slli_epi32(p.sx, 16), ke);
+        let ye = round(_mm256_slli_epi32(p.sy, 16), ke);
+        let xo = round(odd_words(p.sx), ko);
+        let yo = round(odd_words(p.sy), ko);
         // Per 128-bit lane (pixels 0..8, and 8..16 alike) the packs give the bytes
         // x0 x2 x4 x6 y0 y2 y4 y6 x1 x3 x5 x7 y1 y3 y5 y7, saturated to −128..=127; the byte
         // shuffle puts them in pixel order and flipping the top bit adds 128, so each byte is
