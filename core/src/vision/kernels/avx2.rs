@@ -112,40 +112,51 @@ fn chunk_pos(c: usize, n: usize) -> usize {
 
 /// The fused strip. Contract: AVX2 available; `s` is interior with `16 ≤ n ≤ STRIP`; `out`
 /// holds `2·w·h` bytes.
+///
+/// Per pair of output rows, three loops over the chunks: the integer filter of both rows
+/// (horizontal pass of the two new input rows into the ring, vertical sums, `D`), the
+/// normaliser `k` of a row, and its quantisation — which also widens an input row of the next
+/// pair, so those loads and stores fill the store port this float-bound loop leaves idle. Split
+/// like this, each loop's dependency chains are short enough for the out-of-order window to
+/// overlap many chunks (one fused loop ran 15 % slower).
 #[target_feature(enable = "avx2")]
 unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: &mut Scratch) {
     let w = img.width();
     let chunks = s.n.div_ceil(16);
     let regv = _mm256_set1_ps(reg);
     let ring = b.ring.as_mut_ptr();
-    let [w0, w1] = &mut b.wide;
-    // SAFETY (whole body): rows `y0 − 1 ..= y1` exist (`y0 ≥ 1`, `y1 ≤ h − 1`); `widen` reads
-    // `sx − 1 .. sx + n + 1` of a row, inside it since `sx ≥ 1` and `sx + n ≤ w − 1`. Chunk
-    // loads of the widened rows read `z[i .. i + 18]` with `i + 18 ≤ n + 2`, and ring slots
-    // `16c .. 16c + 16 ≤ STRIP`. Output stores write 32 bytes at `2·(y·w + sx + i)` with
-    // `i + 16 ≤ n`, inside row `y < h` of `out`. The four ring rows are distinct, so the shared
-    // and mutable references made from `ring` never alias.
+    let row = |y: usize| img.row(y).as_ptr().add(s.sx - 1);
+    // SAFETY (whole body): rows `y0 − 1 ..= y1` exist (`y0 ≥ 1`, `y1 ≤ h − 1`) and every row
+    // widened is one of them; `widen_block` reads `sx − 1 .. sx + n + 1` of a row, inside it
+    // since `sx ≥ 1` and `sx + n ≤ w − 1`. Chunk loads of the widened rows read `z[i .. i + 18]`
+    // with `i + 18 ≤ n + 2`, and ring slots `16c .. 16c + 16 ≤ STRIP`. Output stores write 32
+    // bytes at `2·(y·w + sx + i)` with `i + 16 ≤ n`, inside row `y < h` of `out`. The four ring
+    // rows are distinct, so the shared and mutable references made from `ring` never alias.
     unsafe {
-        widen(img.row(s.y0 - 1), s.sx, s.n, w0);
-        for c in 0..chunks {
-            let (i, slot) = (chunk_pos(c, s.n), 16 * c);
-            store_h(&mut *ring, slot, hpass16(w0, i));
+        for (r, y) in [s.y0 - 1, s.y0].into_iter().enumerate() {
+            widen(row(y), s.n, &mut b.wide[0]);
+            for c in 0..chunks {
+                let (i, slot) = (chunk_pos(c, s.n), 16 * c);
+                store_h(&mut *ring.add(r), slot, hpass16(&b.wide[0], i));
+            }
         }
-        widen(img.row(s.y0), s.sx, s.n, w0);
-        for c in 0..chunks {
-            let (i, slot) = (chunk_pos(c, s.n), 16 * c);
-            store_h(&mut *ring.add(1), slot, hpass16(w0, i));
+        // The first pair's new rows (or the single row of a one-row strip).
+        widen(row(s.y0 + 1), s.n, &mut b.wide[0]);
+        if s.y0 + 2 <= s.y1 {
+            widen(row(s.y0 + 2), s.n, &mut b.wide[1]);
         }
         // Rows above (a, b) and the two new ones (c, e) of each pair of output rows.
         let (mut ra, mut rb, mut rc, mut re) = (0, 1, 2, 3);
         let mut y = s.y0;
         while y + 1 < s.y1 {
-            widen(img.row(y + 1), s.sx, s.n, w0);
-            widen(img.row(y + 2), s.sx, s.n, w1);
             let (a, bb) = (&*ring.add(ra), &*ring.add(rb));
             let (c_row, e_row) = (&mut *ring.add(rc), &mut *ring.add(re));
+            let [w0, w1] = &b.wide;
             let [p_top, p_bottom] = &mut b.pending;
-            for c in 0..chunks {
+            for (c, (top, bottom)) in p_top.iter_mut().zip(p_bottom.iter_mut()).enumerate() {
+                if c == chunks {
+                    break;
+                }
                 let (i, slot) = (chunk_pos(c, s.n), 16 * c);
                 let hc = hpass16(w0, i);
                 let he = hpass16(w1, i);
@@ -154,64 +165,81 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
                 let ha = load_h(a, slot);
                 let hb = load_h(bb, slot);
                 let mid = shared(&hb, &hc);
-                p_top[c] = integer(vertical(&mid, &ha, &hb, &ha, &hc));
-                p_bottom[c] = integer(vertical(&mid, &hc, &he, &hb, &he));
+                *top = integer(vertical(&mid, &ha, &hb, &ha, &hc));
+                *bottom = integer(vertical(&mid, &hc, &he, &hb, &he));
             }
-            for (r, pend) in b.pending.iter_mut().enumerate() {
-                for p in pend[..chunks].iter_mut() {
+            for r in 0..2 {
+                let pend = &mut b.pending[r][..chunks];
+                for p in pend.iter_mut() {
                     normaliser(p, regv);
                 }
-                for c in 0..chunks {
+                // Row r of the next pair (or the last row of an odd count) goes to wide[r].
+                let next = y + 3 + r;
+                let (src, dst) = (row(next.min(s.y1)), &mut b.wide[r]);
+                let o = out.as_mut_ptr().add(2 * ((y + r) * w + s.sx));
+                for (c, p) in pend.iter().enumerate() {
                     let i = chunk_pos(c, s.n);
-                    let o = out.as_mut_ptr().add(2 * ((y + r) * w + s.sx + i));
-                    _mm256_storeu_si256(o as *mut __m256i, quantise(&pend[c]));
+                    _mm256_storeu_si256(o.add(2 * i) as *mut __m256i, quantise(p));
+                    if next <= s.y1 {
+                        widen_block(src, s.n, c, dst);
+                    }
+                }
+                if next <= s.y1 {
+                    for j in chunks..widen_blocks(s.n) {
+                        widen_block(src, s.n, j, dst);
+                    }
                 }
             }
             (ra, rb, rc, re) = (rc, re, ra, rb);
             y += 2;
         }
         if y < s.y1 {
-            // The last output row of an odd count.
-            widen(img.row(y + 1), s.sx, s.n, w0);
+            // The last output row of an odd count; wide[0] holds row y + 1.
             let (a, bb) = (&*ring.add(ra), &*ring.add(rb));
             for c in 0..chunks {
                 let (i, slot) = (chunk_pos(c, s.n), 16 * c);
-                let hc = hpass16(w0, i);
+                let hc = hpass16(&b.wide[0], i);
                 let (ha, hb) = (load_h(a, slot), load_h(bb, slot));
                 let mid = shared(&hb, &hc);
-                let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
-                let v = vertical(&mid, &ha, &hb, &ha, &hc);
-                let mut p = integer(v);
+                let mut p = integer(vertical(&mid, &ha, &hb, &ha, &hc));
                 normaliser(&mut p, regv);
+                let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
                 _mm256_storeu_si256(o as *mut __m256i, quantise(&p));
             }
         }
     }
 }
 
-/// Widen `row[sx − 1 .. sx + n + 1]` into `dst` (16 values at a time, the last block overlapping).
-/// Needs `sx ≥ 1`, `sx + n < row.len()`, `16 ≤ n ≤ STRIP`, AVX2.
+/// Number of 16-value blocks [`widen`] writes for a strip of `n` columns (`n + 2` values).
 #[inline(always)]
-unsafe fn widen(row: &[u8], sx: usize, n: usize, dst: &mut Widened) {
-    let len = n + 2;
-    let src = row.as_ptr().add(sx - 1);
-    let mut p = 0;
-    loop {
-        let q = p.min(len - 16);
-        // SAFETY: reads `src[q .. q + 16]` with `q + 16 ≤ n + 2`, i.e. row bytes up to `sx + n`;
-        // writes `dst.z[q .. q + 16]` and `dst.z4[..]`, `q + 16 ≤ STRIP + 2 ≤ STRIP + 16`.
-        unsafe {
-            let v = _mm256_cvtepu8_epi16(_mm_loadu_si128(src.add(q) as *const __m128i));
-            _mm256_storeu_si256(dst.z.as_mut_ptr().add(q) as *mut __m256i, v);
-            _mm256_storeu_si256(
-                dst.z4.as_mut_ptr().add(q) as *mut __m256i,
-                _mm256_slli_epi16(v, 2),
-            );
-        }
-        p += 16;
-        if p >= len {
-            break;
-        }
+fn widen_blocks(n: usize) -> usize {
+    (n + 2).div_ceil(16)
+}
+
+/// Widen block `j` of a row: `src[q .. q + 16]` with `q = min(16j, n + 2 − 16)` (the last block
+/// overlaps its neighbour) into `dst.z[q ..]` and four times that into `dst.z4[q ..]`. Needs
+/// `src` = the row's byte `sx − 1` with `n + 2` readable bytes, `16 ≤ n ≤ STRIP`, AVX2.
+#[inline(always)]
+unsafe fn widen_block(src: *const u8, n: usize, j: usize, dst: &mut Widened) {
+    let q = (16 * j).min(n + 2 - 16);
+    // SAFETY: reads `src[q .. q + 16]` with `q + 16 ≤ n + 2`; writes `dst.z[q .. q + 16]` and
+    // `dst.z4[..]`, `q + 16 ≤ STRIP + 2 ≤ STRIP + 16`.
+    unsafe {
+        let v = _mm256_cvtepu8_epi16(_mm_loadu_si128(src.add(q) as *const __m128i));
+        _mm256_storeu_si256(dst.z.as_mut_ptr().add(q) as *mut __m256i, v);
+        _mm256_storeu_si256(
+            dst.z4.as_mut_ptr().add(q) as *mut __m256i,
+            _mm256_slli_epi16(v, 2),
+        );
+    }
+}
+
+/// Widen a whole row (see [`widen_block`]).
+#[inline(always)]
+unsafe fn widen(src: *const u8, n: usize, dst: &mut Widened) {
+    for j in 0..widen_blocks(n) {
+        // SAFETY: the caller's contract is `widen_block`'s.
+        unsafe { widen_block(src, n, j, dst) };
     }
 }
 
