@@ -29,12 +29,10 @@ use crate::image::GrayImage;
 use super::scalar::{RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
 use super::{has_avx2, scalar, HRow, Interior, Kernel, PreparedPoint, STRIP};
 
-/// One input row widened to 16 bits, `z[j] = X[x0 − 1 + j]`, and four times that (so the
-/// `pmaddwd` squares come out as `16·X²`, the scale `16·(M∗X²)` needs).
+/// One input row of a strip widened to 16 bits, `z[j] = X[sx − 1 + j]`.
 #[repr(C, align(32))]
 struct Widened {
     z: [i16; STRIP + 16],
-    z4: [i16; STRIP + 16],
 }
 
 /// The fused kernel's scratch: the 4-row ring and two widened rows (≈ 10 KiB, all in L1).
@@ -64,14 +62,8 @@ pub(super) fn cns_interior(img: &GrayImage<'_>, reg: f32, region: Interior, out:
     let mut scratch = Scratch {
         ring: [HRow::ZERO, HRow::ZERO, HRow::ZERO, HRow::ZERO],
         wide: [
-            Widened {
-                z: [0; STRIP + 16],
-                z4: [0; STRIP + 16],
-            },
-            Widened {
-                z: [0; STRIP + 16],
-                z4: [0; STRIP + 16],
-            },
+            Widened { z: [0; STRIP + 16] },
+            Widened { z: [0; STRIP + 16] },
         ],
         // SAFETY: an all-zero `__m256i` is a valid value.
         pending: unsafe { core::mem::zeroed() },
@@ -217,20 +209,16 @@ fn widen_blocks(n: usize) -> usize {
 }
 
 /// Widen block `j` of a row: `src[q .. q + 16]` with `q = min(16j, n + 2 − 16)` (the last block
-/// overlaps its neighbour) into `dst.z[q ..]` and four times that into `dst.z4[q ..]`. Needs
+/// overlaps its neighbour) into `dst.z[q ..]`. Needs
 /// `src` = the row's byte `sx − 1` with `n + 2` readable bytes, `16 ≤ n ≤ STRIP`, AVX2.
 #[inline(always)]
 unsafe fn widen_block(src: *const u8, n: usize, j: usize, dst: &mut Widened) {
     let q = (16 * j).min(n + 2 - 16);
-    // SAFETY: reads `src[q .. q + 16]` with `q + 16 ≤ n + 2`; writes `dst.z[q .. q + 16]` and
-    // `dst.z4[..]`, `q + 16 ≤ STRIP + 2 ≤ STRIP + 16`.
+    // SAFETY: reads `src[q .. q + 16]` with `q + 16 ≤ n + 2`; writes `dst.z[q .. q + 16]`,
+    // `q + 16 ≤ STRIP + 2 ≤ STRIP + 16`.
     unsafe {
         let v = _mm256_cvtepu8_epi16(_mm_loadu_si128(src.add(q) as *const __m128i));
         _mm256_storeu_si256(dst.z.as_mut_ptr().add(q) as *mut __m256i, v);
-        _mm256_storeu_si256(
-            dst.z4.as_mut_ptr().add(q) as *mut __m256i,
-            _mm256_slli_epi16(v, 2),
-        );
     }
 }
 
@@ -244,7 +232,7 @@ unsafe fn widen(src: *const u8, n: usize, dst: &mut Widened) {
 }
 
 /// Horizontal results of 16 columns: `(1 2 1)` and `(−1 0 1)` in pixel order (16 bits), the
-/// `16·(1 2 1)` of squares in even/odd order (32 bits).
+/// `(1 2 1)` of squares in even/odd order (32 bits).
 #[derive(Clone, Copy)]
 struct H {
     h121: __m256i,
@@ -256,18 +244,17 @@ struct H {
 /// The horizontal pass of the chunk at widened column `i` (`i + 18 ≤ n + 2`).
 #[inline(always)]
 unsafe fn hpass16(src: &Widened, i: usize) -> H {
-    // SAFETY: the caller guarantees `z[i .. i + 18]` (and `z4`) are initialised and in bounds.
+    // SAFETY: the caller guarantees `z[i .. i + 18]` are initialised and in bounds.
     unsafe {
         let ld = |p: *const i16| _mm256_loadu_si256(p as *const __m256i);
-        let (z, z4) = (src.z.as_ptr().add(i), src.z4.as_ptr().add(i));
+        let z = src.z.as_ptr().add(i);
         let (a, b, c) = (ld(z), ld(z.add(1)), ld(z.add(2)));
-        let (a4, b4, c4) = (ld(z4), ld(z4.add(1)), ld(z4.add(2)));
-        let mb = _mm256_madd_epi16(b4, b4);
+        let mb = _mm256_madd_epi16(b, b);
         H {
             h121: _mm256_add_epi16(_mm256_add_epi16(a, c), _mm256_add_epi16(b, b)),
             hdiff: _mm256_sub_epi16(c, a),
-            sq_even: _mm256_add_epi32(_mm256_madd_epi16(a4, a4), mb),
-            sq_odd: _mm256_add_epi32(mb, _mm256_madd_epi16(c4, c4)),
+            sq_even: _mm256_add_epi32(_mm256_madd_epi16(a, a), mb),
+            sq_odd: _mm256_add_epi32(mb, _mm256_madd_epi16(c, c)),
         }
     }
 }
@@ -298,7 +285,7 @@ unsafe fn load_h(r: &HRow, slot: usize) -> H {
     }
 }
 
-/// The vertical sums of one output row: `Sx`, `Sy`, `M∗X` (16 bits) and `16·(M∗X²)` (32 bits,
+/// The vertical sums of one output row: `Sx`, `Sy`, `M∗X` (16 bits) and `M∗X²` (32 bits,
 /// even/odd).
 #[derive(Clone, Copy)]
 struct V {
@@ -407,8 +394,8 @@ unsafe fn integer(v: V) -> Pending {
         let mxsq_even = _mm256_madd_epi16(v.mx, even_words(v.mx));
         let mxsq_odd = _mm256_madd_epi16(v.mx, odd_words(v.mx));
         Pending {
-            d_even: _mm256_sub_epi32(v.mx2_even, mxsq_even),
-            d_odd: _mm256_sub_epi32(v.mx2_odd, mxsq_odd),
+            d_even: _mm256_sub_epi32(_mm256_slli_epi32(v.mx2_even, 4), mxsq_even),
+            d_odd: _mm256_sub_epi32(_mm256_slli_epi32(v.mx2_odd, 4), mxsq_odd),
             sx: v.sx,
             sy: v.sy,
         }
