@@ -35,9 +35,19 @@ struct Widened {
     z: [i16; STRIP + 16],
 }
 
-/// The fused kernel's scratch: the 4-row ring and two widened rows (≈ 10 KiB, all in L1).
+/// What the next pair of output rows needs of the input rows above it, per column slot: the
+/// horizontal results of the lowest row (`last`), their sum with the row above it (`pair`), and
+/// that upper row's `(1 2 1)` (`up121`, for `Sy`). Each slot is read and then rewritten by the
+/// same chunk of every pass, so one copy suffices.
+struct Above {
+    pair: HRow,
+    last: HRow,
+    up121: [i16; STRIP],
+}
+
+/// The fused kernel's scratch (≈ 10 KiB, all in L1).
 struct Scratch {
-    ring: [HRow; 4],
+    above: Above,
     wide: [Widened; 2],
     pending: [[Pending; STRIP / 16]; 2],
 }
@@ -60,7 +70,11 @@ pub(super) fn cns_interior(img: &GrayImage<'_>, reg: f32, region: Interior, out:
     }
     let (x0, x1, y0, y1) = region;
     let mut scratch = Scratch {
-        ring: [HRow::ZERO, HRow::ZERO, HRow::ZERO, HRow::ZERO],
+        above: Above {
+            pair: HRow::ZERO,
+            last: HRow::ZERO,
+            up121: [0; STRIP],
+        },
         wide: [
             Widened { z: [0; STRIP + 16] },
             Widened { z: [0; STRIP + 16] },
@@ -116,33 +130,28 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
     let w = img.width();
     let chunks = s.n.div_ceil(16);
     let regv = _mm256_set1_ps(reg);
-    let ring = b.ring.as_mut_ptr();
     let row = |y: usize| img.row(y).as_ptr().add(s.sx - 1);
     // SAFETY (whole body): rows `y0 − 1 ..= y1` exist (`y0 ≥ 1`, `y1 ≤ h − 1`) and every row
     // widened is one of them; `widen_block` reads `sx − 1 .. sx + n + 1` of a row, inside it
     // since `sx ≥ 1` and `sx + n ≤ w − 1`. Chunk loads of the widened rows read `z[i .. i + 18]`
-    // with `i + 18 ≤ n + 2`, and ring slots `16c .. 16c + 16 ≤ STRIP`. Output stores write 32
-    // bytes at `2·(y·w + sx + i)` with `i + 16 ≤ n`, inside row `y < h` of `out`. The four ring
-    // rows are distinct, so the shared and mutable references made from `ring` never alias.
+    // with `i + 18 ≤ n + 2`, and slots `16c .. 16c + 16 ≤ STRIP` of `above`. Output stores
+    // write 32 bytes at `2·(y·w + sx + i)` with `i + 16 ≤ n`, inside row `y < h` of `out`.
     unsafe {
-        for (r, y) in [s.y0 - 1, s.y0].into_iter().enumerate() {
-            widen(row(y), s.n, &mut b.wide[0]);
-            for c in 0..chunks {
-                let (i, slot) = (chunk_pos(c, s.n), 16 * c);
-                store_h(&mut *ring.add(r), slot, hpass16(&b.wide[0], i));
-            }
+        widen(row(s.y0 - 1), s.n, &mut b.wide[0]);
+        widen(row(s.y0), s.n, &mut b.wide[1]);
+        for c in 0..chunks {
+            let (i, slot) = (chunk_pos(c, s.n), 16 * c);
+            let (ha, hb) = (hpass16(&b.wide[0], i), hpass16(&b.wide[1], i));
+            store_above(&mut b.above, slot, &add_h(&ha, &hb), &hb, ha.h121);
         }
         // The first pair's new rows (or the single row of a one-row strip).
         widen(row(s.y0 + 1), s.n, &mut b.wide[0]);
         if s.y0 + 2 <= s.y1 {
             widen(row(s.y0 + 2), s.n, &mut b.wide[1]);
         }
-        // Rows above (a, b) and the two new ones (c, e) of each pair of output rows.
-        let (mut ra, mut rb, mut rc, mut re) = (0, 1, 2, 3);
         let mut y = s.y0;
         while y + 1 < s.y1 {
-            let (a, bb) = (&*ring.add(ra), &*ring.add(rb));
-            let (c_row, e_row) = (&mut *ring.add(rc), &mut *ring.add(re));
+            // Input rows a, b above (in `above`) and the new rows c, e.
             let [w0, w1] = &b.wide;
             let [p_top, p_bottom] = &mut b.pending;
             for (c, (top, bottom)) in p_top.iter_mut().zip(p_bottom.iter_mut()).enumerate() {
@@ -150,15 +159,13 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
                     break;
                 }
                 let (i, slot) = (chunk_pos(c, s.n), 16 * c);
-                let hc = hpass16(w0, i);
-                let he = hpass16(w1, i);
-                store_h(c_row, slot, hc);
-                store_h(e_row, slot, he);
-                let ha = load_h(a, slot);
-                let hb = load_h(bb, slot);
-                let mid = shared(&hb, &hc);
-                *top = integer(vertical(&mid, &ha, &hb, &ha, &hc));
-                *bottom = integer(vertical(&mid, &hc, &he, &hb, &he));
+                let (hc, he) = (hpass16(w0, i), hpass16(w1, i));
+                let (ab, hb, a121) = load_above(&b.above, slot);
+                let mid = add_h(&hb, &hc);
+                let ce = add_h(&hc, &he);
+                *top = integer(vertical(&mid, &ab, a121, hc.h121));
+                *bottom = integer(vertical(&mid, &ce, hb.h121, he.h121));
+                store_above(&mut b.above, slot, &ce, &he, hc.h121);
             }
             for r in 0..2 {
                 let pend = &mut b.pending[r][..chunks];
@@ -182,18 +189,15 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
                     }
                 }
             }
-            (ra, rb, rc, re) = (rc, re, ra, rb);
             y += 2;
         }
         if y < s.y1 {
             // The last output row of an odd count; wide[0] holds row y + 1.
-            let (a, bb) = (&*ring.add(ra), &*ring.add(rb));
             for c in 0..chunks {
                 let (i, slot) = (chunk_pos(c, s.n), 16 * c);
                 let hc = hpass16(&b.wide[0], i);
-                let (ha, hb) = (load_h(a, slot), load_h(bb, slot));
-                let mid = shared(&hb, &hc);
-                let mut p = integer(vertical(&mid, &ha, &hb, &ha, &hc));
+                let (ab, hb, a121) = load_above(&b.above, slot);
+                let mut p = integer(vertical(&add_h(&hb, &hc), &ab, a121, hc.h121));
                 normaliser(&mut p, regv);
                 let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
                 _mm256_storeu_si256(o as *mut __m256i, quantise(&p));
@@ -259,9 +263,9 @@ unsafe fn hpass16(src: &Widened, i: usize) -> H {
     }
 }
 
-/// Store a chunk's horizontal results in ring row `r` at `slot` (`slot + 16 ≤ STRIP`).
+/// Store a chunk's horizontal results in `r` at `slot` (`slot + 16 ≤ STRIP`).
 #[inline(always)]
-unsafe fn store_h(r: &mut HRow, slot: usize, h: H) {
+unsafe fn store_h(r: &mut HRow, slot: usize, h: &H) {
     // SAFETY: `slot + 16 ≤ STRIP`, the length of every array of `r`.
     unsafe {
         _mm256_storeu_si256(r.h121.as_mut_ptr().add(slot) as *mut __m256i, h.h121);
@@ -285,6 +289,30 @@ unsafe fn load_h(r: &HRow, slot: usize) -> H {
     }
 }
 
+/// Store a chunk of [`Above`] at `slot` (`slot + 16 ≤ STRIP`).
+#[inline(always)]
+unsafe fn store_above(r: &mut Above, slot: usize, pair: &H, last: &H, up121: __m256i) {
+    // SAFETY: `slot + 16 ≤ STRIP`, the length of every array of `r`.
+    unsafe {
+        store_h(&mut r.pair, slot, pair);
+        store_h(&mut r.last, slot, last);
+        _mm256_storeu_si256(r.up121.as_mut_ptr().add(slot) as *mut __m256i, up121);
+    }
+}
+
+/// Load what [`store_above`] stored: `(pair, last, up121)`.
+#[inline(always)]
+unsafe fn load_above(r: &Above, slot: usize) -> (H, H, __m256i) {
+    // SAFETY: `slot + 16 ≤ STRIP`, the length of every array of `r`.
+    unsafe {
+        (
+            load_h(&r.pair, slot),
+            load_h(&r.last, slot),
+            _mm256_loadu_si256(r.up121.as_ptr().add(slot) as *const __m256i),
+        )
+    }
+}
+
 /// The vertical sums of one output row: `Sx`, `Sy`, `M∗X` (16 bits) and `M∗X²` (32 bits,
 /// even/odd).
 #[derive(Clone, Copy)]
@@ -296,26 +324,25 @@ struct V {
     mx2_odd: __m256i,
 }
 
-/// The vertical `(1 2 1)` sums `mid + p + q` (the caller makes them `up + 2·at + down`) and
-/// `Sy = down − up`. A pair of output rows `y, y+1` over input rows `a, b, c, e` shares
-/// `mid = b + c`: row `y` is `(a, b)` with up/down `a`/`c`, row `y+1` is `(c, e)` with `b`/`e`.
+/// The vertical sums of an output row from `mid` (its own input row plus the one below) and
+/// `pair` (the row above plus its own): `(1 2 1)` is `mid + pair`; `Sy = down121 − up121`.
 #[inline(always)]
-unsafe fn vertical(mid: &H, p: &H, q: &H, up: &H, down: &H) -> V {
+unsafe fn vertical(mid: &H, pair: &H, up121: __m256i, down121: __m256i) -> V {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
         V {
-            sx: _mm256_add_epi16(mid.hdiff, _mm256_add_epi16(p.hdiff, q.hdiff)),
-            sy: _mm256_sub_epi16(down.h121, up.h121),
-            mx: _mm256_add_epi16(mid.h121, _mm256_add_epi16(p.h121, q.h121)),
-            mx2_even: _mm256_add_epi32(mid.sq_even, _mm256_add_epi32(p.sq_even, q.sq_even)),
-            mx2_odd: _mm256_add_epi32(mid.sq_odd, _mm256_add_epi32(p.sq_odd, q.sq_odd)),
+            sx: _mm256_add_epi16(mid.hdiff, pair.hdiff),
+            sy: _mm256_sub_epi16(down121, up121),
+            mx: _mm256_add_epi16(mid.h121, pair.h121),
+            mx2_even: _mm256_add_epi32(mid.sq_even, pair.sq_even),
+            mx2_odd: _mm256_add_epi32(mid.sq_odd, pair.sq_odd),
         }
     }
 }
 
-/// `mid = b + c` of [`vertical`].
+/// The sum of two rows' horizontal results.
 #[inline(always)]
-unsafe fn shared(b: &H, c: &H) -> H {
+unsafe fn add_h(b: &H, c: &H) -> H {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
         H {
