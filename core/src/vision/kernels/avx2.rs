@@ -1,22 +1,31 @@
 //! AVX2 kernels (development machines): CNS 16 pixels per step, two output rows per pass;
 //! response 16 shifts per instruction (8×8: two rows per register; 16×16: one row).
 //!
-//! **CNS.** One fused pass per strip of columns does both filter passes and the normalisation,
-//! keeping only a 4-row ring of horizontal results in L1 (`8 KiB` of stack):
+//! **CNS.** Per strip of columns and per pair of output rows, three loops over 16-pixel chunks
+//! (all scratch, ≈ 10 KiB, stays in L1):
 //!
-//! * each input row is widened once to 16 bits (`Z`) and to `4·Z`; three unaligned loads of
-//!   those at columns `x−1, x, x+1` give every horizontal sum without a shuffle;
-//! * `X²` sums use `pmaddwd` of the *same* loads: a 32-bit lane of the load at `x−1` is the pair
-//!   `(X[x−1], X[x])`, so `madd(A,A) + madd(B,B)` is `X[x−1]² + 2X[x]² + X[x+1]²` for the even
-//!   pixels of a chunk and `madd(B,B) + madd(C,C)` for the odd ones. The 32-bit part of the
-//!   filter therefore lives in an even/odd lane order; the 16-bit Sobel sums are moved into it
-//!   with one `pmaddwd` by `(1, 0)` or `(0, 1)` each (which also sign-extends them);
-//! * two output rows share their vertical sums (rows `y` and `y+1` both add rows `y` and `y+1`);
-//! * the normaliser is [`scalar::scaled_rsqrt`] in 8 lanes; adding `1.5·2²³ + 128` to the
-//!   product `S·k` rounds it to an integer exactly as `cvtps2dq` does and leaves `round(S·k) + 128`
-//!   in the low bits of the float: a blend puts x and y side by side, an unpack restores pixel
-//!   order and the saturating pack clamps — no float-to-int conversion, no 32 → 16 packs. (No
-//!   fused multiply-add: it would skip the product's rounding that the reference does.)
+//! 1. *Integer filter.* The two new input rows are widened to 16 bits (`Z`); three unaligned
+//!    loads at columns `x−1, x, x+1` give every horizontal sum without a shuffle. `X²` sums use
+//!    `pmaddwd` of the *same* loads: a 32-bit lane of the load at `x−1` is the pair
+//!    `(X[x−1], X[x])`, so `madd(A,A) + madd(B,B)` is `X[x−1]² + 2X[x]² + X[x+1]²` for the even
+//!    pixels of a chunk and `madd(B,B) + madd(C,C)` for the odd ones: the 32-bit part of the
+//!    filter lives in an even/odd lane order. Of the rows above, the lower one (`b`) and its sum
+//!    with the upper one (`a + b`) are kept, so with the new rows `c`, `e` both vertical
+//!    `(1 2 1)` sums take one add each: `(b + c) + (a + b)` and `(b + c) + (c + e)`. Out come
+//!    `D = 16·(M∗X²) − (M∗X)²` (even/odd, 32 bits) and the Sobel sums (16 bits, pixel order).
+//! 2. *Normaliser.* `k` = [`scalar::scaled_rsqrt`]`(D + 256σ²)` in 8 lanes, written over `D`.
+//! 3. *Quantisation.* The Sobel sums are taken from the high half of each 32-bit lane, i.e. as
+//!    `2¹⁶·S` (a shift for the even pixels, a blend for the odd ones), with `2⁻¹⁶` folded into
+//!    `k`'s constants — exact, so each product is the reference's float `S·k`. `cvtps2dq`
+//!    rounds it ties to even like [`scalar::round_ties_even`]; two saturating 32 → 16 packs and
+//!    one 16 → 8 pack clamp, a byte shuffle restores pixel order and flipping the top bit adds
+//!    128. This loop also widens an input row of the next pair, filling the store port it leaves
+//!    idle.
+//!
+//! Fused into one loop (as this kernel first was), each chunk's dependency chain of about 50
+//! cycles — loads, filter, reciprocal square root, quantisation — kept the out-of-order window
+//! full; split, the loops overlap many independent chunks (13 % faster, the same bytes). No
+//! fused multiply-add anywhere: it would skip the product's rounding that the reference does.
 #![allow(unsafe_code)]
 
 #[cfg(target_arch = "x86")]
@@ -45,15 +54,16 @@ struct Above {
     up121: [i16; STRIP],
 }
 
-/// The fused kernel's scratch (≈ 10 KiB, all in L1).
+/// The CNS kernel's scratch (≈ 10 KiB, all in L1).
 struct Scratch {
     above: Above,
     wide: [Widened; 2],
     pending: [[Pending; STRIP / 16]; 2],
 }
 
-/// A chunk's integer results waiting for the float stage: `D = 16·(M∗X²) − (M∗X)²` of the even
-/// and the odd pixels (32 bits) and the Sobel sums (16 bits, pixel order).
+/// A chunk's integer results waiting for the float stages: `D = 16·(M∗X²) − (M∗X)²` of the even
+/// and the odd pixels (32 bits; [`normaliser`] replaces them by `2⁻¹⁶·k`) and the Sobel sums
+/// (16 bits, pixel order).
 #[derive(Clone, Copy)]
 #[repr(C, align(32))]
 struct Pending {
@@ -109,22 +119,15 @@ struct Strip {
 }
 
 /// Chunk `c` of a strip of `n ≥ 16` columns starts at column `min(16c, n − 16)` (the last one
-/// overlaps its neighbour instead of running past the strip) and owns slot `16c` of the ring
-/// rows (`16c + 16 ≤ STRIP` because STRIP is a multiple of 16).
+/// overlaps its neighbour instead of running past the strip) and owns slot `16c` of the rows of
+/// [`Above`] (`16c + 16 ≤ STRIP` because STRIP is a multiple of 16).
 #[inline(always)]
 fn chunk_pos(c: usize, n: usize) -> usize {
     (16 * c).min(n - 16)
 }
 
-/// The fused strip. Contract: AVX2 available; `s` is interior with `16 ≤ n ≤ STRIP`; `out`
-/// holds `2·w·h` bytes.
-///
-/// Per pair of output rows, three loops over the chunks: the integer filter of both rows
-/// (horizontal pass of the two new input rows into the ring, vertical sums, `D`), the
-/// normaliser `k` of a row, and its quantisation — which also widens an input row of the next
-/// pair, so those loads and stores fill the store port this float-bound loop leaves idle. Split
-/// like this, each loop's dependency chains are short enough for the out-of-order window to
-/// overlap many chunks (one fused loop ran 15 % slower).
+/// One strip (see the module notes). Contract: AVX2 available; `s` is interior with
+/// `16 ≤ n ≤ STRIP`; `out` holds `2·w·h` bytes.
 #[target_feature(enable = "avx2")]
 unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: &mut Scratch) {
     let w = img.width();
@@ -412,7 +415,7 @@ unsafe fn odd_words(a: __m256i) -> __m256i {
     unsafe { _mm256_blend_epi16(a, _mm256_setzero_si256(), 0x55) }
 }
 
-/// The integer stage of a chunk's normalisation.
+/// The end of the integer stage: `D` of the even and the odd pixels from the vertical sums.
 #[inline(always)]
 unsafe fn integer(v: V) -> Pending {
     // SAFETY: AVX2 is available (the caller's contract).
@@ -675,5 +678,137 @@ unsafe fn accumulate_16x16_avx2(
         // unpacklo: shifts [0..4 | 8..12]; unpackhi: [4..8 | 12..16].
         add_lanes(wide[dy][0], sums, 16 * dy, 16 * dy + 8);
         add_lanes(wide[dy][1], sums, 16 * dy + 4, 16 * dy + 12);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vision::kernels::per_row_passes;
+
+    /// xorshift64: deterministic test values.
+    fn next(z: &mut u64) -> u64 {
+        *z ^= *z << 13;
+        *z ^= *z >> 7;
+        *z ^= *z << 17;
+        *z
+    }
+
+    /// The float stages on their own, with sums far beyond what images produce (`|S·k|` up to
+    /// 2·10⁵, so the saturating packs clamp) as well as the extremes of `D`, against the
+    /// reference's `quantize(S, scaled_rsqrt(D + reg))`.
+    #[test]
+    fn float_stages_equal_the_reference_on_arbitrary_sums() {
+        if !has_avx2() {
+            return;
+        }
+        let mut z = 0x5DEE_CE66_D1CE_4E5Bu64;
+        // σ = 1/16, 1, 3.3 (not an integer regulariser), 255.
+        for reg in [1.0f32, 256.0, 2787.84, 16_646_400.0] {
+            for round in 0..4000 {
+                let (mut d, mut sx, mut sy) = ([0i32; 16], [0i16; 16], [0i16; 16]);
+                for p in 0..16 {
+                    let r = next(&mut z);
+                    d[p] = match (round + p) % 4 {
+                        0 => (r % 64) as i32,
+                        1 => 4_161_600 - (r % 64) as i32,
+                        _ => (r % 4_161_601) as i32,
+                    };
+                    let small = round % 2 == 0;
+                    let span = if small { 64 } else { 2041 };
+                    sx[p] = ((r >> 32) % span) as i16 - (span / 2) as i16;
+                    sy[p] = ((r >> 48) % span) as i16 - (span / 2) as i16;
+                }
+                let even: [i32; 8] = core::array::from_fn(|j| d[2 * j]);
+                let odd: [i32; 8] = core::array::from_fn(|j| d[2 * j + 1]);
+                let mut got = [0u8; 32];
+                // SAFETY: AVX2 is available (checked above); the loads and the store read
+                // and write local arrays of 32 bytes.
+                unsafe {
+                    let ld = |p: *const i32| _mm256_loadu_si256(p as *const __m256i);
+                    let mut pend = Pending {
+                        d_even: ld(even.as_ptr()),
+                        d_odd: ld(odd.as_ptr()),
+                        sx: ld(sx.as_ptr() as *const i32),
+                        sy: ld(sy.as_ptr() as *const i32),
+                    };
+                    normaliser(&mut pend, _mm256_set1_ps(reg));
+                    _mm256_storeu_si256(got.as_mut_ptr() as *mut __m256i, quantise(&pend));
+                }
+                for p in 0..16 {
+                    let k = scalar::scaled_rsqrt(d[p] as f32 + reg);
+                    let want = [
+                        scalar::quantize(sx[p] as i32, k),
+                        scalar::quantize(sy[p] as i32, k),
+                    ];
+                    assert_eq!(
+                        got[2 * p..2 * p + 2],
+                        want,
+                        "reg {reg}, pixel {p}: D {} S ({}, {})",
+                        d[p],
+                        sx[p],
+                        sy[p]
+                    );
+                }
+            }
+        }
+    }
+
+    /// The quantisation relies on `cvtps2dq` rounding exactly like the reference, ties to even.
+    #[test]
+    fn cvtps2dq_rounds_like_the_reference() {
+        if !has_avx2() {
+            return;
+        }
+        for m in 1..1000 {
+            // m/2 and its float neighbours (`next_up` is newer than the crate's MSRV), both signs.
+            let half = m as f32 * 0.5;
+            let (above, below) = (
+                f32::from_bits(half.to_bits() + 1),
+                f32::from_bits(half.to_bits() - 1),
+            );
+            let v: [f32; 8] = [half, above, below, half + 0.25, -half, -above, -below, 0.0];
+            let mut got = [0i32; 8];
+            // SAFETY: AVX2 is available (checked above); 32-byte local arrays.
+            unsafe {
+                let x = _mm256_loadu_ps(v.as_ptr());
+                _mm256_storeu_si256(got.as_mut_ptr() as *mut __m256i, _mm256_cvtps_epi32(x));
+            }
+            for (g, x) in got.iter().zip(v) {
+                assert_eq!(*g, scalar::round_ties_even(x), "{x}");
+            }
+        }
+    }
+
+    /// Every path through a strip — one row, a pair, a pair and a last odd row, full and
+    /// partial strips, the narrow last strip the SSE2 code takes — against the reference.
+    #[test]
+    fn strips_of_every_shape_equal_the_reference() {
+        if !has_avx2() {
+            return;
+        }
+        let (w, h) = (256 + 16 + 2 + 7, 9);
+        let mut z = 0x1234_5678_9ABC_DEF1u64;
+        let px: [u8; 281 * 9] = core::array::from_fn(|_| next(&mut z) as u8);
+        let img = GrayImage::new_checked(&px, w, h, w).unwrap();
+        let regions = [
+            (1, w - 1, 1, h - 1),
+            (1, w - 1, 1, 2),
+            (1, w - 1, 2, 4),
+            (1, w - 1, 3, 6),
+            (1, 17, 1, 8),
+            (5, 5 + 16 + 256, 1, 7),
+            (1, 256 + 1 + 15, 2, 5),
+            (2, 20, 4, 8),
+        ];
+        for reg in [1.0f32, 256.0, 2787.84, 16_646_400.0] {
+            for region in regions {
+                let mut want = [0u8; 2 * 281 * 9];
+                let mut got = [0u8; 2 * 281 * 9];
+                per_row_passes(Kernel::Scalar, &img, reg, region, &mut want);
+                cns_interior(&img, reg, region, &mut got);
+                assert!(want == got, "reg {reg}, region {region:?}");
+            }
+        }
     }
 }
