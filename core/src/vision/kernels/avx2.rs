@@ -1,8 +1,8 @@
 //! AVX2 kernels (development machines): CNS 16 pixels per step, two output rows per pass;
 //! response 16 shifts per instruction (8×8: two rows per register; 16×16: one row).
 //!
-//! **CNS.** Per strip of columns and per pair of output rows, three loops over 16-pixel chunks
-//! (all scratch, ≈ 10 KiB, stays in L1):
+//! **CNS.** Per strip of columns (a VGA row) and per pair of output rows, three loops over
+//! 16-pixel chunks (all scratch, ≈ 23 KiB, stays in L1):
 //!
 //! 1. *Integer filter.* The two new input rows are widened to 16 bits (`Z`); three unaligned
 //!    loads at columns `x−1, x, x+1` give every horizontal sum without a shuffle. `X²` sums use
@@ -36,12 +36,35 @@ use core::arch::x86_64::*;
 use crate::image::GrayImage;
 
 use super::scalar::{RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
-use super::{has_avx2, scalar, HRow, Interior, Kernel, PreparedPoint, STRIP};
+use super::{has_avx2, scalar, Interior, Kernel, PreparedPoint};
+
+/// Columns per strip of this kernel: a whole VGA row. The scratch (≈ 23 KiB) still fits the
+/// L1 of CPUs with AVX2, and fewer, longer strips start fewer loops (3 % faster on VGA than the
+/// row-pass kernels' [`super::STRIP`] of 256, which suits the Atom's smaller L1).
+const COLS: usize = 640;
+const _: () = assert!(COLS % 16 == 0, "chunk slots need a multiple of 16");
+
+/// Horizontal results of one row of a strip, chunk slots of 16 columns: `(1 2 1)`,
+/// `(−1 0 1)` (16 bits, pixel order) and `(1 2 1)` of squares (32 bits, even/odd order).
+#[repr(C, align(32))]
+struct HRow {
+    h121: [i16; COLS],
+    hdiff: [i16; COLS],
+    hsq: [i32; COLS],
+}
+
+impl HRow {
+    const ZERO: HRow = HRow {
+        h121: [0; COLS],
+        hdiff: [0; COLS],
+        hsq: [0; COLS],
+    };
+}
 
 /// One input row of a strip widened to 16 bits, `z[j] = X[sx − 1 + j]`.
 #[repr(C, align(32))]
 struct Widened {
-    z: [i16; STRIP + 16],
+    z: [i16; COLS + 16],
 }
 
 /// What the next pair of output rows needs of the input rows above it, per column slot: the
@@ -51,14 +74,14 @@ struct Widened {
 struct Above {
     pair: HRow,
     last: HRow,
-    up121: [i16; STRIP],
+    up121: [i16; COLS],
 }
 
-/// The CNS kernel's scratch (≈ 10 KiB, all in L1).
+/// The CNS kernel's scratch (≈ 23 KiB, all in L1).
 struct Scratch {
     above: Above,
     wide: [Widened; 2],
-    pending: [[Pending; STRIP / 16]; 2],
+    pending: [[Pending; COLS / 16]; 2],
 }
 
 /// A chunk's integer results waiting for the float stages: `D = 16·(M∗X²) − (M∗X)²` of the even
@@ -83,18 +106,15 @@ pub(super) fn cns_interior(img: &GrayImage<'_>, reg: f32, region: Interior, out:
         above: Above {
             pair: HRow::ZERO,
             last: HRow::ZERO,
-            up121: [0; STRIP],
+            up121: [0; COLS],
         },
-        wide: [
-            Widened { z: [0; STRIP + 16] },
-            Widened { z: [0; STRIP + 16] },
-        ],
+        wide: [Widened { z: [0; COLS + 16] }, Widened { z: [0; COLS + 16] }],
         // SAFETY: an all-zero `__m256i` is a valid value.
         pending: unsafe { core::mem::zeroed() },
     };
     let mut sx = x0;
     while sx < x1 {
-        let n = (x1 - sx).min(STRIP);
+        let n = (x1 - sx).min(COLS);
         if n < 16 {
             // Too narrow for one chunk (small tracking rectangles): SSE2 gives the same bytes.
             super::per_row_passes(Kernel::Sse2, img, reg, (sx, sx + n, y0, y1), out);
@@ -102,14 +122,14 @@ pub(super) fn cns_interior(img: &GrayImage<'_>, reg: f32, region: Interior, out:
             let strip = Strip { sx, n, y0, y1 };
             // SAFETY: AVX2 is available. `cns_interior` checked `1 ≤ x0 < x1 ≤ w − 1`,
             // `1 ≤ y0 < y1 ≤ h − 1` and `out.len() ≥ 2·w·h`, so the strip `[sx, sx + n) × [y0, y1)`
-            // with `16 ≤ n ≤ STRIP` is interior, as `strip_avx2` needs.
+            // with `16 ≤ n ≤ COLS` is interior, as `strip_avx2` needs.
             unsafe { strip_avx2(img, reg, strip, out, &mut scratch) };
         }
         sx += n;
     }
 }
 
-/// Columns `[sx, sx + n)` and rows `[y0, y1)` of the interior, `16 ≤ n ≤ STRIP`.
+/// Columns `[sx, sx + n)` and rows `[y0, y1)` of the interior, `16 ≤ n ≤ COLS`.
 #[derive(Clone, Copy)]
 struct Strip {
     sx: usize,
@@ -120,14 +140,14 @@ struct Strip {
 
 /// Chunk `c` of a strip of `n ≥ 16` columns starts at column `min(16c, n − 16)` (the last one
 /// overlaps its neighbour instead of running past the strip) and owns slot `16c` of the rows of
-/// [`Above`] (`16c + 16 ≤ STRIP` because STRIP is a multiple of 16).
+/// [`Above`] (`16c + 16 ≤ COLS` because COLS is a multiple of 16).
 #[inline(always)]
 fn chunk_pos(c: usize, n: usize) -> usize {
     (16 * c).min(n - 16)
 }
 
 /// One strip (see the module notes). Contract: AVX2 available; `s` is interior with
-/// `16 ≤ n ≤ STRIP`; `out` holds `2·w·h` bytes.
+/// `16 ≤ n ≤ COLS`; `out` holds `2·w·h` bytes.
 #[target_feature(enable = "avx2")]
 unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: &mut Scratch) {
     let w = img.width();
@@ -137,7 +157,7 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
     // SAFETY (whole body): rows `y0 − 1 ..= y1` exist (`y0 ≥ 1`, `y1 ≤ h − 1`) and every row
     // widened is one of them; `widen_block` reads `sx − 1 .. sx + n + 1` of a row, inside it
     // since `sx ≥ 1` and `sx + n ≤ w − 1`. Chunk loads of the widened rows read `z[i .. i + 18]`
-    // with `i + 18 ≤ n + 2`, and slots `16c .. 16c + 16 ≤ STRIP` of `above`. Output stores
+    // with `i + 18 ≤ n + 2`, and slots `16c .. 16c + 16 ≤ COLS` of `above`. Output stores
     // write 32 bytes at `2·(y·w + sx + i)` with `i + 16 ≤ n`, inside row `y < h` of `out`.
     unsafe {
         widen(row(s.y0 - 1), s.n, &mut b.wide[0]);
@@ -217,12 +237,12 @@ fn widen_blocks(n: usize) -> usize {
 
 /// Widen block `j` of a row: `src[q .. q + 16]` with `q = min(16j, n + 2 − 16)` (the last block
 /// overlaps its neighbour) into `dst.z[q ..]`. Needs
-/// `src` = the row's byte `sx − 1` with `n + 2` readable bytes, `16 ≤ n ≤ STRIP`, AVX2.
+/// `src` = the row's byte `sx − 1` with `n + 2` readable bytes, `16 ≤ n ≤ COLS`, AVX2.
 #[inline(always)]
 unsafe fn widen_block(src: *const u8, n: usize, j: usize, dst: &mut Widened) {
     let q = (16 * j).min(n + 2 - 16);
     // SAFETY: reads `src[q .. q + 16]` with `q + 16 ≤ n + 2`; writes `dst.z[q .. q + 16]`,
-    // `q + 16 ≤ STRIP + 2 ≤ STRIP + 16`.
+    // `q + 16 ≤ COLS + 2 ≤ COLS + 16`.
     unsafe {
         let v = _mm256_cvtepu8_epi16(_mm_loadu_si128(src.add(q) as *const __m128i));
         _mm256_storeu_si256(dst.z.as_mut_ptr().add(q) as *mut __m256i, v);
@@ -266,10 +286,10 @@ unsafe fn hpass16(src: &Widened, i: usize) -> H {
     }
 }
 
-/// Store a chunk's horizontal results in `r` at `slot` (`slot + 16 ≤ STRIP`).
+/// Store a chunk's horizontal results in `r` at `slot` (`slot + 16 ≤ COLS`).
 #[inline(always)]
 unsafe fn store_h(r: &mut HRow, slot: usize, h: &H) {
-    // SAFETY: `slot + 16 ≤ STRIP`, the length of every array of `r`.
+    // SAFETY: `slot + 16 ≤ COLS`, the length of every array of `r`.
     unsafe {
         _mm256_storeu_si256(r.h121.as_mut_ptr().add(slot) as *mut __m256i, h.h121);
         _mm256_storeu_si256(r.hdiff.as_mut_ptr().add(slot) as *mut __m256i, h.hdiff);
@@ -281,7 +301,7 @@ unsafe fn store_h(r: &mut HRow, slot: usize, h: &H) {
 /// Load what [`store_h`] stored.
 #[inline(always)]
 unsafe fn load_h(r: &HRow, slot: usize) -> H {
-    // SAFETY: `slot + 16 ≤ STRIP`, the length of every array of `r`.
+    // SAFETY: `slot + 16 ≤ COLS`, the length of every array of `r`.
     unsafe {
         H {
             h121: _mm256_loadu_si256(r.h121.as_ptr().add(slot) as *const __m256i),
@@ -292,10 +312,10 @@ unsafe fn load_h(r: &HRow, slot: usize) -> H {
     }
 }
 
-/// Store a chunk of [`Above`] at `slot` (`slot + 16 ≤ STRIP`).
+/// Store a chunk of [`Above`] at `slot` (`slot + 16 ≤ COLS`).
 #[inline(always)]
 unsafe fn store_above(r: &mut Above, slot: usize, pair: &H, last: &H, up121: __m256i) {
-    // SAFETY: `slot + 16 ≤ STRIP`, the length of every array of `r`.
+    // SAFETY: `slot + 16 ≤ COLS`, the length of every array of `r`.
     unsafe {
         store_h(&mut r.pair, slot, pair);
         store_h(&mut r.last, slot, last);
@@ -306,7 +326,7 @@ unsafe fn store_above(r: &mut Above, slot: usize, pair: &H, last: &H, up121: __m
 /// Load what [`store_above`] stored: `(pair, last, up121)`.
 #[inline(always)]
 unsafe fn load_above(r: &Above, slot: usize) -> (H, H, __m256i) {
-    // SAFETY: `slot + 16 ≤ STRIP`, the length of every array of `r`.
+    // SAFETY: `slot + 16 ≤ COLS`, the length of every array of `r`.
     unsafe {
         (
             load_h(&r.pair, slot),
@@ -787,9 +807,10 @@ mod tests {
         if !has_avx2() {
             return;
         }
-        let (w, h) = (256 + 16 + 2 + 7, 9);
+        const W: usize = COLS + 16 + 2 + 7;
+        let (w, h) = (W, 9);
         let mut z = 0x1234_5678_9ABC_DEF1u64;
-        let px: [u8; 281 * 9] = core::array::from_fn(|_| next(&mut z) as u8);
+        let px: [u8; W * 9] = core::array::from_fn(|_| next(&mut z) as u8);
         let img = GrayImage::new_checked(&px, w, h, w).unwrap();
         let regions = [
             (1, w - 1, 1, h - 1),
@@ -797,14 +818,15 @@ mod tests {
             (1, w - 1, 2, 4),
             (1, w - 1, 3, 6),
             (1, 17, 1, 8),
-            (5, 5 + 16 + 256, 1, 7),
-            (1, 256 + 1 + 15, 2, 5),
+            (5, 5 + 16 + COLS, 1, 7),
+            (1, COLS + 1 + 15, 2, 5),
+            (3, 3 + 100, 1, 8),
             (2, 20, 4, 8),
         ];
         for reg in [1.0f32, 256.0, 2787.84, 16_646_400.0] {
             for region in regions {
-                let mut want = [0u8; 2 * 281 * 9];
-                let mut got = [0u8; 2 * 281 * 9];
+                let mut want = [0u8; 2 * W * 9];
+                let mut got = [0u8; 2 * W * 9];
                 per_row_passes(Kernel::Scalar, &img, reg, region, &mut want);
                 cns_interior(&img, reg, region, &mut got);
                 assert!(want == got, "reg {reg}, region {region:?}");

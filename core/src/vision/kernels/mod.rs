@@ -129,13 +129,10 @@ fn group_for(max_bound: u32) -> usize {
     (u16::MAX as u32 / max_bound.clamp(1, 8192)) as usize
 }
 
-/// Column strip width of the CNS drivers: at most 4 rows × 256 columns × 8 bytes of
-/// intermediates (8 KiB) of stack, which stays in L1.
+/// Column strip width of the row-pass CNS driver ([`per_row_passes`]): 3 rows × 256 columns ×
+/// 8 bytes of intermediates (6 KiB) of stack, which stays in L1 (the Atom's is 24 KiB). The
+/// AVX2 kernel has its own, wider strips.
 pub const STRIP: usize = 256;
-const _: () = assert!(
-    STRIP % 16 == 0,
-    "the AVX2 chunk slots need a multiple of 16"
-);
 
 /// Interior pixels `[x0, x1) × [y0, y1)` of a CNS computation, as `(x0, x1, y0, y1)`.
 pub(crate) type Interior = (usize, usize, usize, usize);
@@ -328,12 +325,9 @@ fn has_avx2() -> bool {
     false
 }
 
-/// One row of horizontal-pass results of the CNS filter, for the columns of one strip.
-///
-/// The layout belongs to the kernel that wrote it: the scalar and SSE2 row passes store column
-/// `x0 + i` at index `i` (natural order, so an overlapping last chunk rewrites the same values);
-/// the fused AVX2 kernel stores 16-column chunks in slots of 16, `hsq` in even/odd order (see its
-/// module).
+/// One row of horizontal-pass results of the CNS filter, for the columns of one strip: the
+/// scalar and SSE2 row passes store column `x0 + i` at index `i` (natural order, so an
+/// overlapping last chunk rewrites the same values).
 #[repr(C, align(32))]
 pub struct HRow {
     /// `X[x−1] + 2·X[x] + X[x+1]` (≤ 1020).
