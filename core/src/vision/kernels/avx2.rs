@@ -2,7 +2,7 @@
 //! response 16 shifts per instruction (8×8: two rows per register; 16×16: one row).
 //!
 //! **CNS.** Per strip of columns (a VGA row) and per pair of output rows, three loops over
-//! 16-pixel chunks (all scratch, ≈ 23 KiB, stays in L1):
+//! 16-pixel chunks (all scratch, ≈ 22 KiB, stays in L1):
 //!
 //! 1. *Integer filter.* The two new input rows are widened to 16 bits (`Z`); three unaligned
 //!    loads at columns `x−1, x, x+1` give every horizontal sum without a shuffle. `X²` sums use
@@ -38,7 +38,7 @@ use crate::image::GrayImage;
 use super::scalar::{RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
 use super::{has_avx2, scalar, Interior, Kernel, PreparedPoint};
 
-/// Columns per strip of this kernel: a whole VGA row. The scratch (≈ 23 KiB) still fits the
+/// Columns per strip of this kernel: a whole VGA row. The scratch (≈ 22 KiB) still fits the
 /// L1 of CPUs with AVX2, and fewer, longer strips start fewer loops (3 % faster on VGA than the
 /// row-pass kernels' [`super::STRIP`] of 256, which suits the Atom's smaller L1).
 const COLS: usize = 640;
@@ -68,16 +68,15 @@ struct Widened {
 }
 
 /// What the next pair of output rows needs of the input rows above it, per column slot: the
-/// horizontal results of the lowest row (`last`), their sum with the row above it (`pair`), and
-/// that upper row's `(1 2 1)` (`up121`, for `Sy`). Each slot is read and then rewritten by the
-/// same chunk of every pass, so one copy suffices.
+/// horizontal results of the lowest row (`last`) and their sum with the row above it (`pair`;
+/// the upper row's `(1 2 1)`, for `Sy`, is `pair − last`). Each slot is read and then rewritten
+/// by the same chunk of every pass, so one copy suffices.
 struct Above {
     pair: HRow,
     last: HRow,
-    up121: [i16; COLS],
 }
 
-/// The CNS kernel's scratch (≈ 23 KiB, all in L1).
+/// The CNS kernel's scratch (≈ 22 KiB, all in L1).
 struct Scratch {
     above: Above,
     wide: [Widened; 2],
@@ -106,7 +105,6 @@ pub(super) fn cns_interior(img: &GrayImage<'_>, reg: f32, region: Interior, out:
         above: Above {
             pair: HRow::ZERO,
             last: HRow::ZERO,
-            up121: [0; COLS],
         },
         wide: [Widened { z: [0; COLS + 16] }, Widened { z: [0; COLS + 16] }],
         // SAFETY: an all-zero `__m256i` is a valid value.
@@ -165,7 +163,7 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
         for c in 0..chunks {
             let (i, slot) = (chunk_pos(c, s.n), 16 * c);
             let (ha, hb) = (hpass16(&b.wide[0], i), hpass16(&b.wide[1], i));
-            store_above(&mut b.above, slot, &add_h(&ha, &hb), &hb, ha.h121);
+            store_above(&mut b.above, slot, &add_h(&ha, &hb), &hb);
         }
         // The first pair's new rows (or the single row of a one-row strip).
         widen(row(s.y0 + 1), s.n, &mut b.wide[0]);
@@ -188,7 +186,7 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
                 let ce = add_h(&hc, &he);
                 *top = integer(vertical(&mid, &ab, a121, hc.h121));
                 *bottom = integer(vertical(&mid, &ce, hb.h121, he.h121));
-                store_above(&mut b.above, slot, &ce, &he, hc.h121);
+                store_above(&mut b.above, slot, &ce, &he);
             }
             for r in 0..2 {
                 let pend = &mut b.pending[r][..chunks];
@@ -314,25 +312,22 @@ unsafe fn load_h(r: &HRow, slot: usize) -> H {
 
 /// Store a chunk of [`Above`] at `slot` (`slot + 16 ≤ COLS`).
 #[inline(always)]
-unsafe fn store_above(r: &mut Above, slot: usize, pair: &H, last: &H, up121: __m256i) {
+unsafe fn store_above(r: &mut Above, slot: usize, pair: &H, last: &H) {
     // SAFETY: `slot + 16 ≤ COLS`, the length of every array of `r`.
     unsafe {
         store_h(&mut r.pair, slot, pair);
         store_h(&mut r.last, slot, last);
-        _mm256_storeu_si256(r.up121.as_mut_ptr().add(slot) as *mut __m256i, up121);
     }
 }
 
-/// Load what [`store_above`] stored: `(pair, last, up121)`.
+/// Load what [`store_above`] stored, with the upper row's `(1 2 1)`: `(pair, last, up121)`.
 #[inline(always)]
 unsafe fn load_above(r: &Above, slot: usize) -> (H, H, __m256i) {
     // SAFETY: `slot + 16 ≤ COLS`, the length of every array of `r`.
     unsafe {
-        (
-            load_h(&r.pair, slot),
-            load_h(&r.last, slot),
-            _mm256_loadu_si256(r.up121.as_ptr().add(slot) as *const __m256i),
-        )
+        let (pair, last) = (load_h(&r.pair, slot), load_h(&r.last, slot));
+        let up121 = _mm256_sub_epi16(pair.h121, last.h121);
+        (pair, last, up121)
     }
 }
 
