@@ -1,22 +1,31 @@
 //! AVX2 kernels (development machines): CNS 16 pixels per step, two output rows per pass;
 //! response 16 shifts per instruction (8×8: two rows per register; 16×16: one row).
 //!
-//! **CNS.** One fused pass per strip of columns does both filter passes and the normalisation,
-//! keeping only a 4-row ring of horizontal results in L1 (`8 KiB` of stack):
+//! **CNS.** Per strip of columns (a VGA row) and per pair of output rows, three loops over
+//! 16-pixel chunks (all scratch, ≈ 22 KiB, stays in L1):
 //!
-//! * each input row is widened once to 16 bits (`Z`) and to `4·Z`; three unaligned loads of
-//!   those at columns `x−1, x, x+1` give every horizontal sum without a shuffle;
-//! * `X²` sums use `pmaddwd` of the *same* loads: a 32-bit lane of the load at `x−1` is the pair
-//!   `(X[x−1], X[x])`, so `madd(A,A) + madd(B,B)` is `X[x−1]² + 2X[x]² + X[x+1]²` for the even
-//!   pixels of a chunk and `madd(B,B) + madd(C,C)` for the odd ones. The 32-bit part of the
-//!   filter therefore lives in an even/odd lane order; the 16-bit Sobel sums are moved into it
-//!   with one `pmaddwd` by `(1, 0)` or `(0, 1)` each (which also sign-extends them);
-//! * two output rows share their vertical sums (rows `y` and `y+1` both add rows `y` and `y+1`);
-//! * the normaliser is [`scalar::scaled_rsqrt`] in 8 lanes; adding `1.5·2²³ + 128` to the
-//!   product `S·k` rounds it to an integer exactly as `cvtps2dq` does and leaves `round(S·k) + 128`
-//!   in the low bits of the float: a blend puts x and y side by side, an unpack restores pixel
-//!   order and the saturating pack clamps — no float-to-int conversion, no 32 → 16 packs. (No
-//!   fused multiply-add: it would skip the product's rounding that the reference does.)
+//! 1. *Integer filter.* The two new input rows are widened to 16 bits (`Z`); three unaligned
+//!    loads at columns `x−1, x, x+1` give every horizontal sum without a shuffle. `X²` sums use
+//!    `pmaddwd` of the *same* loads: a 32-bit lane of the load at `x−1` is the pair
+//!    `(X[x−1], X[x])`, so `madd(A,A) + madd(B,B)` is `X[x−1]² + 2X[x]² + X[x+1]²` for the even
+//!    pixels of a chunk and `madd(B,B) + madd(C,C)` for the odd ones: the 32-bit part of the
+//!    filter lives in an even/odd lane order. Of the rows above, the lower one (`b`) and its sum
+//!    with the upper one (`a + b`) are kept, so with the new rows `c`, `e` both vertical
+//!    `(1 2 1)` sums take one add each: `(b + c) + (a + b)` and `(b + c) + (c + e)`. Out come
+//!    `D = 16·(M∗X²) − (M∗X)²` (even/odd, 32 bits) and the Sobel sums (16 bits, pixel order).
+//! 2. *Normaliser.* `k` = [`scalar::scaled_rsqrt`]`(D + 256σ²)` in 8 lanes, written over `D`.
+//! 3. *Quantisation.* The Sobel sums are taken from the high half of each 32-bit lane, i.e. as
+//!    `2¹⁶·S` (a shift for the even pixels, a blend for the odd ones), with `2⁻¹⁶` folded into
+//!    `k`'s constants — exact, so each product is the reference's float `S·k`. `cvtps2dq`
+//!    rounds it ties to even like [`scalar::round_ties_even`]; two saturating 32 → 16 packs and
+//!    one 16 → 8 pack clamp, a byte shuffle restores pixel order and flipping the top bit adds
+//!    128. This loop also widens an input row of the next pair, filling the store port it leaves
+//!    idle.
+//!
+//! Fused into one loop (as this kernel first was), each chunk's dependency chain of about 50
+//! cycles — loads, filter, reciprocal square root, quantisation — kept the out-of-order window
+//! full; split, the loops overlap many independent chunks (13 % faster, the same bytes). No
+//! fused multiply-add anywhere: it would skip the product's rounding that the reference does.
 #![allow(unsafe_code)]
 
 #[cfg(target_arch = "x86")]
@@ -27,20 +36,63 @@ use core::arch::x86_64::*;
 use crate::image::GrayImage;
 
 use super::scalar::{RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
-use super::{has_avx2, scalar, HRow, Interior, Kernel, PreparedPoint, STRIP};
+use super::{has_avx2, scalar, Interior, Kernel, PreparedPoint};
 
-/// One input row widened to 16 bits, `z[j] = X[x0 − 1 + j]`, and four times that (so the
-/// `pmaddwd` squares come out as `16·X²`, the scale `16·(M∗X²)` needs).
+/// Columns per strip of this kernel: a whole VGA row. The scratch (≈ 22 KiB) still fits the
+/// L1 of CPUs with AVX2, and fewer, longer strips start fewer loops (3 % faster on VGA than the
+/// row-pass kernels' [`super::STRIP`] of 256, which suits the Atom's smaller L1).
+const COLS: usize = 640;
+const _: () = assert!(COLS % 16 == 0, "chunk slots need a multiple of 16");
+
+/// Horizontal results of one row of a strip, chunk slots of 16 columns: `(1 2 1)`,
+/// `(−1 0 1)` (16 bits, pixel order) and `(1 2 1)` of squares (32 bits, even/odd order).
 #[repr(C, align(32))]
-struct Widened {
-    z: [i16; STRIP + 16],
-    z4: [i16; STRIP + 16],
+struct HRow {
+    h121: [i16; COLS],
+    hdiff: [i16; COLS],
+    hsq: [i32; COLS],
 }
 
-/// The fused kernel's scratch: the 4-row ring and two widened rows (≈ 10 KiB, all in L1).
+impl HRow {
+    const ZERO: HRow = HRow {
+        h121: [0; COLS],
+        hdiff: [0; COLS],
+        hsq: [0; COLS],
+    };
+}
+
+/// One input row of a strip widened to 16 bits, `z[j] = X[sx − 1 + j]`.
+#[repr(C, align(32))]
+struct Widened {
+    z: [i16; COLS + 16],
+}
+
+/// What the next pair of output rows needs of the input rows above it, per column slot: the
+/// horizontal results of the lowest row (`last`) and their sum with the row above it (`pair`;
+/// the upper row's `(1 2 1)`, for `Sy`, is `pair − last`). Each slot is read and then rewritten
+/// by the same chunk of every pass, so one copy suffices.
+struct Above {
+    pair: HRow,
+    last: HRow,
+}
+
+/// The CNS kernel's scratch (≈ 22 KiB, all in L1).
 struct Scratch {
-    ring: [HRow; 4],
+    above: Above,
     wide: [Widened; 2],
+    pending: [[Pending; COLS / 16]; 2],
+}
+
+/// A chunk's integer results waiting for the float stages: `D = 16·(M∗X²) − (M∗X)²` of the even
+/// and the odd pixels (32 bits; [`normaliser`] replaces them by `2⁻¹⁶·k`) and the Sobel sums
+/// (16 bits, pixel order).
+#[derive(Clone, Copy)]
+#[repr(C, align(32))]
+struct Pending {
+    d_even: __m256i,
+    d_odd: __m256i,
+    sx: __m256i,
+    sy: __m256i,
 }
 
 /// The CNS bytes of the interior region (see [`super::cns_interior`], which checked it).
@@ -50,21 +102,17 @@ pub(super) fn cns_interior(img: &GrayImage<'_>, reg: f32, region: Interior, out:
     }
     let (x0, x1, y0, y1) = region;
     let mut scratch = Scratch {
-        ring: [HRow::ZERO, HRow::ZERO, HRow::ZERO, HRow::ZERO],
-        wide: [
-            Widened {
-                z: [0; STRIP + 16],
-                z4: [0; STRIP + 16],
-            },
-            Widened {
-                z: [0; STRIP + 16],
-                z4: [0; STRIP + 16],
-            },
-        ],
+        above: Above {
+            pair: HRow::ZERO,
+            last: HRow::ZERO,
+        },
+        wide: [Widened { z: [0; COLS + 16] }, Widened { z: [0; COLS + 16] }],
+        // SAFETY: an all-zero `__m256i` is a valid value.
+        pending: unsafe { core::mem::zeroed() },
     };
     let mut sx = x0;
     while sx < x1 {
-        let n = (x1 - sx).min(STRIP);
+        let n = (x1 - sx).min(COLS);
         if n < 16 {
             // Too narrow for one chunk (small tracking rectangles): SSE2 gives the same bytes.
             super::per_row_passes(Kernel::Sse2, img, reg, (sx, sx + n, y0, y1), out);
@@ -72,14 +120,14 @@ pub(super) fn cns_interior(img: &GrayImage<'_>, reg: f32, region: Interior, out:
             let strip = Strip { sx, n, y0, y1 };
             // SAFETY: AVX2 is available. `cns_interior` checked `1 ≤ x0 < x1 ≤ w − 1`,
             // `1 ≤ y0 < y1 ≤ h − 1` and `out.len() ≥ 2·w·h`, so the strip `[sx, sx + n) × [y0, y1)`
-            // with `16 ≤ n ≤ STRIP` is interior, as `strip_avx2` needs.
+            // with `16 ≤ n ≤ COLS` is interior, as `strip_avx2` needs.
             unsafe { strip_avx2(img, reg, strip, out, &mut scratch) };
         }
         sx += n;
     }
 }
 
-/// Columns `[sx, sx + n)` and rows `[y0, y1)` of the interior, `16 ≤ n ≤ STRIP`.
+/// Columns `[sx, sx + n)` and rows `[y0, y1)` of the interior, `16 ≤ n ≤ COLS`.
 #[derive(Clone, Copy)]
 struct Strip {
     sx: usize,
@@ -89,110 +137,127 @@ struct Strip {
 }
 
 /// Chunk `c` of a strip of `n ≥ 16` columns starts at column `min(16c, n − 16)` (the last one
-/// overlaps its neighbour instead of running past the strip) and owns slot `16c` of the ring
-/// rows (`16c + 16 ≤ STRIP` because STRIP is a multiple of 16).
+/// overlaps its neighbour instead of running past the strip) and owns slot `16c` of the rows of
+/// [`Above`] (`16c + 16 ≤ COLS` because COLS is a multiple of 16).
 #[inline(always)]
 fn chunk_pos(c: usize, n: usize) -> usize {
     (16 * c).min(n - 16)
 }
 
-/// The fused strip. Contract: AVX2 available; `s` is interior with `16 ≤ n ≤ STRIP`; `out`
-/// holds `2·w·h` bytes.
+/// One strip (see the module notes). Contract: AVX2 available; `s` is interior with
+/// `16 ≤ n ≤ COLS`; `out` holds `2·w·h` bytes.
 #[target_feature(enable = "avx2")]
 unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: &mut Scratch) {
     let w = img.width();
     let chunks = s.n.div_ceil(16);
     let regv = _mm256_set1_ps(reg);
-    let ring = b.ring.as_mut_ptr();
-    let [w0, w1] = &mut b.wide;
-    // SAFETY (whole body): rows `y0 − 1 ..= y1` exist (`y0 ≥ 1`, `y1 ≤ h − 1`); `widen` reads
-    // `sx − 1 .. sx + n + 1` of a row, inside it since `sx ≥ 1` and `sx + n ≤ w − 1`. Chunk
-    // loads of the widened rows read `z[i .. i + 18]` with `i + 18 ≤ n + 2`, and ring slots
-    // `16c .. 16c + 16 ≤ STRIP`. Output stores write 32 bytes at `2·(y·w + sx + i)` with
-    // `i + 16 ≤ n`, inside row `y < h` of `out`. The four ring rows are distinct, so the shared
-    // and mutable references made from `ring` never alias.
+    let row = |y: usize| img.row(y).as_ptr().add(s.sx - 1);
+    // SAFETY (whole body): rows `y0 − 1 ..= y1` exist (`y0 ≥ 1`, `y1 ≤ h − 1`) and every row
+    // widened is one of them; `widen_block` reads `sx − 1 .. sx + n + 1` of a row, inside it
+    // since `sx ≥ 1` and `sx + n ≤ w − 1`. Chunk loads of the widened rows read `z[i .. i + 18]`
+    // with `i + 18 ≤ n + 2`, and slots `16c .. 16c + 16 ≤ COLS` of `above`. Output stores
+    // write 32 bytes at `2·(y·w + sx + i)` with `i + 16 ≤ n`, inside row `y < h` of `out`.
     unsafe {
-        widen(img.row(s.y0 - 1), s.sx, s.n, w0);
+        widen(row(s.y0 - 1), s.n, &mut b.wide[0]);
+        widen(row(s.y0), s.n, &mut b.wide[1]);
         for c in 0..chunks {
             let (i, slot) = (chunk_pos(c, s.n), 16 * c);
-            store_h(&mut *ring, slot, hpass16(w0, i));
+            let (ha, hb) = (hpass16(&b.wide[0], i), hpass16(&b.wide[1], i));
+            store_above(&mut b.above, slot, &add_h(&ha, &hb), &hb);
         }
-        widen(img.row(s.y0), s.sx, s.n, w0);
-        for c in 0..chunks {
-            let (i, slot) = (chunk_pos(c, s.n), 16 * c);
-            store_h(&mut *ring.add(1), slot, hpass16(w0, i));
+        // The first pair's new rows (or the single row of a one-row strip).
+        widen(row(s.y0 + 1), s.n, &mut b.wide[0]);
+        if s.y0 + 2 <= s.y1 {
+            widen(row(s.y0 + 2), s.n, &mut b.wide[1]);
         }
-        // Rows above (a, b) and the two new ones (c, e) of each pair of output rows.
-        let (mut ra, mut rb, mut rc, mut re) = (0, 1, 2, 3);
         let mut y = s.y0;
         while y + 1 < s.y1 {
-            widen(img.row(y + 1), s.sx, s.n, w0);
-            widen(img.row(y + 2), s.sx, s.n, w1);
-            let (a, bb) = (&*ring.add(ra), &*ring.add(rb));
-            let (c_row, e_row) = (&mut *ring.add(rc), &mut *ring.add(re));
-            for c in 0..chunks {
+            // Input rows a, b above (in `above`) and the new rows c, e.
+            let [w0, w1] = &b.wide;
+            let [p_top, p_bottom] = &mut b.pending;
+            for (c, (top, bottom)) in p_top.iter_mut().zip(p_bottom.iter_mut()).enumerate() {
+                if c == chunks {
+                    break;
+                }
                 let (i, slot) = (chunk_pos(c, s.n), 16 * c);
-                let hc = hpass16(w0, i);
-                let he = hpass16(w1, i);
-                store_h(c_row, slot, hc);
-                store_h(e_row, slot, he);
-                let ha = load_h(a, slot);
-                let hb = load_h(bb, slot);
-                let mid = shared(&hb, &hc);
-                let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
-                let top = vertical(&mid, &ha, &hb, &ha, &hc);
-                _mm256_storeu_si256(o as *mut __m256i, finish(top, regv));
-                let bottom = vertical(&mid, &hc, &he, &hb, &he);
-                _mm256_storeu_si256(o.add(2 * w) as *mut __m256i, finish(bottom, regv));
+                let (hc, he) = (hpass16(w0, i), hpass16(w1, i));
+                let (ab, hb, a121) = load_above(&b.above, slot);
+                let mid = add_h(&hb, &hc);
+                let ce = add_h(&hc, &he);
+                *top = integer(vertical(&mid, &ab, a121, hc.h121));
+                *bottom = integer(vertical(&mid, &ce, hb.h121, he.h121));
+                store_above(&mut b.above, slot, &ce, &he);
             }
-            (ra, rb, rc, re) = (rc, re, ra, rb);
+            for r in 0..2 {
+                let pend = &mut b.pending[r][..chunks];
+                for p in pend.iter_mut() {
+                    normaliser(p, regv);
+                }
+                // Row r of the next pair (or the last row of an odd count) goes to wide[r].
+                let next = y + 3 + r;
+                let (src, dst) = (row(next.min(s.y1)), &mut b.wide[r]);
+                let o = out.as_mut_ptr().add(2 * ((y + r) * w + s.sx));
+                for (c, p) in pend.iter().enumerate() {
+                    let i = chunk_pos(c, s.n);
+                    _mm256_storeu_si256(o.add(2 * i) as *mut __m256i, quantise(p));
+                    if next <= s.y1 {
+                        widen_block(src, s.n, c, dst);
+                    }
+                }
+                if next <= s.y1 {
+                    for j in chunks..widen_blocks(s.n) {
+                        widen_block(src, s.n, j, dst);
+                    }
+                }
+            }
             y += 2;
         }
         if y < s.y1 {
-            // The last output row of an odd count.
-            widen(img.row(y + 1), s.sx, s.n, w0);
-            let (a, bb) = (&*ring.add(ra), &*ring.add(rb));
+            // The last output row of an odd count; wide[0] holds row y + 1.
             for c in 0..chunks {
                 let (i, slot) = (chunk_pos(c, s.n), 16 * c);
-                let hc = hpass16(w0, i);
-                let (ha, hb) = (load_h(a, slot), load_h(bb, slot));
-                let mid = shared(&hb, &hc);
+                let hc = hpass16(&b.wide[0], i);
+                let (ab, hb, a121) = load_above(&b.above, slot);
+                let mut p = integer(vertical(&add_h(&hb, &hc), &ab, a121, hc.h121));
+                normaliser(&mut p, regv);
                 let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
-                let v = vertical(&mid, &ha, &hb, &ha, &hc);
-                _mm256_storeu_si256(o as *mut __m256i, finish(v, regv));
+                _mm256_storeu_si256(o as *mut __m256i, quantise(&p));
             }
         }
     }
 }
 
-/// Widen `row[sx − 1 .. sx + n + 1]` into `dst` (16 values at a time, the last block overlapping).
-/// Needs `sx ≥ 1`, `sx + n < row.len()`, `16 ≤ n ≤ STRIP`, AVX2.
+/// Number of 16-value blocks [`widen`] writes for a strip of `n` columns (`n + 2` values).
 #[inline(always)]
-unsafe fn widen(row: &[u8], sx: usize, n: usize, dst: &mut Widened) {
-    let len = n + 2;
-    let src = row.as_ptr().add(sx - 1);
-    let mut p = 0;
-    loop {
-        let q = p.min(len - 16);
-        // SAFETY: reads `src[q .. q + 16]` with `q + 16 ≤ n + 2`, i.e. row bytes up to `sx + n`;
-        // writes `dst.z[q .. q + 16]` and `dst.z4[..]`, `q + 16 ≤ STRIP + 2 ≤ STRIP + 16`.
-        unsafe {
-            let v = _mm256_cvtepu8_epi16(_mm_loadu_si128(src.add(q) as *const __m128i));
-            _mm256_storeu_si256(dst.z.as_mut_ptr().add(q) as *mut __m256i, v);
-            _mm256_storeu_si256(
-                dst.z4.as_mut_ptr().add(q) as *mut __m256i,
-                _mm256_slli_epi16(v, 2),
-            );
-        }
-        p += 16;
-        if p >= len {
-            break;
-        }
+fn widen_blocks(n: usize) -> usize {
+    (n + 2).div_ceil(16)
+}
+
+/// Widen block `j` of a row: `src[q .. q + 16]` with `q = min(16j, n + 2 − 16)` (the last block
+/// overlaps its neighbour) into `dst.z[q ..]`. Needs
+/// `src` = the row's byte `sx − 1` with `n + 2` readable bytes, `16 ≤ n ≤ COLS`, AVX2.
+#[inline(always)]
+unsafe fn widen_block(src: *const u8, n: usize, j: usize, dst: &mut Widened) {
+    let q = (16 * j).min(n + 2 - 16);
+    // SAFETY: reads `src[q .. q + 16]` with `q + 16 ≤ n + 2`; writes `dst.z[q .. q + 16]`,
+    // `q + 16 ≤ COLS + 2 ≤ COLS + 16`.
+    unsafe {
+        let v = _mm256_cvtepu8_epi16(_mm_loadu_si128(src.add(q) as *const __m128i));
+        _mm256_storeu_si256(dst.z.as_mut_ptr().add(q) as *mut __m256i, v);
+    }
+}
+
+/// Widen a whole row (see [`widen_block`]).
+#[inline(always)]
+unsafe fn widen(src: *const u8, n: usize, dst: &mut Widened) {
+    for j in 0..widen_blocks(n) {
+        // SAFETY: the caller's contract is `widen_block`'s.
+        unsafe { widen_block(src, n, j, dst) };
     }
 }
 
 /// Horizontal results of 16 columns: `(1 2 1)` and `(−1 0 1)` in pixel order (16 bits), the
-/// `16·(1 2 1)` of squares in even/odd order (32 bits).
+/// `(1 2 1)` of squares in even/odd order (32 bits).
 #[derive(Clone, Copy)]
 struct H {
     h121: __m256i,
@@ -204,26 +269,25 @@ struct H {
 /// The horizontal pass of the chunk at widened column `i` (`i + 18 ≤ n + 2`).
 #[inline(always)]
 unsafe fn hpass16(src: &Widened, i: usize) -> H {
-    // SAFETY: the caller guarantees `z[i .. i + 18]` (and `z4`) are initialised and in bounds.
+    // SAFETY: the caller guarantees `z[i .. i + 18]` are initialised and in bounds.
     unsafe {
         let ld = |p: *const i16| _mm256_loadu_si256(p as *const __m256i);
-        let (z, z4) = (src.z.as_ptr().add(i), src.z4.as_ptr().add(i));
+        let z = src.z.as_ptr().add(i);
         let (a, b, c) = (ld(z), ld(z.add(1)), ld(z.add(2)));
-        let (a4, b4, c4) = (ld(z4), ld(z4.add(1)), ld(z4.add(2)));
-        let mb = _mm256_madd_epi16(b4, b4);
+        let mb = _mm256_madd_epi16(b, b);
         H {
             h121: _mm256_add_epi16(_mm256_add_epi16(a, c), _mm256_add_epi16(b, b)),
             hdiff: _mm256_sub_epi16(c, a),
-            sq_even: _mm256_add_epi32(_mm256_madd_epi16(a4, a4), mb),
-            sq_odd: _mm256_add_epi32(mb, _mm256_madd_epi16(c4, c4)),
+            sq_even: _mm256_add_epi32(_mm256_madd_epi16(a, a), mb),
+            sq_odd: _mm256_add_epi32(mb, _mm256_madd_epi16(c, c)),
         }
     }
 }
 
-/// Store a chunk's horizontal results in ring row `r` at `slot` (`slot + 16 ≤ STRIP`).
+/// Store a chunk's horizontal results in `r` at `slot` (`slot + 16 ≤ COLS`).
 #[inline(always)]
-unsafe fn store_h(r: &mut HRow, slot: usize, h: H) {
-    // SAFETY: `slot + 16 ≤ STRIP`, the length of every array of `r`.
+unsafe fn store_h(r: &mut HRow, slot: usize, h: &H) {
+    // SAFETY: `slot + 16 ≤ COLS`, the length of every array of `r`.
     unsafe {
         _mm256_storeu_si256(r.h121.as_mut_ptr().add(slot) as *mut __m256i, h.h121);
         _mm256_storeu_si256(r.hdiff.as_mut_ptr().add(slot) as *mut __m256i, h.hdiff);
@@ -235,7 +299,7 @@ unsafe fn store_h(r: &mut HRow, slot: usize, h: H) {
 /// Load what [`store_h`] stored.
 #[inline(always)]
 unsafe fn load_h(r: &HRow, slot: usize) -> H {
-    // SAFETY: `slot + 16 ≤ STRIP`, the length of every array of `r`.
+    // SAFETY: `slot + 16 ≤ COLS`, the length of every array of `r`.
     unsafe {
         H {
             h121: _mm256_loadu_si256(r.h121.as_ptr().add(slot) as *const __m256i),
@@ -246,7 +310,28 @@ unsafe fn load_h(r: &HRow, slot: usize) -> H {
     }
 }
 
-/// The vertical sums of one output row: `Sx`, `Sy`, `M∗X` (16 bits) and `16·(M∗X²)` (32 bits,
+/// Store a chunk of [`Above`] at `slot` (`slot + 16 ≤ COLS`).
+#[inline(always)]
+unsafe fn store_above(r: &mut Above, slot: usize, pair: &H, last: &H) {
+    // SAFETY: `slot + 16 ≤ COLS`, the length of every array of `r`.
+    unsafe {
+        store_h(&mut r.pair, slot, pair);
+        store_h(&mut r.last, slot, last);
+    }
+}
+
+/// Load what [`store_above`] stored, with the upper row's `(1 2 1)`: `(pair, last, up121)`.
+#[inline(always)]
+unsafe fn load_above(r: &Above, slot: usize) -> (H, H, __m256i) {
+    // SAFETY: `slot + 16 ≤ COLS`, the length of every array of `r`.
+    unsafe {
+        let (pair, last) = (load_h(&r.pair, slot), load_h(&r.last, slot));
+        let up121 = _mm256_sub_epi16(pair.h121, last.h121);
+        (pair, last, up121)
+    }
+}
+
+/// The vertical sums of one output row: `Sx`, `Sy`, `M∗X` (16 bits) and `M∗X²` (32 bits,
 /// even/odd).
 #[derive(Clone, Copy)]
 struct V {
@@ -257,26 +342,25 @@ struct V {
     mx2_odd: __m256i,
 }
 
-/// The vertical `(1 2 1)` sums `mid + p + q` (the caller makes them `up + 2·at + down`) and
-/// `Sy = down − up`. A pair of output rows `y, y+1` over input rows `a, b, c, e` shares
-/// `mid = b + c`: row `y` is `(a, b)` with up/down `a`/`c`, row `y+1` is `(c, e)` with `b`/`e`.
+/// The vertical sums of an output row from `mid` (its own input row plus the one below) and
+/// `pair` (the row above plus its own): `(1 2 1)` is `mid + pair`; `Sy = down121 − up121`.
 #[inline(always)]
-unsafe fn vertical(mid: &H, p: &H, q: &H, up: &H, down: &H) -> V {
+unsafe fn vertical(mid: &H, pair: &H, up121: __m256i, down121: __m256i) -> V {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
         V {
-            sx: _mm256_add_epi16(mid.hdiff, _mm256_add_epi16(p.hdiff, q.hdiff)),
-            sy: _mm256_sub_epi16(down.h121, up.h121),
-            mx: _mm256_add_epi16(mid.h121, _mm256_add_epi16(p.h121, q.h121)),
-            mx2_even: _mm256_add_epi32(mid.sq_even, _mm256_add_epi32(p.sq_even, q.sq_even)),
-            mx2_odd: _mm256_add_epi32(mid.sq_odd, _mm256_add_epi32(p.sq_odd, q.sq_odd)),
+            sx: _mm256_add_epi16(mid.hdiff, pair.hdiff),
+            sy: _mm256_sub_epi16(down121, up121),
+            mx: _mm256_add_epi16(mid.h121, pair.h121),
+            mx2_even: _mm256_add_epi32(mid.sq_even, pair.sq_even),
+            mx2_odd: _mm256_add_epi32(mid.sq_odd, pair.sq_odd),
         }
     }
 }
 
-/// `mid = b + c` of [`vertical`].
+/// The sum of two rows' horizontal results.
 #[inline(always)]
-unsafe fn shared(b: &H, c: &H) -> H {
+unsafe fn add_h(b: &H, c: &H) -> H {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
         H {
@@ -288,17 +372,19 @@ unsafe fn shared(b: &H, c: &H) -> H {
     }
 }
 
-/// `1.5·2²³ + 128`: added to the f32 product `S·k` (|S·k| < 2²²), the sum is rounded to an
-/// integer — ties to even, the same integer `cvtps2dq` makes of the product — and the low 16 bits
-/// of the float are `round(S·k) + 128` as a signed 16-bit value.
-const ROUND_MAGIC: f32 = 12_583_040.0;
+/// `2⁻¹⁶`: the kernel converts the Sobel sums from the high half of 32-bit lanes, i.e. as
+/// `2¹⁶·S`, and folds the inverse into the normaliser's constants. Scaling by a power of two is
+/// exact for these normal floats, so every product `(2¹⁶·S)·(2⁻¹⁶·k)` is the very float `S·k`
+/// of the reference.
+const UNSCALE: f32 = 1.0 / 65536.0;
 
-/// [`scalar::scaled_rsqrt`] in 8 lanes, the same IEEE operations in the same order.
+/// `2⁻¹⁶ ·` [`scalar::scaled_rsqrt`] in 8 lanes: the reference's IEEE operations in its order,
+/// with `2⁻¹⁶` folded into both Newton constants (see [`UNSCALE`]).
 #[inline(always)]
 unsafe fn scaled_rsqrt8(d: __m256) -> __m256 {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
-        let h = _mm256_mul_ps(_mm256_set1_ps(RSQRT_KH), d);
+        let h = _mm256_mul_ps(_mm256_set1_ps(RSQRT_KH * UNSCALE), d);
         let guess = _mm256_sub_epi32(
             _mm256_set1_epi32(RSQRT_MAGIC),
             _mm256_srli_epi32(_mm256_castps_si256(d), 1),
@@ -307,64 +393,86 @@ unsafe fn scaled_rsqrt8(d: __m256) -> __m256 {
         _mm256_mul_ps(
             y,
             _mm256_sub_ps(
-                _mm256_set1_ps(RSQRT_KC),
+                _mm256_set1_ps(RSQRT_KC * UNSCALE),
                 _mm256_mul_ps(h, _mm256_mul_ps(y, y)),
             ),
         )
     }
 }
 
-/// 8 pixels (the even or the odd ones of a chunk): each 32-bit lane becomes the 16-bit pair
-/// `(round(Sx·k) + 128, round(Sy·k) + 128)` before clamping.
+/// The float stage, first half: replace `D` by `2⁻¹⁶·k` (see [`UNSCALE`]), `k` = the
+/// reference's [`scalar::scaled_rsqrt`]`(D + reg)`.
 #[inline(always)]
-unsafe fn half(mx2: __m256i, mxsq: __m256i, sx: __m256i, sy: __m256i, reg: __m256) -> __m256i {
+unsafe fn normaliser(p: &mut Pending, reg: __m256) {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
-        // 16·(M∗X²) − (M∗X)² < 2²⁴: exact in f32, as in `scalar::cns_pixel`.
-        let d = _mm256_add_ps(_mm256_cvtepi32_ps(_mm256_sub_epi32(mx2, mxsq)), reg);
-        let k = scaled_rsqrt8(d);
-        let magic = _mm256_set1_ps(ROUND_MAGIC);
-        let round = |s: __m256i| {
-            _mm256_castps_si256(_mm256_add_ps(
-                _mm256_mul_ps(_mm256_cvtepi32_ps(s), k),
-                magic,
-            ))
+        // D < 2²⁴: exact in f32, as in `scalar::cns_pixel`.
+        let k = |d: __m256i| {
+            _mm256_castps_si256(scaled_rsqrt8(_mm256_add_ps(_mm256_cvtepi32_ps(d), reg)))
         };
-        let (x, y) = (round(sx), round(sy));
-        _mm256_blend_epi16(x, _mm256_slli_epi32(y, 16), 0xAA)
+        p.d_even = k(p.d_even);
+        p.d_odd = k(p.d_odd);
     }
 }
 
-/// The 32 CNS bytes (x, y per pixel, pixel order) of a chunk's vertical sums.
+/// Keep the even / odd pixel of each 16-bit pair, zero the other word (a blend bit takes the
+/// zero word).
 #[inline(always)]
-unsafe fn finish(v: V, reg: __m256) -> __m256i {
+unsafe fn even_words(a: __m256i) -> __m256i {
+    // SAFETY: AVX2 is available (the caller's contract).
+    unsafe { _mm256_blend_epi16(a, _mm256_setzero_si256(), 0xAA) }
+}
+
+/// See [`even_words`].
+#[inline(always)]
+unsafe fn odd_words(a: __m256i) -> __m256i {
+    // SAFETY: AVX2 is available (the caller's contract).
+    unsafe { _mm256_blend_epi16(a, _mm256_setzero_si256(), 0x55) }
+}
+
+/// The end of the integer stage: `D` of the even and the odd pixels from the vertical sums.
+#[inline(always)]
+unsafe fn integer(v: V) -> Pending {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
-        let low = _mm256_set1_epi32(0xFFFF);
-        // `pmaddwd` by the 16-bit pairs (1, 0) / (0, 1): the even / odd lane of each pair,
-        // sign-extended to 32 bits.
-        let (even, odd) = (_mm256_set1_epi32(1), _mm256_set1_epi32(0x1_0000));
-        // (M∗X)² of the even / odd pixels: M∗X times itself with the other half masked off.
-        let mxsq_even = _mm256_madd_epi16(v.mx, _mm256_and_si256(v.mx, low));
-        let mxsq_odd = _mm256_madd_epi16(v.mx, _mm256_andnot_si256(low, v.mx));
-        let e = half(
-            v.mx2_even,
-            mxsq_even,
-            _mm256_madd_epi16(v.sx, even),
-            _mm256_madd_epi16(v.sy, even),
-            reg,
-        );
-        let o = half(
-            v.mx2_odd,
-            mxsq_odd,
-            _mm256_madd_epi16(v.sx, odd),
-            _mm256_madd_epi16(v.sy, odd),
-            reg,
-        );
-        // e = pixels [0 2 4 6 | 8 10 12 14], o = the odd ones: the 32-bit unpacks give
-        // [0 1 2 3 | 8 9 10 11] and [4 5 6 7 | 12 13 14 15], which the in-lane pack puts in
-        // order while clamping to 0..=255.
-        _mm256_packus_epi16(_mm256_unpacklo_epi32(e, o), _mm256_unpackhi_epi32(e, o))
+        // (M∗X)² of the even / odd pixels.
+        let mxsq_even = _mm256_madd_epi16(v.mx, even_words(v.mx));
+        let mxsq_odd = _mm256_madd_epi16(v.mx, odd_words(v.mx));
+        Pending {
+            d_even: _mm256_sub_epi32(_mm256_slli_epi32(v.mx2_even, 4), mxsq_even),
+            d_odd: _mm256_sub_epi32(_mm256_slli_epi32(v.mx2_odd, 4), mxsq_odd),
+            sx: v.sx,
+            sy: v.sy,
+        }
+    }
+}
+
+/// The float stage, second half: the 32 CNS bytes (x, y per pixel, pixel order) of a chunk
+/// whose `D` lanes [`normaliser`] replaced by `2⁻¹⁶·k`.
+#[inline(always)]
+unsafe fn quantise(p: &Pending) -> __m256i {
+    // SAFETY: AVX2 is available (the caller's contract).
+    unsafe {
+        // `round(S·k)` of 8 pixels from `2¹⁶·S` (high halves of the lanes, low halves zero, at
+        // most 11 significant bits: exact in f32) and `2⁻¹⁶·k`; `cvtps2dq` rounds ties to even,
+        // as [`scalar::round_ties_even`].
+        let round = |s: __m256i, k: __m256i| {
+            _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_cvtepi32_ps(s), _mm256_castsi256_ps(k)))
+        };
+        let (ke, ko) = (p.d_even, p.d_odd);
+        let xe = round(_mm256_slli_epi32(p.sx, 16), ke);
+        let ye = round(_mm256_slli_epi32(p.sy, 16), ke);
+        let xo = round(odd_words(p.sx), ko);
+        let yo = round(odd_words(p.sy), ko);
+        // Per 128-bit lane (pixels 0..8, and 8..16 alike) the packs give the bytes
+        // x0 x2 x4 x6 y0 y2 y4 y6 x1 x3 x5 x7 y1 y3 y5 y7, saturated to −128..=127; the byte
+        // shuffle puts them in pixel order and flipping the top bit adds 128, so each byte is
+        // `round(S·k) + 128` clamped to 0..=255.
+        let bytes = _mm256_packs_epi16(_mm256_packs_epi32(xe, ye), _mm256_packs_epi32(xo, yo));
+        let order = _mm256_broadcastsi128_si256(_mm_setr_epi8(
+            0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15,
+        ));
+        _mm256_xor_si256(_mm256_shuffle_epi8(bytes, order), _mm256_set1_epi8(-128))
     }
 }
 
@@ -626,4 +734,138 @@ fn first_max_key_avx2(a: &[u32; 64], b: &[u32; 64], subtract: bool) -> i32 {
         pairs,
         _mm_shuffle_epi32(pairs, 0b10_11_00_01),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vision::kernels::per_row_passes;
+
+    /// xorshift64: deterministic test values.
+    fn next(z: &mut u64) -> u64 {
+        *z ^= *z << 13;
+        *z ^= *z >> 7;
+        *z ^= *z << 17;
+        *z
+    }
+
+    /// The float stages on their own, with sums far beyond what images produce (`|S·k|` up to
+    /// 2·10⁵, so the saturating packs clamp) as well as the extremes of `D`, against the
+    /// reference's `quantize(S, scaled_rsqrt(D + reg))`.
+    #[test]
+    fn float_stages_equal_the_reference_on_arbitrary_sums() {
+        if !has_avx2() {
+            return;
+        }
+        let mut z = 0x5DEE_CE66_D1CE_4E5Bu64;
+        // σ = 1/16, 1, 3.3 (not an integer regulariser), 255.
+        for reg in [1.0f32, 256.0, 2787.84, 16_646_400.0] {
+            for round in 0..4000 {
+                let (mut d, mut sx, mut sy) = ([0i32; 16], [0i16; 16], [0i16; 16]);
+                for p in 0..16 {
+                    let r = next(&mut z);
+                    d[p] = match (round + p) % 4 {
+                        0 => (r % 64) as i32,
+                        1 => 4_161_600 - (r % 64) as i32,
+                        _ => (r % 4_161_601) as i32,
+                    };
+                    let small = round % 2 == 0;
+                    let span = if small { 64 } else { 2041 };
+                    sx[p] = ((r >> 32) % span) as i16 - (span / 2) as i16;
+                    sy[p] = ((r >> 48) % span) as i16 - (span / 2) as i16;
+                }
+                let even: [i32; 8] = core::array::from_fn(|j| d[2 * j]);
+                let odd: [i32; 8] = core::array::from_fn(|j| d[2 * j + 1]);
+                let mut got = [0u8; 32];
+                // SAFETY: AVX2 is available (checked above); the loads and the store read
+                // and write local arrays of 32 bytes.
+                unsafe {
+                    let ld = |p: *const i32| _mm256_loadu_si256(p as *const __m256i);
+                    let mut pend = Pending {
+                        d_even: ld(even.as_ptr()),
+                        d_odd: ld(odd.as_ptr()),
+                        sx: ld(sx.as_ptr() as *const i32),
+                        sy: ld(sy.as_ptr() as *const i32),
+                    };
+                    normaliser(&mut pend, _mm256_set1_ps(reg));
+                    _mm256_storeu_si256(got.as_mut_ptr() as *mut __m256i, quantise(&pend));
+                }
+                for p in 0..16 {
+                    let k = scalar::scaled_rsqrt(d[p] as f32 + reg);
+                    let want = [
+                        scalar::quantize(sx[p] as i32, k),
+                        scalar::quantize(sy[p] as i32, k),
+                    ];
+                    assert_eq!(
+                        got[2 * p..2 * p + 2],
+                        want,
+                        "reg {reg}, pixel {p}: D {} S ({}, {})",
+                        d[p],
+                        sx[p],
+                        sy[p]
+                    );
+                }
+            }
+        }
+    }
+
+    /// The quantisation relies on `cvtps2dq` rounding exactly like the reference, ties to even.
+    #[test]
+    fn cvtps2dq_rounds_like_the_reference() {
+        if !has_avx2() {
+            return;
+        }
+        for m in 1..1000 {
+            // m/2 and its float neighbours (`next_up` is newer than the crate's MSRV), both signs.
+            let half = m as f32 * 0.5;
+            let (above, below) = (
+                f32::from_bits(half.to_bits() + 1),
+                f32::from_bits(half.to_bits() - 1),
+            );
+            let v: [f32; 8] = [half, above, below, half + 0.25, -half, -above, -below, 0.0];
+            let mut got = [0i32; 8];
+            // SAFETY: AVX2 is available (checked above); 32-byte local arrays.
+            unsafe {
+                let x = _mm256_loadu_ps(v.as_ptr());
+                _mm256_storeu_si256(got.as_mut_ptr() as *mut __m256i, _mm256_cvtps_epi32(x));
+            }
+            for (g, x) in got.iter().zip(v) {
+                assert_eq!(*g, scalar::round_ties_even(x), "{x}");
+            }
+        }
+    }
+
+    /// Every path through a strip — one row, a pair, a pair and a last odd row, full and
+    /// partial strips, the narrow last strip the SSE2 code takes — against the reference.
+    #[test]
+    fn strips_of_every_shape_equal_the_reference() {
+        if !has_avx2() {
+            return;
+        }
+        const W: usize = COLS + 16 + 2 + 7;
+        let (w, h) = (W, 9);
+        let mut z = 0x1234_5678_9ABC_DEF1u64;
+        let px: [u8; W * 9] = core::array::from_fn(|_| next(&mut z) as u8);
+        let img = GrayImage::new_checked(&px, w, h, w).unwrap();
+        let regions = [
+            (1, w - 1, 1, h - 1),
+            (1, w - 1, 1, 2),
+            (1, w - 1, 2, 4),
+            (1, w - 1, 3, 6),
+            (1, 17, 1, 8),
+            (5, 5 + 16 + COLS, 1, 7),
+            (1, COLS + 1 + 15, 2, 5),
+            (3, 3 + 100, 1, 8),
+            (2, 20, 4, 8),
+        ];
+        for reg in [1.0f32, 256.0, 2787.84, 16_646_400.0] {
+            for region in regions {
+                let mut want = [0u8; 2 * W * 9];
+                let mut got = [0u8; 2 * W * 9];
+                per_row_passes(Kernel::Scalar, &img, reg, region, &mut want);
+                cns_interior(&img, reg, region, &mut got);
+                assert!(want == got, "reg {reg}, region {region:?}");
+            }
+        }
+    }
 }
