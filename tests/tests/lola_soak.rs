@@ -69,8 +69,12 @@ fn ten_thousand_cycles_time_scaled_without_a_missed_answer() {
         stats.skipped
     );
     assert!(sent.missed <= hiccups, "{sent:?} {stats:?}");
+    // A bound on the machine, not on the client (the checks above and below are the client's):
+    // on this 2-core VM in its slow spells the client is descheduled past a 4 ms period in
+    // 0.85–1.3 % of cycles (85 and 129 of 10 000 seen, with nothing else running or one other
+    // job); a client that is late by itself would miss most periods.
     assert!(
-        hiccups <= CYCLES / 200,
+        hiccups <= CYCLES / 50,
         "too many scheduling hiccups: {stats:?}"
     );
     assert_eq!(sent.answered + sent.missed, CYCLES, "{sent:?}");
