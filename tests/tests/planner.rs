@@ -155,13 +155,7 @@ proptest! {
         let params = PlannerParams { max_turn: 40f32.to_radians(), max_deviation: 45f32.to_radians(), ..PlannerParams::with_factors(factors) };
         let hand = HandModel::nao_open();
         let at = |c: (u32, u32, u32)| grid.center([c.0, c.1, c.2]);
-        let req = PlanRequest {
-            grasp: Waypoint { palm: at(s), dir: Vec3::new(1.0, 0.2, 0.0).normalize() },
-            hand: Waypoint { palm: at(g), dir: Vec3::new(0.8, -0.3, 0.4).normalize() },
-            obstacles: &obstacles,
-            hand_model: &hand,
-            params: &params,
-        };
+        let req = dijkstra_case_request(at(s), at(g), &obstacles, &hand, &params);
         let mut planner = Box::new(BigPlanner::new());
         let mut path = heapless::Vec::<Waypoint, 1000>::new();
         let report = planner.plan(&grid, &req, &mut path).unwrap();
@@ -185,6 +179,29 @@ proptest! {
             (PlanStatus::NoPath { proven }, None) => prop_assert!(proven),
             (status, best) => prop_assert!(false, "A* says {:?}, Dijkstra {:?}", status, best),
         }
+    }
+}
+
+/// The request of the Dijkstra comparison: grasp at `grasp`, hand at `hand`, fixed directions.
+fn dijkstra_case_request<'a>(
+    grasp: Vec3,
+    hand: Vec3,
+    obstacles: &'a [Cylinder],
+    hand_model: &'a HandModel,
+    params: &'a PlannerParams,
+) -> PlanRequest<'a> {
+    PlanRequest {
+        grasp: Waypoint {
+            palm: grasp,
+            dir: Vec3::new(1.0, 0.2, 0.0).normalize(),
+        },
+        hand: Waypoint {
+            palm: hand,
+            dir: Vec3::new(0.8, -0.3, 0.4).normalize(),
+        },
+        obstacles,
+        hand_model,
+        params,
     }
 }
 
@@ -311,19 +328,13 @@ fn an_entry_left_from_before_a_failed_finger_check_does_not_expand_the_cell() {
         ..PlannerParams::with_factors(PlannerParams::TABLE_I_1)
     };
     let hand = HandModel::nao_open();
-    let req = PlanRequest {
-        grasp: Waypoint {
-            palm: grid.center([1, 1, 9]),
-            dir: Vec3::new(1.0, 0.2, 0.0).normalize(),
-        },
-        hand: Waypoint {
-            palm: grid.center([1, 1, 2]),
-            dir: Vec3::new(0.8, -0.3, 0.4).normalize(),
-        },
-        obstacles: &obstacles,
-        hand_model: &hand,
-        params: &params,
-    };
+    let req = dijkstra_case_request(
+        grid.center([1, 1, 9]),
+        grid.center([1, 1, 2]),
+        &obstacles,
+        &hand,
+        &params,
+    );
     let mut planner = Box::new(BigPlanner::new());
     let mut path = heapless::Vec::<Waypoint, 1000>::new();
     let report = planner.plan(&grid, &req, &mut path).unwrap();
