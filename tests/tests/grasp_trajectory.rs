@@ -104,6 +104,9 @@ fn plan_and_follow(object: Pose) -> Option<Result<usize, ReplanError>> {
     // Follow: every sample within limits and speeds, the open hand clear.
     let mut prev = REST;
     let mut samples = 0;
+    // A hand that starts against an obstacle (a mug placed at the resting fingers) may touch it
+    // until it is first clear.
+    let mut in_contact = touches(&REST, &obstacles);
     loop {
         let step = session.step().unwrap_or_else(|e| {
             panic!(
@@ -113,10 +116,9 @@ fn plan_and_follow(object: Pose) -> Option<Result<usize, ReplanError>> {
             )
         });
         check_joints(&step.joints, &prev);
-        assert!(
-            !touches(&step.joints, &obstacles),
-            "sample {samples} touches"
-        );
+        let touching = touches(&step.joints, &obstacles);
+        assert!(!touching || in_contact, "sample {samples} touches");
+        in_contact &= touching;
         prev = step.joints;
         samples += 1;
         assert!(samples < 5000);
@@ -265,7 +267,6 @@ fn replanning_every_frame_follows_a_moving_object() {
 /// 7 mm just before the pre-grasp pose (u 1.292–1.337 of 1.64), between the two samples per segment
 /// the re-plan used to check, so the follower met a sample without an IK solution.
 #[test]
-
 fn regression_follower_unreachable_at_yaw_3_15() {
     let object = Pose::new(
         Mat3::from_rotation_z(3.153_411_6),
@@ -296,17 +297,36 @@ fn regression_follower_stalls_where_its_ik_branch_ends() {
     assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
 }
 
-/// Found by `planned_trajectories_are_valid` (random seed, 1 of 1500 cases): the session stops
-/// the follower with `Collision { u: 1.49 }` (of 1.75): a sample between the ones the re-plan
-/// checked (with a clearance) brings the open hand into an obstacle. The session refuses the
-/// sample, so nothing collides, but the trajectory does not reach the grasp. It fails before
-/// this session's changes too.
+/// Found by `planned_trajectories_are_valid` (random seed, 1 of 1500 cases): the session stopped
+/// the follower with `Collision { u: 1.49 }` (of 1.75), 15 % into the first approach segment
+/// (pre-grasp → mid). That segment leaves the pre-grasp pose along Catmull-Rom's tangent, which
+/// the path's last waypoint sets, but only its ends had been checked (at selection); and where
+/// its samples were checked, the check accepted the arm's other IK solution, which is clear,
+/// while the follower rides the one nearest its joints, which is not. The re-plan now checks
+/// the approach segment too, each sample by the follower's own solution.
 #[test]
-#[ignore = "known failure: a sample between the checked ones collides; the session stops there"]
-fn regression_sample_between_checks_collides() {
+fn regression_approach_bent_by_the_path_before_it() {
     let object = Pose::new(
         Mat3::from_rotation_z(1.135_664),
         Vec3::new(0.181_275_96, -0.019_683_003, -0.011_799_443),
     );
-    let _ = plan_and_follow(object);
+    // Here no other path passes (after its attempts, no path): never a trajectory into the mug.
+    match plan_and_follow(object).expect("graspable") {
+        Ok(samples) => assert!(samples > 10),
+        Err(e) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
+    }
+}
+
+/// Found by counting failures over 3000 random scenes: a mug placed against the resting
+/// fingers. The session refused the very first sample (`Collision { u: 0.018 }`), as the hand
+/// still touched the mug; it now lets a hand that starts in contact move out.
+#[test]
+fn a_hand_starting_against_the_mug_moves_out() {
+    let object = Pose::new(
+        Mat3::from_rotation_z(1.261_877_5),
+        Vec3::new(0.116_106_525, 0.088_729_33, -0.100_227_88),
+    );
+    assert!(touches(&REST, &obstacles(&object)));
+    let samples = plan_and_follow(object).expect("graspable");
+    assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
 }

@@ -383,7 +383,7 @@ pub fn sample_key(waypoints: &[Waypoint], s: f32) -> u64 {
 /// palm (pulled toward the shoulder by up to `pulls` when just out of reach) with its lower arm as
 /// close as the arm allows to the sample's direction, the solution nearest `near` (the joints of
 /// the segment's start) within the joint-jump limit, the open hand — its wrist at `wrist` —
-/// clear. Returns the joints.
+/// clear; not the other solution, which the follower would not switch to. Returns the joints.
 pub fn check_sample(
     cache: &mut SampleCache,
     ctx: &ArmContext<'_>,
@@ -396,7 +396,16 @@ pub fn check_sample(
 ) -> Option<[f32; 5]> {
     let standing_from_torso = ctx.shoulder.standing_from_torso();
     let to_torso: Pose = standing_from_torso.inverse();
-    let cand = sample_candidates(cache, ctx, key, sample, pulls);
+    let mut cand = sample_candidates(cache, ctx, key, sample, pulls);
+    // The follower stays on the solution branch nearest its joints: only that one counts (the
+    // other may be clear where the follower's is not; a proptest case collided so).
+    if cand.count == 2 {
+        let d = |q: &[f32; 4]| (0..4).map(|i| (q[i] - near[i]).abs()).sum::<f32>();
+        if d(&cand.joints[1]) < d(&cand.joints[0]) {
+            cand.joints[0] = cand.joints[1];
+        }
+        cand.count = 1;
+    }
     pick(
         &cand,
         ctx,

@@ -154,7 +154,8 @@ pub enum StepError {
     NoTrajectory,
     /// The follower failed.
     Trajectory(TrajectoryError),
-    /// The open hand at this sample would touch an obstacle (the follower has advanced to `u`).
+    /// The open hand at this sample would touch an obstacle, coming from a sample where it was
+    /// clear (the follower has advanced to `u`).
     Collision {
         /// Where on the path.
         u: f32,
@@ -297,6 +298,9 @@ pub struct PlanSession<const C: usize, const W: usize, const OPEN: usize, const 
     shoulder: ShoulderPosition,
     hand_up: Vec3,
     obstacles: Vec<Cylinder, MAX_OBSTACLES>,
+    /// The open hand touched an obstacle where the trajectory started and has not been clear
+    /// since: `step` lets it move out instead of refusing every sample.
+    in_contact: bool,
     report: ReplanReport,
 }
 
@@ -330,6 +334,7 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
             shoulder: ShoulderPosition::Stand,
             hand_up: Vec3::Z,
             obstacles: Vec::new(),
+            in_contact: false,
             report: ReplanReport::EMPTY,
         }
     }
@@ -551,7 +556,11 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
                 }
             }
             // Samples between the waypoints, as the follower will meet them.
-            match self.check_samples(&check_ctx, ends.len())? {
+            let exact_ctx = ArmContext {
+                hand_model: &hm,
+                ..check_ctx
+            };
+            match self.check_samples(&check_ctx, &exact_ctx, ends.len())? {
                 None => break,
                 Some(id) => {
                     self.blocked.set(id);
@@ -569,16 +578,24 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
     fn check_samples(
         &mut self,
         ctx: &ArmContext<'_>,
+        exact_ctx: &ArmContext<'_>,
         fixed: usize,
     ) -> Result<Option<u32>, ReplanError> {
         let path = BezierPath::<P>::from_waypoints(&self.waypoints).map_err(spline_error)?;
         let n = self.waypoints.len();
-        let checked = n.saturating_sub(fixed);
-        for i in 0..checked {
+        // Segments 0 ..= n − fixed − 1 end at or before the pre-grasp pose; with an approach
+        // (pre-grasp, mid, grasp) the one after it is shaped by the path too: Catmull-Rom's
+        // tangent at the pre-grasp pose depends on the last planned waypoint.
+        let checked = n.saturating_sub(fixed) + usize::from(fixed >= 3);
+        for i in 0..checked.min(n.saturating_sub(1)) {
             // The segment from waypoint i to i+1 depends on waypoints i-1 ..= i+2.
             let lo = i.saturating_sub(1);
             let hi = (i + 3).min(n);
             let near = self.joints[i];
+            // The approach segment: its poses were checked without a clearance at selection,
+            // so all its samples are checked so, in full (the fingers are near the object).
+            let approach = i + fixed >= n;
+            let ctx = if approach { exact_ctx } else { ctx };
             // The full samples at k/(S+1) are the even ones of 2S+1 at j/(2S+2).
             let parts = 2 * SAMPLES_PER_SEGMENT + 2;
             for j in 1..parts {
@@ -588,7 +605,7 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
                 let key = sample_key(&self.waypoints[lo..hi], s);
                 // WristYaw as `step` will move it: interpolated between the waypoints'.
                 let wrist = self.joints[i][4] + (self.joints[i + 1][4] - self.joints[i][4]) * s;
-                let ok = if j % 2 == 0 {
+                let ok = if j % 2 == 0 || approach {
                     check_sample(
                         &mut self.samples,
                         ctx,
@@ -604,10 +621,11 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
                     sample_reachable(&mut self.samples, ctx, key, &sample, &SAMPLE_PULL)
                 };
                 if !ok {
-                    // Block an interior end of the segment (the later one first).
-                    return match (self.cells[i + 1], self.cells[i]) {
-                        (Some(id), _) | (None, Some(id)) => Ok(Some(id)),
-                        (None, None) => Err(ReplanError::NoPath { proven: false }),
+                    // Block the segment's later planned end, or else the planned waypoint
+                    // before it (for the approach segment: the one that set its tangent).
+                    return match self.cells[..=i + 1].iter().rev().find_map(|c| *c) {
+                        Some(id) => Ok(Some(id)),
+                        None => Err(ReplanError::NoPath { proven: false }),
                     };
                 }
             }
@@ -646,6 +664,13 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
         for o in scene.obstacles.iter().take(MAX_OBSTACLES) {
             let _ = self.obstacles.push(*o);
         }
+        self.in_contact = hand_collides(
+            arm,
+            &scene.joints,
+            shoulder,
+            &self.config.hand_model,
+            &self.obstacles,
+        );
         Ok(())
     }
 
@@ -653,6 +678,10 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
     ///
     /// WristYaw follows the waypoints' wrist angles interpolated along the path (from the hand's
     /// own at the start), as the re-plan checked the samples, at most at its speed limit.
+    ///
+    /// A sample that brings the open hand into an obstacle is refused ([`StepError::Collision`]);
+    /// but a hand that already touched one where the trajectory started (an object placed
+    /// against the resting fingers) may move on while it is still in contact, on its way out.
     pub fn step(&mut self) -> Result<Step, StepError> {
         let path = self.path.as_ref().ok_or(StepError::NoTrajectory)?;
         let before = self.follower.joints()[4];
@@ -679,17 +708,19 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
             joints[4] = crate::motion::step_toward(before, planned, limit);
             self.follower.set_wrist_yaw(joints[4]);
         }
-        if hand_collides(
+        let touches = hand_collides(
             self.arm,
             &joints,
             self.shoulder,
             &self.config.hand_model,
             &self.obstacles,
-        ) {
+        );
+        if touches && !self.in_contact {
             return Err(StepError::Collision {
                 u: self.follower.u(),
             });
         }
+        self.in_contact &= touches;
         Ok(Step {
             joints,
             done: self.follower.is_done(path),
