@@ -15,7 +15,11 @@
 //! `(1 2 1)` / `(−1 0 1)` pass per row whose `(1 2 1)` result serves both `Sy` and `M∗X`, then a
 //! vertical pass; `X²` needs 32 bits (`M∗X² ≤ 16·255²`). Only the reciprocal square root is in
 //! float (one modified Newton step from a bit-level guess), computed by a fixed sequence of IEEE
-//! operations so every kernel gives the same bytes (see [`super::kernels::scalar`]).
+//! operations so every kernel gives the same bytes (see [`super::kernels::scalar`]). For σ ≥ 0.75
+//! (the default 1 included) it is rounded to a 16-bit fixed-point factor and the bytes are one
+//! rounding multiply of it with the Sobel sums (`pmulhrsw`); smaller σ make that factor too
+//! large for 16 bits and keep a float multiply. Either way each byte is within one step of the
+//! exact `128 + 128·cns` (at most 0.84 away, 0.59 for the float quantisation).
 //! The image is processed in column strips of [`super::kernels::STRIP`] pixels with a few
 //! rows of intermediates on the stack: no allocation, no scratch buffer from the caller.
 //!
@@ -66,7 +70,8 @@ impl Default for CnsConfig {
 
 impl CnsConfig {
     /// Accepted σ (intensity units). Below 1/16 flat regions become noise amplifiers; above
-    /// 255 every edge is suppressed.
+    /// 255 every edge is suppressed. (From 0.75 up the kernels quantise in fixed point, below it
+    /// in float: see [`super::kernels::scalar::FIXED_MIN_REG`].)
     pub const SIGMA_RANGE: (f32, f32) = (0.0625, 255.0);
 
     /// A configuration with regulariser σ (intensity units; the paper uses 1).
@@ -463,13 +468,23 @@ mod tests {
         }
     }
 
+    /// σ of both quantisations: the float one (below 0.75), the fixed point from its smallest σ
+    /// (the largest normaliser) up to the largest σ.
+    const SIGMAS: [f32; 7] = [0.0625, 0.5, 0.7499, 0.75, 1.0, 30.0, 255.0];
+
     #[test]
     fn constant_images_are_zero_everywhere() {
-        for v in [0u8, 1, 128, 254, 255] {
-            let img = Img::from_fn(37, 9, 40, |_, _| v);
-            let out = cns_of(Kernel::best(), &img.view(), &CnsConfig::default());
-            assert!(out[..2 * 37 * 9].iter().all(|&b| b == 128), "value {v}");
-            assert_all_kernels_equal(&img.view(), &CnsConfig::default());
+        for sigma in SIGMAS {
+            let cfg = CnsConfig::with_sigma(sigma).unwrap();
+            for v in [0u8, 1, 128, 254, 255] {
+                let img = Img::from_fn(37, 9, 40, |_, _| v);
+                let out = cns_of(Kernel::best(), &img.view(), &cfg);
+                assert!(
+                    out[..2 * 37 * 9].iter().all(|&b| b == 128),
+                    "value {v}, σ {sigma}"
+                );
+                assert_all_kernels_equal(&img.view(), &cfg);
+            }
         }
     }
 
@@ -477,8 +492,8 @@ mod tests {
     fn axis_aligned_steps_have_the_known_answer() {
         // Full-contrast step between columns 4|5: at x = 4 and x = 5 the neighbourhood is
         // (0, 0, 255) / (0, 255, 255): cns_x = 1020·√2 / √(16·4·255² − 1020² + 256) = 0.81646,
-        // 128·c = 104.51 → 233 exactly rounded; the kernels' one-step 1/√ may land one step off
-        // (it gives 104.46 → 232), never more.
+        // 128·c = 104.51 → 233 exactly rounded; the kernels' one-step 1/√ and 16-bit fixed
+        // point may land one step off, never more.
         let cfg = CnsConfig::default();
         let right = Img::from_fn(10, 6, 10, |x, _| if x >= 5 { 255 } else { 0 });
         let left = Img::from_fn(10, 6, 10, |x, _| if x >= 5 { 0 } else { 255 });
@@ -556,8 +571,17 @@ mod tests {
 
     #[test]
     fn maximum_contrast_patterns_agree_across_kernels() {
-        let cfg = CnsConfig::default();
-        let pats: [fn(usize, usize) -> u8; 5] = [
+        for sigma in SIGMAS {
+            maximum_contrast_patterns(sigma);
+        }
+    }
+
+    /// Extreme `D` and `|S|` up to 1020: every kernel equals the reference, within one step of
+    /// f64.
+    fn maximum_contrast_patterns(sigma: f32) {
+        let cfg = CnsConfig::with_sigma(sigma).unwrap();
+        let pats: [fn(usize, usize) -> u8; 6] = [
+            |x, _| if x >= 5 { 255 } else { 0 },
             |x, y| if (x + y) % 2 == 0 { 255 } else { 0 },
             |x, _| if x % 2 == 0 { 255 } else { 0 },
             |_, y| if y % 2 == 0 { 0 } else { 255 },
@@ -571,14 +595,11 @@ mod tests {
                 let out = cns_of(Kernel::Scalar, &img.view(), &cfg);
                 for y in 1..h - 1 {
                     for x in 1..w - 1 {
-                        let r = reference(&img.view(), x, y, 1.0);
+                        let r = reference(&img.view(), x, y, sigma as f64);
                         for c in 0..2 {
                             let q = out[2 * (y * w + x) + c] as f64 - 128.0;
-                            assert!(
-                                (q - 128.0 * r[c]).abs() <= 1.0,
-                                "({x},{y}) {q} vs {}",
-                                128.0 * r[c]
-                            );
+                            let want = (128.0 * r[c]).clamp(-128.0, 127.0);
+                            assert!((q - want).abs() <= 1.0, "σ {sigma} ({x},{y}) {q} vs {want}");
                         }
                     }
                 }
@@ -609,7 +630,13 @@ mod tests {
         #[test]
         fn kernels_equal_scalar_and_scalar_is_within_one_step_of_f64(
             w in 3usize..=80, h in 3usize..=12, pad in 0usize..3,
-            seed in any::<u64>(), smooth in any::<bool>(), sigma in 0.25f32..8.0,
+            seed in any::<u64>(), smooth in any::<bool>(),
+            // Both quantisations; the fixed point most often, from its smallest σ.
+            sigma in prop_oneof![
+                1 => 0.0625f32..0.75,
+                2 => 0.75f32..1.5,
+                1 => 1.5f32..=255.0,
+            ],
         ) {
             let stride = (w + pad).min(80);
             let hash = |x: usize, y: usize| {

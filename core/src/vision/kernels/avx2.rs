@@ -14,13 +14,20 @@
 //!    `(1 2 1)` sums take one add each: `(b + c) + (a + b)` and `(b + c) + (c + e)`. Out come
 //!    `D = 16·(M∗X²) − (M∗X)²` (even/odd, 32 bits) and the Sobel sums (16 bits, pixel order).
 //! 2. *Normaliser.* `k` = [`scalar::scaled_rsqrt`]`(D + 256σ²)` in 8 lanes, written over `D`.
-//! 3. *Quantisation.* The Sobel sums are taken from the high half of each 32-bit lane, i.e. as
-//!    `2¹⁶·S` (a shift for the even pixels, a blend for the odd ones), with `2⁻¹⁶` folded into
-//!    `k`'s constants — exact, so each product is the reference's float `S·k`. `cvtps2dq`
-//!    rounds it ties to even like [`scalar::round_ties_even`]; two saturating 32 → 16 packs and
-//!    one 16 → 8 pack clamp, a byte shuffle restores pixel order and flipping the top bit adds
-//!    128. This loop also widens an input row of the next pair, filling the store port it leaves
-//!    idle.
+//!    For σ ≥ 0.75 ([`scalar::fixed_point`]) it is rounded by `cvtps2dq` to the 16-bit factor
+//!    `K = round(2¹¹·k)` ([`scalar::fixed_k`]; `2¹¹` folded exactly into the Newton constants),
+//!    and the even and odd pixels' `K` are merged into one register of 16-bit words in pixel
+//!    order (the even/odd split lies inside 32-bit lanes, so a shift and an or do it).
+//! 3. *Quantisation.* Fixed point ([`scalar::quantize_fixed`]): `pmulhrsw(2⁴·S, K)` =
+//!    `(2⁴·S·K + 2¹⁴) >> 15` per Sobel sum, one saturating 16 → 8 pack (clamps to −128..=127),
+//!    a byte shuffle to pixel order, flipping the top bit adds 128: 9 instructions per chunk
+//!    (+2 conversions in the normaliser) where the float quantisation takes 21. Float (σ < 0.75):
+//!    the Sobel sums are taken from the high half of each 32-bit lane, i.e. as `2¹⁶·S` (a shift
+//!    for the even pixels, a blend for the odd ones), with `2⁻¹⁶` folded into `k`'s constants —
+//!    exact, so each product is the reference's float `S·k`; `cvtps2dq` rounds it ties to even
+//!    like [`scalar::round_ties_even`]; two saturating 32 → 16 packs and one 16 → 8 pack clamp,
+//!    a byte shuffle restores pixel order and flipping the top bit adds 128. This loop also
+//!    widens an input row of the next pair, filling the store port it leaves idle.
 //!
 //! Fused into one loop (as this kernel first was), each chunk's dependency chain of about 50
 //! cycles — loads, filter, reciprocal square root, quantisation — kept the out-of-order window
@@ -35,7 +42,7 @@ use core::arch::x86_64::*;
 
 use crate::image::GrayImage;
 
-use super::scalar::{RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
+use super::scalar::{RSQRT_KC, RSQRT_KC_FIXED, RSQRT_KH, RSQRT_KH_FIXED, RSQRT_MAGIC};
 use super::{has_avx2, scalar, Interior, Kernel, PreparedPoint};
 
 /// Columns per strip of this kernel: a whole VGA row. The scratch (≈ 22 KiB) still fits the
@@ -114,14 +121,20 @@ pub(super) fn cns_interior(img: &GrayImage<'_>, reg: f32, region: Interior, out:
     while sx < x1 {
         let n = (x1 - sx).min(COLS);
         if n < 16 {
-            // Too narrow for one chunk (small tracking rectangles): SSE2 gives the same bytes.
-            super::per_row_passes(Kernel::Sse2, img, reg, (sx, sx + n, y0, y1), out);
+            // Too narrow for one chunk (small tracking rectangles): SSSE3 gives the same bytes.
+            super::per_row_passes(Kernel::Ssse3, img, reg, (sx, sx + n, y0, y1), out);
         } else {
             let strip = Strip { sx, n, y0, y1 };
             // SAFETY: AVX2 is available. `cns_interior` checked `1 ≤ x0 < x1 ≤ w − 1`,
             // `1 ≤ y0 < y1 ≤ h − 1` and `out.len() ≥ 2·w·h`, so the strip `[sx, sx + n) × [y0, y1)`
             // with `16 ≤ n ≤ COLS` is interior, as `strip_avx2` needs.
-            unsafe { strip_avx2(img, reg, strip, out, &mut scratch) };
+            unsafe {
+                if scalar::fixed_point(reg) {
+                    strip_avx2::<true>(img, reg, strip, out, &mut scratch)
+                } else {
+                    strip_avx2::<false>(img, reg, strip, out, &mut scratch)
+                }
+            };
         }
         sx += n;
     }
@@ -145,9 +158,15 @@ fn chunk_pos(c: usize, n: usize) -> usize {
 }
 
 /// One strip (see the module notes). Contract: AVX2 available; `s` is interior with
-/// `16 ≤ n ≤ COLS`; `out` holds `2·w·h` bytes.
+/// `16 ≤ n ≤ COLS`; `out` holds `2·w·h` bytes; `FIXED` is [`scalar::fixed_point`]`(reg)`.
 #[target_feature(enable = "avx2")]
-unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b: &mut Scratch) {
+unsafe fn strip_avx2<const FIXED: bool>(
+    img: &GrayImage<'_>,
+    reg: f32,
+    s: Strip,
+    out: &mut [u8],
+    b: &mut Scratch,
+) {
     let w = img.width();
     let chunks = s.n.div_ceil(16);
     let regv = _mm256_set1_ps(reg);
@@ -191,7 +210,7 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
             for r in 0..2 {
                 let pend = &mut b.pending[r][..chunks];
                 for p in pend.iter_mut() {
-                    normaliser(p, regv);
+                    normaliser::<FIXED>(p, regv);
                 }
                 // Row r of the next pair (or the last row of an odd count) goes to wide[r].
                 let next = y + 3 + r;
@@ -199,7 +218,7 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
                 let o = out.as_mut_ptr().add(2 * ((y + r) * w + s.sx));
                 for (c, p) in pend.iter().enumerate() {
                     let i = chunk_pos(c, s.n);
-                    _mm256_storeu_si256(o.add(2 * i) as *mut __m256i, quantise(p));
+                    _mm256_storeu_si256(o.add(2 * i) as *mut __m256i, quantise::<FIXED>(p));
                     if next <= s.y1 {
                         widen_block(src, s.n, c, dst);
                     }
@@ -219,9 +238,9 @@ unsafe fn strip_avx2(img: &GrayImage<'_>, reg: f32, s: Strip, out: &mut [u8], b:
                 let hc = hpass16(&b.wide[0], i);
                 let (ab, hb, a121) = load_above(&b.above, slot);
                 let mut p = integer(vertical(&add_h(&hb, &hc), &ab, a121, hc.h121));
-                normaliser(&mut p, regv);
+                normaliser::<FIXED>(&mut p, regv);
                 let o = out.as_mut_ptr().add(2 * (y * w + s.sx + i));
-                _mm256_storeu_si256(o as *mut __m256i, quantise(&p));
+                _mm256_storeu_si256(o as *mut __m256i, quantise::<FIXED>(&p));
             }
         }
     }
@@ -378,13 +397,13 @@ unsafe fn add_h(b: &H, c: &H) -> H {
 /// of the reference.
 const UNSCALE: f32 = 1.0 / 65536.0;
 
-/// `2⁻¹⁶ ·` [`scalar::scaled_rsqrt`] in 8 lanes: the reference's IEEE operations in its order,
-/// with `2⁻¹⁶` folded into both Newton constants (see [`UNSCALE`]).
+/// [`scalar::rsqrt_step`] with the constants `kh`, `kc` in 8 lanes: the reference's IEEE
+/// operations in its order.
 #[inline(always)]
-unsafe fn scaled_rsqrt8(d: __m256) -> __m256 {
+unsafe fn rsqrt_step8(d: __m256, kh: f32, kc: f32) -> __m256 {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
-        let h = _mm256_mul_ps(_mm256_set1_ps(RSQRT_KH * UNSCALE), d);
+        let h = _mm256_mul_ps(_mm256_set1_ps(kh), d);
         let guess = _mm256_sub_epi32(
             _mm256_set1_epi32(RSQRT_MAGIC),
             _mm256_srli_epi32(_mm256_castps_si256(d), 1),
@@ -392,26 +411,34 @@ unsafe fn scaled_rsqrt8(d: __m256) -> __m256 {
         let y = _mm256_castsi256_ps(guess);
         _mm256_mul_ps(
             y,
-            _mm256_sub_ps(
-                _mm256_set1_ps(RSQRT_KC * UNSCALE),
-                _mm256_mul_ps(h, _mm256_mul_ps(y, y)),
-            ),
+            _mm256_sub_ps(_mm256_set1_ps(kc), _mm256_mul_ps(h, _mm256_mul_ps(y, y))),
         )
     }
 }
 
-/// The float stage, first half: replace `D` by `2⁻¹⁶·k` (see [`UNSCALE`]), `k` = the
-/// reference's [`scalar::scaled_rsqrt`]`(D + reg)`.
+/// The float stage, first half: replace `D` by the normaliser of `D + reg`. With `FIXED`,
+/// [`scalar::fixed_k`] of all 16 pixels as 16-bit words in pixel order in `d_even` (the even
+/// pixel's `K` in the low word of each 32-bit lane, the odd one's in the high word; `K ≤ 30915`
+/// leaves the high word of the even one zero); else `2⁻¹⁶ ·` [`scalar::scaled_rsqrt`] (see
+/// [`UNSCALE`]) in both.
 #[inline(always)]
-unsafe fn normaliser(p: &mut Pending, reg: __m256) {
+unsafe fn normaliser<const FIXED: bool>(p: &mut Pending, reg: __m256) {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
         // D < 2²⁴: exact in f32, as in `scalar::cns_pixel`.
-        let k = |d: __m256i| {
-            _mm256_castps_si256(scaled_rsqrt8(_mm256_add_ps(_mm256_cvtepi32_ps(d), reg)))
-        };
-        p.d_even = k(p.d_even);
-        p.d_odd = k(p.d_odd);
+        let dr = |d: __m256i| _mm256_add_ps(_mm256_cvtepi32_ps(d), reg);
+        if FIXED {
+            let k = |d| _mm256_cvtps_epi32(rsqrt_step8(dr(d), RSQRT_KH_FIXED, RSQRT_KC_FIXED));
+            let (even, odd) = (k(p.d_even), k(p.d_odd));
+            p.d_even = _mm256_or_si256(even, _mm256_slli_epi32(odd, 16));
+        } else {
+            let k = |d| {
+                let kh = RSQRT_KH * UNSCALE;
+                _mm256_castps_si256(rsqrt_step8(dr(d), kh, RSQRT_KC * UNSCALE))
+            };
+            p.d_even = k(p.d_even);
+            p.d_odd = k(p.d_odd);
+        }
     }
 }
 
@@ -447,31 +474,45 @@ unsafe fn integer(v: V) -> Pending {
     }
 }
 
+/// [`scalar::FIXED_S_SHIFT`] as a shift count.
+const S_SHIFT: i32 = scalar::FIXED_S_SHIFT as i32;
+
 /// The float stage, second half: the 32 CNS bytes (x, y per pixel, pixel order) of a chunk
-/// whose `D` lanes [`normaliser`] replaced by `2⁻¹⁶·k`.
+/// whose `D` lanes [`normaliser`] replaced by the normaliser.
 #[inline(always)]
-unsafe fn quantise(p: &Pending) -> __m256i {
+unsafe fn quantise<const FIXED: bool>(p: &Pending) -> __m256i {
     // SAFETY: AVX2 is available (the caller's contract).
     unsafe {
-        // `round(S·k)` of 8 pixels from `2¹⁶·S` (high halves of the lanes, low halves zero, at
-        // most 11 significant bits: exact in f32) and `2⁻¹⁶·k`; `cvtps2dq` rounds ties to even,
-        // as [`scalar::round_ties_even`].
-        let round = |s: __m256i, k: __m256i| {
-            _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_cvtepi32_ps(s), _mm256_castsi256_ps(k)))
+        let (bytes, order) = if FIXED {
+            // [`scalar::quantize_fixed`]: `(2ᵖ·S·K + 2¹⁴) >> 15` is `pmulhrsw` (|2ᵖ·S| ≤ 16320
+            // and K ≤ 30915 fit 16 bits, the result too).
+            let k = p.d_even;
+            let x = _mm256_mulhrs_epi16(_mm256_slli_epi16(p.sx, S_SHIFT), k);
+            let y = _mm256_mulhrs_epi16(_mm256_slli_epi16(p.sy, S_SHIFT), k);
+            // Per 128-bit lane the pack gives x0..x7 y0..y7, saturated to −128..=127.
+            let order = _mm_setr_epi8(0, 8, 1, 9, 2, 10, 3, 11, 4, 12, 5, 13, 6, 14, 7, 15);
+            (_mm256_packs_epi16(x, y), order)
+        } else {
+            // `round(S·k)` of 8 pixels from `2¹⁶·S` (high halves of the lanes, low halves zero,
+            // at most 11 significant bits: exact in f32) and `2⁻¹⁶·k`; `cvtps2dq` rounds ties
+            // to even, as [`scalar::round_ties_even`].
+            let round = |s: __m256i, k: __m256i| {
+                _mm256_cvtps_epi32(_mm256_mul_ps(_mm256_cvtepi32_ps(s), _mm256_castsi256_ps(k)))
+            };
+            let (ke, ko) = (p.d_even, p.d_odd);
+            let xe = round(_mm256_slli_epi32(p.sx, 16), ke);
+            let ye = round(_mm256_slli_epi32(p.sy, 16), ke);
+            let xo = round(odd_words(p.sx), ko);
+            let yo = round(odd_words(p.sy), ko);
+            // Per 128-bit lane (pixels 0..8, and 8..16 alike) the packs give the bytes
+            // x0 x2 x4 x6 y0 y2 y4 y6 x1 x3 x5 x7 y1 y3 y5 y7, saturated to −128..=127.
+            let bytes = _mm256_packs_epi16(_mm256_packs_epi32(xe, ye), _mm256_packs_epi32(xo, yo));
+            let order = _mm_setr_epi8(0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15);
+            (bytes, order)
         };
-        let (ke, ko) = (p.d_even, p.d_odd);
-        let xe = round(_mm256_slli_epi32(p.sx, 16), ke);
-        let ye = round(_mm256_slli_epi32(p.sy, 16), ke);
-        let xo = round(odd_words(p.sx), ko);
-        let yo = round(odd_words(p.sy), ko);
-        // Per 128-bit lane (pixels 0..8, and 8..16 alike) the packs give the bytes
-        // x0 x2 x4 x6 y0 y2 y4 y6 x1 x3 x5 x7 y1 y3 y5 y7, saturated to −128..=127; the byte
-        // shuffle puts them in pixel order and flipping the top bit adds 128, so each byte is
-        // `round(S·k) + 128` clamped to 0..=255.
-        let bytes = _mm256_packs_epi16(_mm256_packs_epi32(xe, ye), _mm256_packs_epi32(xo, yo));
-        let order = _mm256_broadcastsi128_si256(_mm_setr_epi8(
-            0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15,
-        ));
+        // The byte shuffle puts them in pixel order and flipping the top bit adds 128, so each
+        // byte is `q + 128` clamped to 0..=255.
+        let order = _mm256_broadcastsi128_si256(order);
         _mm256_xor_si256(_mm256_shuffle_epi8(bytes, order), _mm256_set1_epi8(-128))
     }
 }
@@ -750,16 +791,17 @@ mod tests {
     }
 
     /// The float stages on their own, with sums far beyond what images produce (`|S·k|` up to
-    /// 2·10⁵, so the saturating packs clamp) as well as the extremes of `D`, against the
-    /// reference's `quantize(S, scaled_rsqrt(D + reg))`.
+    /// 2·10⁵, or 1.5·10⁴ in fixed point, so the saturating packs clamp) as well as the extremes
+    /// of `D`, against the reference's [`scalar::cns_bytes`], both quantisations.
     #[test]
     fn float_stages_equal_the_reference_on_arbitrary_sums() {
         if !has_avx2() {
             return;
         }
         let mut z = 0x5DEE_CE66_D1CE_4E5Bu64;
-        // σ = 1/16, 1, 3.3 (not an integer regulariser), 255.
-        for reg in [1.0f32, 256.0, 2787.84, 16_646_400.0] {
+        // σ = 1/16, just below and at the fixed-point minimum 0.75, 1, 3.3 (not an integer
+        // regulariser), 255.
+        for reg in [1.0f32, 143.99, 144.0, 256.0, 2787.84, 16_646_400.0] {
             for round in 0..4000 {
                 let (mut d, mut sx, mut sy) = ([0i32; 16], [0i16; 16], [0i16; 16]);
                 for p in 0..16 {
@@ -787,15 +829,18 @@ mod tests {
                         sx: ld(sx.as_ptr() as *const i32),
                         sy: ld(sy.as_ptr() as *const i32),
                     };
-                    normaliser(&mut pend, _mm256_set1_ps(reg));
-                    _mm256_storeu_si256(got.as_mut_ptr() as *mut __m256i, quantise(&pend));
+                    let bytes = if scalar::fixed_point(reg) {
+                        normaliser::<true>(&mut pend, _mm256_set1_ps(reg));
+                        quantise::<true>(&pend)
+                    } else {
+                        normaliser::<false>(&mut pend, _mm256_set1_ps(reg));
+                        quantise::<false>(&pend)
+                    };
+                    _mm256_storeu_si256(got.as_mut_ptr() as *mut __m256i, bytes);
                 }
                 for p in 0..16 {
-                    let k = scalar::scaled_rsqrt(d[p] as f32 + reg);
-                    let want = [
-                        scalar::quantize(sx[p] as i32, k),
-                        scalar::quantize(sy[p] as i32, k),
-                    ];
+                    let (x, y) = (sx[p] as i32, sy[p] as i32);
+                    let want = scalar::cns_bytes(x, y, d[p] as f32 + reg, reg);
                     assert_eq!(
                         got[2 * p..2 * p + 2],
                         want,
@@ -858,7 +903,7 @@ mod tests {
             (3, 3 + 100, 1, 8),
             (2, 20, 4, 8),
         ];
-        for reg in [1.0f32, 256.0, 2787.84, 16_646_400.0] {
+        for reg in [1.0f32, 143.99, 144.0, 256.0, 2787.84, 16_646_400.0] {
             for region in regions {
                 let mut want = [0u8; 2 * W * 9];
                 let mut got = [0u8; 2 * W * 9];

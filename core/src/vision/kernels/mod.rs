@@ -432,7 +432,9 @@ pub fn vpass(kernel: Kernel, rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8
     match kernel.or_scalar() {
         Kernel::Scalar => scalar::vpass(rows, n, reg, out),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
-        Kernel::Sse2 | Kernel::Ssse3 | Kernel::Avx2 => sse2::vpass(rows, n, reg, out),
+        Kernel::Sse2 => sse2::vpass(rows, n, reg, out),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Ssse3 | Kernel::Avx2 => ssse3::vpass(rows, n, reg, out),
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
         _ => scalar::vpass(rows, n, reg, out),
     }

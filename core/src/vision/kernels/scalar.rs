@@ -29,9 +29,65 @@ pub const RSQRT_KC: f32 = K_SCALE * RSQRT_C;
 /// per 8 pixels: 13 % of the AVX2 kernel's time.)
 #[inline]
 pub fn scaled_rsqrt(d: f32) -> f32 {
-    let h = RSQRT_KH * d;
+    rsqrt_step(d, RSQRT_KH, RSQRT_KC)
+}
+
+/// The guess and Newton step of [`scaled_rsqrt`] with the constants `kh`, `kc` (the SIMD
+/// kernels fold powers of two into them: scaling both by `2ᵉ` scales every rounded
+/// intermediate, hence the result, by exactly `2ᵉ`).
+#[inline]
+pub fn rsqrt_step(d: f32, kh: f32, kc: f32) -> f32 {
+    let h = kh * d;
     let y = f32::from_bits((RSQRT_MAGIC - ((d.to_bits() >> 1) as i32)) as u32);
-    y * (RSQRT_KC - h * (y * y))
+    y * (kc - h * (y * y))
+}
+
+/// Smallest regulariser `256σ²` (σ = 0.75) for which the CNS bytes are quantised in 16-bit fixed
+/// point ([`fixed_k`], [`quantize_fixed`]); below it (σ from [`crate::vision::cns::CnsConfig`]'s
+/// 1/16 up) the normaliser can exceed 16 bits and the bytes come from the float [`quantize`].
+///
+/// Why 0.75: `D ≥ 256σ²`, so `K ≤ 2¹¹·128·√2·(1 + 6.6·10⁻⁴)/(16σ) = 30915` fits `i16` (σ ≥ 0.71
+/// would do).
+pub const FIXED_MIN_REG: f32 = 144.0;
+
+/// `p`: the fixed-point product takes the Sobel sums as `2ᵖ·S` (`|S| ≤ 1020`, so `|2ᵖ·S| ≤
+/// 16320` fits `i16`).
+pub const FIXED_S_SHIFT: u32 = 4;
+
+/// `2¹⁵⁻ᵖ`: the fixed-point normaliser is `K = round(2¹⁵⁻ᵖ·k)`, so `(2ᵖ·S·K) / 2¹⁵ ≈ S·k`.
+pub const FIXED_K_SCALE: f32 = (1 << (15 - FIXED_S_SHIFT)) as f32;
+
+/// [`RSQRT_KH`]` · `[`FIXED_K_SCALE`]: [`fixed_k`]'s Newton constants (exact: a power of two).
+pub const RSQRT_KH_FIXED: f32 = RSQRT_KH * FIXED_K_SCALE;
+/// [`RSQRT_KC`]` · `[`FIXED_K_SCALE`].
+pub const RSQRT_KC_FIXED: f32 = RSQRT_KC * FIXED_K_SCALE;
+
+/// Whether the regulariser `reg = 256σ²` selects the fixed-point quantisation (every kernel asks
+/// this once per call, so all of them quantise alike).
+#[inline]
+pub fn fixed_point(reg: f32) -> bool {
+    reg >= FIXED_MIN_REG
+}
+
+/// The fixed-point normaliser `K = round(2¹⁵⁻ᵖ·`[`scaled_rsqrt`]`(d))` (ties to even, as
+/// `cvtps2dq`), for `d ≥ `[`FIXED_MIN_REG`]: at most 30915 (see there).
+#[inline]
+pub fn fixed_k(d: f32) -> i32 {
+    round_ties_even(rsqrt_step(d, RSQRT_KH_FIXED, RSQRT_KC_FIXED))
+}
+
+/// The CNS byte of a Sobel value `s` (`|s| ≤ 1020`) with the fixed-point normaliser `k`
+/// ([`fixed_k`]): `q = (2ᵖ·s·k + 2¹⁴) >> 15` (arithmetic shift: `pmulhrsw`), then `q + 128`
+/// clamped to 0..=255 as the saturating packs do.
+///
+/// Error against the exact `128·√2·s/√d` before the final rounding: rounding `K` moves `q` by at
+/// most `|s|·2ᵖ·0.5/2¹⁵ ≤ 0.25`, the reciprocal square root by at most `128·6.6·10⁻⁴ = 0.085`
+/// (`|cns| ≤ 1`), so each byte is within `0.5 + 0.34 < 1` of `128 + 128·cns` (the float
+/// [`quantize`]: `0.5 + 0.085`; the slack buys a 16-bit multiply instead of float conversions).
+#[inline]
+pub fn quantize_fixed(s: i32, k: i32) -> u8 {
+    let q = ((s << FIXED_S_SHIFT) * k + (1 << 14)) >> 15;
+    (q + 128).clamp(0, 255) as u8
 }
 
 /// Round to the nearest integer, ties to even — what `cvtps2dq` does in the default rounding
@@ -52,20 +108,33 @@ pub fn round_ties_even(v: f32) -> i32 {
 }
 
 /// The quantised CNS byte of a Sobel value `s` with `k =` [`scaled_rsqrt`]`(D)`:
-/// `round(s·k) + 128` (ties to even), clamped to 0..=255 as the saturating packs do.
+/// `round(s·k) + 128` (ties to even), clamped to 0..=255 as the saturating packs do. Used for
+/// regularisers below [`FIXED_MIN_REG`].
 #[inline]
 pub fn quantize(s: i32, k: f32) -> u8 {
     (round_ties_even((s as f32) * k) + 128).clamp(0, 255) as u8
 }
 
 /// The CNS of one pixel from its vertical-pass sums: `sx`, `sy` (Sobel), `mx = M∗X`,
-/// `mx2 = M∗X²`, `reg = 256σ²`. Returns the two bytes (x, y).
+/// `mx2 = M∗X²`, `reg = 256σ²`. Returns the two bytes (x, y): fixed-point quantised for
+/// `reg ≥ `[`FIXED_MIN_REG`], float-quantised below.
 #[inline]
 pub fn cns_pixel(sx: i32, sy: i32, mx: i32, mx2: i32, reg: f32) -> [u8; 2] {
     // 16·(M∗X²) − (M∗X)² is 256× a weighted variance: ≥ 0 and below 2²⁴, exact in i32 and f32.
-    let d = (16 * mx2 - mx * mx) as f32 + reg;
-    let k = scaled_rsqrt(d);
-    [quantize(sx, k), quantize(sy, k)]
+    cns_bytes(sx, sy, (16 * mx2 - mx * mx) as f32 + reg, reg)
+}
+
+/// The float stages of [`cns_pixel`]: the two bytes of the Sobel sums `sx`, `sy` with the
+/// denominator `d = D + reg` (`d ≥ reg`; `|sx|, |sy| ≤ 1020` for the fixed point).
+#[inline]
+pub fn cns_bytes(sx: i32, sy: i32, d: f32, reg: f32) -> [u8; 2] {
+    if fixed_point(reg) {
+        let k = fixed_k(d);
+        [quantize_fixed(sx, k), quantize_fixed(sy, k)]
+    } else {
+        let k = scaled_rsqrt(d);
+        [quantize(sx, k), quantize(sy, k)]
+    }
 }
 
 /// Horizontal pass, columns `x0 .. x0 + n` (see [`super::hpass`]).
@@ -146,6 +215,68 @@ mod tests {
         assert_eq!(quantize(-7, 0.5), 124);
         assert_eq!(quantize(1000, 1.0), 255);
         assert_eq!(quantize(-1000, 1.0), 0);
+    }
+
+    #[test]
+    fn quantize_fixed_rounds_half_up_and_clamps() {
+        assert_eq!(quantize_fixed(0, 30915), 128);
+        // 16·1·1024 = 2¹⁴: exactly one half rounds up, as pmulhrsw does.
+        assert_eq!(quantize_fixed(1, 1024), 129);
+        assert_eq!(quantize_fixed(1, 1023), 128);
+        // The shift is arithmetic: −½ rounds up to 0, just below it goes to −1.
+        assert_eq!(quantize_fixed(-1, 1024), 128);
+        assert_eq!(quantize_fixed(-1, 1025), 127);
+        assert_eq!(quantize_fixed(10, 2048 / 2), 128 + 5);
+        assert_eq!(quantize_fixed(-10, 2048 / 2), 128 - 5);
+        assert_eq!(quantize_fixed(1020, 30915), 255);
+        assert_eq!(quantize_fixed(-1020, 30915), 0);
+        assert_eq!(quantize_fixed(-1020, 256), 1); // q = −127 exactly
+        assert_eq!(quantize_fixed(-1020, 257), 0); // q = −127.496 → −128
+        assert_eq!(quantize_fixed(1020, 255), 255); // q = 127.5 → 127
+        assert_eq!(quantize_fixed(1020, 256), 255); // q = 128, clamped
+    }
+
+    /// The fixed-point bytes stay within one step of the exact CNS over the whole range of `D`
+    /// from the smallest fixed-point regulariser up, for every Sobel value a pixel with that `D`
+    /// can have (`2·S² ≤ D`: `|cns| ≤ 1`), and `K` fits 16 bits.
+    #[test]
+    fn fixed_point_bytes_are_within_the_error_bound() {
+        let mut d = FIXED_MIN_REG;
+        let mut worst = 0.0f64;
+        while d < 4_161_600.0 + 16_646_400.0 {
+            let k = fixed_k(d);
+            assert!((0..=i16::MAX as i32).contains(&k), "d={d}: K = {k}");
+            let s_max = libm::sqrt(d as f64 / 2.0).min(1020.0) as i32;
+            for s in (-s_max..=s_max)
+                .step_by(((s_max / 300) as usize).max(1))
+                .chain([s_max])
+            {
+                let exact = 128.0 * core::f64::consts::SQRT_2 * s as f64 / libm::sqrt(d as f64);
+                let got = quantize_fixed(s, k) as f64 - 128.0;
+                let err = (got - exact.clamp(-128.0, 127.0)).abs();
+                worst = worst.max(err);
+                assert!(err <= 0.5 + 0.25 + 0.085, "d={d} s={s}: {got} vs {exact}");
+            }
+            d = d * 1.01 + 0.37;
+        }
+        // The bound is not vacuous: the rounding alone reaches almost ½.
+        assert!(worst > 0.5, "{worst}");
+        // At the smallest fixed-point regulariser K is largest, as the bound says.
+        assert!(fixed_k(FIXED_MIN_REG) <= 30915);
+    }
+
+    /// The folded constants give `2¹¹·scaled_rsqrt(d)` bit for bit.
+    #[test]
+    fn folded_constants_scale_exactly() {
+        let mut d = 1.0f32;
+        while d < 3.0e8 {
+            assert_eq!(
+                rsqrt_step(d, RSQRT_KH_FIXED, RSQRT_KC_FIXED),
+                FIXED_K_SCALE * scaled_rsqrt(d),
+                "{d}"
+            );
+            d = d * 1.013 + 0.11;
+        }
     }
 
     #[test]

@@ -7,7 +7,7 @@ use core::arch::x86::*;
 #[cfg(target_arch = "x86_64")]
 use core::arch::x86_64::*;
 
-use super::scalar::{RSQRT_KC, RSQRT_KH, RSQRT_MAGIC};
+use super::scalar::{RSQRT_KC, RSQRT_KC_FIXED, RSQRT_KH, RSQRT_KH_FIXED, RSQRT_MAGIC};
 use super::{has_sse2, scalar, HRow, PreparedPoint};
 
 /// Horizontal pass (see [`super::hpass`]; the dispatcher checked the bounds).
@@ -65,10 +65,22 @@ pub(super) fn vpass(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
     unsafe { vpass_sse2(rows, n, reg, out) }
 }
 
-/// `128·√2/√d` exactly as [`scalar::scaled_rsqrt`], 4 lanes.
 #[target_feature(enable = "sse2")]
-fn scaled_rsqrt4(d: __m128) -> __m128 {
-    let h = _mm_mul_ps(_mm_set1_ps(RSQRT_KH), d);
+unsafe fn vpass_sse2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
+    // SAFETY: SSE2 is available (inherited); the bounds are the caller's contract.
+    unsafe {
+        if scalar::fixed_point(reg) {
+            vpass_body::<true, false>(rows, n, reg, out)
+        } else {
+            vpass_body::<false, false>(rows, n, reg, out)
+        }
+    }
+}
+
+/// `128·√2/√d` exactly as [`scalar::rsqrt_step`] with the constants `kh`, `kc`, 4 lanes.
+#[target_feature(enable = "sse2")]
+fn rsqrt4(d: __m128, kh: f32, kc: f32) -> __m128 {
+    let h = _mm_mul_ps(_mm_set1_ps(kh), d);
     let guess = _mm_sub_epi32(
         _mm_set1_epi32(RSQRT_MAGIC),
         _mm_srli_epi32(_mm_castps_si128(d), 1),
@@ -76,7 +88,18 @@ fn scaled_rsqrt4(d: __m128) -> __m128 {
     let y = _mm_castsi128_ps(guess);
     _mm_mul_ps(
         y,
-        _mm_sub_ps(_mm_set1_ps(RSQRT_KC), _mm_mul_ps(h, _mm_mul_ps(y, y))),
+        _mm_sub_ps(_mm_set1_ps(kc), _mm_mul_ps(h, _mm_mul_ps(y, y))),
+    )
+}
+
+/// `D + reg` of 4 pixels as floats from `mx` as `(mx, 0)` 16-bit pairs and `mx2`.
+#[target_feature(enable = "sse2")]
+fn denominator4(mx: __m128i, mx2: __m128i, reg: __m128) -> __m128 {
+    let mxsq = _mm_madd_epi16(mx, mx); // (mx, 0)·(mx, 0) = mx²
+                                       // D < 2²⁴: exact in f32, as in `scalar::cns_pixel`.
+    _mm_add_ps(
+        _mm_cvtepi32_ps(_mm_sub_epi32(_mm_slli_epi32(mx2, 4), mxsq)),
+        reg,
     )
 }
 
@@ -87,16 +110,19 @@ fn quantize4(s: __m128i, k: __m128) -> __m128i {
     _mm_cvtps_epi32(_mm_mul_ps(_mm_cvtepi32_ps(s), k))
 }
 
-/// 4 pixels: `round(128·c)` of x and y in 32-bit lanes (before +128 and the clamp).
+/// 4 pixels, float quantisation: `round(128·c)` of x and y in 32-bit lanes (before +128 and the
+/// clamp).
 #[target_feature(enable = "sse2")]
 fn cns4(sx: __m128i, sy: __m128i, mx: __m128i, mx2: __m128i, reg: __m128) -> (__m128i, __m128i) {
-    let mxsq = _mm_madd_epi16(mx, mx); // (mx, 0)·(mx, 0) = mx²
-    let d = _mm_add_ps(
-        _mm_cvtepi32_ps(_mm_sub_epi32(_mm_slli_epi32(mx2, 4), mxsq)),
-        reg,
-    );
-    let k = scaled_rsqrt4(d);
+    let k = rsqrt4(denominator4(mx, mx2, reg), RSQRT_KH, RSQRT_KC);
     (quantize4(sx, k), quantize4(sy, k))
+}
+
+/// [`scalar::fixed_k`] of 4 pixels in 32-bit lanes (at most 30915).
+#[target_feature(enable = "sse2")]
+fn fixed_k4(mx: __m128i, mx2: __m128i, reg: __m128) -> __m128i {
+    let k = rsqrt4(denominator4(mx, mx2, reg), RSQRT_KH_FIXED, RSQRT_KC_FIXED);
+    _mm_cvtps_epi32(k)
 }
 
 /// Sign-extend the low 4 lanes 16 → 32 bits: `(s, s)` pairs shifted right arithmetically by 16.
@@ -111,19 +137,46 @@ fn sext_hi(v: __m128i) -> __m128i {
     _mm_srai_epi32(_mm_unpackhi_epi16(v, v), 16)
 }
 
-#[target_feature(enable = "sse2")]
-unsafe fn vpass_sse2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
-    let [r0, r1, r2] = rows;
-    let zero = _mm_setzero_si128();
-    let regv = _mm_set1_ps(reg);
-    let mut i = 0;
-    loop {
-        if i + 8 > n {
-            i = n - 8;
+/// [`scalar::FIXED_S_SHIFT`] as a shift count.
+const S_SHIFT: i32 = scalar::FIXED_S_SHIFT as i32;
+
+/// `pmulhrsw`: the native instruction with `NATIVE` (SSSE3), else [`mulhrs_emulated`].
+#[inline(always)]
+unsafe fn mulhrs<const NATIVE: bool>(a: __m128i, b: __m128i) -> __m128i {
+    // SAFETY: SSE2 is available, and SSSE3 with `NATIVE` (the caller's contract).
+    unsafe {
+        if NATIVE {
+            _mm_mulhrs_epi16(a, b)
+        } else {
+            mulhrs_emulated(a, b)
         }
-        // SAFETY: loads 8 lanes at `i` with `i + 8 ≤ n ≤ STRIP` (the row arrays' length) and
-        // stores 16 bytes at `2i` with `2i + 16 ≤ 2n ≤ out.len()`.
-        unsafe {
+    }
+}
+
+/// The vertical pass of 8 pixels at a time: float quantisation, or with `FIXED` the 16-bit
+/// fixed point of [`scalar::quantize_fixed`] (with `pmulhrsw` when `NATIVE_MULHRS`).
+///
+/// Contract: SSE2 (and SSSE3 with `NATIVE_MULHRS`) available; `8 ≤ n ≤ STRIP`, `out.len() ≥
+/// 2n`; `FIXED` is [`scalar::fixed_point`]`(reg)`.
+#[inline(always)]
+pub(super) unsafe fn vpass_body<const FIXED: bool, const NATIVE_MULHRS: bool>(
+    rows: [&HRow; 3],
+    n: usize,
+    reg: f32,
+    out: &mut [u8],
+) {
+    let [r0, r1, r2] = rows;
+    let mut i = 0;
+    // SAFETY (whole body): the instruction sets are the caller's contract.
+    unsafe {
+        let zero = _mm_setzero_si128();
+        let regv = _mm_set1_ps(reg);
+        loop {
+            if i + 8 > n {
+                i = n - 8;
+            }
+            // Loads 8 lanes at `i` with `i + 8 ≤ n ≤ STRIP` (the row arrays' length) and stores
+            // 16 bytes at `2i` with `2i + 16 ≤ 2n ≤ out.len()`.
             // Macros rather than closures: closures would not inherit the target feature.
             macro_rules! ld {
                 ($a:expr) => {
@@ -147,40 +200,44 @@ unsafe fn vpass_sse2(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
                     )
                 }};
             }
-            let (x_lo, y_lo) = cns4(
-                sext_lo(sx),
-                sext_lo(sy),
-                _mm_unpacklo_epi16(mx, zero),
-                mx2!(0),
-                regv,
-            );
-            let (x_hi, y_hi) = cns4(
-                sext_hi(sx),
-                sext_hi(sy),
-                _mm_unpackhi_epi16(mx, zero),
-                mx2!(4),
-                regv,
-            );
-            // +128, then the saturating byte pack clamps to 0..=255; unpack interleaves x and y.
-            let c128 = _mm_set1_epi16(128);
-            let x = _mm_add_epi16(_mm_packs_epi32(x_lo, x_hi), c128);
-            let y = _mm_add_epi16(_mm_packs_epi32(y_lo, y_hi), c128);
-            let bytes = _mm_packus_epi16(_mm_unpacklo_epi16(x, y), _mm_unpackhi_epi16(x, y));
+            let (mx_lo, mx_hi) = (_mm_unpacklo_epi16(mx, zero), _mm_unpackhi_epi16(mx, zero));
+            let bytes = if FIXED {
+                // K ≤ 30915: the pack keeps it, in pixel order like the Sobel sums.
+                let k = _mm_packs_epi32(
+                    fixed_k4(mx_lo, mx2!(0), regv),
+                    fixed_k4(mx_hi, mx2!(4), regv),
+                );
+                let x = mulhrs::<NATIVE_MULHRS>(_mm_slli_epi16(sx, S_SHIFT), k);
+                let y = mulhrs::<NATIVE_MULHRS>(_mm_slli_epi16(sy, S_SHIFT), k);
+                // Interleave x and y, saturate to −128..=127; flipping the top bit adds 128.
+                let q = _mm_packs_epi16(_mm_unpacklo_epi16(x, y), _mm_unpackhi_epi16(x, y));
+                _mm_xor_si128(q, _mm_set1_epi8(-128))
+            } else {
+                let (x_lo, y_lo) = cns4(sext_lo(sx), sext_lo(sy), mx_lo, mx2!(0), regv);
+                let (x_hi, y_hi) = cns4(sext_hi(sx), sext_hi(sy), mx_hi, mx2!(4), regv);
+                // +128, then the saturating byte pack clamps to 0..=255; unpack interleaves x
+                // and y.
+                let c128 = _mm_set1_epi16(128);
+                let x = _mm_add_epi16(_mm_packs_epi32(x_lo, x_hi), c128);
+                let y = _mm_add_epi16(_mm_packs_epi32(y_lo, y_hi), c128);
+                _mm_packus_epi16(_mm_unpacklo_epi16(x, y), _mm_unpackhi_epi16(x, y))
+            };
             _mm_storeu_si128(out.as_mut_ptr().add(2 * i) as *mut __m128i, bytes);
-        }
-        i += 8;
-        if i >= n {
-            break;
+            i += 8;
+            if i >= n {
+                break;
+            }
         }
     }
 }
 
-/// `pmulhrsw(d, d)` = `(d² + 2¹⁴) >> 15` from SSE2's 16-bit multiplies: with `d² = hi·2¹⁶ + lo`,
-/// the result is `2·hi + ⌊(⌊lo/2⌋ + 2¹³) / 2¹⁴⌋` (all intermediate values fit 16 bits).
+/// `pmulhrsw(a, b)` = `(a·b + 2¹⁴) >> 15` from SSE2's 16-bit multiplies: with
+/// `a·b = hi·2¹⁶ + lo` (`lo` unsigned), the result is `2·hi + ⌊(⌊lo/2⌋ + 2¹³) / 2¹⁴⌋` (all
+/// intermediate values fit 16 bits; the sum wraps exactly where `pmulhrsw` does).
 #[target_feature(enable = "sse2")]
-fn square_round(d: __m128i) -> __m128i {
-    let hi = _mm_mulhi_epi16(d, d);
-    let lo = _mm_mullo_epi16(d, d);
+pub(super) fn mulhrs_emulated(a: __m128i, b: __m128i) -> __m128i {
+    let hi = _mm_mulhi_epi16(a, b);
+    let lo = _mm_mullo_epi16(a, b);
     let carry = _mm_srli_epi16(
         _mm_add_epi16(_mm_srli_epi16(lo, 1), _mm_set1_epi16(1 << 13)),
         14,
@@ -198,7 +255,8 @@ unsafe fn terms8(p: *const u8, normal: __m128i, corr: __m128i) -> __m128i {
         _mm_madd_epi16(_mm_unpacklo_epi8(v, zero), normal),
         _mm_madd_epi16(_mm_unpackhi_epi8(v, zero), normal),
     );
-    square_round(_mm_sub_epi16(m, corr))
+    let d = _mm_sub_epi16(m, corr);
+    mulhrs_emulated(d, d)
 }
 
 /// Add the 8×8 response terms (see [`super::accumulate_8x8`]; bounds checked there).
@@ -285,5 +343,65 @@ unsafe fn accumulate_sse2<const B: usize>(
                 sums[dy * B + 4 * q + j] += l;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `pmulhrsw`'s definition on 16-bit lanes.
+    fn mulhrs_reference(a: i16, b: i16) -> i16 {
+        ((a as i32 * b as i32 + (1 << 14)) >> 15) as i16
+    }
+
+    /// The emulation equals the definition (and the SSSE3 instruction, where there is one) on
+    /// the extremes and on random pairs, including the fixed-point quantisation's operands.
+    #[test]
+    fn emulated_pmulhrsw_is_exact() {
+        if !has_sse2() {
+            return;
+        }
+        let edge = [i16::MIN, -16320, -1, 0, 1, 2, 16383, 16384, 30915, i16::MAX];
+        let mut pairs = [(0i16, 0i16); 8 * 400];
+        let mut z = 0x2545_F491_4F6C_DD1Du64;
+        for (i, p) in pairs.iter_mut().enumerate() {
+            z ^= z << 13;
+            z ^= z >> 7;
+            z ^= z << 17;
+            *p = if i < edge.len() * edge.len() {
+                (edge[i / edge.len()], edge[i % edge.len()])
+            } else {
+                (z as i16, (z >> 16) as i16)
+            };
+        }
+        for chunk in pairs.chunks(8) {
+            let a: [i16; 8] = core::array::from_fn(|j| chunk[j].0);
+            let b: [i16; 8] = core::array::from_fn(|j| chunk[j].1);
+            let (mut got, mut native) = ([0i16; 8], [0i16; 8]);
+            // SAFETY: SSE2 is available (checked above), SSSE3 where used (checked); 16-byte
+            // local arrays.
+            unsafe {
+                let ld = |p: &[i16; 8]| _mm_loadu_si128(p.as_ptr() as *const __m128i);
+                let (va, vb) = (ld(&a), ld(&b));
+                let e = mulhrs_emulated(va, vb);
+                _mm_storeu_si128(got.as_mut_ptr() as *mut __m128i, e);
+                if super::super::has_ssse3() {
+                    let n = mulhrs_ssse3(va, vb);
+                    _mm_storeu_si128(native.as_mut_ptr() as *mut __m128i, n);
+                }
+            }
+            for j in 0..8 {
+                assert_eq!(got[j], mulhrs_reference(a[j], b[j]), "{} · {}", a[j], b[j]);
+                if super::super::has_ssse3() {
+                    assert_eq!(native[j], got[j], "{} · {}", a[j], b[j]);
+                }
+            }
+        }
+    }
+
+    #[target_feature(enable = "ssse3")]
+    fn mulhrs_ssse3(a: __m128i, b: __m128i) -> __m128i {
+        _mm_mulhrs_epi16(a, b)
     }
 }

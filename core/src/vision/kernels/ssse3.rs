@@ -1,7 +1,8 @@
 //! SSSE3 kernels (NAO V4/V5 Atom, NAO V6): the response as in the paper — one `pmaddubsw` of the
 //! unsigned CNS bytes with the signed normal bytes gives `n·cns + 128·(nx + ny)` for 8 shifts, a
 //! subtraction removes the offset, `pmulhrsw` squares (rounded, 1.0 ≙ 2048), `paddw` accumulates.
-//! The CNS image itself gains nothing from SSSE3 and uses the SSE2 kernel.
+//! The CNS image is the SSE2 kernel's, with the fixed-point quantisation's `pmulhrsw` native
+//! instead of emulated (7 instructions).
 #![allow(unsafe_code)]
 
 #[cfg(target_arch = "x86")]
@@ -9,7 +10,30 @@ use core::arch::x86::*;
 #[cfg(target_arch = "x86_64")]
 use core::arch::x86_64::*;
 
-use super::{has_ssse3, scalar, PreparedPoint};
+use super::{has_ssse3, scalar, sse2, HRow, PreparedPoint};
+
+/// Vertical pass (see [`super::vpass`]; the dispatcher checked the bounds).
+pub(super) fn vpass(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
+    if n < 8 || !has_ssse3() {
+        return sse2::vpass(rows, n, reg, out);
+    }
+    // SAFETY: SSSE3 (so SSE2) is available (checked above); the dispatcher asserted `n ≤ STRIP`
+    // and `out.len() ≥ 2n`, which `vpass_ssse3` relies on.
+    unsafe { vpass_ssse3(rows, n, reg, out) }
+}
+
+#[target_feature(enable = "ssse3")]
+unsafe fn vpass_ssse3(rows: [&HRow; 3], n: usize, reg: f32, out: &mut [u8]) {
+    // SAFETY: SSSE3 is available (inherited); the bounds are the caller's contract.
+    unsafe {
+        if scalar::fixed_point(reg) {
+            sse2::vpass_body::<true, true>(rows, n, reg, out)
+        } else {
+            // The float quantisation has no use for SSSE3.
+            sse2::vpass_body::<false, false>(rows, n, reg, out)
+        }
+    }
+}
 
 /// Add the 8×8 response terms (see [`super::accumulate_8x8`]; bounds checked there).
 pub(super) fn accumulate_8x8(
