@@ -199,13 +199,16 @@ unsafe fn strip_avx2<const FIXED: bool>(
                     break;
                 }
                 let (i, slot) = (chunk_pos(c, s.n), 16 * c);
-                let (hc, he) = (hpass16(w0, i), hpass16(w1, i));
+                // In this order (the top row first, the rows above stored as soon as they
+                // are known) the values live at any time fit the 16 registers.
+                let hc = hpass16(w0, i);
                 let (ab, hb, a121) = load_above(&b.above, slot);
                 let mid = add_h(&hb, &hc);
-                let ce = add_h(&hc, &he);
                 *top = integer(vertical(&mid, &ab, a121, hc.h121));
-                *bottom = integer(vertical(&mid, &ce, hb.h121, he.h121));
+                let he = hpass16(w1, i);
+                let ce = add_h(&hc, &he);
                 store_above(&mut b.above, slot, &ce, &he);
+                *bottom = integer(vertical(&mid, &ce, hb.h121, he.h121));
             }
             for r in 0..2 {
                 let pend = &mut b.pending[r][..chunks];
