@@ -2,7 +2,8 @@
 //! response 16 shifts per instruction (8×8: two rows per register; 16×16: one row).
 //!
 //! **CNS.** Per strip of columns (a VGA row) and per pair of output rows, three loops over
-//! 16-pixel chunks (all scratch, ≈ 22 KiB, stays in L1):
+//! 16-pixel chunks (all scratch, ≈ 22 KiB, stays in L1); with the fixed-point quantisation the
+//! second and third are one loop:
 //!
 //! 1. *Integer filter.* The two new input rows are widened to 16 bits (`Z`); three unaligned
 //!    loads at columns `x−1, x, x+1` give every horizontal sum without a shuffle. `X²` sums use
@@ -31,8 +32,10 @@
 //!
 //! Fused into one loop (as this kernel first was), each chunk's dependency chain of about 50
 //! cycles — loads, filter, reciprocal square root, quantisation — kept the out-of-order window
-//! full; split, the loops overlap many independent chunks (13 % faster, the same bytes). No
-//! fused multiply-add anywhere: it would skip the product's rounding that the reference does.
+//! full; split, the loops overlap many independent chunks (13 % faster, the same bytes). The
+//! fixed-point quantisation is short enough to share the normaliser's loop (its `K` is neither
+//! stored nor loaded again: 5 % fewer instructions, ≈ 4 % faster than three loops). No fused
+//! multiply-add anywhere: it would skip the product's rounding that the reference does.
 #![allow(unsafe_code)]
 
 #[cfg(target_arch = "x86")]
@@ -212,8 +215,11 @@ unsafe fn strip_avx2<const FIXED: bool>(
             }
             for r in 0..2 {
                 let pend = &mut b.pending[r][..chunks];
-                for p in pend.iter_mut() {
-                    normaliser::<FIXED>(p, regv);
+                // (The fixed point normalises in the quantisation loop.)
+                if !FIXED {
+                    for p in pend.iter_mut() {
+                        normaliser::<FIXED>(p, regv);
+                    }
                 }
                 // Row r of the next pair (or the last row of an odd count) goes to wide[r].
                 let next = y + 3 + r;
@@ -221,7 +227,14 @@ unsafe fn strip_avx2<const FIXED: bool>(
                 let o = out.as_mut_ptr().add(2 * ((y + r) * w + s.sx));
                 for (c, p) in pend.iter().enumerate() {
                     let i = chunk_pos(c, s.n);
-                    _mm256_storeu_si256(o.add(2 * i) as *mut __m256i, quantise::<FIXED>(p));
+                    let bytes = if FIXED {
+                        let mut q = *p;
+                        normaliser::<FIXED>(&mut q, regv);
+                        quantise::<FIXED>(&q)
+                    } else {
+                        quantise::<FIXED>(p)
+                    };
+                    _mm256_storeu_si256(o.add(2 * i) as *mut __m256i, bytes);
                     if next <= s.y1 {
                         widen_block(src, s.n, c, dst);
                     }

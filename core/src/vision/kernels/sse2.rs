@@ -140,21 +140,27 @@ fn sext_hi(v: __m128i) -> __m128i {
 /// [`scalar::FIXED_S_SHIFT`] as a shift count.
 const S_SHIFT: i32 = scalar::FIXED_S_SHIFT as i32;
 
-/// `pmulhrsw`: the native instruction with `NATIVE` (SSSE3), else [`mulhrs_emulated`].
+/// `pmulhrsw(a, b)` of the fixed-point quantisation (`a = 2ᵖ·S`), given `a2 = 2·a` (which fits
+/// 16 bits: `|2ᵖ⁺¹·S| ≤ 32640`): the native instruction with `NATIVE` (SSSE3), else from SSE2's
+/// multiplies. With `P = a·b`, `(P + 2¹⁴) >> 15` is `⌊P/2¹⁵⌋` — the high word of `a2·b` — plus
+/// bit 14 of `P`, the top bit of the low word of `a2·b`: four instructions instead of the
+/// general emulation's seven.
 #[inline(always)]
-unsafe fn mulhrs<const NATIVE: bool>(a: __m128i, b: __m128i) -> __m128i {
+unsafe fn mulhrs_fixed<const NATIVE: bool>(a: __m128i, a2: __m128i, b: __m128i) -> __m128i {
     // SAFETY: SSE2 is available, and SSSE3 with `NATIVE` (the caller's contract).
     unsafe {
         if NATIVE {
             _mm_mulhrs_epi16(a, b)
         } else {
-            mulhrs_emulated(a, b)
+            let round = _mm_srli_epi16(_mm_mullo_epi16(a2, b), 15);
+            _mm_add_epi16(_mm_mulhi_epi16(a2, b), round)
         }
     }
 }
 
 /// The vertical pass of 8 pixels at a time: float quantisation, or with `FIXED` the 16-bit
-/// fixed point of [`scalar::quantize_fixed`] (with `pmulhrsw` when `NATIVE_MULHRS`).
+/// fixed point of [`scalar::quantize_fixed`] (with `pmulhrsw` when `NATIVE_MULHRS`, else
+/// [`mulhrs_fixed`]'s SSE2 form).
 ///
 /// Contract: SSE2 (and SSSE3 with `NATIVE_MULHRS`) available; `8 ≤ n ≤ STRIP`, `out.len() ≥
 /// 2n`; `FIXED` is [`scalar::fixed_point`]`(reg)`.
@@ -207,8 +213,12 @@ pub(super) unsafe fn vpass_body<const FIXED: bool, const NATIVE_MULHRS: bool>(
                     fixed_k4(mx_lo, mx2!(0), regv),
                     fixed_k4(mx_hi, mx2!(4), regv),
                 );
-                let x = mulhrs::<NATIVE_MULHRS>(_mm_slli_epi16(sx, S_SHIFT), k);
-                let y = mulhrs::<NATIVE_MULHRS>(_mm_slli_epi16(sy, S_SHIFT), k);
+                // (Only one of each pair of shifts is left once the constant `NATIVE_MULHRS`
+                // has picked a branch.)
+                let (sx4, sx5) = (_mm_slli_epi16(sx, S_SHIFT), _mm_slli_epi16(sx, S_SHIFT + 1));
+                let (sy4, sy5) = (_mm_slli_epi16(sy, S_SHIFT), _mm_slli_epi16(sy, S_SHIFT + 1));
+                let x = mulhrs_fixed::<NATIVE_MULHRS>(sx4, sx5, k);
+                let y = mulhrs_fixed::<NATIVE_MULHRS>(sy4, sy5, k);
                 // Interleave x and y, saturate to −128..=127; flipping the top bit adds 128.
                 let q = _mm_packs_epi16(_mm_unpacklo_epi16(x, y), _mm_unpackhi_epi16(x, y));
                 _mm_xor_si128(q, _mm_set1_epi8(-128))
@@ -235,7 +245,7 @@ pub(super) unsafe fn vpass_body<const FIXED: bool, const NATIVE_MULHRS: bool>(
 /// `a·b = hi·2¹⁶ + lo` (`lo` unsigned), the result is `2·hi + ⌊(⌊lo/2⌋ + 2¹³) / 2¹⁴⌋` (all
 /// intermediate values fit 16 bits; the sum wraps exactly where `pmulhrsw` does).
 #[target_feature(enable = "sse2")]
-pub(super) fn mulhrs_emulated(a: __m128i, b: __m128i) -> __m128i {
+fn mulhrs_emulated(a: __m128i, b: __m128i) -> __m128i {
     let hi = _mm_mulhi_epi16(a, b);
     let lo = _mm_mullo_epi16(a, b);
     let carry = _mm_srli_epi16(
@@ -395,6 +405,38 @@ mod tests {
                 assert_eq!(got[j], mulhrs_reference(a[j], b[j]), "{} · {}", a[j], b[j]);
                 if super::super::has_ssse3() {
                     assert_eq!(native[j], got[j], "{} · {}", a[j], b[j]);
+                }
+            }
+        }
+    }
+
+    /// The fixed-point quantisation's SSE2 `pmulhrsw` (from `2·a`) equals the definition for
+    /// every Sobel sum and normalisers from 0 to the largest.
+    #[test]
+    fn fixed_point_pmulhrsw_is_exact() {
+        if !has_sse2() {
+            return;
+        }
+        let mut ks: [i16; 64] = core::array::from_fn(|i| (i as i16) * 487);
+        ks[..6].copy_from_slice(&[0, 1, 2, 1023, 1024, 30915]);
+        for k in ks {
+            for s0 in (-1020i16..=1020).step_by(8) {
+                let s: [i16; 8] = core::array::from_fn(|j| (s0 + j as i16).min(1020));
+                let mut got = [0i16; 8];
+                // SAFETY: SSE2 is available (checked above); 16-byte local arrays.
+                unsafe {
+                    let v = _mm_loadu_si128(s.as_ptr() as *const __m128i);
+                    let (a, a2) = (_mm_slli_epi16(v, S_SHIFT), _mm_slli_epi16(v, S_SHIFT + 1));
+                    let q = mulhrs_fixed::<false>(a, a2, _mm_set1_epi16(k));
+                    _mm_storeu_si128(got.as_mut_ptr() as *mut __m128i, q);
+                }
+                for j in 0..8 {
+                    assert_eq!(
+                        got[j],
+                        mulhrs_reference(s[j] << S_SHIFT, k),
+                        "S {} K {k}",
+                        s[j]
+                    );
                 }
             }
         }
