@@ -2,7 +2,7 @@
 //! unsigned CNS bytes with the signed normal bytes gives `n·cns + 128·(nx + ny)` for 8 shifts, a
 //! subtraction removes the offset, `pmulhrsw` squares (rounded, 1.0 ≙ 2048), `paddw` accumulates.
 //! The CNS image is the SSE2 kernel's, with the fixed-point quantisation's `pmulhrsw` native
-//! instead of emulated (7 instructions).
+//! instead of built from SSE2 multiplies (four instructions).
 #![allow(unsafe_code)]
 
 #[cfg(target_arch = "x86")]
