@@ -62,11 +62,13 @@ impl Pose {
     }
 
     /// `p_a = R·p_b + t`.
+    #[inline]
     pub fn transform_point(&self, p: Vec3) -> Vec3 {
         self.rotation * p + self.translation
     }
 
     /// `R·v` (directions do not translate).
+    #[inline]
     pub fn transform_vector(&self, v: Vec3) -> Vec3 {
         self.rotation * v
     }

@@ -17,7 +17,7 @@ use glam::Vec3;
 
 use crate::geometry::Pose;
 use crate::kinematics::arm::{inverse, shoulder_in_torso, IkRequest};
-use crate::plan::astar::{CellSpace, HandModel};
+use crate::plan::astar::{AngleLimit, CellSpace, HandModel};
 use crate::plan::collision::Cylinder;
 use crate::plan::realise::{realise_at, ArmContext, RealiseParams, Realised};
 use crate::reach::map::{CellIndex, ReachMap};
@@ -412,6 +412,7 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
         self.map.geometry().cells
     }
 
+    #[inline]
     fn center(&self, cell: [u32; 3]) -> Vec3 {
         let c = CellIndex {
             i: cell[0],
@@ -452,13 +453,23 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
         max_angle: f32,
         hint: u32,
     ) -> Option<(Vec3, u32)> {
+        self.nearest_direction_limited(cell, wanted, &AngleLimit::new(max_angle), hint)
+    }
+
+    fn nearest_direction_limited(
+        &self,
+        cell: [u32; 3],
+        wanted: Vec3,
+        limit: &AngleLimit,
+        hint: u32,
+    ) -> Option<(Vec3, u32)> {
         let set = self.map.cell(CellIndex {
             i: cell[0],
             j: cell[1],
             k: cell[2],
         });
         let w = (self.standing_from_map.rotation.transpose() * wanted).normalize_or_zero();
-        if w == Vec3::ZERO || set.is_empty() || max_angle.is_nan() {
+        if w == Vec3::ZERO || set.is_empty() || limit.angle().is_nan() {
             return None;
         }
         // The spiral's heights grow with the index: walk out from the wanted height over the
@@ -467,7 +478,7 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
         // than the chord to the best so far (at first, the chord of `max_angle`) cannot be
         // nearer, so the walk stops there.
         const N: usize = crate::reach::spiral::DIRECTION_COUNT;
-        let cos_max = libm::cosf(max_angle.clamp(0.0, core::f32::consts::PI));
+        let cos_max = limit.cos();
         let mut best: Option<usize> = None;
         let mut best_dot = cos_max;
         let h = hint as usize;

@@ -67,11 +67,50 @@ pub trait CellSpace {
             .map(|d| (d, u32::MAX))
     }
 
+    /// [`Self::nearest_direction_hinted`] with the angle limit prepared once by the caller (its
+    /// cosine): the same answer. The default asks [`Self::nearest_direction_hinted`].
+    fn nearest_direction_limited(
+        &self,
+        cell: [u32; 3],
+        wanted: Vec3,
+        limit: &AngleLimit,
+        hint: u32,
+    ) -> Option<(Vec3, u32)> {
+        self.nearest_direction_hinted(cell, wanted, limit.angle(), hint)
+    }
+
     /// `Some((origin, axes))` if the space is a regular grid: the centre of cell `(i, j, k)` is
     /// `origin + i·axes[0] + j·axes[1] + k·axes[2]` (up to rounding), which the planner then
     /// computes itself instead of asking [`Self::center`]. The default, `None`, makes it ask.
     fn grid(&self) -> Option<(Vec3, [Vec3; 3])> {
         None
+    }
+}
+
+/// A largest angle between two unit directions with its cosine, computed once for many tests.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AngleLimit {
+    angle: f32,
+    cos: f32,
+}
+
+impl AngleLimit {
+    /// The limit `angle` (radians; its cosine is taken of it clamped to `0..=π`).
+    pub fn new(angle: f32) -> Self {
+        AngleLimit {
+            angle,
+            cos: libm::cosf(angle.clamp(0.0, core::f32::consts::PI)),
+        }
+    }
+
+    /// The angle, as given.
+    pub fn angle(&self) -> f32 {
+        self.angle
+    }
+
+    /// `cos(angle)` of the angle clamped to `0..=π` (NaN for a NaN angle).
+    pub fn cos(&self) -> f32 {
+        self.cos
     }
 }
 
@@ -849,16 +888,12 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 }
             }};
         }
+        let deviation = AngleLimit::new(p.max_deviation);
         // The direction lookup of a cell, hinted with a neighbour's direction (see
         // `CellSpace::nearest_direction_hinted`).
         let lookup = |c: [u32; 3], hint: u32| {
             // The reference from the space's own centre, exactly as `usable_direction` makes it.
-            space.nearest_direction_hinted(
-                c,
-                ends.reference(space.center(c)),
-                p.max_deviation,
-                hint,
-            )
+            space.nearest_direction_limited(c, ends.reference(space.center(c)), &deviation, hint)
         };
         // The finger check's bounding sphere, once per plan instead of once per cell.
         let hand_bounds = request.hand_model.bounds();

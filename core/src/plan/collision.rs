@@ -140,6 +140,7 @@ impl NearAxis {
     /// assert!(!near.is_near(Vec3::new(0.06, 0.0, 0.05)));
     /// assert!(near.is_near(Vec3::NAN));
     /// ```
+    #[inline]
     pub fn is_near(&self, p: Vec3) -> bool {
         let r = p - self.a;
         let t = (r.dot(self.d) * self.inv_dd).clamp(0.0, 1.0);

@@ -134,6 +134,7 @@ impl DirectionSet {
     pub const EMPTY: DirectionSet = DirectionSet([0; 8]);
 
     /// Whether direction `i` is in the set (`false` past 511).
+    #[inline]
     pub fn contains(&self, i: usize) -> bool {
         i < DIRECTION_COUNT && self.0[i >> 6] >> (i & 63) & 1 == 1
     }
@@ -146,6 +147,7 @@ impl DirectionSet {
     }
 
     /// The smallest index `≥ i` in the set, if any (a word-wise scan, no per-bit loop).
+    #[inline]
     pub fn next_at_or_above(&self, i: usize) -> Option<usize> {
         let mut w = i >> 6;
         if w >= 8 {
@@ -165,6 +167,7 @@ impl DirectionSet {
     }
 
     /// The largest index `≤ i` in the set, if any (`i` past 511 counts as 511).
+    #[inline]
     pub fn prev_at_or_below(&self, i: usize) -> Option<usize> {
         let i = i.min(DIRECTION_COUNT - 1);
         let mut w = i >> 6;
@@ -187,6 +190,7 @@ impl DirectionSet {
     }
 
     /// Whether there is none.
+    #[inline]
     pub fn is_empty(&self) -> bool {
         self.0.iter().all(|&w| w == 0)
     }
@@ -204,6 +208,7 @@ impl DirectionSet {
         }
     }
 
+    #[inline]
     fn from_le_bytes(b: &[u8]) -> DirectionSet {
         // A fixed-size view: eight word loads without a bounds check each.
         let Ok(a) = <&[u8; CELL_BYTES]>::try_from(b) else {
@@ -315,6 +320,7 @@ impl MapGeometry {
     }
 
     /// Index of a cell in the payload (x fastest), `None` outside.
+    #[inline]
     pub fn linear(&self, c: CellIndex) -> Option<usize> {
         let [nx, ny, nz] = self.cells;
         (c.i < nx && c.j < ny && c.k < nz)
@@ -335,6 +341,7 @@ impl MapGeometry {
     }
 
     /// Centre of a cell in the shoulder frame.
+    #[inline]
     pub fn cell_centre(&self, c: CellIndex) -> Vec3 {
         self.origin + (Vec3::new(c.i as f32, c.j as f32, c.k as f32) + 0.5) * self.cell_size
     }
@@ -526,6 +533,7 @@ impl<'a, const CAP: usize> ReachMap<'a, CAP> {
     }
 
     /// The cube.
+    #[inline]
     pub fn geometry(&self) -> &MapGeometry {
         &self.geometry
     }
@@ -536,6 +544,7 @@ impl<'a, const CAP: usize> ReachMap<'a, CAP> {
     }
 
     /// The directions of a cell (empty outside the cube).
+    #[inline]
     pub fn cell(&self, c: CellIndex) -> DirectionSet {
         match self.geometry.linear(c) {
             Some(l) => self.cell_linear(l),
@@ -544,6 +553,7 @@ impl<'a, const CAP: usize> ReachMap<'a, CAP> {
     }
 
     /// The directions of the cell at a payload index (empty past the end).
+    #[inline]
     pub fn cell_linear(&self, linear: usize) -> DirectionSet {
         match self
             .cells
