@@ -161,22 +161,39 @@ impl<T: Copy, const N: usize> OpenList<T, N> {
         h[i] = item;
     }
 
-    fn sift_down(&mut self, mut i: usize) {
+    // Bottom-up ("Wegener's"): the hole goes all the way down the path of smaller children (the
+    // child choice without a branch: which child is smaller is a coin toss the predictor keeps
+    // losing), then the item rises from there to its place. The keys along that path never fall,
+    // so the item ends where the usual sift (stop at the first child not smaller than the item)
+    // puts it: the same heap, entry for entry (`sift_down_reference` in the tests).
+    fn sift_down(&mut self, start: usize) {
         let h = self.heap.as_mut_slice();
         let n = h.len();
-        let Some(&item) = h.get(i) else {
+        let Some(&item) = h.get(start) else {
             return;
         };
+        let mut i = start;
         loop {
             let l = 2 * i + 1;
-            if l >= n {
-                break;
-            }
-            let r = l + 1;
-            let c = if r < n && h[r].0 < h[l].0 { r } else { l };
-            if h[c].0 < item.0 {
+            if l + 1 < n {
+                // Ties go to the left child, as in the usual sift.
+                let c = l + (h[l + 1].0 < h[l].0) as usize;
                 h[i] = h[c];
                 i = c;
+            } else {
+                if l < n {
+                    h[i] = h[l];
+                    i = l;
+                }
+                break;
+            }
+        }
+        // Rise past the path's keys not below the item's (the usual sift leaves those below it).
+        while i > start {
+            let p = (i - 1) / 2;
+            if h[p].0 >= item.0 {
+                h[i] = h[p];
+                i = p;
             } else {
                 break;
             }
@@ -210,6 +227,70 @@ mod tests {
                 prop_assert_eq!(open.best_dropped(), Some(sorted[16] as f32));
             } else {
                 prop_assert_eq!(open.best_dropped(), None);
+            }
+        }
+    }
+
+    /// The textbook sift-down (stop at the first child not smaller than the item), which
+    /// `sift_down` must match entry for entry.
+    fn sift_down_reference(h: &mut [(f32, usize)], mut i: usize) {
+        let n = h.len();
+        let item = h[i];
+        loop {
+            let l = 2 * i + 1;
+            if l >= n {
+                break;
+            }
+            let r = l + 1;
+            let c = if r < n && h[r].0 < h[l].0 { r } else { l };
+            if h[c].0 < item.0 {
+                h[i] = h[c];
+                i = c;
+            } else {
+                break;
+            }
+        }
+        h[i] = item;
+    }
+
+    proptest! {
+        /// Pops leave exactly the heap the textbook sift-down leaves (so equal keys come out in
+        /// the same order as before), with many equal keys and pushes between pops.
+        #[test]
+        fn pop_matches_the_textbook_sift(
+            ops in proptest::collection::vec((0u8..6, proptest::bool::weighted(0.35)), 0..300)
+        ) {
+            let mut open: OpenList<usize, 64> = OpenList::new();
+            let mut model: std::vec::Vec<(f32, usize)> = std::vec::Vec::new();
+            for (i, (key, pop)) in ops.into_iter().enumerate() {
+                if pop {
+                    let got = open.pop();
+                    let want = if model.is_empty() {
+                        None
+                    } else {
+                        let last = model.pop().unwrap();
+                        if model.is_empty() {
+                            Some(last)
+                        } else {
+                            let top = core::mem::replace(&mut model[0], last);
+                            sift_down_reference(&mut model, 0);
+                            Some(top)
+                        }
+                    };
+                    prop_assert_eq!(got, want);
+                } else if open.len() < 64 {
+                    open.push(key as f32, i);
+                    model.push((key as f32, i));
+                    // The model's sift-up: the same as the list's.
+                    let mut j = model.len() - 1;
+                    let item = model[j];
+                    while j > 0 && item.0 < model[(j - 1) / 2].0 {
+                        model[j] = model[(j - 1) / 2];
+                        j = (j - 1) / 2;
+                    }
+                    model[j] = item;
+                }
+                prop_assert_eq!(open.heap.as_slice(), model.as_slice());
             }
         }
     }
