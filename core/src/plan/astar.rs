@@ -1133,6 +1133,52 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             let g_c = self.g[cell as usize];
             let key_dir_lower = dir_lower((d_c - d_goal).length());
             let inner = is_inner(c);
+            if eager_direction {
+                // Every neighbour not evaluated yet is evaluated now, before any is relaxed (each
+                // cell's evaluation depends on that cell and the hint only, so the order does not
+                // matter). Their reference directions are computed together first: each is a
+                // chain of square roots and divisions, and in one loop without branches the
+                // chains overlap instead of waiting behind the lookups' branches.
+                let mut todo = [(0u32, [0u32; 3]); 26];
+                let mut n_todo = 0;
+                for (k, off) in NEIGHBOURS.iter().enumerate() {
+                    let ni = cell.wrapping_add(delta[k]);
+                    if !inner && !in_space(offset(c, off)) {
+                        continue;
+                    }
+                    let Some(&state) = self.flags.0.get(ni as usize) else {
+                        continue;
+                    };
+                    if state & (CellFlags::<C>::CLOSED | CellFlags::<C>::EVALUATED) != 0 {
+                        continue;
+                    }
+                    self.flags.set(ni, CellFlags::<C>::TOUCHED);
+                    self.flags.set(ni, CellFlags::<C>::EVALUATED);
+                    self.g[ni as usize] = f32::INFINITY;
+                    self.parent[ni as usize] = NO_PARENT;
+                    report.evaluated += 1;
+                    if blocked.is_some_and(|b| b.get(ni)) {
+                        continue; // never usable
+                    }
+                    todo[n_todo] = (ni, offset(c, off).map(|v| v as u32));
+                    n_todo += 1;
+                }
+                let todo = &todo[..n_todo];
+                let mut wanted = [Vec3::ZERO; 26];
+                for (w, &(_, nc)) in wanted.iter_mut().zip(todo) {
+                    // The reference from the space's own centre, as `usable_direction` makes it.
+                    *w = ends.reference(space.center(nc));
+                }
+                for (&w, &(ni, nc)) in wanted.iter().zip(todo) {
+                    if let Some((d, i)) = space.nearest_direction_limited(nc, w, &deviation, hint)
+                    {
+                        self.flags.set(ni, CellFlags::<C>::USABLE);
+                        self.dir[ni as usize] = d;
+                        self.dir_index[ni as usize] = i;
+                        self.h[ni as usize] = h_dist(centre!(nc)) + h_dir(d);
+                    }
+                }
+            }
             for (k, off) in NEIGHBOURS.iter().enumerate() {
                 let ni = cell.wrapping_add(delta[k]);
                 if !inner && !in_space(offset(c, off)) {
@@ -1145,52 +1191,33 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     continue;
                 }
                 if state & CellFlags::<C>::EVALUATED == 0 {
+                    // A lazy bound (with eager directions every neighbour was evaluated above).
                     let nc = offset(c, off).map(|v| v as u32);
-                    if eager_direction {
-                        self.flags.set(ni, CellFlags::<C>::TOUCHED);
-                        self.flags.set(ni, CellFlags::<C>::EVALUATED);
-                        self.g[ni as usize] = f32::INFINITY;
-                        self.parent[ni as usize] = NO_PARENT;
-                        report.evaluated += 1;
-                        if blocked.is_some_and(|b| b.get(ni)) {
-                            continue; // never usable
-                        }
-                        match lookup(nc, hint) {
-                            Some((d, i)) => {
-                                self.flags.set(ni, CellFlags::<C>::USABLE);
-                                self.dir[ni as usize] = d;
-                                self.dir_index[ni as usize] = i;
-                                self.h[ni as usize] = h_dist(centre!(nc)) + h_dir(d);
-                            }
-                            None => continue,
-                        }
+                    // This cell is the neighbour's parent at the reverse offset.
+                    let me = 1u32 << (NEIGHBOURS.len() - 1 - k);
+                    let touched = state & CellFlags::<C>::TOUCHED != 0;
+                    if touched {
+                        self.expanded_near[ni as usize] |= me;
                     } else {
-                        // This cell is the neighbour's parent at the reverse offset.
-                        let me = 1u32 << (NEIGHBOURS.len() - 1 - k);
-                        let touched = state & CellFlags::<C>::TOUCHED != 0;
-                        if touched {
-                            self.expanded_near[ni as usize] |= me;
-                        } else {
-                            self.flags.set(ni, CellFlags::<C>::TOUCHED);
-                            self.expanded_near[ni as usize] = me;
-                            self.h[ni as usize] = h_dist(centre!(nc));
-                        }
-                        let flat = match &flat_step {
-                            Some(f) => f[k],
-                            None => {
-                                p.f_c0 * (centre!(nc) - centre!(c)).length()
-                                    + p.f_c1 * Vec3::ZERO.length()
-                            }
-                        };
-                        let key = g_c + flat + self.h[ni as usize] + key_dir_lower;
-                        // The bound is kept in `g` while the cell is unevaluated: push only
-                        // when it improves.
-                        if !touched || key < self.g[ni as usize] {
-                            self.g[ni as usize] = key;
-                            push(&mut self.open, key, Entry::lazy(ni), &mut report);
-                        }
-                        continue;
+                        self.flags.set(ni, CellFlags::<C>::TOUCHED);
+                        self.expanded_near[ni as usize] = me;
+                        self.h[ni as usize] = h_dist(centre!(nc));
                     }
+                    let flat = match &flat_step {
+                        Some(f) => f[k],
+                        None => {
+                            p.f_c0 * (centre!(nc) - centre!(c)).length()
+                                + p.f_c1 * Vec3::ZERO.length()
+                        }
+                    };
+                    let key = g_c + flat + self.h[ni as usize] + key_dir_lower;
+                    // The bound is kept in `g` while the cell is unevaluated: push only when it
+                    // improves.
+                    if !touched || key < self.g[ni as usize] {
+                        self.g[ni as usize] = key;
+                        push(&mut self.open, key, Entry::lazy(ni), &mut report);
+                    }
+                    continue;
                 }
                 if !self.flags.get(ni, CellFlags::<C>::USABLE) {
                     continue;
