@@ -23,7 +23,7 @@ use crate::plan::realise::{realise_at, ArmContext, RealiseParams, Realised};
 use crate::reach::map::{CellIndex, ReachMap};
 use crate::reach::shoulder::ShoulderPosition;
 use crate::reach::spiral::{
-    DIRECTIONS, NEAREST_OTHERS, NEAREST_OTHERS_MASK, NEAREST_OTHERS_RADIUS,
+    DIRECTIONS, NEAREST_OTHERS, NEAREST_OTHERS_CHORD, NEAREST_OTHERS_RADIUS,
 };
 
 /// One grasp rule, in the object's model frame.
@@ -503,15 +503,23 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
             // inequality): when `s`'s list holds every direction that near, the answer is `s` or
             // one of the set's members in it.
             let c = libm::sqrtf((2.0 - 2.0 * best_dot).max(0.0));
-            if 2.0 * c + 1e-4 < NEAREST_OTHERS_RADIUS[s] {
+            let reach = 2.0 * c + 1e-4;
+            if reach < NEAREST_OTHERS_RADIUS[s] {
+                // The list is nearest first: only its prefix within that reach of `s` can hold
+                // a member nearer to `w` (a member farther from `s` is at least as far from `w`
+                // as `s`; the 1e-4 covers the f32 dots and roots many times over, since a
+                // member is at ≥ 0.08 from `s`). The answer is the one the scan of every listed
+                // member in index order finds: the largest dot, `s` on a tie with it, else the
+                // lowest index.
                 let mut b = s;
-                for (word, (&m, &near)) in set.0.iter().zip(&NEAREST_OTHERS_MASK[s]).enumerate() {
-                    let mut bits = m & near;
-                    while bits != 0 {
-                        let j = word * 64 + bits.trailing_zeros() as usize;
-                        bits &= bits - 1;
+                for (&j, &chord) in NEAREST_OTHERS[s].iter().zip(&NEAREST_OTHERS_CHORD[s]) {
+                    if chord >= reach {
+                        break;
+                    }
+                    let j = j as usize;
+                    if set.contains(j) {
                         let d = DIRECTIONS[j].dot(w);
-                        if d > best_dot {
+                        if d > best_dot || (d == best_dot && b != s && j < b) {
                             best_dot = d;
                             b = j;
                         }

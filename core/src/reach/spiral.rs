@@ -163,6 +163,29 @@ const fn nearest_others_masks() -> [[u64; 8]; N] {
     out
 }
 
+const fn nearest_others_chords() -> [[f32; NEAR_COUNT]; N] {
+    let mut out = [[0f32; NEAR_COUNT]; N];
+    let mut i = 0;
+    while i < N {
+        let a = SPIRAL_F64[i];
+        let mut k = 0;
+        while k < NEAR_COUNT {
+            let b = SPIRAL_F64[NEAREST_OTHERS_AND_RADIUS.0[i][k] as usize];
+            let e = (a[0] - b[0]) * (a[0] - b[0])
+                + (a[1] - b[1]) * (a[1] - b[1])
+                + (a[2] - b[2]) * (a[2] - b[2]);
+            out[i][k] = (const_sqrt(e) * 0.999) as f32;
+            k += 1;
+        }
+        i += 1;
+    }
+    out
+}
+
+/// Per direction, the chord to each direction of its [`NEAREST_OTHERS`] list (so not
+/// decreasing), shrunk by 0.1 % for the f32 table's rounding: a lower bound of each chord.
+pub static NEAREST_OTHERS_CHORD: [[f32; NEAR_COUNT]; N] = nearest_others_chords();
+
 /// [`NEAREST_OTHERS`] as sets (bit `j` of word `j / 64`), to intersect with a cell's set.
 pub static NEAREST_OTHERS_MASK: [[u64; 8]; N] = nearest_others_masks();
 
@@ -259,6 +282,26 @@ pub fn nearest_brute_force(v: Vec3) -> Option<usize> {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn nearest_others_chords_are_sorted_lower_bounds_at_least_0_08() {
+        // The hinted lookup stops at the first listed direction at or beyond twice its chord to
+        // the query, and relies on the spacing for its rounding margin.
+        for i in 0..N {
+            let chords = &NEAREST_OTHERS_CHORD[i];
+            for k in 0..NEAR_COUNT {
+                let j = NEAREST_OTHERS[i][k] as usize;
+                let exact = (DIRECTIONS[i] - DIRECTIONS[j]).length();
+                assert!(chords[k] <= exact, "{i} {k}: {} > {exact}", chords[k]);
+                assert!(chords[k] >= 0.998 * exact, "{i} {k}");
+                assert!(chords[k] >= 0.08, "{i} {k}: {}", chords[k]);
+                if k > 0 {
+                    assert!(chords[k] >= chords[k - 1], "{i} {k}");
+                }
+            }
+            assert!(chords[NEAR_COUNT - 1] <= NEAREST_OTHERS_RADIUS[i] * 1.001 + 1e-6);
+        }
+    }
 
     #[test]
     fn nearest_others_lists_every_direction_within_its_radius() {
