@@ -238,6 +238,7 @@ impl HandModel {
     /// (`near[i]` for `obstacles[i]`, reaching the sphere's radius plus the obstacle's; the
     /// sphere's centre in the wrist frame is `centre`): the same finger segments and tests for
     /// the obstacles near the hand.
+    #[cfg(test)]
     fn collides_near(
         &self,
         centre: Vec3,
@@ -247,19 +248,44 @@ impl HandModel {
         obstacles: &[Cylinder],
         near: &[NearAxis],
     ) -> bool {
+        self.collides_turned(&self.turned(centre, dir, up), palm, obstacles, near)
+    }
+
+    /// The wrist-frame points the finger check places, turned into the torso frame for a
+    /// lower-arm direction `dir` (not yet moved to a palm point): they depend on the direction
+    /// only, so the planner reuses them for every cell with the same direction.
+    fn turned(&self, centre: Vec3, dir: Vec3, up: Vec3) -> TurnedHand {
         let (x, y, z) = Self::wrist_axes(dir, up);
         let to_torso = |p: Vec3| x * p.x + y * p.y + z * p.z;
-        let origin = palm - to_torso(self.palm_in_wrist);
-        let centre = origin + to_torso(centre);
+        TurnedHand {
+            palm: to_torso(self.palm_in_wrist),
+            centre: to_torso(centre),
+            fingers: self.fingers.map(|f| [to_torso(f.a), to_torso(f.b)]),
+        }
+    }
+
+    /// [`Self::collides_within`] with the bounding-sphere test of each obstacle prepared
+    /// (`near[i]` for `obstacles[i]`, reaching the sphere's radius plus the obstacle's) and the
+    /// hand turned for its direction ([`Self::turned`]): the same finger segments and tests for
+    /// the obstacles near the hand.
+    fn collides_turned(
+        &self,
+        turned: &TurnedHand,
+        palm: Vec3,
+        obstacles: &[Cylinder],
+        near: &[NearAxis],
+    ) -> bool {
+        let origin = palm - turned.palm;
+        let centre = origin + turned.centre;
         let mut segs: Option<[Segment; 3]> = None;
         for (o, t) in obstacles.iter().zip(near) {
             if !t.is_near(centre) {
                 continue;
             }
             let segs = segs.get_or_insert_with(|| {
-                self.fingers.map(|f| Segment {
-                    a: origin + to_torso(f.a),
-                    b: origin + to_torso(f.b),
+                turned.fingers.map(|[a, b]| Segment {
+                    a: origin + a,
+                    b: origin + b,
                 })
             });
             if segs.iter().any(|s| finger_hits(s, self.finger_radius, o)) {
@@ -288,6 +314,50 @@ impl HandModel {
         let to_torso = |p: Vec3| x * p.x + y * p.y + z * p.z;
         let origin = palm - to_torso(self.palm_in_wrist);
         self.fingers_hit_within(bounds, |p| origin + to_torso(p), obstacles)
+    }
+}
+
+/// The open hand's points for one lower-arm direction, turned into the torso frame but not yet
+/// moved to a palm point: the palm point, the bounding sphere's centre and the finger segments'
+/// ends (see `HandModel::collides_turned`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct TurnedHand {
+    palm: Vec3,
+    centre: Vec3,
+    fingers: [[Vec3; 2]; 3],
+}
+
+/// Turned hands ([`TurnedHand`]) of one plan by direction, in a few direct-mapped slots: cells
+/// of a path mostly share a handful of directions, and turning the hand (the wrist axes, two
+/// roots and divisions, and eight rotations) is most of a finger check near an obstacle.
+struct TurnedHands {
+    /// The direction's bits (the key) and its turned hand.
+    slots: [Option<([u32; 3], TurnedHand)>; Self::SLOTS],
+}
+
+impl TurnedHands {
+    const SLOTS: usize = 16;
+
+    fn new() -> Self {
+        TurnedHands {
+            slots: [None; Self::SLOTS],
+        }
+    }
+
+    /// The hand turned for `dir`, made by `turn` unless this plan already made it for the same
+    /// direction, bit for bit.
+    fn get(&mut self, dir: Vec3, turn: impl FnOnce() -> TurnedHand) -> TurnedHand {
+        let key = dir.to_array().map(f32::to_bits);
+        let hash = key[0] ^ key[1].rotate_left(11) ^ key[2].rotate_left(22);
+        let slot = &mut self.slots[(hash ^ (hash >> 16)) as usize % Self::SLOTS];
+        match slot {
+            Some((k, t)) if *k == key => *t,
+            _ => {
+                let t = turn();
+                *slot = Some((key, t));
+                t
+            }
+        }
     }
 }
 
@@ -914,7 +984,9 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         for o in request.obstacles.iter().take(MAX_PRUNED_OBSTACLES) {
             let _ = sphere_tests.push(NearAxis::new(o, hand_bounds.1 + 1e-4 + o.radius));
         }
-        let collides = |c: [u32; 3], d: Vec3| {
+        // The finger check with the hand turned once per direction.
+        let mut turned_hands = TurnedHands::new();
+        let mut collides = |c: [u32; 3], d: Vec3| {
             let x = centre!(c);
             if !all_pruned {
                 return request.hand_model.collides_within(
@@ -928,14 +1000,9 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             if !near_tests.iter().any(|t| t.is_near(x)) {
                 return false;
             }
-            request.hand_model.collides_near(
-                hand_bounds.0,
-                x,
-                d,
-                p.hand_up,
-                request.obstacles,
-                &sphere_tests,
-            )
+            let hand = request.hand_model;
+            let turned = turned_hands.get(d, || hand.turned(hand_bounds.0, d, p.hand_up));
+            hand.collides_turned(&turned, x, request.obstacles, &sphere_tests)
         };
         // When the heuristic weighs direction more than the cost does (greedy sets), the lower
         // bound of a neighbour's key before its direction is known is loose (see `dir_lower`), so a
@@ -1358,6 +1425,31 @@ mod tests {
             }
         }
         assert!(hits > 200 && misses > 200, "{hits} {misses}");
+    }
+
+    #[test]
+    fn turned_hands_give_the_turned_hand_of_the_asked_direction() {
+        // Many directions over few slots: a slot holding another direction is turned anew.
+        let hand = HandModel::nao_open();
+        let centre = hand.bounds().0;
+        let mut memo = TurnedHands::new();
+        let dirs: std::vec::Vec<Vec3> = (0..200)
+            .map(|i| {
+                let t = (i % 50) as f32 * 0.7;
+                Vec3::new(t.cos(), t.sin(), 0.3 * (1.9 * t).sin()).normalize()
+            })
+            .collect();
+        let (mut made, mut asked) = (0, 0);
+        for &d in &dirs {
+            asked += 1;
+            let got = memo.get(d, || {
+                made += 1;
+                hand.turned(centre, d, Vec3::Z)
+            });
+            assert_eq!(got, hand.turned(centre, d, Vec3::Z));
+        }
+        // Each of the 50 directions is asked four times: some answers came from the memo.
+        assert!(made < asked && made >= 50, "{made} of {asked}");
     }
 
     proptest! {
