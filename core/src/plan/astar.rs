@@ -1237,8 +1237,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     *w = ends.reference(space.center(nc));
                 }
                 for (&w, &(ni, nc)) in wanted.iter().zip(todo) {
-                    if let Some((d, i)) = space.nearest_direction_limited(nc, w, &deviation, hint)
-                    {
+                    if let Some((d, i)) = space.nearest_direction_limited(nc, w, &deviation, hint) {
                         self.flags.set(ni, CellFlags::<C>::USABLE);
                         self.dir[ni as usize] = d;
                         self.dir_index[ni as usize] = i;
