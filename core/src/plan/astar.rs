@@ -67,11 +67,50 @@ pub trait CellSpace {
             .map(|d| (d, u32::MAX))
     }
 
+    /// [`Self::nearest_direction_hinted`] with the angle limit prepared once by the caller (its
+    /// cosine): the same answer. The default asks [`Self::nearest_direction_hinted`].
+    fn nearest_direction_limited(
+        &self,
+        cell: [u32; 3],
+        wanted: Vec3,
+        limit: &AngleLimit,
+        hint: u32,
+    ) -> Option<(Vec3, u32)> {
+        self.nearest_direction_hinted(cell, wanted, limit.angle(), hint)
+    }
+
     /// `Some((origin, axes))` if the space is a regular grid: the centre of cell `(i, j, k)` is
     /// `origin + i·axes[0] + j·axes[1] + k·axes[2]` (up to rounding), which the planner then
     /// computes itself instead of asking [`Self::center`]. The default, `None`, makes it ask.
     fn grid(&self) -> Option<(Vec3, [Vec3; 3])> {
         None
+    }
+}
+
+/// A largest angle between two unit directions with its cosine, computed once for many tests.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AngleLimit {
+    angle: f32,
+    cos: f32,
+}
+
+impl AngleLimit {
+    /// The limit `angle` (radians; its cosine is taken of it clamped to `0..=π`).
+    pub fn new(angle: f32) -> Self {
+        AngleLimit {
+            angle,
+            cos: libm::cosf(angle.clamp(0.0, core::f32::consts::PI)),
+        }
+    }
+
+    /// The angle, as given.
+    pub fn angle(&self) -> f32 {
+        self.angle
+    }
+
+    /// `cos(angle)` of the angle clamped to `0..=π` (NaN for a NaN angle).
+    pub fn cos(&self) -> f32 {
+        self.cos
     }
 }
 
@@ -199,6 +238,7 @@ impl HandModel {
     /// (`near[i]` for `obstacles[i]`, reaching the sphere's radius plus the obstacle's; the
     /// sphere's centre in the wrist frame is `centre`): the same finger segments and tests for
     /// the obstacles near the hand.
+    #[cfg(test)]
     fn collides_near(
         &self,
         centre: Vec3,
@@ -208,19 +248,44 @@ impl HandModel {
         obstacles: &[Cylinder],
         near: &[NearAxis],
     ) -> bool {
+        self.collides_turned(&self.turned(centre, dir, up), palm, obstacles, near)
+    }
+
+    /// The wrist-frame points the finger check places, turned into the torso frame for a
+    /// lower-arm direction `dir` (not yet moved to a palm point): they depend on the direction
+    /// only, so the planner reuses them for every cell with the same direction.
+    fn turned(&self, centre: Vec3, dir: Vec3, up: Vec3) -> TurnedHand {
         let (x, y, z) = Self::wrist_axes(dir, up);
         let to_torso = |p: Vec3| x * p.x + y * p.y + z * p.z;
-        let origin = palm - to_torso(self.palm_in_wrist);
-        let centre = origin + to_torso(centre);
+        TurnedHand {
+            palm: to_torso(self.palm_in_wrist),
+            centre: to_torso(centre),
+            fingers: self.fingers.map(|f| [to_torso(f.a), to_torso(f.b)]),
+        }
+    }
+
+    /// [`Self::collides_within`] with the bounding-sphere test of each obstacle prepared
+    /// (`near[i]` for `obstacles[i]`, reaching the sphere's radius plus the obstacle's) and the
+    /// hand turned for its direction ([`Self::turned`]): the same finger segments and tests for
+    /// the obstacles near the hand.
+    fn collides_turned(
+        &self,
+        turned: &TurnedHand,
+        palm: Vec3,
+        obstacles: &[Cylinder],
+        near: &[NearAxis],
+    ) -> bool {
+        let origin = palm - turned.palm;
+        let centre = origin + turned.centre;
         let mut segs: Option<[Segment; 3]> = None;
         for (o, t) in obstacles.iter().zip(near) {
             if !t.is_near(centre) {
                 continue;
             }
             let segs = segs.get_or_insert_with(|| {
-                self.fingers.map(|f| Segment {
-                    a: origin + to_torso(f.a),
-                    b: origin + to_torso(f.b),
+                turned.fingers.map(|[a, b]| Segment {
+                    a: origin + a,
+                    b: origin + b,
                 })
             });
             if segs.iter().any(|s| finger_hits(s, self.finger_radius, o)) {
@@ -249,6 +314,50 @@ impl HandModel {
         let to_torso = |p: Vec3| x * p.x + y * p.y + z * p.z;
         let origin = palm - to_torso(self.palm_in_wrist);
         self.fingers_hit_within(bounds, |p| origin + to_torso(p), obstacles)
+    }
+}
+
+/// The open hand's points for one lower-arm direction, turned into the torso frame but not yet
+/// moved to a palm point: the palm point, the bounding sphere's centre and the finger segments'
+/// ends (see `HandModel::collides_turned`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct TurnedHand {
+    palm: Vec3,
+    centre: Vec3,
+    fingers: [[Vec3; 2]; 3],
+}
+
+/// Turned hands ([`TurnedHand`]) of one plan by direction, in a few direct-mapped slots: cells
+/// of a path mostly share a handful of directions, and turning the hand (the wrist axes, two
+/// roots and divisions, and eight rotations) is most of a finger check near an obstacle.
+struct TurnedHands {
+    /// The direction's bits (the key) and its turned hand.
+    slots: [Option<([u32; 3], TurnedHand)>; Self::SLOTS],
+}
+
+impl TurnedHands {
+    const SLOTS: usize = 16;
+
+    fn new() -> Self {
+        TurnedHands {
+            slots: [None; Self::SLOTS],
+        }
+    }
+
+    /// The hand turned for `dir`, made by `turn` unless this plan already made it for the same
+    /// direction, bit for bit.
+    fn get(&mut self, dir: Vec3, turn: impl FnOnce() -> TurnedHand) -> TurnedHand {
+        let key = dir.to_array().map(f32::to_bits);
+        let hash = key[0] ^ key[1].rotate_left(11) ^ key[2].rotate_left(22);
+        let slot = &mut self.slots[(hash ^ (hash >> 16)) as usize % Self::SLOTS];
+        match slot {
+            Some((k, t)) if *k == key => *t,
+            _ => {
+                let t = turn();
+                *slot = Some((key, t));
+                t
+            }
+        }
     }
 }
 
@@ -849,16 +958,12 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 }
             }};
         }
+        let deviation = AngleLimit::new(p.max_deviation);
         // The direction lookup of a cell, hinted with a neighbour's direction (see
         // `CellSpace::nearest_direction_hinted`).
         let lookup = |c: [u32; 3], hint: u32| {
             // The reference from the space's own centre, exactly as `usable_direction` makes it.
-            space.nearest_direction_hinted(
-                c,
-                ends.reference(space.center(c)),
-                p.max_deviation,
-                hint,
-            )
+            space.nearest_direction_limited(c, ends.reference(space.center(c)), &deviation, hint)
         };
         // The finger check's bounding sphere, once per plan instead of once per cell.
         let hand_bounds = request.hand_model.bounds();
@@ -879,7 +984,9 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         for o in request.obstacles.iter().take(MAX_PRUNED_OBSTACLES) {
             let _ = sphere_tests.push(NearAxis::new(o, hand_bounds.1 + 1e-4 + o.radius));
         }
-        let collides = |c: [u32; 3], d: Vec3| {
+        // The finger check with the hand turned once per direction.
+        let mut turned_hands = TurnedHands::new();
+        let mut collides = |c: [u32; 3], d: Vec3| {
             let x = centre!(c);
             if !all_pruned {
                 return request.hand_model.collides_within(
@@ -893,14 +1000,9 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             if !near_tests.iter().any(|t| t.is_near(x)) {
                 return false;
             }
-            request.hand_model.collides_near(
-                hand_bounds.0,
-                x,
-                d,
-                p.hand_up,
-                request.obstacles,
-                &sphere_tests,
-            )
+            let hand = request.hand_model;
+            let turned = turned_hands.get(d, || hand.turned(hand_bounds.0, d, p.hand_up));
+            hand.collides_turned(&turned, x, request.obstacles, &sphere_tests)
         };
         // When the heuristic weighs direction more than the cost does (greedy sets), the lower
         // bound of a neighbour's key before its direction is known is loose (see `dir_lower`), so a
@@ -1098,6 +1200,51 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             let g_c = self.g[cell as usize];
             let key_dir_lower = dir_lower((d_c - d_goal).length());
             let inner = is_inner(c);
+            if eager_direction {
+                // Every neighbour not evaluated yet is evaluated now, before any is relaxed (each
+                // cell's evaluation depends on that cell and the hint only, so the order does not
+                // matter). Their reference directions are computed together first: each is a
+                // chain of square roots and divisions, and in one loop without branches the
+                // chains overlap instead of waiting behind the lookups' branches.
+                let mut todo = [(0u32, [0u32; 3]); 26];
+                let mut n_todo = 0;
+                for (k, off) in NEIGHBOURS.iter().enumerate() {
+                    let ni = cell.wrapping_add(delta[k]);
+                    if !inner && !in_space(offset(c, off)) {
+                        continue;
+                    }
+                    let Some(&state) = self.flags.0.get(ni as usize) else {
+                        continue;
+                    };
+                    if state & (CellFlags::<C>::CLOSED | CellFlags::<C>::EVALUATED) != 0 {
+                        continue;
+                    }
+                    self.flags.set(ni, CellFlags::<C>::TOUCHED);
+                    self.flags.set(ni, CellFlags::<C>::EVALUATED);
+                    self.g[ni as usize] = f32::INFINITY;
+                    self.parent[ni as usize] = NO_PARENT;
+                    report.evaluated += 1;
+                    if blocked.is_some_and(|b| b.get(ni)) {
+                        continue; // never usable
+                    }
+                    todo[n_todo] = (ni, offset(c, off).map(|v| v as u32));
+                    n_todo += 1;
+                }
+                let todo = &todo[..n_todo];
+                let mut wanted = [Vec3::ZERO; 26];
+                for (w, &(_, nc)) in wanted.iter_mut().zip(todo) {
+                    // The reference from the space's own centre, as `usable_direction` makes it.
+                    *w = ends.reference(space.center(nc));
+                }
+                for (&w, &(ni, nc)) in wanted.iter().zip(todo) {
+                    if let Some((d, i)) = space.nearest_direction_limited(nc, w, &deviation, hint) {
+                        self.flags.set(ni, CellFlags::<C>::USABLE);
+                        self.dir[ni as usize] = d;
+                        self.dir_index[ni as usize] = i;
+                        self.h[ni as usize] = h_dist(centre!(nc)) + h_dir(d);
+                    }
+                }
+            }
             for (k, off) in NEIGHBOURS.iter().enumerate() {
                 let ni = cell.wrapping_add(delta[k]);
                 if !inner && !in_space(offset(c, off)) {
@@ -1110,52 +1257,33 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     continue;
                 }
                 if state & CellFlags::<C>::EVALUATED == 0 {
+                    // A lazy bound (with eager directions every neighbour was evaluated above).
                     let nc = offset(c, off).map(|v| v as u32);
-                    if eager_direction {
-                        self.flags.set(ni, CellFlags::<C>::TOUCHED);
-                        self.flags.set(ni, CellFlags::<C>::EVALUATED);
-                        self.g[ni as usize] = f32::INFINITY;
-                        self.parent[ni as usize] = NO_PARENT;
-                        report.evaluated += 1;
-                        if blocked.is_some_and(|b| b.get(ni)) {
-                            continue; // never usable
-                        }
-                        match lookup(nc, hint) {
-                            Some((d, i)) => {
-                                self.flags.set(ni, CellFlags::<C>::USABLE);
-                                self.dir[ni as usize] = d;
-                                self.dir_index[ni as usize] = i;
-                                self.h[ni as usize] = h_dist(centre!(nc)) + h_dir(d);
-                            }
-                            None => continue,
-                        }
+                    // This cell is the neighbour's parent at the reverse offset.
+                    let me = 1u32 << (NEIGHBOURS.len() - 1 - k);
+                    let touched = state & CellFlags::<C>::TOUCHED != 0;
+                    if touched {
+                        self.expanded_near[ni as usize] |= me;
                     } else {
-                        // This cell is the neighbour's parent at the reverse offset.
-                        let me = 1u32 << (NEIGHBOURS.len() - 1 - k);
-                        let touched = state & CellFlags::<C>::TOUCHED != 0;
-                        if touched {
-                            self.expanded_near[ni as usize] |= me;
-                        } else {
-                            self.flags.set(ni, CellFlags::<C>::TOUCHED);
-                            self.expanded_near[ni as usize] = me;
-                            self.h[ni as usize] = h_dist(centre!(nc));
-                        }
-                        let flat = match &flat_step {
-                            Some(f) => f[k],
-                            None => {
-                                p.f_c0 * (centre!(nc) - centre!(c)).length()
-                                    + p.f_c1 * Vec3::ZERO.length()
-                            }
-                        };
-                        let key = g_c + flat + self.h[ni as usize] + key_dir_lower;
-                        // The bound is kept in `g` while the cell is unevaluated: push only
-                        // when it improves.
-                        if !touched || key < self.g[ni as usize] {
-                            self.g[ni as usize] = key;
-                            push(&mut self.open, key, Entry::lazy(ni), &mut report);
-                        }
-                        continue;
+                        self.flags.set(ni, CellFlags::<C>::TOUCHED);
+                        self.expanded_near[ni as usize] = me;
+                        self.h[ni as usize] = h_dist(centre!(nc));
                     }
+                    let flat = match &flat_step {
+                        Some(f) => f[k],
+                        None => {
+                            p.f_c0 * (centre!(nc) - centre!(c)).length()
+                                + p.f_c1 * Vec3::ZERO.length()
+                        }
+                    };
+                    let key = g_c + flat + self.h[ni as usize] + key_dir_lower;
+                    // The bound is kept in `g` while the cell is unevaluated: push only when it
+                    // improves.
+                    if !touched || key < self.g[ni as usize] {
+                        self.g[ni as usize] = key;
+                        push(&mut self.open, key, Entry::lazy(ni), &mut report);
+                    }
+                    continue;
                 }
                 if !self.flags.get(ni, CellFlags::<C>::USABLE) {
                     continue;
@@ -1296,6 +1424,31 @@ mod tests {
             }
         }
         assert!(hits > 200 && misses > 200, "{hits} {misses}");
+    }
+
+    #[test]
+    fn turned_hands_give_the_turned_hand_of_the_asked_direction() {
+        // Many directions over few slots: a slot holding another direction is turned anew.
+        let hand = HandModel::nao_open();
+        let centre = hand.bounds().0;
+        let mut memo = TurnedHands::new();
+        let dirs: std::vec::Vec<Vec3> = (0..200)
+            .map(|i| {
+                let t = (i % 50) as f32 * 0.7;
+                Vec3::new(t.cos(), t.sin(), 0.3 * (1.9 * t).sin()).normalize()
+            })
+            .collect();
+        let (mut made, mut asked) = (0, 0);
+        for &d in &dirs {
+            asked += 1;
+            let got = memo.get(d, || {
+                made += 1;
+                hand.turned(centre, d, Vec3::Z)
+            });
+            assert_eq!(got, hand.turned(centre, d, Vec3::Z));
+        }
+        // Each of the 50 directions is asked four times: some answers came from the memo.
+        assert!(made < asked && made >= 50, "{made} of {asked}");
     }
 
     proptest! {
