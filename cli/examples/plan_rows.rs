@@ -3,10 +3,10 @@
 //! the planner (or, with `peer`, the benchmark's `pathfinding` peer) and prints the summed costs;
 //! `list` prints each scenario's report and path instead (to compare two builds' answers).
 
-use grab_cli::bench::plan::{cases, peer_astar, TABLE_I};
+use grab_cli::bench::plan::{case_params, case_requests, cases, peer_astar, TABLE_I};
 use grab_cli::plan_scenario::LEFT_MAP;
 use grab_core::grasp::MapSpace;
-use grab_core::plan::astar::{HandModel, PlanRequest, Planner, PlannerParams};
+use grab_core::plan::astar::{HandModel, Planner};
 use grab_core::plan::spline::Waypoint;
 use grab_core::reach::{ReachMap, ShoulderPosition};
 use std::hint::black_box;
@@ -23,24 +23,8 @@ fn main() {
     let space = MapSpace::new(&map, ShoulderPosition::Stand);
     let hand_model = HandModel::nao_open();
     let cases = cases(&map);
-    let params: Vec<PlannerParams> = cases
-        .iter()
-        .map(|c| PlannerParams {
-            hand_up: c.hand_up,
-            ..PlannerParams::with_factors(factors)
-        })
-        .collect();
-    let requests: Vec<PlanRequest<'_>> = cases
-        .iter()
-        .zip(&params)
-        .map(|(c, p)| PlanRequest {
-            grasp: c.grasp,
-            hand: c.hand,
-            obstacles: &c.obstacles,
-            hand_model: &hand_model,
-            params: p,
-        })
-        .collect();
+    let params = case_params(&cases, factors);
+    let requests = case_requests(&cases, &params, &hand_model);
     let mut planner = Box::new(Planner::<13824, 216, 8192>::new());
     let mut path = heapless::Vec::<Waypoint, 128>::new();
     if list {

@@ -56,6 +56,36 @@ pub struct Case {
     pub hand_up: Vec3,
 }
 
+/// Each case's planner parameters for one row of Table I (the factors, the case's hand-up).
+pub fn case_params(cases: &[Case], factors: Factors) -> Vec<PlannerParams> {
+    cases
+        .iter()
+        .map(|c| PlannerParams {
+            hand_up: c.hand_up,
+            ..PlannerParams::with_factors(factors)
+        })
+        .collect()
+}
+
+/// Each case's plan request with its parameters from [`case_params`].
+pub fn case_requests<'a>(
+    cases: &'a [Case],
+    params: &'a [PlannerParams],
+    hand_model: &'a HandModel,
+) -> Vec<PlanRequest<'a>> {
+    cases
+        .iter()
+        .zip(params)
+        .map(|(c, p)| PlanRequest {
+            grasp: c.grasp,
+            hand: c.hand,
+            obstacles: &c.obstacles,
+            hand_model,
+            params: p,
+        })
+        .collect()
+}
+
 /// The fixed scenarios: mugs in front of the left hand at several places and turns (those with a
 /// reachable grasp), one with an extra post in the way (like the paper's Fig. 12).
 pub fn cases(map: &ReachMap<'_, 13824>) -> Vec<Case> {
@@ -260,24 +290,8 @@ pub fn register(b: &mut Bench) {
         if !b.wants(name) {
             continue;
         }
-        let params: Vec<PlannerParams> = cases
-            .iter()
-            .map(|c| PlannerParams {
-                hand_up: c.hand_up,
-                ..PlannerParams::with_factors(factors)
-            })
-            .collect();
-        let requests: Vec<PlanRequest<'_>> = cases
-            .iter()
-            .zip(&params)
-            .map(|(c, p)| PlanRequest {
-                grasp: c.grasp,
-                hand: c.hand,
-                obstacles: &c.obstacles,
-                hand_model: &hand_model,
-                params: p,
-            })
-            .collect();
+        let params = case_params(&cases, factors);
+        let requests = case_requests(&cases, &params, &hand_model);
         // One untimed run for the figures of merit.
         let (mut expanded, mut length, mut found, mut optimal) = (0u64, 0f64, 0, 0);
         let mut evaluated = 0u64;
