@@ -330,3 +330,20 @@ fn a_hand_starting_against_the_mug_moves_out() {
     let samples = plan_and_follow(object).expect("graspable");
     assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
 }
+
+/// Found by counting failures over 3000 random scenes: the follower stalled at u 0.917 of 1.23
+/// with ShoulderPitch at its limit, where the IK branch it rode ends; the only solutions left
+/// were 0.7 rad away (ShoulderRoll, ElbowYaw). The re-plan's samples now each take the solution
+/// nearest the sample before and must stay within half the jump limit of it, so the branch's end
+/// shows; here no path avoids it.
+#[test]
+fn regression_follower_stalls_where_its_branch_ends_at_a_limit() {
+    let object = Pose::new(
+        Mat3::from_rotation_z(2.448_651_3),
+        Vec3::new(0.120_796_5, 0.162_014_6, -0.108_517_51),
+    );
+    match plan_and_follow(object).expect("graspable") {
+        Ok(samples) => assert!(samples > 10),
+        Err(e) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
+    }
+}

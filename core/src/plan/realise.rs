@@ -418,19 +418,6 @@ pub fn check_sample(
     .map(|r| r.joints)
 }
 
-/// Whether the follower can reach a path sample at all: an inverse-kinematics solution at its
-/// palm (pulled toward the shoulder by up to `pulls`, as the follower pulls it), whatever the
-/// direction error, the joint jump or the hand's clearance. Shares [`check_sample`]'s cache.
-pub fn sample_reachable(
-    cache: &mut SampleCache,
-    ctx: &ArmContext<'_>,
-    key: u64,
-    sample: &Waypoint,
-    pulls: &[f32],
-) -> bool {
-    sample_candidates(cache, ctx, key, sample, pulls).count > 0
-}
-
 /// The inverse-kinematics solutions of a sample (cached under `key`): at the palm, or pulled
 /// toward the shoulder by the first of `pulls` that has any.
 fn sample_candidates(

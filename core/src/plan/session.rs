@@ -28,8 +28,7 @@ use super::astar::{
 };
 use super::collision::Cylinder;
 use super::realise::{
-    check_sample, realise, sample_key, sample_reachable, ArmContext, RealiseCache, RealiseParams,
-    SampleCache,
+    check_sample, realise, sample_key, ArmContext, RealiseCache, RealiseParams, SampleCache,
 };
 use super::spline::{BezierPath, SplineError, Waypoint};
 use super::trajectory::{ArmSolver, MotionLimits, TrajectoryError, TrajectoryFollower};
@@ -171,13 +170,13 @@ pub struct Step {
     pub done: bool,
 }
 
-/// Samples per segment checked in full at re-planning (inverse kinematics near the segment's
-/// start, the open hand clear by the planning clearance). Before, between and after them one
-/// more sample each is checked only for an inverse-kinematics solution at all: two samples
-/// alone missed a 7 mm stretch out of reach just before a pre-grasp pose (a proptest case of
-/// `tests/grasp_trajectory.rs`), while more full samples blocked cells the follower passes (their
-/// clearance is stricter than the follower's check). All are cached per segment shape, so
-/// re-planning an unchanged path costs no inverse kinematics.
+/// Samples per segment checked with the planning clearance at re-planning (inverse kinematics
+/// near the sample before, the open hand clear by the clearance). Before, between and after them
+/// one more sample each is checked as `step` checks (no clearance), each by the solution nearest
+/// the one before: two samples alone missed a 7 mm stretch out of reach just before a pre-grasp
+/// pose and an IK branch ending between them (proptest cases of `tests/grasp_trajectory.rs`),
+/// while more samples with the clearance blocked cells the follower passes. All are cached per
+/// segment shape, so re-planning an unchanged path costs no inverse kinematics.
 pub const SAMPLES_PER_SEGMENT: usize = 2;
 
 /// How much farther (sum of the four position joints' differences, rad) the best-direction IK
@@ -571,10 +570,11 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
         self.start_following(arm, shoulder, &grasp, scene)
     }
 
-    /// Check [`SAMPLES_PER_SEGMENT`] samples (and the reach-only ones around them) of every
-    /// segment of the spline through the waypoints
-    /// (the last `fixed` waypoints, the approach, were checked at selection). `Ok(Some(cell))`: a
-    /// sample failed, block that cell; `Ok(None)`: all passed.
+    /// Check [`SAMPLES_PER_SEGMENT`] samples with the planning clearance, and the ones before,
+    /// between and after them as `step` will, of every segment of the spline through the
+    /// waypoints whose shape the path decides: all up to the pre-grasp pose, and the first
+    /// approach segment (the last `fixed` waypoints, the approach, were checked at selection).
+    /// `Ok(Some(cell))`: a sample failed, block that cell; `Ok(None)`: all passed.
     fn check_samples(
         &mut self,
         ctx: &ArmContext<'_>,
@@ -591,12 +591,19 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
             // The segment from waypoint i to i+1 depends on waypoints i-1 ..= i+2.
             let lo = i.saturating_sub(1);
             let hi = (i + 3).min(n);
-            let near = self.joints[i];
-            // The approach segment: its poses were checked without a clearance at selection,
-            // so all its samples are checked so, in full (the fingers are near the object).
+            // Each sample's solution must be near the one before it, as the follower moves
+            // continuously: an IK branch that ends between two samples shows as a jump (the
+            // samples are a sixth of a segment apart; half the waypoints' jump limit). Only the
+            // solution nearest the one before counts (`check_sample`).
+            let mut near = self.joints[i];
+            let chained = RealiseParams {
+                max_joint_jump: self.config.realise.max_joint_jump * 0.5,
+                ..self.config.realise
+            };
+            // The approach segment's poses were checked without a clearance at selection.
             let approach = i + fixed >= n;
-            let ctx = if approach { exact_ctx } else { ctx };
-            // The full samples at k/(S+1) are the even ones of 2S+1 at j/(2S+2).
+            // The full samples at k/(S+1) (the even ones of 2S+1 at j/(2S+2)) keep the planning
+            // clearance; the ones between them, and the approach's, are checked as `step` checks.
             let parts = 2 * SAMPLES_PER_SEGMENT + 2;
             for j in 1..parts {
                 let s = j as f32 / parts as f32;
@@ -605,21 +612,25 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
                 let key = sample_key(&self.waypoints[lo..hi], s);
                 // WristYaw as `step` will move it: interpolated between the waypoints'.
                 let wrist = self.joints[i][4] + (self.joints[i + 1][4] - self.joints[i][4]) * s;
-                let ok = if j % 2 == 0 || approach {
-                    check_sample(
-                        &mut self.samples,
-                        ctx,
-                        key,
-                        &sample,
-                        &near,
-                        wrist,
-                        &SAMPLE_PULL,
-                        &self.config.realise,
-                    )
-                    .is_some()
+                let ctx = if j % 2 == 0 && !approach {
+                    ctx
                 } else {
-                    sample_reachable(&mut self.samples, ctx, key, &sample, &SAMPLE_PULL)
+                    exact_ctx
                 };
+                let checked = check_sample(
+                    &mut self.samples,
+                    ctx,
+                    key,
+                    &sample,
+                    &near,
+                    wrist,
+                    &SAMPLE_PULL,
+                    &chained,
+                );
+                let ok = checked.is_some();
+                if let Some(q) = checked {
+                    near = q;
+                }
                 if !ok {
                     // Block the segment's later planned end, or else the planned waypoint
                     // before it (for the approach segment: the one that set its tangent).
