@@ -1445,7 +1445,18 @@ mod tests {
                 made += 1;
                 hand.turned(centre, d, Vec3::Z)
             });
-            assert_eq!(got, hand.turned(centre, d, Vec3::Z));
+            // Equal up to rounding: on x87 (i586) the same expression may round differently
+            // where it is inlined; another direction's hand would be centimetres off.
+            let want = hand.turned(centre, d, Vec3::Z);
+            let points = |t: &TurnedHand| {
+                let f = t.fingers;
+                [
+                    t.palm, t.centre, f[0][0], f[0][1], f[1][0], f[1][1], f[2][0], f[2][1],
+                ]
+            };
+            for (a, b) in points(&got).iter().zip(points(&want)) {
+                assert!(a.abs_diff_eq(b, 1e-6), "{a} vs {b}");
+            }
         }
         // Each of the 50 directions is asked four times: some answers came from the memo.
         assert!(made < asked && made >= 50, "{made} of {asked}");
