@@ -382,7 +382,7 @@ pub fn sample_key(waypoints: &[Waypoint], s: f32) -> u64 {
 /// Check one sample of a path as the follower will meet it: inverse kinematics at the sample's
 /// palm (pulled toward the shoulder by up to `pulls` when just out of reach) with its lower arm as
 /// close as the arm allows to the sample's direction, the solution nearest `near` (the joints of
-/// the segment's start) within the joint-jump limit, the open hand — its wrist at `wrist` —
+/// the sample before) within the joint-jump limit, the open hand — its wrist at `wrist` —
 /// clear; not the other solution, which the follower would not switch to. Returns the joints.
 pub fn check_sample(
     cache: &mut SampleCache,

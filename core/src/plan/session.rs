@@ -617,7 +617,7 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
                 } else {
                     exact_ctx
                 };
-                let checked = check_sample(
+                let solution = check_sample(
                     &mut self.samples,
                     ctx,
                     key,
@@ -627,11 +627,9 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
                     &SAMPLE_PULL,
                     &chained,
                 );
-                let ok = checked.is_some();
-                if let Some(q) = checked {
+                if let Some(q) = solution {
                     near = q;
-                }
-                if !ok {
+                } else {
                     // Block the segment's later planned end, or else the planned waypoint
                     // before it (for the approach segment: the one that set its tangent).
                     return match self.cells[..=i + 1].iter().rev().find_map(|c| *c) {
