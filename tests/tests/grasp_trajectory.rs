@@ -347,3 +347,35 @@ fn regression_follower_stalls_where_its_branch_ends_at_a_limit() {
         Err(e) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
     }
 }
+
+/// Found by counting failures over 3000 random scenes: with ShoulderPitch at its limit the arm is
+/// solved only approximately, and that solution jumps by 0.09 rad (ShoulderRoll, ElbowYaw)
+/// between two samples 0.1 mm apart, so no step was small enough and the follower stalled at
+/// u 0.499 of 1.017. It now moves the joints across such a small jump at their speed limits
+/// while the path waits.
+#[test]
+fn regression_follower_stalls_at_a_small_jump_of_its_solution() {
+    let object = Pose::new(
+        Mat3::from_rotation_z(2.033),
+        Vec3::new(0.1326, 0.1240, -0.1035),
+    );
+    let samples = plan_and_follow(object).expect("graspable");
+    assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
+}
+
+/// Found by counting failures over another 3000 random scenes: with ShoulderRoll at its limit
+/// the follower's solution ended 0.47 rad from the other one (u 1.419 of 1.683), a switch the
+/// re-plan's check, 3 mm a sample, let pass within its jump limit. The check now halves its
+/// step wherever the solution jumps by more than the follower catches up with, and so finds
+/// where the branch ends.
+#[test]
+fn regression_check_misses_a_branch_end_between_samples() {
+    let object = Pose::new(
+        Mat3::from_rotation_z(1.632_980_8),
+        Vec3::new(0.162_316_92, 0.139_359_89, -0.019_206_032),
+    );
+    match plan_and_follow(object).expect("graspable") {
+        Ok(samples) => assert!(samples > 10),
+        Err(e) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
+    }
+}

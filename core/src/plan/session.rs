@@ -179,6 +179,11 @@ pub struct Step {
 /// segment shape, so re-planning an unchanged path costs no inverse kinematics.
 pub const SAMPLES_PER_SEGMENT: usize = 2;
 
+/// Halvings of a sample step where the solution jumps by more than the follower catches up with
+/// ([`MotionLimits::max_catch_up`]): six take a sixth of a segment down to about a tenth of a
+/// millimetre, where a jump that is still there is where an IK branch ends.
+const MAX_SAMPLE_HALVINGS: u32 = 6;
+
 /// How much farther (sum of the four position joints' differences, rad) the best-direction IK
 /// solution of a sample may be than the nearest one for the follower to take it instead.
 const BACK_TO_BEST: f32 = 0.03;
@@ -571,7 +576,8 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
     }
 
     /// Check [`SAMPLES_PER_SEGMENT`] samples with the planning clearance, and the ones before,
-    /// between and after them as `step` will, of every segment of the spline through the
+    /// between and after them and the segment's end as `step` will (more between them where the
+    /// solution jumps), of every segment of the spline through the
     /// waypoints whose shape the path decides: all up to the pre-grasp pose, and the first
     /// approach segment (the last `fixed` waypoints, the approach, were checked at selection).
     /// `Ok(Some(cell))`: a sample failed, block that cell; `Ok(None)`: all passed.
@@ -587,55 +593,87 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
         // (pre-grasp, mid, grasp) the one after it is shaped by the path too: Catmull-Rom's
         // tangent at the pre-grasp pose depends on the last planned waypoint.
         let checked = n.saturating_sub(fixed) + usize::from(fixed >= 3);
+        // Each sample's solution must be near the one before it, as the follower moves
+        // continuously, so the chain of solutions runs on across waypoints from the hand's
+        // joints: only the solution nearest the one before counts (`check_sample`), within half
+        // the waypoints' jump limit (the samples are a sixth of a segment apart).
+        let chained = RealiseParams {
+            max_joint_jump: self.config.realise.max_joint_jump * 0.5,
+            ..self.config.realise
+        };
+        let catch_up = self.config.limits.max_catch_up;
+        let mut near = self.joints[0];
         for i in 0..checked.min(n.saturating_sub(1)) {
             // The segment from waypoint i to i+1 depends on waypoints i-1 ..= i+2.
             let lo = i.saturating_sub(1);
             let hi = (i + 3).min(n);
-            // Each sample's solution must be near the one before it, as the follower moves
-            // continuously: an IK branch that ends between two samples shows as a jump (the
-            // samples are a sixth of a segment apart; half the waypoints' jump limit). Only the
-            // solution nearest the one before counts (`check_sample`).
-            let mut near = self.joints[i];
-            let chained = RealiseParams {
-                max_joint_jump: self.config.realise.max_joint_jump * 0.5,
-                ..self.config.realise
-            };
+            let shape = &self.waypoints[lo..hi];
+            let (u0, u1) = (path.knot(i), path.knot(i + 1));
+            let (w0, w1) = (self.joints[i][4], self.joints[i + 1][4]);
             // The approach segment's poses were checked without a clearance at selection.
             let approach = i + fixed >= n;
             // The full samples at k/(S+1) (the even ones of 2S+1 at j/(2S+2)) keep the planning
-            // clearance; the ones between them, and the approach's, are checked as `step` checks.
+            // clearance; the ones between them, the approach's and the segment's end are
+            // checked as `step` checks.
             let parts = 2 * SAMPLES_PER_SEGMENT + 2;
-            for j in 1..parts {
-                let s = j as f32 / parts as f32;
-                let u = path.knot(i) + (path.knot(i + 1) - path.knot(i)) * s;
-                let (sample, _) = path.eval(u);
-                let key = sample_key(&self.waypoints[lo..hi], s);
-                // WristYaw as `step` will move it: interpolated between the waypoints'.
-                let wrist = self.joints[i][4] + (self.joints[i + 1][4] - self.joints[i][4]) * s;
-                let ctx = if j % 2 == 0 && !approach {
-                    ctx
-                } else {
-                    exact_ctx
-                };
-                let solution = check_sample(
-                    &mut self.samples,
-                    ctx,
-                    key,
-                    &sample,
-                    &near,
-                    wrist,
-                    &SAMPLE_PULL,
-                    &chained,
-                );
-                if let Some(q) = solution {
-                    near = q;
-                } else {
-                    // Block the segment's later planned end, or else the planned waypoint
-                    // before it (for the approach segment: the one that set its tangent).
-                    return match self.cells[..=i + 1].iter().rev().find_map(|c| *c) {
-                        Some(id) => Ok(Some(id)),
-                        None => Err(ReplanError::NoPath { proven: false }),
+            let mut from = 0.0f32;
+            for j in 1..=parts {
+                let target = j as f32 / parts as f32;
+                let clearance = j % 2 == 0 && j < parts && !approach;
+                // Where the solution jumps by more than the follower catches up with, halve the
+                // step until it does not (a branch that bends fast) or the step is tiny (an IK
+                // branch that ends: the follower would stall there).
+                let mut to = target;
+                let mut halvings = 0;
+                loop {
+                    let (sample, _) = path.eval(u0 + (u1 - u0) * to);
+                    let key = sample_key(shape, to);
+                    // WristYaw as `step` will move it: interpolated between the waypoints'.
+                    let wrist = w0 + (w1 - w0) * to;
+                    let at = if clearance && to == target {
+                        ctx
+                    } else {
+                        exact_ctx
                     };
+                    let solution = check_sample(
+                        &mut self.samples,
+                        at,
+                        key,
+                        &sample,
+                        &near,
+                        wrist,
+                        &SAMPLE_PULL,
+                        &chained,
+                    );
+                    let jump = solution.map(|q| {
+                        (0..4)
+                            .map(|k| (q[k] - near[k]).abs())
+                            .fold(0.0f32, f32::max)
+                    });
+                    match (solution, jump) {
+                        (Some(q), Some(jump)) if jump <= catch_up => {
+                            near = q;
+                            from = to;
+                            if to == target {
+                                break;
+                            }
+                            to = target;
+                            halvings = 0;
+                        }
+                        (Some(_), _) if halvings < MAX_SAMPLE_HALVINGS => {
+                            to = 0.5 * (from + to);
+                            halvings += 1;
+                        }
+                        _ => {
+                            // Block the segment's later planned end, or else the planned
+                            // waypoint before it (for the approach segment: the one that set
+                            // its tangent).
+                            return match self.cells[..=i + 1].iter().rev().find_map(|c| *c) {
+                                Some(id) => Ok(Some(id)),
+                                None => Err(ReplanError::NoPath { proven: false }),
+                            };
+                        }
+                    }
                 }
             }
         }
