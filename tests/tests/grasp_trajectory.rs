@@ -379,3 +379,18 @@ fn regression_check_misses_a_branch_end_between_samples() {
         Err(e) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
     }
 }
+
+/// Found by counting failures over 3000 random scenes: between two waypoints just outside the
+/// arm's inner reach (ElbowRoll bent to its limit) the spline dipped 1.5 mm inside it, where no
+/// IK solution exists, and pulling the palm toward the shoulder only goes deeper; the follower
+/// stopped `Unreachable` at u 1.035 of 1.311. Samples there are now also pushed away from the
+/// shoulder.
+#[test]
+fn regression_spline_dips_inside_the_inner_reach() {
+    let object = Pose::new(
+        Mat3::from_rotation_z(0.722_104_67),
+        Vec3::new(0.101_863_92, 0.055_993_468, -0.050_504_44),
+    );
+    let samples = plan_and_follow(object).expect("graspable");
+    assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
+}

@@ -380,8 +380,8 @@ pub fn sample_key(waypoints: &[Waypoint], s: f32) -> u64 {
 }
 
 /// Check one sample of a path as the follower will meet it: inverse kinematics at the sample's
-/// palm (pulled toward the shoulder by up to `pulls` when just out of reach) with its lower arm as
-/// close as the arm allows to the sample's direction, the solution nearest `near` (the joints of
+/// palm (moved toward the shoulder by the first of `pulls` that reaches, away where negative)
+/// with its lower arm as close as the arm allows to the sample's direction, the solution nearest `near` (the joints of
 /// the sample before) within the joint-jump limit, the open hand — its wrist at `wrist` —
 /// clear; not the other solution, which the follower would not switch to. Returns the joints.
 pub fn check_sample(
@@ -419,7 +419,7 @@ pub fn check_sample(
 }
 
 /// The inverse-kinematics solutions of a sample (cached under `key`): at the palm, or pulled
-/// toward the shoulder by the first of `pulls` that has any.
+/// toward the shoulder (away where negative) by the first of `pulls` that has any.
 fn sample_candidates(
     cache: &mut SampleCache,
     ctx: &ArmContext<'_>,

@@ -195,13 +195,17 @@ fn spline_error(e: SplineError) -> ReplanError {
     }
 }
 
-/// How far (m) a sample's palm may be pulled toward the shoulder when the spline leaves the
-/// workspace: between two realisable waypoints on the edge of the workspace the curve can bulge a
-/// millimetre or two outward.
-const SAMPLE_PULL: [f32; 3] = [0.0015, 0.003, 0.006];
+/// How far (m) a sample's palm may be pulled toward the shoulder (positive) or pushed away from
+/// it (negative), tried in this order, when the spline leaves the workspace: between two
+/// realisable waypoints on the edge of the workspace the curve can bulge a millimetre or two
+/// outward, and between two near the inner edge (the elbow bent to its limit) it can dip inside
+/// it (a count over 3000 random scenes found a 1.5 mm stretch so, which the follower could not
+/// pass).
+const SAMPLE_PULL: [f32; 6] = [0.0015, 0.003, 0.006, -0.0015, -0.003, -0.006];
 
 /// Inverse kinematics per sample in the posture's torso frame, nearest to the current joints, the
-/// wrist toward the rule's hand "up"; a sample just out of reach is pulled toward the shoulder.
+/// wrist toward the rule's hand "up"; a sample just out of reach is moved toward the shoulder or
+/// away from it ([`SAMPLE_PULL`]).
 #[derive(Clone, Copy, Debug)]
 struct PostureSolver {
     to_torso: Pose,
