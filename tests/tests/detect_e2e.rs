@@ -258,3 +258,65 @@ fn tracking_refinement_recovers_small_offsets() {
     }
     assert!(ok * 6 >= tried * 5, "{ok} of {tried}");
 }
+
+/// A search candidate 24 px off the mug's origin and 15 % off its distance (the patch scan's
+/// non-maximum suppression often keeps such a one: the outline matched at a wrong distance) is
+/// brought onto the mug by the candidate scan, depth sweep and proxy refinement; without the
+/// candidate scan fewer such starts are.
+#[test]
+fn settling_a_candidate_recovers_an_offset_scan_position() {
+    use grab_core::detect::global::settle_candidate;
+    use grab_core::detect::pose_ops::{move_along_ray, shift_in_image};
+    let blob = mug_model();
+    let model = Model::from_bytes(&blob).unwrap();
+    let mesh = mug();
+    let params = grab_core::detect::tracker::DetectorParams::default().global;
+    assert!(params.candidate_scan_blocks > 0);
+    let without = grab_core::detect::global::GlobalParams {
+        candidate_scan_blocks: 0,
+        ..params.clone()
+    };
+    let (mut with_scan, mut no_scan, mut tried) = (0, 0, 0);
+    let mut seed = 200u64;
+    while tried < 6 {
+        seed += 1;
+        let scene = RandomScene::generate(seed, &mesh, Vec3::Z, true);
+        let v = scene.object_visibility().unwrap();
+        if !(v.in_view && v.left >= 0.95 && v.right >= 0.95) {
+            continue;
+        }
+        let truth = scene.model_in_left().unwrap();
+        let (w, h) = (
+            scene.rig.left.width as usize,
+            scene.rig.left.height as usize,
+        );
+        let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
+        scene.render(0, &mut l, &mut r);
+        let bufs = cns_levels(&l, &r, w, h);
+        let mut s = scorer(&model, scene.rig, &bufs);
+        // Off in a different direction each scene.
+        let angle = tried as f32 * 1.1;
+        let shifted = shift_in_image(
+            &truth,
+            &scene.rig.left,
+            24.0 * angle.cos(),
+            24.0 * angle.sin(),
+        );
+        let start = move_along_ray(&shifted, 0.15 * truth.translation.length());
+        tried += 1;
+        for (p, count) in [(&params, &mut with_scan), (&without, &mut no_scan)] {
+            let r = settle_candidate(s.as_mut(), &start, p, 1);
+            let e = (r.pose.translation - truth.translation).length();
+            eprintln!(
+                "seed {seed}, candidate scan {}: {:.1} mm",
+                p.candidate_scan_blocks,
+                e * 1e3
+            );
+            if e < 0.01 {
+                *count += 1;
+            }
+        }
+    }
+    assert!(with_scan >= 5, "{with_scan} of {tried}");
+    assert!(with_scan > no_scan, "{with_scan} against {no_scan}");
+}

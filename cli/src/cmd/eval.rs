@@ -11,6 +11,9 @@
 //!   visible) and over all scenes with the object;
 //! - median and 90th percentile of the translation, up-axis and rotation-about-up errors of the
 //!   detections of fully visible scenes;
+//! - per scene with the object, the global search's candidates against the truth (image distance
+//!   of each kept scan position, error and response after its depth sweep and proxy refinement):
+//!   where a miss was lost;
 //! - precision and recall over the response threshold (fully visible positives against the
 //!   negatives: the paper's Fig. 8), written as an SVG;
 //! - the probability that refinement converges from start poses offset by Δangle and
@@ -412,6 +415,24 @@ pub fn run(a: &EvalArgs) -> CmdResult {
             entry["translation_error_mm"] = json!(e.translation * 1000.0);
             entry["up_error_deg"] = json!(e.up.to_degrees());
             entry["about_up_error_deg"] = json!(e.about_up.to_degrees());
+            // Where the search's candidates were against the truth: is the object among the
+            // scan's kept positions, and does its depth sweep and proxy refinement find it?
+            let k = scene.rig.left;
+            let truth_px = k.project(truth.translation);
+            entry["candidates"] = d
+                .candidates
+                .iter()
+                .map(|(c, r)| {
+                    json!({
+                        "pixel": [c.pixel.x, c.pixel.y],
+                        "pixels_from_truth": truth_px.map(|t| (t - c.pixel).length()),
+                        "response": c.response,
+                        "refined_error_mm": r.map(|r| (r.pose.translation - truth.translation).length() * 1000.0),
+                        "refined_response": r.map(|r| r.response),
+                    })
+                })
+                .collect::<Vec<_>>()
+                .into();
             if found && scene.fully_visible {
                 et.push((e.translation * 1000.0) as f64);
                 eu.push(e.up.to_degrees() as f64);

@@ -3,14 +3,14 @@
 //! The object is assumed roughly upright (the up direction comes with the calibration). The image
 //! is covered by patches (64×48 by default); for each patch the rotationally symmetric proxy is
 //! placed at several distances along the ray through the patch centre and all 64×48 shifts are
-//! scored (as 8×8 blocks). The best few positions over all patches are refined with the proxy; then
-//! the turn about the up axis comes from the full model at several angles; then the full model is
-//! refined.
+//! scored (as 8×8 blocks). The best few positions over all patches are re-centred, their distances
+//! swept, and refined with the proxy; then the turn about the up axis comes from the full model at
+//! several angles; then the full model is refined.
 
 use glam::Vec2;
 use heapless::Vec;
 
-use super::local::{refine, LocalParams, Refined};
+use super::local::{refine, start_scan, LocalParams, Refined};
 use super::pose_ops::{object_axes, rotate_about_origin, shift_in_image, upright_pose};
 use super::{block_max, evidence, Scan, Shape, StereoScorer, BLOCK};
 use crate::geometry::Pose;
@@ -43,18 +43,28 @@ pub struct GlobalParams {
     pub scan_left_only: bool,
     /// Contour points per camera in the patch scan (thinned evenly).
     pub scan_points: usize,
+    /// Before its depth sweep, each candidate moves to its best image shift within this many
+    /// 8×8 blocks each way at the scorer's coarsest level, at its distance and
+    /// [`proxy_refine`](Self::proxy_refine)'s [`LocalParams::start_scan_depth`] nearer and
+    /// farther (the start scan of [`LocalParams::start_scan_blocks`]); 0: none. The patch scan's
+    /// non-maximum suppression keeps the best position within
+    /// [`candidate_separation_px`](Self::candidate_separation_px), and near the object that is
+    /// often its outline matched at a wrong distance, 20–40 px off the origin: farther than the
+    /// sweep's and the refinement's 8×8 blocks reach.
+    pub candidate_scan_blocks: u32,
     /// Depth sweep of each candidate: the distance along the candidate's viewing ray (of the
     /// left and of the right camera) is scanned from `1/(1+f)` to `1+f` times its own.
     pub sweep_fraction: f32,
-    /// Disparity change between two sweep samples, pixels.
+    /// Disparity change between two sweep samples, pixels (at the scan's level).
     pub sweep_step_px: f32,
     /// The best turns about up that are refined with the full model.
     pub yaw_keep: u32,
 }
 
 impl Default for GlobalParams {
-    /// 64×48 patches, 12 distances 0.15–0.47 m scored in the left image with 32 points, a
-    /// ±30 % depth sweep in 3 px disparity steps, 180 turns of which the best 3 are refined.
+    /// 64×48 patches, 12 distances 0.15–0.47 m scored in the left image with 32 points, each
+    /// candidate re-centred within 2 blocks at the coarsest level, a ±30 % depth sweep in 2 px
+    /// disparity steps, 180 turns of which the best 3 are refined.
     fn default() -> Self {
         let mut depths = Vec::new();
         // 12 distances from 0.15 m to 0.47 m, evenly spaced in 1/distance: the outline's size,
@@ -94,8 +104,14 @@ impl Default for GlobalParams {
             candidate_separation_px: 48.0,
             scan_left_only: true,
             scan_points: 32,
+            // 2 blocks: ±16 quarter-resolution pixels, ±64 px at full resolution (`grab eval` on
+            // 250 fully visible mugs of 7 seeds: 236 found instead of 228, for 4 % more
+            // instructions; 1 block found 233, 3 blocks 237 for 9 %).
+            candidate_scan_blocks: 2,
             sweep_fraction: 0.3,
-            sweep_step_px: 3.0,
+            // 2 px: with the re-centred candidates 238 of the 250 instead of 236, for 2 % more
+            // instructions (1.5 px: 237).
+            sweep_step_px: 2.0,
             yaw_keep: 3,
         }
     }
@@ -321,10 +337,7 @@ impl<const K: usize> GlobalSearch<K> {
         let tau = params.proxy_refine.evidence_threshold;
         self.refined.clear();
         for c in self.best.iter() {
-            scorer.set_level(level);
-            let (swept, n) = depth_sweep(scorer, &c.pose, params);
-            blocks += n;
-            let r = refine(scorer, Shape::Proxy, &swept, &params.proxy_refine);
+            let r = settle_candidate(scorer, &c.pose, params, level);
             blocks += r.blocks;
             let k = scorer.rig().left;
             let _ = self.refined.push(Candidate {
@@ -397,6 +410,37 @@ impl<const K: usize> GlobalSearch<K> {
             blocks: blocks + r.blocks,
             ..r
         }
+    }
+}
+
+/// One candidate of the patch scan as the search takes it on: re-centred
+/// ([`GlobalParams::candidate_scan_blocks`]), its distance swept at `level` (the scan's level), then
+/// refined as the proxy. [`Refined::blocks`] counts all three.
+pub fn settle_candidate<S: StereoScorer>(
+    scorer: &mut S,
+    pose: &Pose,
+    params: &GlobalParams,
+    level: u32,
+) -> Refined {
+    let mut start = *pose;
+    let mut blocks = 0;
+    if params.candidate_scan_blocks > 0 {
+        scorer.set_level(scorer.levels().max(1) - 1);
+        let recentre = LocalParams {
+            start_scan_blocks: params.candidate_scan_blocks,
+            ..params.proxy_refine
+        };
+        let (scanned, n) = start_scan(scorer, Shape::Proxy, &start, &recentre);
+        blocks += n;
+        start = scanned;
+    }
+    scorer.set_level(level);
+    let (swept, n) = depth_sweep(scorer, &start, params);
+    blocks += n;
+    let r = refine(scorer, Shape::Proxy, &swept, &params.proxy_refine);
+    Refined {
+        blocks: blocks + r.blocks,
+        ..r
     }
 }
 

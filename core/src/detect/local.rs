@@ -242,7 +242,7 @@ fn refine_levels<S: StereoScorer>(
 /// window centred on it ([`LocalParams::start_scan_blocks`]), at three distances along its ray;
 /// returns that pose and the blocks scored. Poses are compared by their [`evidence`]: at another
 /// distance the contour has other points.
-fn start_scan<S: StereoScorer>(
+pub(crate) fn start_scan<S: StereoScorer>(
     scorer: &mut S,
     shape: Shape,
     pose: &Pose,
