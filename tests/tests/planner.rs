@@ -349,3 +349,53 @@ fn an_entry_left_from_before_a_failed_finger_check_does_not_expand_the_cell() {
         assert!(!hand.collides(w.palm, w.dir, params.hand_up, &obstacles));
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+    /// A planner reused over a sequence of requests gives each one exactly the report, path and
+    /// cell states a fresh planner gives: nothing of one plan leaks into the next.
+    #[test]
+    fn a_reused_planner_answers_as_a_fresh_one(
+        plans in proptest::collection::vec(
+            (
+                proptest::collection::vec(cyl(), 0..3),
+                (0u32..N, 0u32..N, 0u32..N),
+                (0u32..N, 0u32..N, 0u32..N),
+                0usize..4,
+            ),
+            1..5,
+        ),
+    ) {
+        let grid = Grid::new();
+        let hand = HandModel::nao_open();
+        let mut reused = Box::new(BigPlanner::new());
+        let mut path = heapless::Vec::<Waypoint, 1000>::new();
+        let mut fresh_path = heapless::Vec::<Waypoint, 1000>::new();
+        for (obstacles, s, g, row) in &plans {
+            let factors = [
+                PlannerParams::TABLE_I_1,
+                PlannerParams::TABLE_I_2,
+                PlannerParams::TABLE_I_3,
+                PlannerParams::TABLE_I_4,
+            ][*row];
+            let params = PlannerParams {
+                max_turn: 40f32.to_radians(),
+                max_deviation: 45f32.to_radians(),
+                ..PlannerParams::with_factors(factors)
+            };
+            let at = |c: &(u32, u32, u32)| grid.center([c.0, c.1, c.2]);
+            let req = dijkstra_case_request(at(s), at(g), obstacles, &hand, &params);
+            let got = reused.plan(&grid, &req, &mut path).unwrap();
+            let mut fresh = Box::new(BigPlanner::new());
+            let want = fresh.plan(&grid, &req, &mut fresh_path).unwrap();
+            prop_assert_eq!(got, want);
+            prop_assert_eq!(&path, &fresh_path);
+            for id in 0..N * N * N {
+                prop_assert_eq!(reused.was_evaluated(id), fresh.was_evaluated(id), "{}", id);
+                prop_assert_eq!(reused.was_expanded(id), fresh.was_expanded(id), "{}", id);
+                prop_assert_eq!(reused.was_checked(id), fresh.was_checked(id), "{}", id);
+                prop_assert_eq!(reused.was_usable(id), fresh.was_usable(id), "{}", id);
+            }
+        }
+    }
+}
