@@ -71,10 +71,11 @@ fn ten_thousand_cycles_time_scaled_without_a_missed_answer() {
     assert!(sent.missed <= hiccups, "{sent:?} {stats:?}");
     // A bound on the machine, not on the client (the checks above and below are the client's):
     // on this 2-core VM in its slow spells the client is descheduled past a 4 ms period in
-    // 0.85–1.3 % of cycles (85 and 129 of 10 000 seen, with nothing else running or one other
-    // job); a client that is late by itself would miss most periods.
+    // 0.7–1.3 % of cycles alone (70, 85 and 129 of 10 000 seen) and in up to 3.2 % within a whole
+    // `cargo test --workspace` run (285 and 318 seen); a client that is late by itself would
+    // miss most periods.
     assert!(
-        hiccups <= CYCLES / 50,
+        hiccups <= CYCLES / 20,
         "too many scheduling hiccups: {stats:?}"
     );
     assert_eq!(sent.answered + sent.missed, CYCLES, "{sent:?}");
