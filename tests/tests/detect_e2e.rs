@@ -18,6 +18,17 @@ fn mug_model() -> Vec<u8> {
 }
 
 /// The CNS images of a rendered pair at full and half resolution.
+/// Frame 0 of a scene rendered in both cameras, as CNS levels (full and half resolution).
+fn rendered_cns_levels(scene: &RandomScene) -> Vec<(Vec<u8>, Vec<u8>)> {
+    let (w, h) = (
+        scene.rig.left.width as usize,
+        scene.rig.left.height as usize,
+    );
+    let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
+    scene.render(0, &mut l, &mut r);
+    cns_levels(&l, &r, w, h)
+}
+
 fn cns_levels(l: &[u8], r: &[u8], w: usize, h: usize) -> Vec<(Vec<u8>, Vec<u8>)> {
     use grab_core::vision::pyramid::{half_image, half_size};
     let (hw, hh) = half_size(w, h);
@@ -63,13 +74,7 @@ fn refinement_converges_from_offset_starts() {
     for seed in 0..8u64 {
         let scene = RandomScene::generate(seed, &mesh, Vec3::Z, true);
         let truth = scene.model_in_left().unwrap();
-        let (w, h) = (
-            scene.rig.left.width as usize,
-            scene.rig.left.height as usize,
-        );
-        let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
-        scene.render(0, &mut l, &mut r);
-        let bufs = cns_levels(&l, &r, w, h);
+        let bufs = rendered_cns_levels(&scene);
         let mut scorer = scorer(&model, scene.rig, &bufs);
         // Start 12 mm off sideways and in depth, tilted 6° and turned 3° about the mug's axis.
         let axis = truth.rotation * Vec3::Z;
@@ -131,13 +136,7 @@ fn global_search_finds_fully_visible_mugs() {
         }
         tried += 1;
         let truth = scene.model_in_left().unwrap();
-        let (w, h) = (
-            scene.rig.left.width as usize,
-            scene.rig.left.height as usize,
-        );
-        let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
-        scene.render(0, &mut l, &mut r);
-        let bufs = cns_levels(&l, &r, w, h);
+        let bufs = rendered_cns_levels(&scene);
         let mut scorer = scorer(&model, scene.rig, &bufs);
         let mut search: Box<GlobalSearch<8>> = Box::new(GlobalSearch::new());
         let SearchProgress::Finished(res) = search.step(scorer.as_mut(), &params.global, u32::MAX)
@@ -167,13 +166,7 @@ fn window_maxima_match_the_blocks_and_thinning_keeps_the_peak() {
     let model = Model::from_bytes(&blob).unwrap();
     let scene = RandomScene::generate(3, &mug(), Vec3::Z, true);
     let truth = scene.model_in_left().unwrap();
-    let (w, h) = (
-        scene.rig.left.width as usize,
-        scene.rig.left.height as usize,
-    );
-    let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
-    scene.render(0, &mut l, &mut r);
-    let bufs = cns_levels(&l, &r, w, h);
+    let bufs = rendered_cns_levels(&scene);
     let mut s = scorer(&model, scene.rig, &bufs);
     let contrast = Scan {
         left_only: true,
@@ -236,13 +229,7 @@ fn tracking_refinement_recovers_small_offsets() {
     for seed in 0..6u64 {
         let scene = RandomScene::generate(seed, &mug(), Vec3::Z, true);
         let truth = scene.model_in_left().unwrap();
-        let (w, h) = (
-            scene.rig.left.width as usize,
-            scene.rig.left.height as usize,
-        );
-        let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
-        scene.render(0, &mut l, &mut r);
-        let bufs = cns_levels(&l, &r, w, h);
+        let bufs = rendered_cns_levels(&scene);
         let mut s = scorer(&model, scene.rig, &bufs);
         let start = Pose::new(
             truth.rotation,
@@ -286,13 +273,7 @@ fn settling_a_candidate_recovers_an_offset_scan_position() {
             continue;
         }
         let truth = scene.model_in_left().unwrap();
-        let (w, h) = (
-            scene.rig.left.width as usize,
-            scene.rig.left.height as usize,
-        );
-        let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
-        scene.render(0, &mut l, &mut r);
-        let bufs = cns_levels(&l, &r, w, h);
+        let bufs = rendered_cns_levels(&scene);
         let mut s = scorer(&model, scene.rig, &bufs);
         // Off in a different direction each scene.
         let angle = tried as f32 * 1.1;
