@@ -18,6 +18,19 @@ fn mug_model() -> Vec<u8> {
 }
 
 /// The CNS images of a rendered pair at full and half resolution.
+/// The random scenes from seed `first` on whose mug is at least 95 % in both views, with
+/// their seeds.
+fn fully_visible_scenes(
+    mesh: &grab_hal_mock::render::Mesh,
+    first: u64,
+) -> impl Iterator<Item = (u64, RandomScene)> + '_ {
+    (first..).filter_map(move |seed| {
+        let scene = RandomScene::generate(seed, mesh, Vec3::Z, true);
+        let v = scene.object_visibility().unwrap();
+        (v.in_view && v.left >= 0.95 && v.right >= 0.95).then_some((seed, scene))
+    })
+}
+
 /// Frame 0 of a scene rendered in both cameras, as CNS levels (full and half resolution).
 fn rendered_cns_levels(scene: &RandomScene) -> Vec<(Vec<u8>, Vec<u8>)> {
     let (w, h) = (
@@ -126,14 +139,7 @@ fn global_search_finds_fully_visible_mugs() {
     let mesh = mug();
     let params = DetectorParams::default();
     let (mut found, mut tried) = (0, 0);
-    let mut seed = 100u64;
-    while tried < 6 {
-        seed += 1;
-        let scene = RandomScene::generate(seed, &mesh, Vec3::Z, true);
-        let v = scene.object_visibility().unwrap();
-        if !(v.in_view && v.left >= 0.95 && v.right >= 0.95) {
-            continue;
-        }
+    for (seed, scene) in fully_visible_scenes(&mesh, 101).take(6) {
         tried += 1;
         let truth = scene.model_in_left().unwrap();
         let bufs = rendered_cns_levels(&scene);
@@ -264,14 +270,7 @@ fn settling_a_candidate_recovers_an_offset_scan_position() {
         ..params.clone()
     };
     let (mut with_scan, mut no_scan, mut tried) = (0, 0, 0);
-    let mut seed = 200u64;
-    while tried < 6 {
-        seed += 1;
-        let scene = RandomScene::generate(seed, &mesh, Vec3::Z, true);
-        let v = scene.object_visibility().unwrap();
-        if !(v.in_view && v.left >= 0.95 && v.right >= 0.95) {
-            continue;
-        }
+    for (seed, scene) in fully_visible_scenes(&mesh, 201).take(6) {
         let truth = scene.model_in_left().unwrap();
         let bufs = rendered_cns_levels(&scene);
         let mut s = scorer(&model, scene.rig, &bufs);
