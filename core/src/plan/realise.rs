@@ -161,7 +161,9 @@ impl RealiseCache {
     }
 }
 
-fn max_jump(a: &[f32; 5], b: &[f32; 5]) -> f32 {
+/// The largest change of the four position joints between `a` and `b` (WristYaw, which moves
+/// neither palm nor direction, left out), rad.
+pub(crate) fn max_jump(a: &[f32; 5], b: &[f32; 5]) -> f32 {
     (0..4).map(|k| (a[k] - b[k]).abs()).fold(0.0, f32::max)
 }
 

@@ -28,7 +28,8 @@ use super::astar::{
 };
 use super::collision::Cylinder;
 use super::realise::{
-    check_sample, realise, sample_key, ArmContext, RealiseCache, RealiseParams, SampleCache,
+    check_sample, max_jump, realise, sample_key, ArmContext, RealiseCache, RealiseParams,
+    SampleCache,
 };
 use super::spline::{BezierPath, SplineError, Waypoint};
 use super::trajectory::{ArmSolver, MotionLimits, TrajectoryError, TrajectoryFollower};
@@ -530,9 +531,7 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
                 }
             }
             if failed.is_none() {
-                let jump = (0..4)
-                    .map(|k| (pre.joints[k] - prev[k]).abs())
-                    .fold(0.0, f32::max);
+                let jump = max_jump(&pre.joints, &prev);
                 if jump > self.config.realise.max_joint_jump {
                     // Arrive from another cell (or give up if the hand is next to the grasp).
                     match self.cells.last().copied().flatten() {
@@ -649,11 +648,7 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
                         &SAMPLE_PULL,
                         &chained,
                     );
-                    let jump = solution.map(|q| {
-                        (0..4)
-                            .map(|k| (q[k] - near[k]).abs())
-                            .fold(0.0f32, f32::max)
-                    });
+                    let jump = solution.map(|q| max_jump(&q, &near));
                     match (solution, jump) {
                         (Some(q), Some(jump)) if jump <= catch_up => {
                             near = q;

@@ -207,15 +207,10 @@ impl TrajectoryFollower {
             // Joint motion is about proportional to the step: aim a little inside the limit.
             du *= (0.9 / worst).clamp(0.05, 0.5);
         }
-        let jump = |q: &[f32; 5]| {
-            (0..4)
-                .map(|k| (q[k] - self.joints[k]).abs())
-                .fold(0.0f32, f32::max)
-        };
         match smallest {
             Some((u_next, q))
                 if self.catch_up_steps < MAX_CATCH_UP_STEPS
-                    && jump(&q) <= self.limits.max_catch_up =>
+                    && super::realise::max_jump(&q, &self.joints) <= self.limits.max_catch_up =>
             {
                 let mut next = q;
                 for k in 0..5 {
