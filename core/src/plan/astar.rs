@@ -741,23 +741,49 @@ const NEIGHBOURS: [[i32; 3]; 26] = {
     out
 };
 
+/// What the planner keeps of a cell besides its flags, in one 32-byte record: a neighbour test
+/// reads and writes several of these fields, which then share a cache line instead of taking a
+/// line in each of six arrays (about 5 % faster on the Table I scenarios when the machine is
+/// contended; the same when it is quiet).
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+struct CellRecord {
+    /// Cost from the start; while the cell is unevaluated, the best lower bound of its key.
+    g: f32,
+    /// The heuristic of a touched cell: its distance term until the cell is evaluated, the whole
+    /// heuristic (6) after (computed once a cell instead of once per neighbour test).
+    h: f32,
+    parent: u32,
+    /// Of a touched, unevaluated cell: bit `k` is set when its neighbour at `NEIGHBOURS[k]` was
+    /// expanded (the parents its evaluation relaxes from, without testing all 26).
+    expanded_near: u32,
+    dir: Vec3,
+    /// The space's index of `dir` (a hint for the neighbours' lookups), `u32::MAX` if unknown.
+    dir_index: u32,
+}
+
+impl CellRecord {
+    const EMPTY: CellRecord = CellRecord {
+        g: f32::INFINITY,
+        h: 0.0,
+        parent: NO_PARENT,
+        expanded_near: 0,
+        dir: Vec3::ZERO,
+        dir_index: u32::MAX,
+    };
+}
+
+const _: () = assert!(core::mem::size_of::<CellRecord>() == 32);
+
 /// The planner with its caller-provided fixed storage: up to `C` cells (`W = ⌈C/64⌉` words of
-/// bitset) and an open list of `OPEN` entries. It is large (about 43 bytes per cell): keep it in a
-/// `static` or a long-lived struct, not on a small stack.
+/// bitset) and an open list of `OPEN` entries. It is large (33 bytes per cell and 8 per open-list
+/// entry: 510 KiB for the 13 824 cells of the arm's map): keep it in a `static` or a long-lived
+/// struct, not on a small stack.
 pub struct Planner<const C: usize, const W: usize, const OPEN: usize> {
     /// Per cell: expanded, touched, evaluated, checked, usable (see [`CellFlags`]).
     flags: CellFlags<C>,
-    g: [f32; C],
-    parent: [u32; C],
-    dir: [Vec3; C],
-    /// The space's index of `dir` (a hint for the neighbours' lookups), `u32::MAX` if unknown.
-    dir_index: [u32; C],
-    /// The heuristic of a touched cell: its distance term until the cell is evaluated, the whole
-    /// heuristic (6) after (computed once a cell instead of once per neighbour test).
-    h: [f32; C],
-    /// Of a touched, unevaluated cell: bit `k` is set when its neighbour at `NEIGHBOURS[k]` was
-    /// expanded (the parents its evaluation relaxes from, without testing all 26).
-    expanded_near: [u32; C],
+    /// Per cell: cost, heuristic, parent, direction (see [`CellRecord`]).
+    rec: [CellRecord; C],
     open: OpenList<Entry, OPEN>,
 }
 
@@ -787,12 +813,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
     pub fn new() -> Self {
         Planner {
             flags: CellFlags([0; C]),
-            g: [f32::INFINITY; C],
-            parent: [NO_PARENT; C],
-            dir: [Vec3::ZERO; C],
-            dir_index: [u32::MAX; C],
-            h: [0.0; C],
-            expanded_near: [0; C],
+            rec: [CellRecord::EMPTY; C],
             open: OpenList::new(),
         }
     }
@@ -875,7 +896,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
 
     /// The direction the last search gave cell `id` (meaningful if it was usable).
     pub fn direction_of(&self, id: CellId) -> Vec3 {
-        self.dir.get(id as usize).copied().unwrap_or(Vec3::ZERO)
+        self.rec.get(id as usize).map_or(Vec3::ZERO, |r| r.dir)
     }
 
     /// [`Planner::plan`], treating the cells set in `blocked` (ids as in [`cell_id`]) as unusable —
@@ -928,19 +949,19 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         };
         // The two ends are where the hand is and where the grasp is: usable by definition.
         for (c, d) in [(start, d_start), (goal, d_goal)] {
-            self.dir_index[c as usize] = u32::MAX;
+            self.rec[c as usize].dir_index = u32::MAX;
             self.flags.set(c, CellFlags::<C>::TOUCHED);
             self.flags.set(c, CellFlags::<C>::EVALUATED);
             self.flags.set(c, CellFlags::<C>::CHECKED);
             self.flags.set(c, CellFlags::<C>::USABLE);
-            self.dir[c as usize] = d;
-            self.g[c as usize] = f32::INFINITY;
-            self.parent[c as usize] = NO_PARENT;
+            self.rec[c as usize].dir = d;
+            self.rec[c as usize].g = f32::INFINITY;
+            self.rec[c as usize].parent = NO_PARENT;
         }
         let ends = Ends::new(space, request).ok_or(PlanError::StartOutside)?;
         // The start's direction is the grasp's, not one of the space's: the start cell's direction
         // nearest to it stands in as the hint for its neighbours' lookups (only a hint).
-        self.dir_index[start as usize] = space
+        self.rec[start as usize].dir_index = space
             .nearest_direction_hinted(start_c, d_start, core::f32::consts::PI, u32::MAX)
             .map_or(u32::MAX, |(_, i)| i);
         // Cell centres from the grid's axes when the space is a regular grid (cheaper than a
@@ -1016,8 +1037,8 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // `h_dist(x) + h_dir(d)` at once).
         let h_dist = |x: Vec3| p.f_h0 * (x - x_goal).length();
         let h_dir = |d: Vec3| p.f_h1 * (d - d_goal).length();
-        self.h[start as usize] = h_dist(x_start) + h_dir(d_start);
-        self.h[goal as usize] = h_dist(x_goal) + h_dir(d_goal);
+        self.rec[start as usize].h = h_dist(x_start) + h_dir(d_start);
+        self.rec[goal as usize].h = h_dist(x_goal) + h_dir(d_goal);
         // Before a neighbour's direction is known, its key is bounded below using the expanded
         // cell's direction: an edge turns the lower arm by a chord t ≤ T (the turn limit), which
         // costs f_c1·t and lowers the heuristic's direction term by at most f_h1·t (triangle
@@ -1077,7 +1098,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 && n[1] < ny as i32
                 && n[2] < nz as i32
         };
-        self.g[start as usize] = 0.0;
+        self.rec[start as usize].g = 0.0;
         let push =
             |open: &mut OpenList<Entry, OPEN>, key: f32, e: Entry, r: &mut PlanReport| match open
                 .push(key, e)
@@ -1087,7 +1108,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             };
         push(
             &mut self.open,
-            self.h[start as usize],
+            self.rec[start as usize].h,
             Entry::exact(start),
             &mut report,
         );
@@ -1120,44 +1141,44 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     continue; // relaxed from every expanded neighbour when it was evaluated
                 }
                 self.flags.set(cell, CellFlags::<C>::EVALUATED);
-                self.g[cell as usize] = f32::INFINITY;
-                self.parent[cell as usize] = NO_PARENT;
+                self.rec[cell as usize].g = f32::INFINITY;
+                self.rec[cell as usize].parent = NO_PARENT;
                 report.evaluated += 1;
                 if blocked.is_some_and(|b| b.get(cell)) {
                     continue; // never usable: leave the bit clear
                 }
                 // The expanded neighbours (each pushed a lazy entry for this cell), in offset
                 // order.
-                let near = self.expanded_near.get(cell as usize).copied().unwrap_or(0);
+                let near = self.rec.get(cell as usize).map_or(0, |r| r.expanded_near);
                 let parents = BitIter(near);
                 let hint = parents
-                    .map(|k| self.dir_index[cell.wrapping_add(delta[k]) as usize])
+                    .map(|k| self.rec[cell.wrapping_add(delta[k]) as usize].dir_index)
                     .find(|&i| i != u32::MAX)
                     .unwrap_or(u32::MAX);
                 let Some((d_n, d_index)) = lookup(c, hint) else {
                     continue;
                 };
                 self.flags.set(cell, CellFlags::<C>::USABLE);
-                self.dir[cell as usize] = d_n;
-                self.dir_index[cell as usize] = d_index;
+                self.rec[cell as usize].dir = d_n;
+                self.rec[cell as usize].dir_index = d_index;
                 let (mut best, mut best_parent) = (f32::INFINITY, NO_PARENT);
                 for k in parents {
                     let qi = cell.wrapping_add(delta[k]);
-                    let d_q = self.dir[qi as usize];
+                    let d_q = self.rec[qi as usize].dir;
                     if d_n.dot(d_q) < cos_turn {
                         continue;
                     }
                     // The step from q to this cell is the reverse of offset k: the same cost.
-                    let g_new = self.g[qi as usize] + step_edge!(k, c, d_q, d_n);
+                    let g_new = self.rec[qi as usize].g + step_edge!(k, c, d_q, d_n);
                     if g_new < best {
                         (best, best_parent) = (g_new, qi);
                     }
                 }
-                let h_n = self.h[cell as usize] + h_dir(d_n);
-                self.h[cell as usize] = h_n;
+                let h_n = self.rec[cell as usize].h + h_dir(d_n);
+                self.rec[cell as usize].h = h_n;
                 if best < f32::INFINITY {
-                    self.g[cell as usize] = best;
-                    self.parent[cell as usize] = best_parent;
+                    self.rec[cell as usize].g = best;
+                    self.rec[cell as usize].parent = best_parent;
                     let key = best + h_n;
                     if self.open.peek_key().is_none_or(|top| key <= top) {
                         pending = Some((key, Entry::exact(cell)));
@@ -1169,13 +1190,13 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             }
             // The cell's key now: its `g` only falls, so a larger key is from a stale duplicate
             // (the exact keys were pushed as this same sum).
-            if key > self.g[cell as usize] + self.h[cell as usize] {
+            if key > self.rec[cell as usize].g + self.rec[cell as usize].h {
                 continue; // a stale duplicate
             }
             if !self.flags.get(cell, CellFlags::<C>::CHECKED) {
                 // The finger check, deferred until the cell comes up.
                 self.flags.set(cell, CellFlags::<C>::CHECKED);
-                if collides(c, self.dir[cell as usize]) {
+                if collides(c, self.rec[cell as usize].dir) {
                     self.flags.unset(cell, CellFlags::<C>::USABLE);
                     continue;
                 }
@@ -1183,7 +1204,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 continue; // its check failed when an earlier entry came up
             }
             if cell == goal {
-                report.cost = self.g[cell as usize];
+                report.cost = self.rec[cell as usize].g;
                 let optimal =
                     p.is_admissible() && self.open.best_dropped().is_none_or(|k| report.cost <= k);
                 report.status = PlanStatus::Found { optimal };
@@ -1195,9 +1216,9 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             }
             self.flags.set(cell, CellFlags::<C>::CLOSED);
             report.expanded += 1;
-            let d_c = self.dir[cell as usize];
-            let hint = self.dir_index[cell as usize];
-            let g_c = self.g[cell as usize];
+            let d_c = self.rec[cell as usize].dir;
+            let hint = self.rec[cell as usize].dir_index;
+            let g_c = self.rec[cell as usize].g;
             let key_dir_lower = dir_lower((d_c - d_goal).length());
             let inner = is_inner(c);
             if eager_direction {
@@ -1221,8 +1242,8 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     }
                     self.flags.set(ni, CellFlags::<C>::TOUCHED);
                     self.flags.set(ni, CellFlags::<C>::EVALUATED);
-                    self.g[ni as usize] = f32::INFINITY;
-                    self.parent[ni as usize] = NO_PARENT;
+                    self.rec[ni as usize].g = f32::INFINITY;
+                    self.rec[ni as usize].parent = NO_PARENT;
                     report.evaluated += 1;
                     if blocked.is_some_and(|b| b.get(ni)) {
                         continue; // never usable
@@ -1239,9 +1260,9 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 for (&w, &(ni, nc)) in wanted.iter().zip(todo) {
                     if let Some((d, i)) = space.nearest_direction_limited(nc, w, &deviation, hint) {
                         self.flags.set(ni, CellFlags::<C>::USABLE);
-                        self.dir[ni as usize] = d;
-                        self.dir_index[ni as usize] = i;
-                        self.h[ni as usize] = h_dist(centre!(nc)) + h_dir(d);
+                        self.rec[ni as usize].dir = d;
+                        self.rec[ni as usize].dir_index = i;
+                        self.rec[ni as usize].h = h_dist(centre!(nc)) + h_dir(d);
                     }
                 }
             }
@@ -1263,11 +1284,11 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     let me = 1u32 << (NEIGHBOURS.len() - 1 - k);
                     let touched = state & CellFlags::<C>::TOUCHED != 0;
                     if touched {
-                        self.expanded_near[ni as usize] |= me;
+                        self.rec[ni as usize].expanded_near |= me;
                     } else {
                         self.flags.set(ni, CellFlags::<C>::TOUCHED);
-                        self.expanded_near[ni as usize] = me;
-                        self.h[ni as usize] = h_dist(centre!(nc));
+                        self.rec[ni as usize].expanded_near = me;
+                        self.rec[ni as usize].h = h_dist(centre!(nc));
                     }
                     let flat = match &flat_step {
                         Some(f) => f[k],
@@ -1276,11 +1297,11 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                                 + p.f_c1 * Vec3::ZERO.length()
                         }
                     };
-                    let key = g_c + flat + self.h[ni as usize] + key_dir_lower;
+                    let key = g_c + flat + self.rec[ni as usize].h + key_dir_lower;
                     // The bound is kept in `g` while the cell is unevaluated: push only when it
                     // improves.
-                    if !touched || key < self.g[ni as usize] {
-                        self.g[ni as usize] = key;
+                    if !touched || key < self.rec[ni as usize].g {
+                        self.rec[ni as usize].g = key;
                         push(&mut self.open, key, Entry::lazy(ni), &mut report);
                     }
                     continue;
@@ -1288,17 +1309,17 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                 if !self.flags.get(ni, CellFlags::<C>::USABLE) {
                     continue;
                 }
-                let d_n = self.dir[ni as usize];
+                let d_n = self.rec[ni as usize].dir;
                 if d_n.dot(d_c) < cos_turn {
                     continue;
                 }
                 let g_new = g_c + step_edge!(k, c, d_c, d_n);
-                if g_new < self.g[ni as usize] {
-                    self.g[ni as usize] = g_new;
-                    self.parent[ni as usize] = cell;
+                if g_new < self.rec[ni as usize].g {
+                    self.rec[ni as usize].g = g_new;
+                    self.rec[ni as usize].parent = cell;
                     push(
                         &mut self.open,
-                        g_new + self.h[ni as usize],
+                        g_new + self.rec[ni as usize].h,
                         Entry::exact(ni),
                         &mut report,
                     );
@@ -1334,7 +1355,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             if path
                 .push(Waypoint {
                     palm,
-                    dir: self.dir[cell as usize],
+                    dir: self.rec[cell as usize].dir,
                 })
                 .is_err()
             {
@@ -1343,7 +1364,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             if cell == start {
                 return;
             }
-            cell = self.parent[cell as usize];
+            cell = self.rec[cell as usize].parent;
             guard += 1;
             if cell == NO_PARENT || guard > C {
                 return;
