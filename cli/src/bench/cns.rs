@@ -18,7 +18,7 @@ use grab_core::vision::response::{
     response_8x8_with, PreparedContour,
 };
 
-use super::{time, Bench};
+use super::{time, time_interleaved, Bench};
 
 /// VGA width.
 pub const VGA_W: usize = 640;
@@ -88,25 +88,34 @@ pub fn register(b: &mut Bench) {
         let peer_img =
             imageproc::image::GrayImage::from_raw(VGA_W as u32, VGA_H as u32, img_px.clone())
                 .expect("VGA buffer");
-        let peer = time(b.budget_ms, || {
-            let gx = imageproc::gradients::horizontal_sobel(black_box(&peer_img));
-            let gy = imageproc::gradients::vertical_sobel(black_box(&peer_img));
-            black_box((gx, gy));
-        });
+        // The limit copies input and output bytes once (its own buffers: the kernel writes `out`
+        // meanwhile).
+        let out_bytes = out.clone();
         let (mut in_copy, mut out_copy) = (vec![0u8; img_px.len()], vec![0u8; out.len()]);
-        let limit = time(b.budget_ms, || {
-            in_copy.copy_from_slice(black_box(&img_px));
-            out_copy.copy_from_slice(black_box(&out));
-            black_box((&in_copy, &out_copy));
-        });
         for &k in &kernels {
             let name = format!("cns_vga_{}", k.name());
             if !b.wants(&name) {
                 continue;
             }
-            let t = time(b.budget_ms, || {
-                let _ = black_box(compute_cns_with(k, black_box(&img), &config, &mut out));
-            });
+            // The kernel, its peer and its limit in alternation (see `time_interleaved`).
+            let [t, peer, limit] = time_interleaved(
+                b.budget_ms,
+                [
+                    &mut || {
+                        let _ = black_box(compute_cns_with(k, black_box(&img), &config, &mut out));
+                    },
+                    &mut || {
+                        let gx = imageproc::gradients::horizontal_sobel(black_box(&peer_img));
+                        let gy = imageproc::gradients::vertical_sobel(black_box(&peer_img));
+                        black_box((gx, gy));
+                    },
+                    &mut || {
+                        in_copy.copy_from_slice(black_box(&img_px));
+                        out_copy.copy_from_slice(black_box(&out_bytes));
+                        black_box((&in_copy, &out_copy));
+                    },
+                ],
+            );
             b.push_us(&name, t)
                 .peer("imageproc_sobel", peer.us().0)
                 .limit("memcpy_same_bytes", limit.us().0)

@@ -3,7 +3,9 @@
 //! Each stage lives in its own module with a `register(&mut Bench)` function; [`run_all`] calls them
 //! all. Timings are medians and 90th percentiles over many repetitions of wall-clock time on this
 //! machine, so compare a stage with the peer and limit measured *in the same run* (as ratios), never
-//! with numbers from another run.
+//! with numbers from another run. The CNS kernels and the Table I planner rows are timed in
+//! alternation with their peer and limit ([`time_interleaved`]), so that a change of the machine's
+//! speed during the run cannot land on one side of a ratio only.
 
 use std::time::Instant;
 
@@ -59,7 +61,67 @@ impl Timing {
 /// Time `f`: calls are batched so each sample lasts at least ~200 µs, samples are collected for
 /// about `budget_ms` (at least 11), and the per-call median and 90th percentile are returned.
 pub fn time<F: FnMut()>(budget_ms: u64, mut f: F) -> Timing {
-    // Warm up and size the batch.
+    let [t] = time_interleaved(budget_ms, [&mut f]);
+    t
+}
+
+/// Time several functions in alternation, each batched as [`time`] batches it, for about
+/// `budget_ms` per function (at least 11 samples each). This shared machine changes speed within
+/// a second (its caches are contended from outside; the clock stays), and not every stage feels
+/// it alike: timed one after the other, a stage and its peer can be measured in different states
+/// and their ratio is then the machine's, not theirs. In alternation both see the same mixture.
+/// A turn lasts [`TURN_MS`]: one unrecorded batch that brings the function's data back into the
+/// caches the others used, then recorded ones (long enough for the caches to be as warm as in
+/// [`time`]; short against the machine's changes of speed).
+pub fn time_interleaved<const N: usize>(
+    budget_ms: u64,
+    mut fs: [&mut dyn FnMut(); N],
+) -> [Timing; N] {
+    let batches = fs.each_mut().map(|f| batch_size(&mut **f));
+    let mut samples: [Vec<f64>; N] = core::array::from_fn(|_| Vec::new());
+    let sample = |f: &mut dyn FnMut(), batch: u64| {
+        let t = Instant::now();
+        for _ in 0..batch {
+            f();
+        }
+        t.elapsed().as_nanos() as f64 / batch as f64
+    };
+    let start = Instant::now();
+    let budget = budget_ms.saturating_mul(N as u64);
+    while samples.iter().any(|s| s.len() < 11) || (start.elapsed().as_millis() as u64) < budget {
+        for ((f, &batch), s) in fs.iter_mut().zip(&batches).zip(samples.iter_mut()) {
+            if N == 1 {
+                s.push(sample(&mut **f, batch));
+                continue;
+            }
+            let turn = Instant::now();
+            sample(&mut **f, batch); // back into the caches
+            loop {
+                s.push(sample(&mut **f, batch));
+                if turn.elapsed().as_millis() >= TURN_MS {
+                    break;
+                }
+            }
+        }
+        if samples.iter().any(|s| s.len() >= 10_000) {
+            break;
+        }
+    }
+    samples.map(|mut s| {
+        s.sort_by(|a, b| a.total_cmp(b));
+        let q = |p: f64| s[((s.len() - 1) as f64 * p).round() as usize];
+        Timing {
+            median_ns: q(0.5),
+            p90_ns: q(0.9),
+        }
+    })
+}
+
+/// How long each function runs per turn of [`time_interleaved`], ms.
+const TURN_MS: u128 = 30;
+
+/// Warm `f` up and choose its batch: calls per sample for a sample of at least ~200 µs.
+fn batch_size(f: &mut dyn FnMut()) -> u64 {
     let mut batch = 1u64;
     loop {
         let t = Instant::now();
@@ -68,27 +130,9 @@ pub fn time<F: FnMut()>(budget_ms: u64, mut f: F) -> Timing {
         }
         let e = t.elapsed().as_nanos() as u64;
         if e >= 200_000 || batch >= 1 << 24 {
-            break;
+            return batch;
         }
         batch = (batch * 2).max(batch * 200_000 / e.max(1)).min(1 << 24);
-    }
-    let mut samples = Vec::new();
-    let start = Instant::now();
-    while samples.len() < 11 || (start.elapsed().as_millis() as u64) < budget_ms {
-        let t = Instant::now();
-        for _ in 0..batch {
-            f();
-        }
-        samples.push(t.elapsed().as_nanos() as f64 / batch as f64);
-        if samples.len() >= 10_000 {
-            break;
-        }
-    }
-    samples.sort_by(|a, b| a.total_cmp(b));
-    let q = |p: f64| samples[((samples.len() - 1) as f64 * p).round() as usize];
-    Timing {
-        median_ns: q(0.5),
-        p90_ns: q(0.9),
     }
 }
 
@@ -208,3 +252,42 @@ mod lola;
 mod model;
 pub mod plan;
 mod reach;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::cell::Cell;
+
+    #[test]
+    fn interleaved_timing_samples_every_function_and_orders_its_quantiles() {
+        let (a, b) = (Cell::new(0u64), Cell::new(0u64));
+        let spin = |n: u64| (0..n).fold(0u64, |s, i| std::hint::black_box(s ^ i));
+        let [ta, tb] = time_interleaved(
+            5,
+            [
+                &mut || {
+                    a.set(a.get() + 1);
+                    spin(100);
+                },
+                &mut || {
+                    b.set(b.get() + 1);
+                    spin(1000);
+                },
+            ],
+        );
+        // Each ran: its warm-up, and at least 11 recorded samples of at least one call.
+        assert!(a.get() > 11 && b.get() > 11, "calls: {} and {}", a.get(), b.get());
+        for t in [ta, tb] {
+            assert!(t.median_ns.is_finite() && t.median_ns > 0.0);
+            assert!(t.p90_ns >= t.median_ns);
+        }
+    }
+
+    #[test]
+    fn single_timing_is_the_interleaved_one_of_one_function() {
+        let calls = Cell::new(0u64);
+        let t = time(1, || calls.set(calls.get() + 1));
+        assert!(calls.get() >= 11);
+        assert!(t.p90_ns >= t.median_ns && t.median_ns >= 0.0);
+    }
+}

@@ -27,7 +27,7 @@ use grab_core::plan::spline::Waypoint;
 use grab_core::reach::{ReachMap, ShoulderPosition};
 use pathfinding::num_traits::Zero;
 
-use super::{time, Bench, Timing};
+use super::{time, time_interleaved, Bench, Timing};
 use crate::plan_scenario::{rest_joints, LEFT_MAP};
 
 /// The factors `(f_c0, f_c1, f_h0, f_h1)` of one row of Table I.
@@ -319,16 +319,21 @@ pub fn register(b: &mut Bench) {
                 cost_equal &= peer.is_none();
             }
         }
-        let t = time(b.budget_ms, || {
-            for r in &requests {
-                black_box(planner.plan(&space, black_box(r), &mut path).ok());
-            }
-        });
-        let peer = time(b.budget_ms, || {
-            for r in &requests {
-                black_box(peer_astar(&space, black_box(r)));
-            }
-        });
+        let [t, peer] = time_interleaved(
+            b.budget_ms,
+            [
+                &mut || {
+                    for r in &requests {
+                        black_box(planner.plan(&space, black_box(r), &mut path).ok());
+                    }
+                },
+                &mut || {
+                    for r in &requests {
+                        black_box(peer_astar(&space, black_box(r)));
+                    }
+                },
+            ],
+        );
         let (t, peer) = (per_case(t, n), per_case(peer, n));
         let admissible = params[0].is_admissible();
         b.push_us(name, t)
