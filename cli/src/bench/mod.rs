@@ -276,7 +276,12 @@ mod tests {
             ],
         );
         // Each ran: its warm-up, and at least 11 recorded samples of at least one call.
-        assert!(a.get() > 11 && b.get() > 11, "calls: {} and {}", a.get(), b.get());
+        assert!(
+            a.get() > 11 && b.get() > 11,
+            "calls: {} and {}",
+            a.get(),
+            b.get()
+        );
         for t in [ta, tb] {
             assert!(t.median_ns.is_finite() && t.median_ns > 0.0);
             assert!(t.p90_ns >= t.median_ns);
