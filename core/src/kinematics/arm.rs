@@ -263,9 +263,18 @@ fn solve_trig(a: f32, b: f32, c: f32, sign: f32) -> Option<f32> {
     Some(wrap(libm::atan2f(b, a) + sign * delta))
 }
 
+/// The sine and cosine of an angle.
+type SinCos = (f32, f32);
+
 /// ElbowRoll for this ElbowYaw and ElbowRoll branch (`branch & 1`) within its limits, and the palm
-/// in the upper-arm frame (after ShoulderRoll) that they give.
-fn elbow(p: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> Option<(f32, Vec3)> {
+/// in the upper-arm frame (after ShoulderRoll) that they give; with the sines and cosines of
+/// ElbowYaw and ElbowRoll.
+fn elbow(
+    p: Vec3,
+    ey: f32,
+    branch: usize,
+    limits: &[(f32, f32); 5],
+) -> Option<(f32, Vec3, SinCos, SinCos)> {
     let (s_ey, c_ey) = libm::sincosf(ey);
     // |p|² = a² + b² + L² + h² + 2aL·cos er + 2bL·cos ey·sin er − 2bh·sin ey.
     let k0 = A * A + B * B + L * L + H * H;
@@ -284,22 +293,27 @@ fn elbow(p: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> Option<(f
         B + L * c_ey * s_er - H * s_ey,
         L * s_ey * s_er + H * c_ey,
     );
-    Some((er, pl))
+    Some((er, pl, (s_ey, c_ey), (s_er, c_er)))
 }
 
 /// How far the ShoulderRoll equation of [`palm_branch`] is from having no solution:
 /// `hypot(pl.x, pl.y) − |p.y|`, negative where it has none, NaN where the elbow has none.
 fn sr_margin(p: Vec3, ey: f32, er_branch: usize, limits: &[(f32, f32); 5]) -> f32 {
     match elbow(p, ey, er_branch, limits) {
-        Some((_, pl)) => libm::hypotf(pl.x, pl.y) - p.y.abs(),
+        Some((_, pl, ..)) => libm::hypotf(pl.x, pl.y) - p.y.abs(),
         None => f32::NAN,
     }
 }
 
 /// The left arm's position joints `[sp, sr, ey, er]` that put the palm at `p` (shoulder frame) for
-/// this ElbowYaw and branch, within the limits.
-fn palm_branch(p: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> Option<[f32; 4]> {
-    let (er, pl) = elbow(p, ey, branch, limits)?;
+/// this ElbowYaw and branch, within the limits, with the lower-arm direction they give.
+fn palm_branch(
+    p: Vec3,
+    ey: f32,
+    branch: usize,
+    limits: &[(f32, f32); 5],
+) -> Option<([f32; 4], Vec3)> {
+    let (er, pl, (s_ey, c_ey), (s_er, c_er)) = elbow(p, ey, branch, limits)?;
     // ShoulderPitch keeps y: (Rz(sr)·pl).y = p.y.
     let sr = solve_trig(pl.y, pl.x, p.y, if branch & 2 == 0 { 1.0 } else { -1.0 })?;
     if !within(sr, limits[1]) {
@@ -307,26 +321,30 @@ fn palm_branch(p: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> Opt
     }
     let (s_sr, c_sr) = libm::sincosf(sr);
     let w = Vec3::new(c_sr * pl.x - s_sr * pl.y, s_sr * pl.x + c_sr * pl.y, pl.z);
-    let sp = libm::atan2f(w.z * p.x - w.x * p.z, w.x * p.x + w.z * p.z);
+    let (num, den) = (w.z * p.x - w.x * p.z, w.x * p.x + w.z * p.z);
+    let sp = libm::atan2f(num, den);
     if !within(sp, limits[0]) {
         return None;
     }
-    Some([sp, sr, ey, er])
-}
-
-/// Squared chord between the lower-arm direction of left joints `q` and the wanted unit `d`.
-#[inline]
-fn dir_cost(q: &[f32; 4], d: Vec3) -> f32 {
-    let forearm = Mat3::from_rotation_y(q[0])
-        * Mat3::from_rotation_z(q[1])
-        * Mat3::from_rotation_x(q[2])
-        * Mat3::from_rotation_z(q[3]);
-    (forearm.x_axis - d).length_squared()
+    // The lower arm is Ry(sp)·Rz(sr)·Rx(ey)·Rz(er)·x̂, from the sines and cosines at hand (those
+    // of sp from its atan2's arguments) instead of four more sincos and three matrix products:
+    // the search below evaluates this some hundred times per solution.
+    let v = Vec3::new(c_er, c_ey * s_er, s_ey * s_er);
+    let u = Vec3::new(c_sr * v.x - s_sr * v.y, s_sr * v.x + c_sr * v.y, v.z);
+    let r = libm::hypotf(num, den);
+    let (s_sp, c_sp) = if r > 0.0 {
+        (num / r, den / r)
+    } else {
+        libm::sincosf(sp) // both zero: atan2's choice of angle
+    };
+    let dir = Vec3::new(c_sp * u.x + s_sp * u.z, u.y, c_sp * u.z - s_sp * u.x);
+    Some(([sp, sr, ey, er], dir))
 }
 
 fn branch_cost(p: Vec3, d: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> f32 {
     match palm_branch(p, ey, branch, limits) {
-        Some(q) => dir_cost(&q, d),
+        // Squared chord between the lower arm and the wanted unit direction.
+        Some((_, dir)) => (dir - d).length_squared(),
         None => f32::INFINITY,
     }
 }
@@ -599,7 +617,7 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
         if branch_cost(p, d, ey, branch, &limits) > branch_cost(p, d, fallback, branch, &limits) {
             ey = fallback;
         }
-        let Some(q4) = palm_branch(p, ey, branch, &limits) else {
+        let Some((q4, _)) = palm_branch(p, ey, branch, &limits) else {
             continue;
         };
         let wy = wrist_yaw(&q4, up, limits[4]);
