@@ -786,6 +786,25 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
+        /// The lower-arm direction a branch's solve computes from its sines and cosines is that
+        /// of forward kinematics of its joints, on every branch that has a solution.
+        #[test]
+        fn branch_direction_is_that_of_forward_kinematics(q in config(Arm::Left)) {
+            let p = forward_unchecked(Arm::Left, &q).palm - LEFT_SHOULDER_IN_TORSO;
+            let limits = arm_limits(Arm::Left);
+            let mut solved = 0;
+            for branch in 0..4 {
+                if let Some((q4, dir)) = palm_branch(p, q[2], branch, &limits) {
+                    let fk = forward_unchecked(Arm::Left, &[q4[0], q4[1], q4[2], q4[3], 0.0]);
+                    prop_assert!((fk.lower_arm_dir - dir).length() < 1e-5, "{q:?} branch {branch}");
+                    prop_assert!((fk.palm - LEFT_SHOULDER_IN_TORSO - p).length() < 1e-4);
+                    solved += 1;
+                }
+            }
+            // The configuration itself is one of the branches (within its joint limits).
+            prop_assert!(solved >= 1, "{q:?}: no branch");
+        }
+
         #[test]
         fn ik_inverts_fk_left(q in config(Arm::Left)) {
             let pose = forward(Arm::Left, &q).unwrap();
