@@ -297,6 +297,22 @@ fn regression_follower_stalls_where_its_ik_branch_ends() {
     assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
 }
 
+/// The mug at `pos` turned by `yaw` about z is planned for and followed to the grasp.
+fn followed(yaw: f32, pos: [f32; 3]) {
+    let object = Pose::new(Mat3::from_rotation_z(yaw), Vec3::from_array(pos));
+    let samples = plan_and_follow(object).expect("graspable");
+    assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
+}
+
+/// As [`followed`], or the re-plan proves there is no path: never a trajectory that fails.
+fn followed_or_proven_without_path(yaw: f32, pos: [f32; 3]) {
+    let object = Pose::new(Mat3::from_rotation_z(yaw), Vec3::from_array(pos));
+    match plan_and_follow(object).expect("graspable") {
+        Ok(samples) => assert!(samples > 10),
+        Err(e) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
+    }
+}
+
 /// Found by `planned_trajectories_are_valid` (random seed, 1 of 1500 cases): the session stopped
 /// the follower with `Collision { u: 1.49 }` (of 1.75), 15 % into the first approach segment
 /// (pre-grasp → mid). That segment leaves the pre-grasp pose along Catmull-Rom's tangent, which
@@ -306,15 +322,8 @@ fn regression_follower_stalls_where_its_ik_branch_ends() {
 /// the approach segment too, each sample by the follower's own solution.
 #[test]
 fn regression_approach_bent_by_the_path_before_it() {
-    let object = Pose::new(
-        Mat3::from_rotation_z(1.135_664),
-        Vec3::new(0.181_275_96, -0.019_683_003, -0.011_799_443),
-    );
     // Here no other path passes (after its attempts, no path): never a trajectory into the mug.
-    match plan_and_follow(object).expect("graspable") {
-        Ok(samples) => assert!(samples > 10),
-        Err(e) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
-    }
+    followed_or_proven_without_path(1.135_664, [0.181_275_96, -0.019_683_003, -0.011_799_443]);
 }
 
 /// Found by counting failures over 3000 random scenes: a mug placed against the resting
@@ -338,14 +347,7 @@ fn a_hand_starting_against_the_mug_moves_out() {
 /// shows; here no path avoids it.
 #[test]
 fn regression_follower_stalls_where_its_branch_ends_at_a_limit() {
-    let object = Pose::new(
-        Mat3::from_rotation_z(2.448_651_3),
-        Vec3::new(0.120_796_5, 0.162_014_6, -0.108_517_51),
-    );
-    match plan_and_follow(object).expect("graspable") {
-        Ok(samples) => assert!(samples > 10),
-        Err(e) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
-    }
+    followed_or_proven_without_path(2.448_651_3, [0.120_796_5, 0.162_014_6, -0.108_517_51]);
 }
 
 /// Found by counting failures over 3000 random scenes: with ShoulderPitch at its limit the arm is
@@ -355,12 +357,7 @@ fn regression_follower_stalls_where_its_branch_ends_at_a_limit() {
 /// while the path waits.
 #[test]
 fn regression_follower_stalls_at_a_small_jump_of_its_solution() {
-    let object = Pose::new(
-        Mat3::from_rotation_z(2.033),
-        Vec3::new(0.1326, 0.1240, -0.1035),
-    );
-    let samples = plan_and_follow(object).expect("graspable");
-    assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
+    followed(2.033, [0.1326, 0.1240, -0.1035]);
 }
 
 /// Found by counting failures over another 3000 random scenes: with ShoulderRoll at its limit
@@ -370,14 +367,7 @@ fn regression_follower_stalls_at_a_small_jump_of_its_solution() {
 /// where the branch ends.
 #[test]
 fn regression_check_misses_a_branch_end_between_samples() {
-    let object = Pose::new(
-        Mat3::from_rotation_z(1.632_980_8),
-        Vec3::new(0.162_316_92, 0.139_359_89, -0.019_206_032),
-    );
-    match plan_and_follow(object).expect("graspable") {
-        Ok(samples) => assert!(samples > 10),
-        Err(e) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
-    }
+    followed_or_proven_without_path(1.632_980_8, [0.162_316_92, 0.139_359_89, -0.019_206_032]);
 }
 
 /// Found by counting failures over 3000 random scenes: between two waypoints just outside the
@@ -387,10 +377,5 @@ fn regression_check_misses_a_branch_end_between_samples() {
 /// shoulder.
 #[test]
 fn regression_spline_dips_inside_the_inner_reach() {
-    let object = Pose::new(
-        Mat3::from_rotation_z(0.722_104_67),
-        Vec3::new(0.101_863_92, 0.055_993_468, -0.050_504_44),
-    );
-    let samples = plan_and_follow(object).expect("graspable");
-    assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
+    followed(0.722_104_67, [0.101_863_92, 0.055_993_468, -0.050_504_44]);
 }
