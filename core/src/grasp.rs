@@ -23,7 +23,7 @@ use crate::plan::realise::{realise_at, ArmContext, RealiseParams, Realised};
 use crate::reach::map::{CellIndex, ReachMap};
 use crate::reach::shoulder::ShoulderPosition;
 use crate::reach::spiral::{
-    DIRECTIONS, NEAREST_OTHERS, NEAREST_OTHERS_CHORD, NEAREST_OTHERS_RADIUS,
+    DIRECTIONS, NEAREST_OTHERS, NEAREST_OTHERS_HALF_REACH_SQ, NEAREST_OTHERS_RADIUS_HALF_REACH_SQ,
 };
 
 /// One grasp rule, in the object's model frame.
@@ -468,7 +468,15 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
             j: cell[1],
             k: cell[2],
         });
-        let w = (self.standing_from_map.rotation.transpose() * wanted).normalize_or_zero();
+        let w = self.standing_from_map.rotation.transpose() * wanted;
+        // A unit `wanted` (as the planner passes) stays unit to rounding under the rotation: its
+        // square root and division are skipped (dots then differ by at most 1e-6 relative, well
+        // inside the walks' margins).
+        let w = if (w.length_squared() - 1.0).abs() <= 1e-6 {
+            w
+        } else {
+            w.normalize_or_zero()
+        };
         if w == Vec3::ZERO || set.is_empty() || limit.angle().is_nan() {
             return None;
         }
@@ -501,20 +509,23 @@ impl<const CAP: usize> CellSpace for MapSpace<'_, '_, CAP> {
         if let Some(s) = best {
             // Any member nearer to `w` than `s` (chord c) lies within 2c of `s` (triangle
             // inequality): when `s`'s list holds every direction that near, the answer is `s` or
-            // one of the set's members in it.
-            let c = libm::sqrtf((2.0 - 2.0 * best_dot).max(0.0));
-            let reach = 2.0 * c + 1e-4;
-            if reach < NEAREST_OTHERS_RADIUS[s] {
+            // one of the set's members in it. With a margin, "within 2c + 1e-4", compared as
+            // `c²` against precomputed squares (no square root on this path).
+            let c2 = (2.0 - 2.0 * best_dot).max(0.0);
+            if c2 < NEAREST_OTHERS_RADIUS_HALF_REACH_SQ[s] {
                 // The list is nearest first: only its prefix within that reach of `s` can hold
                 // a member nearer to `w` (a member farther from `s` is at least as far from `w`
-                // as `s`; the 1e-4 covers the f32 dots and roots many times over, since a
-                // member is at ≥ 0.08 from `s`). The answer is the one the scan of every listed
-                // member in index order finds: the largest dot, `s` on a tie with it, else the
-                // lowest index.
+                // as `s`; the 1e-4 covers the f32 dots many times over, since a member is at
+                // ≥ 0.08 from `s`). The answer is the one the scan of every listed member in
+                // index order finds: the largest dot, `s` on a tie with it, else the lowest
+                // index.
                 let mut b = s;
-                for (&j, &chord) in NEAREST_OTHERS[s].iter().zip(&NEAREST_OTHERS_CHORD[s]) {
-                    if chord >= reach {
-                        break;
+                for (&j, &stop) in NEAREST_OTHERS[s]
+                    .iter()
+                    .zip(&NEAREST_OTHERS_HALF_REACH_SQ[s])
+                {
+                    if c2 <= stop {
+                        break; // this member and all after it lie at ≥ 2c + 1e-4 from `s`
                     }
                     let j = j as usize;
                     if set.contains(j) {

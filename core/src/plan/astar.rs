@@ -725,6 +725,17 @@ impl Iterator for BitIter {
     }
 }
 
+/// `f·|a − b|`, without the square root when `f` is 0 (Table I's rows 2–4 weigh direction by 0):
+/// the same value for finite directions, which the planner's are.
+#[inline(always)]
+fn weighted_chord(f: f32, a: Vec3, b: Vec3) -> f32 {
+    if f == 0.0 {
+        0.0
+    } else {
+        f * (a - b).length()
+    }
+}
+
 /// The 26 neighbour offsets of a cell.
 const NEIGHBOURS: [[i32; 3]; 26] = {
     let mut out = [[0; 3]; 26];
@@ -1036,7 +1047,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // touch, the direction term is added when its direction is known (the same sum as
         // `h_dist(x) + h_dir(d)` at once).
         let h_dist = |x: Vec3| p.f_h0 * (x - x_goal).length();
-        let h_dir = |d: Vec3| p.f_h1 * (d - d_goal).length();
+        let h_dir = |d: Vec3| weighted_chord(p.f_h1, d, d_goal);
         self.rec[start as usize].h = h_dist(x_start) + h_dir(d_start);
         self.rec[goal as usize].h = h_dist(x_goal) + h_dir(d_goal);
         // Before a neighbour's direction is known, its key is bounded below using the expanded
@@ -1075,7 +1086,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
                     Some(l) => l[$k],
                     None => off_grid_step($k, $a),
                 };
-                p.f_c0 * l + p.f_c1 * ($d_b - $d_a).length()
+                p.f_c0 * l + weighted_chord(p.f_c1, $d_b, $d_a)
             }};
         }
         // The edge cost with no direction change (the lazy bounds' cost part), per offset.

@@ -186,6 +186,51 @@ const fn nearest_others_chords() -> [[f32; NEAR_COUNT]; N] {
 /// decreasing), shrunk by 0.1 % for the f32 table's rounding: a lower bound of each chord.
 pub static NEAREST_OTHERS_CHORD: [[f32; NEAR_COUNT]; N] = nearest_others_chords();
 
+/// `((r − 1e-4) / 2)²` of a chord `r` in f64 (0 for `r ≤ 1e-4`), rounded down to f32: the
+/// largest squared chord `c²` for which `2c + 1e-4 ≤ r` still holds.
+const fn half_reach_sq(r: f64) -> f32 {
+    let t = if r > 1e-4 { (r - 1e-4) * 0.5 } else { 0.0 };
+    // Shrunk by 1e-6 so that the f32 rounding cannot raise it.
+    (t * t * (1.0 - 1e-6)) as f32
+}
+
+const fn nearest_others_half_reach_sq() -> ([[f32; NEAR_COUNT]; N], [f32; N]) {
+    let mut lists = [[0f32; NEAR_COUNT]; N];
+    let mut radius = [0f32; N];
+    let mut i = 0;
+    while i < N {
+        let a = SPIRAL_F64[i];
+        let mut k = 0;
+        while k < NEAR_COUNT {
+            let b = SPIRAL_F64[NEAREST_OTHERS_AND_RADIUS.0[i][k] as usize];
+            let e = (a[0] - b[0]) * (a[0] - b[0])
+                + (a[1] - b[1]) * (a[1] - b[1])
+                + (a[2] - b[2]) * (a[2] - b[2]);
+            lists[i][k] = half_reach_sq(const_sqrt(e) * 0.999);
+            k += 1;
+        }
+        radius[i] = half_reach_sq(NEAREST_OTHERS_AND_RADIUS.1[i] as f64);
+        i += 1;
+    }
+    (lists, radius)
+}
+
+const NEAREST_OTHERS_HALF_REACH_SQ_AND_RADIUS: ([[f32; NEAR_COUNT]; N], [f32; N]) =
+    nearest_others_half_reach_sq();
+
+/// Per direction `s` and entry `k` of its [`NEAREST_OTHERS`] list, the largest `c²` for which
+/// that entry lies at least `2c + 1e-4` from `s` (from the chord lower bound
+/// [`NEAREST_OTHERS_CHORD`]; not decreasing along a list). A lookup whose best candidate `s` lies
+/// at chord `c` from the query compares `c²` with it instead of taking a square root: once
+/// `c² ≤` the entry's value, no later entry can be nearer to the query than `s`.
+pub static NEAREST_OTHERS_HALF_REACH_SQ: [[f32; NEAR_COUNT]; N] =
+    NEAREST_OTHERS_HALF_REACH_SQ_AND_RADIUS.0;
+
+/// Per direction, the same for [`NEAREST_OTHERS_RADIUS`]: while `c²` is below it, `2c + 1e-4`
+/// stays inside the radius, so the list holds every direction that could be nearer.
+pub static NEAREST_OTHERS_RADIUS_HALF_REACH_SQ: [f32; N] =
+    NEAREST_OTHERS_HALF_REACH_SQ_AND_RADIUS.1;
+
 /// [`NEAREST_OTHERS`] as sets (bit `j` of word `j / 64`), to intersect with a cell's set.
 pub static NEAREST_OTHERS_MASK: [[u64; 8]; N] = nearest_others_masks();
 
@@ -282,6 +327,38 @@ pub fn nearest_brute_force(v: Vec3) -> Option<usize> {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn half_reach_squares_keep_twice_their_root_plus_margin_inside_the_chord() {
+        // `c² ≤ T` must imply `2c + 1e-4 ≤ chord` (the lookup's stop and radius tests), and T must
+        // be close to the largest such value, or the lookup would scan more than it needs.
+        let check = |t: f32, chord: f32, what: &str| {
+            let c = (t as f64).sqrt();
+            assert!(
+                2.0 * c + 1e-4 <= chord as f64,
+                "{what}: T {t} chord {chord}"
+            );
+            let tight = ((chord as f64 - 1e-4) / 2.0).powi(2);
+            assert!(
+                t as f64 >= 0.999 * tight,
+                "{what}: T {t} loose for chord {chord}"
+            );
+        };
+        for i in 0..N {
+            let t = &NEAREST_OTHERS_HALF_REACH_SQ[i];
+            for k in 0..NEAR_COUNT {
+                check(t[k], NEAREST_OTHERS_CHORD[i][k], &std::format!("{i} {k}"));
+                if k > 0 {
+                    assert!(t[k] >= t[k - 1], "{i} {k}: not sorted");
+                }
+            }
+            check(
+                NEAREST_OTHERS_RADIUS_HALF_REACH_SQ[i],
+                NEAREST_OTHERS_RADIUS[i],
+                &std::format!("radius {i}"),
+            );
+        }
+    }
 
     #[test]
     fn nearest_others_chords_are_sorted_lower_bounds_at_least_0_08() {
