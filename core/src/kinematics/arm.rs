@@ -251,6 +251,13 @@ fn within(x: f32, (lo, hi): (f32, f32)) -> bool {
 /// Solve `A·cos x + B·sin x = C` for the branch `sign` (±1); `None` when there is no solution.
 #[inline]
 fn solve_trig(a: f32, b: f32, c: f32, sign: f32) -> Option<f32> {
+    let (base, delta) = solve_trig_parts(a, b, c)?;
+    Some(trig_branch(base, delta, sign))
+}
+
+/// What both branches of [`solve_trig`] share: `(atan2(b, a), acos(c / hypot(a, b)))`.
+#[inline]
+fn solve_trig_parts(a: f32, b: f32, c: f32) -> Option<(f32, f32)> {
     let r = libm::hypotf(a, b);
     if r.is_nan() || r <= 1e-12 {
         return None;
@@ -260,30 +267,66 @@ fn solve_trig(a: f32, b: f32, c: f32, sign: f32) -> Option<f32> {
         return None;
     }
     let delta = libm::acosf(x.clamp(-1.0, 1.0));
-    Some(wrap(libm::atan2f(b, a) + sign * delta))
+    Some((libm::atan2f(b, a), delta))
+}
+
+/// The branch `sign` of [`solve_trig`] from its shared parts.
+#[inline]
+fn trig_branch(base: f32, delta: f32, sign: f32) -> f32 {
+    wrap(base + sign * delta)
 }
 
 /// The sine and cosine of an angle.
 type SinCos = (f32, f32);
 
+/// What an elbow configuration gives: ElbowRoll, the palm in the upper-arm frame (after
+/// ShoulderRoll), and the sines and cosines of ElbowYaw and ElbowRoll.
+type Elbow = (f32, Vec3, SinCos, SinCos);
+
 /// ElbowRoll for this ElbowYaw and ElbowRoll branch (`branch & 1`) within its limits, and the palm
 /// in the upper-arm frame (after ShoulderRoll) that they give; with the sines and cosines of
 /// ElbowYaw and ElbowRoll.
-fn elbow(
-    p: Vec3,
-    ey: f32,
-    branch: usize,
-    limits: &[(f32, f32); 5],
-) -> Option<(f32, Vec3, SinCos, SinCos)> {
-    let (s_ey, c_ey) = libm::sincosf(ey);
+fn elbow(p: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> Option<Elbow> {
+    let sc_ey = libm::sincosf(ey);
+    let (base, delta) = elbow_parts(p, sc_ey)?;
+    elbow_from(trig_branch(base, delta, er_sign(branch)), sc_ey, limits)
+}
+
+/// The sign of ElbowRoll's [`solve_trig`] branch in `branch`.
+#[inline]
+fn er_sign(branch: usize) -> f32 {
+    if branch & 1 == 0 {
+        -1.0
+    } else {
+        1.0
+    }
+}
+
+/// The sign of ShoulderRoll's [`solve_trig`] branch in `branch`.
+#[inline]
+fn sr_sign(branch: usize) -> f32 {
+    if branch & 2 == 0 {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
+/// The parts of ElbowRoll's equation both of its branches share ([`solve_trig_parts`]).
+#[inline]
+fn elbow_parts(p: Vec3, (s_ey, c_ey): SinCos) -> Option<(f32, f32)> {
     // |p|² = a² + b² + L² + h² + 2aL·cos er + 2bL·cos ey·sin er − 2bh·sin ey.
     let k0 = A * A + B * B + L * L + H * H;
-    let er = solve_trig(
+    solve_trig_parts(
         2.0 * A * L,
         2.0 * B * L * c_ey,
         p.length_squared() - k0 + 2.0 * B * H * s_ey,
-        if branch & 1 == 0 { -1.0 } else { 1.0 },
-    )?;
+    )
+}
+
+/// [`elbow`] from its ElbowRoll.
+#[inline]
+fn elbow_from(er: f32, (s_ey, c_ey): SinCos, limits: &[(f32, f32); 5]) -> Option<Elbow> {
     if !within(er, limits[3]) {
         return None;
     }
@@ -305,6 +348,20 @@ fn sr_margin(p: Vec3, ey: f32, er_branch: usize, limits: &[(f32, f32); 5]) -> f3
     }
 }
 
+/// [`sr_margin`] of both ElbowRoll branches (index = branch), the same values.
+fn sr_margins(p: Vec3, ey: f32, limits: &[(f32, f32); 5]) -> [f32; 2] {
+    let sc_ey = libm::sincosf(ey);
+    let Some((base, delta)) = elbow_parts(p, sc_ey) else {
+        return [f32::NAN; 2];
+    };
+    core::array::from_fn(|er_branch| {
+        match elbow_from(trig_branch(base, delta, er_sign(er_branch)), sc_ey, limits) {
+            Some((_, pl, ..)) => libm::hypotf(pl.x, pl.y) - p.y.abs(),
+            None => f32::NAN,
+        }
+    })
+}
+
 /// The left arm's position joints `[sp, sr, ey, er]` that put the palm at `p` (shoulder frame) for
 /// this ElbowYaw and branch, within the limits, with the lower-arm direction they give.
 fn palm_branch(
@@ -313,9 +370,21 @@ fn palm_branch(
     branch: usize,
     limits: &[(f32, f32); 5],
 ) -> Option<([f32; 4], Vec3)> {
-    let (er, pl, (s_ey, c_ey), (s_er, c_er)) = elbow(p, ey, branch, limits)?;
+    let e = elbow(p, ey, branch, limits)?;
     // ShoulderPitch keeps y: (Rz(sr)·pl).y = p.y.
-    let sr = solve_trig(pl.y, pl.x, p.y, if branch & 2 == 0 { 1.0 } else { -1.0 })?;
+    let sr = solve_trig(e.1.y, e.1.x, p.y, sr_sign(branch))?;
+    shoulder_from(p, ey, &e, sr, limits)
+}
+
+/// [`palm_branch`] from its elbow and ShoulderRoll.
+#[inline]
+fn shoulder_from(
+    p: Vec3,
+    ey: f32,
+    &(er, pl, (s_ey, c_ey), (s_er, c_er)): &Elbow,
+    sr: f32,
+    limits: &[(f32, f32); 5],
+) -> Option<([f32; 4], Vec3)> {
     if !within(sr, limits[1]) {
         return None;
     }
@@ -339,6 +408,34 @@ fn palm_branch(
     };
     let dir = Vec3::new(c_sp * u.x + s_sp * u.z, u.y, c_sp * u.z - s_sp * u.x);
     Some(([sp, sr, ey, er], dir))
+}
+
+/// [`branch_cost`] of all four branches at once (index = branch), the same values: the branches
+/// share ElbowYaw's sine and cosine, and each pair its ElbowRoll and the parts of its
+/// ShoulderRoll equation, so this takes about half the trigonometry of four calls (the sampling of
+/// [`inverse`] makes a thousand such calls per solution).
+fn branch_costs(p: Vec3, d: Vec3, ey: f32, limits: &[(f32, f32); 5]) -> [f32; 4] {
+    let mut out = [f32::INFINITY; 4];
+    let sc_ey = libm::sincosf(ey);
+    let Some((base, delta)) = elbow_parts(p, sc_ey) else {
+        return out;
+    };
+    for er_branch in 0..2 {
+        let er = trig_branch(base, delta, er_sign(er_branch));
+        let Some(e) = elbow_from(er, sc_ey, limits) else {
+            continue;
+        };
+        let Some((sr_base, sr_delta)) = solve_trig_parts(e.1.y, e.1.x, p.y) else {
+            continue;
+        };
+        for branch in [er_branch, er_branch | 2] {
+            let sr = trig_branch(sr_base, sr_delta, sr_sign(branch));
+            if let Some((_, dir)) = shoulder_from(p, ey, &e, sr, limits) {
+                out[branch] = (dir - d).length_squared();
+            }
+        }
+    }
+    out
 }
 
 fn branch_cost(p: Vec3, d: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> f32 {
@@ -505,10 +602,16 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
     // cut them off again within a stretch narrower than the grid spacing, so no grid sample sees
     // them: put a sample just inside each meeting point (found by bisecting the circle's margin).
     let grid = count;
-    for er_branch in 0..2 {
-        let mut prev = sr_margin(p, samples[0], er_branch, &limits);
+    // Both ElbowRoll branches' margins at once (they share ElbowYaw's trigonometry).
+    let mut margins = [[f32::NAN; EY_SAMPLES + 20]; 2];
+    for (i, &ey) in samples[..grid].iter().enumerate() {
+        let [m0, m1] = sr_margins(p, ey, &limits);
+        (margins[0][i], margins[1][i]) = (m0, m1);
+    }
+    for (er_branch, row) in margins.iter().enumerate() {
+        let mut prev = row[0];
         for i in 1..grid {
-            let m = sr_margin(p, samples[i], er_branch, &limits);
+            let m = row[i];
             if prev.is_finite() && m.is_finite() && (prev >= 0.0) != (m >= 0.0) {
                 let (mut inside, mut outside) = if m >= 0.0 {
                     (samples[i], samples[i - 1])
@@ -543,8 +646,8 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
     // Costs of every sample on every branch.
     let mut costs = [[f32::INFINITY; EY_SAMPLES + 20]; 4];
     for (i, &ey) in samples.iter().enumerate() {
-        for (branch, row) in costs.iter_mut().enumerate() {
-            row[i] = branch_cost(p, d, ey, branch, &limits);
+        for (row, c) in costs.iter_mut().zip(branch_costs(p, d, ey, &limits)) {
+            row[i] = c;
         }
     }
     // Brackets to refine, per branch: around its best sampled local minima (a branch's cost
@@ -803,6 +906,37 @@ mod tests {
             }
             // The configuration itself is one of the branches (within its joint limits).
             prop_assert!(solved >= 1, "{q:?}: no branch");
+        }
+
+        /// The four branches computed together are bit for bit the four computed one by one (and
+        /// the two ShoulderRoll margins likewise), at
+        /// configurations' ElbowYaws and at ElbowYaws across the whole range (where most branches
+        /// have no solution), for wanted directions that fit or not.
+        #[test]
+        fn branch_costs_together_are_the_branch_costs(
+            q in config(Arm::Left),
+            ey in -2.1f32..2.1,
+            d in proptest::array::uniform3(-1.0f32..1.0),
+        ) {
+            let pose = forward_unchecked(Arm::Left, &q);
+            let p = pose.palm - LEFT_SHOULDER_IN_TORSO;
+            let limits = arm_limits(Arm::Left);
+            let d = Vec3::from(d).normalize_or(Vec3::X);
+            for (ey, d) in [(q[2], pose.lower_arm_dir), (q[2], d), (ey, d)] {
+                let margins: [f32; 2] = core::array::from_fn(|b| sr_margin(p, ey, b, &limits));
+                prop_assert_eq!(
+                    sr_margins(p, ey, &limits).map(f32::to_bits),
+                    margins.map(f32::to_bits)
+                );
+                let together = branch_costs(p, d, ey, &limits);
+                let one_by_one: [f32; 4] =
+                    core::array::from_fn(|b| branch_cost(p, d, ey, b, &limits));
+                prop_assert_eq!(
+                    together.map(f32::to_bits),
+                    one_by_one.map(f32::to_bits),
+                    "{:?} ey {} d {}", q, ey, d
+                );
+            }
         }
 
         #[test]
