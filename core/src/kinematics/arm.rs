@@ -348,20 +348,6 @@ fn sr_margin(p: Vec3, ey: f32, er_branch: usize, limits: &[(f32, f32); 5]) -> f3
     }
 }
 
-/// [`sr_margin`] of both ElbowRoll branches (index = branch), the same values.
-fn sr_margins(p: Vec3, ey: f32, limits: &[(f32, f32); 5]) -> [f32; 2] {
-    let sc_ey = libm::sincosf(ey);
-    let Some((base, delta)) = elbow_parts(p, sc_ey) else {
-        return [f32::NAN; 2];
-    };
-    core::array::from_fn(|er_branch| {
-        match elbow_from(trig_branch(base, delta, er_sign(er_branch)), sc_ey, limits) {
-            Some((_, pl, ..)) => libm::hypotf(pl.x, pl.y) - p.y.abs(),
-            None => f32::NAN,
-        }
-    })
-}
-
 /// The left arm's position joints `[sp, sr, ey, er]` that put the palm at `p` (shoulder frame) for
 /// this ElbowYaw and branch, within the limits, with the lower-arm direction they give.
 fn palm_branch(
@@ -410,32 +396,36 @@ fn shoulder_from(
     Some(([sp, sr, ey, er], dir))
 }
 
-/// [`branch_cost`] of all four branches at once (index = branch), the same values: the branches
-/// share ElbowYaw's sine and cosine, and each pair its ElbowRoll and the parts of its
-/// ShoulderRoll equation, so this takes about half the trigonometry of four calls (the sampling of
-/// [`inverse`] makes a thousand such calls per solution).
-fn branch_costs(p: Vec3, d: Vec3, ey: f32, limits: &[(f32, f32); 5]) -> [f32; 4] {
-    let mut out = [f32::INFINITY; 4];
+/// [`branch_cost`] of all four branches (index = branch) and [`sr_margin`] of both ElbowRoll
+/// branches at one ElbowYaw, the same values as one call each: they share ElbowYaw's sine and
+/// cosine, each ElbowRoll branch its elbow and the parts of its ShoulderRoll equation, so this
+/// takes about a third of the trigonometry of six calls (the sampling of [`inverse`] makes a few
+/// hundred such calls per solution).
+fn sample_branches(p: Vec3, d: Vec3, ey: f32, limits: &[(f32, f32); 5]) -> ([f32; 4], [f32; 2]) {
+    let mut costs = [f32::INFINITY; 4];
+    let mut margins = [f32::NAN; 2];
     let sc_ey = libm::sincosf(ey);
     let Some((base, delta)) = elbow_parts(p, sc_ey) else {
-        return out;
+        return (costs, margins);
     };
     for er_branch in 0..2 {
         let er = trig_branch(base, delta, er_sign(er_branch));
         let Some(e) = elbow_from(er, sc_ey, limits) else {
             continue;
         };
-        let Some((sr_base, sr_delta)) = solve_trig_parts(e.1.y, e.1.x, p.y) else {
+        let pl = e.1;
+        margins[er_branch] = libm::hypotf(pl.x, pl.y) - p.y.abs();
+        let Some((sr_base, sr_delta)) = solve_trig_parts(pl.y, pl.x, p.y) else {
             continue;
         };
         for branch in [er_branch, er_branch | 2] {
             let sr = trig_branch(sr_base, sr_delta, sr_sign(branch));
             if let Some((_, dir)) = shoulder_from(p, ey, &e, sr, limits) {
-                out[branch] = (dir - d).length_squared();
+                costs[branch] = (dir - d).length_squared();
             }
         }
     }
-    out
+    (costs, margins)
 }
 
 fn branch_cost(p: Vec3, d: Vec3, ey: f32, branch: usize, limits: &[(f32, f32); 5]) -> f32 {
@@ -602,10 +592,13 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
     // cut them off again within a stretch narrower than the grid spacing, so no grid sample sees
     // them: put a sample just inside each meeting point (found by bisecting the circle's margin).
     let grid = count;
-    // Both ElbowRoll branches' margins at once (they share ElbowYaw's trigonometry).
+    // Each sample's branch costs and both ElbowRoll branches' margins, together (they share the
+    // trigonometry); the samples added below get their costs when they are added.
+    let mut sample_costs = [[f32::INFINITY; 4]; EY_SAMPLES + 20];
     let mut margins = [[f32::NAN; EY_SAMPLES + 20]; 2];
     for (i, &ey) in samples[..grid].iter().enumerate() {
-        let [m0, m1] = sr_margins(p, ey, &limits);
+        let [m0, m1];
+        (sample_costs[i], [m0, m1]) = sample_branches(p, d, ey, &limits);
         (margins[0][i], margins[1][i]) = (m0, m1);
     }
     for (er_branch, row) in margins.iter().enumerate() {
@@ -628,6 +621,7 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
                 }
                 if count < samples.len() {
                     samples[count] = inside;
+                    sample_costs[count] = sample_branches(p, d, inside, &limits).0;
                     count += 1;
                 }
             }
@@ -635,18 +629,19 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
         }
     }
     let samples = &mut samples[..count];
-    // Insertion sort (at most 84 values).
+    // Insertion sort (the grid is sorted; at most 20 values join it), costs alongside.
     for i in 1..samples.len() {
         let mut j = i;
         while j > 0 && samples[j] < samples[j - 1] {
             samples.swap(j, j - 1);
+            sample_costs.swap(j, j - 1);
             j -= 1;
         }
     }
-    // Costs of every sample on every branch.
+    // Costs of every sample on every branch, a row per branch.
     let mut costs = [[f32::INFINITY; EY_SAMPLES + 20]; 4];
-    for (i, &ey) in samples.iter().enumerate() {
-        for (row, c) in costs.iter_mut().zip(branch_costs(p, d, ey, &limits)) {
+    for (i, c4) in sample_costs[..samples.len()].iter().enumerate() {
+        for (row, &c) in costs.iter_mut().zip(c4) {
             row[i] = c;
         }
     }
@@ -913,7 +908,7 @@ mod tests {
         /// configurations' ElbowYaws and at ElbowYaws across the whole range (where most branches
         /// have no solution), for wanted directions that fit or not.
         #[test]
-        fn branch_costs_together_are_the_branch_costs(
+        fn sampled_branches_are_the_branch_costs_and_margins(
             q in config(Arm::Left),
             ey in -2.1f32..2.1,
             d in proptest::array::uniform3(-1.0f32..1.0),
@@ -923,12 +918,9 @@ mod tests {
             let limits = arm_limits(Arm::Left);
             let d = Vec3::from(d).normalize_or(Vec3::X);
             for (ey, d) in [(q[2], pose.lower_arm_dir), (q[2], d), (ey, d)] {
+                let (together, together_margins) = sample_branches(p, d, ey, &limits);
                 let margins: [f32; 2] = core::array::from_fn(|b| sr_margin(p, ey, b, &limits));
-                prop_assert_eq!(
-                    sr_margins(p, ey, &limits).map(f32::to_bits),
-                    margins.map(f32::to_bits)
-                );
-                let together = branch_costs(p, d, ey, &limits);
+                prop_assert_eq!(together_margins.map(f32::to_bits), margins.map(f32::to_bits));
                 let one_by_one: [f32; 4] =
                     core::array::from_fn(|b| branch_cost(p, d, ey, b, &limits));
                 prop_assert_eq!(
