@@ -903,10 +903,10 @@ mod tests {
             prop_assert!(solved >= 1, "{q:?}: no branch");
         }
 
-        /// The four branches computed together are bit for bit the four computed one by one (and
-        /// the two ShoulderRoll margins likewise), at
-        /// configurations' ElbowYaws and at ElbowYaws across the whole range (where most branches
-        /// have no solution), for wanted directions that fit or not.
+        /// The four branches computed together are the four computed one by one (and the two
+        /// ShoulderRoll margins likewise), at configurations' ElbowYaws and at ElbowYaws across the
+        /// whole range (where most branches have no solution), for wanted directions that fit or
+        /// not.
         #[test]
         fn sampled_branches_are_the_branch_costs_and_margins(
             q in config(Arm::Left),
@@ -917,16 +917,30 @@ mod tests {
             let p = pose.palm - LEFT_SHOULDER_IN_TORSO;
             let limits = arm_limits(Arm::Left);
             let d = Vec3::from(d).normalize_or(Vec3::X);
+            // Bit for bit where f32 arithmetic rounds every operation (SSE); the x87 of the
+            // no-SSE target keeps some intermediates wider where the compiler inlined them, so
+            // there the same expressions may differ in the last bits.
+            let same = |a: f32, b: f32| {
+                if cfg!(any(target_arch = "x86_64", target_feature = "sse2")) {
+                    a.to_bits() == b.to_bits()
+                } else {
+                    (a.is_nan() && b.is_nan())
+                        || a == b
+                        || (a - b).abs() <= 1e-6 * a.abs().max(b.abs()).max(1.0)
+                }
+            };
             for (ey, d) in [(q[2], pose.lower_arm_dir), (q[2], d), (ey, d)] {
                 let (together, together_margins) = sample_branches(p, d, ey, &limits);
                 let margins: [f32; 2] = core::array::from_fn(|b| sr_margin(p, ey, b, &limits));
-                prop_assert_eq!(together_margins.map(f32::to_bits), margins.map(f32::to_bits));
+                prop_assert!(
+                    together_margins.iter().zip(&margins).all(|(&a, &b)| same(a, b)),
+                    "{:?} ey {} d {}: margins {:?} one by one {:?}", q, ey, d, together_margins, margins
+                );
                 let one_by_one: [f32; 4] =
                     core::array::from_fn(|b| branch_cost(p, d, ey, b, &limits));
-                prop_assert_eq!(
-                    together.map(f32::to_bits),
-                    one_by_one.map(f32::to_bits),
-                    "{:?} ey {} d {}", q, ey, d
+                prop_assert!(
+                    together.iter().zip(&one_by_one).all(|(&a, &b)| same(a, b)),
+                    "{:?} ey {} d {}: costs {:?} one by one {:?}", q, ey, d, together, one_by_one
                 );
             }
         }
