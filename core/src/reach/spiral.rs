@@ -163,18 +163,23 @@ const fn nearest_others_masks() -> [[u64; 8]; N] {
     out
 }
 
+/// The chord from direction `i` to entry `k` of its list, in f64, shrunk by 0.1 %.
+const fn listed_chord(i: usize, k: usize) -> f64 {
+    let a = SPIRAL_F64[i];
+    let b = SPIRAL_F64[NEAREST_OTHERS_AND_RADIUS.0[i][k] as usize];
+    let e = (a[0] - b[0]) * (a[0] - b[0])
+        + (a[1] - b[1]) * (a[1] - b[1])
+        + (a[2] - b[2]) * (a[2] - b[2]);
+    const_sqrt(e) * 0.999
+}
+
 const fn nearest_others_chords() -> [[f32; NEAR_COUNT]; N] {
     let mut out = [[0f32; NEAR_COUNT]; N];
     let mut i = 0;
     while i < N {
-        let a = SPIRAL_F64[i];
         let mut k = 0;
         while k < NEAR_COUNT {
-            let b = SPIRAL_F64[NEAREST_OTHERS_AND_RADIUS.0[i][k] as usize];
-            let e = (a[0] - b[0]) * (a[0] - b[0])
-                + (a[1] - b[1]) * (a[1] - b[1])
-                + (a[2] - b[2]) * (a[2] - b[2]);
-            out[i][k] = (const_sqrt(e) * 0.999) as f32;
+            out[i][k] = listed_chord(i, k) as f32;
             k += 1;
         }
         i += 1;
@@ -199,14 +204,9 @@ const fn nearest_others_half_reach_sq() -> ([[f32; NEAR_COUNT]; N], [f32; N]) {
     let mut radius = [0f32; N];
     let mut i = 0;
     while i < N {
-        let a = SPIRAL_F64[i];
         let mut k = 0;
         while k < NEAR_COUNT {
-            let b = SPIRAL_F64[NEAREST_OTHERS_AND_RADIUS.0[i][k] as usize];
-            let e = (a[0] - b[0]) * (a[0] - b[0])
-                + (a[1] - b[1]) * (a[1] - b[1])
-                + (a[2] - b[2]) * (a[2] - b[2]);
-            lists[i][k] = half_reach_sq(const_sqrt(e) * 0.999);
+            lists[i][k] = half_reach_sq(listed_chord(i, k));
             k += 1;
         }
         radius[i] = half_reach_sq(NEAREST_OTHERS_AND_RADIUS.1[i] as f64);
