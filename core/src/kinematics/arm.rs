@@ -399,8 +399,8 @@ fn shoulder_from(
 /// [`branch_cost`] of all four branches (index = branch) and [`sr_margin`] of both ElbowRoll
 /// branches at one ElbowYaw, the same values as one call each: they share ElbowYaw's sine and
 /// cosine, each ElbowRoll branch its elbow and the parts of its ShoulderRoll equation, so this
-/// takes about a third of the trigonometry of six calls (the sampling of [`inverse`] makes a few
-/// hundred such calls per solution).
+/// takes 26 trigonometric calls instead of the 56 of six separate calls (the sampling of
+/// [`inverse`] makes a few hundred such calls per solution).
 fn sample_branches(p: Vec3, d: Vec3, ey: f32, limits: &[(f32, f32); 5]) -> ([f32; 4], [f32; 2]) {
     let mut costs = [f32::INFINITY; 4];
     let mut margins = [f32::NAN; 2];
