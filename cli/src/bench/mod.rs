@@ -67,9 +67,10 @@ pub fn time<F: FnMut()>(budget_ms: u64, mut f: F) -> Timing {
 
 /// Time several functions in alternation, each batched as [`time`] batches it, for about
 /// `budget_ms` per function (at least 11 samples each). This shared machine changes speed within
-/// a second (its caches are contended from outside; the clock stays), and not every stage feels
-/// it alike: timed one after the other, a stage and its peer can be measured in different states
-/// and their ratio is then the machine's, not theirs. In alternation both see the same mixture.
+/// a second (the clock stays; code that issues many instructions per cycle slows, as if another
+/// thread shared the core), and not every stage feels it alike: timed one after the other, a
+/// stage and its peer can be measured in different states and their ratio is then the machine's,
+/// not theirs. In alternation both see the same mixture.
 /// A turn lasts [`TURN_MS`]: one unrecorded batch that brings the function's data back into the
 /// caches the others used, then recorded ones (long enough for the caches to be as warm as in
 /// [`time`]; short against the machine's changes of speed).

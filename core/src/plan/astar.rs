@@ -754,8 +754,8 @@ const NEIGHBOURS: [[i32; 3]; 26] = {
 
 /// What the planner keeps of a cell besides its flags, in one 32-byte record: a neighbour test
 /// reads and writes several of these fields, which then share a cache line instead of taking a
-/// line in each of six arrays (about 5 % faster on the Table I scenarios when the machine is
-/// contended; the same when it is quiet).
+/// line in each of six arrays (about 5 % faster on the Table I scenarios in the development
+/// machine's slow state, the same in its quick one; see the README's Benchmarks).
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(32))]
 struct CellRecord {
