@@ -10,6 +10,8 @@
 //! * [`grasp_world::CupWorld`] puts a cup on a pedestal in front of the robot, renders it for
 //!   the head cameras and decides physically whether the hand took it (collisions, grasp, lift);
 //!   the simulation also counts commands that break a joint's position or speed limit;
+//! * [`urdf_body::UrdfBody`] is the body the world judges with: the NAO's URDF computed by the
+//!   `k` crate, independent of the core's kinematics;
 //! * [`faults::Faults`] injects dropped frames, stereo skew, bus timeouts and stale states;
 //! * [`lola_sim::LolaSim`] serves the same body over a LoLA Unix socket (MessagePack at 83 Hz, or
 //!   time-scaled faster), the robot the NAO adapter `grab-hal-nao` is tested against. It runs on
@@ -45,4 +47,5 @@ pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod sim;
+pub mod urdf_body;
 pub mod world;
