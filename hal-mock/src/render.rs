@@ -852,20 +852,15 @@ impl RandomScene {
     }
 }
 
-/// The NAO's stereo head in the torso frame for head yaw and pitch (NAO.md): HeadYaw at
-/// (0, 0, 0.1265) about z, HeadPitch about y, the eyes at (0.056, ±0.030, 0.045) in the head
-/// frame looking along head x. Returns `left_from_torso`.
+/// The NAO's left stereo camera for head yaw and pitch, as the robot's URDF has it
+/// ([`crate::urdf_body`], not the core's head kinematics): HeadYaw at (0, 0, 0.1265) about z,
+/// HeadPitch about y, the eyes at (0.056, ±0.030, 0.045) in the head frame looking along head
+/// x, OpenCV axes. Returns `left_from_torso`.
 pub fn left_from_torso(head_yaw: f32, head_pitch: f32) -> Pose {
-    let torso_from_head = Pose::new(
-        Mat3::from_rotation_z(head_yaw) * Mat3::from_rotation_y(head_pitch),
-        Vec3::new(0.0, 0.0, 0.1265),
-    );
-    // Camera axes in the head frame: x right = −y, y down = −z, z forward = x.
-    let head_from_left = Pose::new(
-        Mat3::from_cols(-Vec3::Y, -Vec3::Z, Vec3::X),
-        Vec3::new(0.056, 0.030, 0.045),
-    );
-    torso_from_head.compose(&head_from_left).inverse()
+    crate::urdf_body::UrdfBody::shared()
+        .cameras(head_yaw, head_pitch)
+        .0
+        .inverse()
 }
 
 /// A [`SceneSource`] that renders a scene from a stereo view; requests of another size scale

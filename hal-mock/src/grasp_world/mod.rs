@@ -10,27 +10,33 @@
 //! [`CupWorld::install`] makes a [`SimNao`] see this world through its head cameras
 //! ([`view::CupView`]) and steps its physics with the body:
 //!
-//! * **Collisions.** Every finger segment of both open hands (`HandModel::nao_open()` in the
-//!   wrist frame, capsules of the model's finger radius) against the cup's body (a solid cylinder,
-//!   37.5 mm × 95 mm along its up axis; only while the cup is not held), the pedestal and both
-//!   legs (`grasp::leg_obstacles()`), by this module's own segment–cylinder distance
-//!   ([`contact`]). A collision counts once per contact episode of an arm with an obstacle (the
-//!   rising edge). A finger more than [`KNOCK_DEPTH`] inside the cup knocks it off the pedestal
-//!   ([`CupState::Knocked`]; it can no longer be grasped).
+//! The robot's body is the NAO's URDF computed by the `k` crate ([`UrdfBody`]), not the core's
+//! kinematics, so that the world judges the controller instead of sharing its arithmetic:
+//!
+//! * **Collisions.** The 8 phalanges of both hands at each hand's actual opening (the URDF's
+//!   finger joints follow the hand value: straight when open, curled when closed; capsules of
+//!   the planner's finger radius, `HandModel::nao_open().finger_radius`, 7 mm) against the cup's
+//!   body (a solid cylinder, 37.5 mm × 95 mm along its up axis; only while the cup is not held),
+//!   the pedestal and both legs (`grasp::leg_obstacles()`), by this module's own
+//!   segment–cylinder distance ([`contact`]). A collision counts once per contact episode of an
+//!   arm with an obstacle (the rising edge). A phalanx more than [`KNOCK_DEPTH`] inside the cup
+//!   knocks it off the pedestal ([`CupState::Knocked`]; it can no longer be grasped).
 //! * **Grasp.** When a hand's opening falls below `close_below` after having been above
-//!   [`OPEN_ABOVE`], its palm point and lower-arm direction are compared with every rule moved by
-//!   the cup's current pose: the palm within `palm_tolerance` of the rule's point and the
-//!   lower-arm direction at most `direction_tolerance` outside the rule's cone makes the cup
+//!   [`OPEN_ABOVE`], its palm point (the URDF's gripper point, which WristYaw moves) and
+//!   lower-arm direction (the URDF forearm's x axis) are compared with every rule moved by the
+//!   cup's current pose: the palm within `palm_tolerance` of the rule's point and the lower-arm
+//!   direction at most `direction_tolerance` outside the rule's cone makes the cup
 //!   [`CupState::Held`]; otherwise the close is recorded as missed. The hand's roll about the
 //!   forearm (wrist yaw against the rule's `hand_up`) is reported, not judged.
-//! * **Held.** The cup follows the hand (its pose in the wrist frame is frozen at the grasp);
-//!   [`CupState::Lifted`] once its bottom is `lift_height` above where it rested. A holding hand
-//!   that opens above `close_below` again drops it ([`CupState::Dropped`]).
+//! * **Held.** The cup follows the URDF's hand frame (its pose in the wrist frame is frozen at
+//!   the grasp); [`CupState::Lifted`] once its bottom is `lift_height` above where it rested. A
+//!   holding hand that opens above `close_below` again drops it ([`CupState::Dropped`]).
 //!
 //! The body is stepped in bus periods (12 ms), in which a fast arm moves the fingers a few
 //! centimetres; the physics therefore interpolates the joints between steps in sub-steps of at
 //! most [`MAX_SUBSTEP_RAD`] per joint (about 2.5 mm at the fingertips), so a finger cannot pass
-//! through the cup's wall unseen.
+//! through the cup's wall unseen. One sub-step evaluates the URDF body's two arms once (a few
+//! µs).
 //!
 //! ```
 //! use grab_hal_mock::grasp_world::{CupState, CupWorld, CupWorldConfig};
@@ -58,11 +64,11 @@ use glam::{Mat3, Vec3};
 use grab_core::geometry::Pose;
 use grab_core::grasp::{leg_obstacles, GraspRule, MUG_BODY, MUG_RULES};
 use grab_core::joints::{Arm, JOINT_COUNT};
-use grab_core::kinematics::arm::forward_unchecked;
 use grab_core::plan::astar::HandModel;
 use grab_core::time::Instant;
 
 use crate::sim::{Physics, SimNao};
+use crate::urdf_body::{UrdfArm, UrdfBody};
 use crate::world::Body;
 use contact::{capsule_depth, SolidCylinder};
 
@@ -221,7 +227,8 @@ impl Obstacle {
 pub struct Contact {
     /// Whose hand.
     pub arm: Arm,
-    /// Which finger: 0 and 1 the two fingers, 2 the thumb (`HandModel::fingers`).
+    /// Which phalanx ([`UrdfArm::phalanges`]): 0–2 the first finger (Finger11–13), 3–5 the
+    /// second (Finger21–23), 6 and 7 the thumb.
     pub finger: usize,
     /// What it touched.
     pub obstacle: Obstacle,
@@ -274,7 +281,10 @@ pub struct GraspOutcome {
 /// The shared state behind a [`CupWorld`] handle.
 struct Inner {
     config: CupWorldConfig,
-    hand: HandModel,
+    /// The robot's body (the URDF's kinematics).
+    body: Rc<UrdfBody>,
+    /// Radius of a phalanx's capsule, m.
+    finger_radius: f32,
     /// Where the cup rested: the pedestal stands under it; lift is measured from it.
     rest: Pose,
     cup: Pose,
@@ -319,7 +329,8 @@ impl CupWorld {
     pub fn new(config: CupWorldConfig) -> Self {
         let inner = Inner {
             config,
-            hand: HandModel::nao_open(),
+            body: UrdfBody::shared(),
+            finger_radius: HandModel::nao_open().finger_radius,
             rest: config.cup_in_torso,
             cup: config.cup_in_torso,
             generation: 0,
@@ -433,20 +444,17 @@ impl Inner {
 
     fn substep(&mut self, q: &[f32; JOINT_COUNT], time: Instant) {
         let obstacles = self.obstacles();
+        let body = self.body.arms(q);
         for arm in ARMS {
             let slot = arm_slot(arm);
-            let joints = arm.joints().map(|j| q[j.index()]);
-            let fk = forward_unchecked(arm, &joints);
-            // Collisions of the open fingers.
-            let fingers = self
-                .hand
-                .fingers
-                .map(|f| (fk.hand.transform_point(f.a), fk.hand.transform_point(f.b)));
+            let fk = body[slot];
+            // Collisions of the phalanges at the hand's opening.
+            let fingers = fk.phalanges;
             for (obstacle, cyl, active) in obstacles {
                 let mut deepest: Option<(usize, f32)> = None;
                 if active {
                     for (i, &(a, b)) in fingers.iter().enumerate() {
-                        if let Some(depth) = capsule_depth(&cyl, a, b, self.hand.finger_radius) {
+                        if let Some(depth) = capsule_depth(&cyl, a, b, self.finger_radius) {
                             if depth > 0.0 && deepest.is_none_or(|(_, d)| depth > d) {
                                 deepest = Some((i, depth));
                             }
@@ -512,7 +520,7 @@ impl Inner {
     }
 
     /// Compare a closing hand with every rule; take the cup if one fits.
-    fn close(&mut self, arm: Arm, fk: &grab_core::kinematics::arm::ArmPose, time: Instant) {
+    fn close(&mut self, arm: Arm, fk: &UrdfArm, time: Instant) {
         let c = self.config;
         let wrist_z = fk.hand.transform_vector(Vec3::Z);
         let mut best: Option<(f32, CloseErrors)> = None;

@@ -1,7 +1,9 @@
 use super::*;
 use crate::sim::{SimConfig, SimNao};
+use crate::urdf_body::UrdfBody;
 use grab_core::joints::Joint;
 use grab_core::kinematics::arm::{forward, inverse, IkRequest};
+use grab_core::plan::astar::HandModel;
 
 const DT: f32 = 0.012;
 
@@ -66,32 +68,77 @@ impl Rig {
 }
 
 /// Joints that put `arm`'s palm at `palm` with the lower arm along `dir` and the wrist's z axis
-/// toward `up` (torso frame).
-fn ik(arm: Arm, palm: Vec3, dir: Vec3, up: Vec3) -> Option<[f32; 5]> {
+/// toward `up` (torso frame): the solver's first solution, or the one nearest to `near` in joint
+/// space (as a controller moving on from `near` would take).
+fn ik(arm: Arm, palm: Vec3, dir: Vec3, up: Vec3, near: Option<&[f32; 5]>) -> Option<[f32; 5]> {
     let req = IkRequest {
         hand_up: Some(up),
         max_dir_error: 0.45,
         ..IkRequest::new(palm, dir)
     };
-    inverse(arm, &req).ok()?.first().map(|s| s.joints)
+    let sols = inverse(arm, &req).ok()?;
+    let Some(near) = near else {
+        return sols.first().map(|s| s.joints);
+    };
+    let dist = |q: &[f32; 5]| q.iter().zip(near).map(|(a, b)| (a - b).abs()).sum::<f32>();
+    sols.iter()
+        .map(|s| s.joints)
+        .min_by(|a, b| dist(a).total_cmp(&dist(b)))
+}
+
+/// The deepest any phalanx of the left hand reaches into an obstacle of `world` (as the world's
+/// URDF body sees it; negative: clear by that much) on the straight joint-space path from
+/// `from` to `to`, the hand going from opening `h0` to `h1`.
+fn path_depth(world: &CupWorld, from: &[f32; 5], to: &[f32; 5], h0: f32, h1: f32) -> f32 {
+    let body = UrdfBody::nao();
+    let radius = HandModel::nao_open().finger_radius;
+    let mut worst = f32::MIN;
+    for s in 0..=100 {
+        let f = s as f32 / 100.0;
+        let q: [f32; 5] = core::array::from_fn(|i| from[i] + (to[i] - from[i]) * f);
+        let arm = body.arm(Arm::Left, &q, h0 + (h1 - h0) * f);
+        for (_, cyl, _) in world.obstacles() {
+            for &(a, b) in &arm.phalanges {
+                if let Some(d) = capsule_depth(&cyl, a, b, radius) {
+                    worst = worst.max(d);
+                }
+            }
+        }
+    }
+    worst
 }
 
 /// A grasp of the default cup by the left arm: (rule, grasp joints, approach joints 3–6 cm back
-/// along the forearm).
+/// along the forearm and up to 2 cm out from the cup's axis). The rig's moves touch nothing on
+/// the way: from the rest posture to the approach (hand closed), opening the hand there, and on
+/// to the grasp (hand open).
 fn left_grasp(world: &CupWorld) -> (usize, [f32; 5], [f32; 5]) {
     let cup = world.cup_in_torso();
+    let rest = Arm::Left
+        .joints()
+        .map(|j| crate::world::initial_posture()[j.index()]);
+    let axis = cup.transform_point(Vec3::new(0.0, 0.0, 0.05));
     for (i, rule) in world.config().rules.iter().enumerate() {
         let point = cup.transform_point(rule.point);
         let dir = cup.transform_vector(rule.direction);
         let up = cup.transform_vector(rule.hand_up);
-        let Some(q) = ik(Arm::Left, point, dir, up) else {
+        let Some(q) = ik(Arm::Left, point, dir, up, None) else {
             continue;
         };
         let fk = forward(Arm::Left, &q).unwrap();
+        let away = (fk.palm - axis).with_z(0.0).normalize();
         for back in [0.06, 0.05, 0.04, 0.03] {
-            let palm = fk.palm - fk.lower_arm_dir * back;
-            if let Some(a) = ik(Arm::Left, palm, fk.lower_arm_dir, up) {
-                return (i, q, a);
+            for side in [0.0, 0.005, 0.01, 0.02] {
+                let palm = fk.palm - fk.lower_arm_dir * back + away * side;
+                let Some(a) = ik(Arm::Left, palm, fk.lower_arm_dir, up, Some(&q)) else {
+                    continue;
+                };
+                if path_depth(world, &rest, &a, 0.0, 0.0) < 0.0
+                    && path_depth(world, &a, &a, 0.0, 1.0) < 0.0
+                    && path_depth(world, &a, &q, 1.0, 1.0) < 0.0
+                {
+                    return (i, q, a);
+                }
             }
         }
     }
@@ -121,7 +168,14 @@ fn a_palm_at_the_rule_point_with_a_closing_hand_grasps_and_lifts() {
         .world
         .cup_in_torso()
         .transform_vector(rig.world.config().rules[rule].hand_up);
-    let lift = ik(Arm::Left, fk.palm + Vec3::Z * 0.05, fk.lower_arm_dir, up).unwrap();
+    let lift = ik(
+        Arm::Left,
+        fk.palm + Vec3::Z * 0.05,
+        fk.lower_arm_dir,
+        up,
+        Some(&grasp),
+    )
+    .unwrap();
     rig.move_arm(Arm::Left, lift, 40);
     let o = rig.world.outcome();
     assert!(
@@ -153,6 +207,7 @@ fn a_palm_three_centimetres_off_misses() {
         fk.palm - fk.lower_arm_dir * 0.03,
         fk.lower_arm_dir,
         up,
+        Some(&grasp),
     )
     .unwrap();
     rig.set_arm(Arm::Left, approach);
@@ -181,7 +236,14 @@ fn fingers_driven_through_the_cup_collide_once_and_knock_it_over() {
     // The palm pushed 4 cm sideways toward the cup's axis: the fingers go into its body.
     let axis = cup.transform_point(Vec3::new(0.0, 0.0, 0.05));
     let toward = (axis - fk.palm).with_z(0.0).normalize();
-    let into = ik(Arm::Left, fk.palm + toward * 0.04, fk.lower_arm_dir, up).unwrap();
+    let into = ik(
+        Arm::Left,
+        fk.palm + toward * 0.04,
+        fk.lower_arm_dir,
+        up,
+        Some(&grasp),
+    )
+    .unwrap();
     rig.set_arm(Arm::Left, approach);
     rig.set_hand(Arm::Left, 1.0);
     rig.move_arm(Arm::Left, into, 40);
@@ -217,7 +279,14 @@ fn a_touch_that_is_not_deep_counts_but_leaves_the_cup() {
     while rig.world.outcome().collisions == 0 {
         pushed += 0.001;
         assert!(pushed < 0.05, "never touched");
-        let q = ik(Arm::Left, fk.palm + toward * pushed, fk.lower_arm_dir, up).unwrap();
+        let q = ik(
+            Arm::Left,
+            fk.palm + toward * pushed,
+            fk.lower_arm_dir,
+            up,
+            Some(&grasp),
+        )
+        .unwrap();
         rig.move_arm(Arm::Left, q, 1);
     }
     rig.step();
@@ -268,22 +337,36 @@ fn a_fast_sweep_through_the_cup_in_one_step_is_still_seen() {
     let axis = cup.transform_point(Vec3::new(0.0, 0.0, 0.05));
     let toward = (axis - fk.palm).with_z(0.0).normalize();
     // A joint-space move that starts and ends clear of the cup but passes deep through it.
-    let a = ik(Arm::Left, fk.palm - toward * 0.03, fk.lower_arm_dir, up).unwrap();
-    let mid = ik(Arm::Left, fk.palm + toward * 0.06, fk.lower_arm_dir, up).unwrap();
+    let a = ik(
+        Arm::Left,
+        fk.palm - toward * 0.03,
+        fk.lower_arm_dir,
+        up,
+        Some(&grasp),
+    )
+    .unwrap();
+    let mid = ik(
+        Arm::Left,
+        fk.palm + toward * 0.06,
+        fk.lower_arm_dir,
+        up,
+        Some(&grasp),
+    )
+    .unwrap();
     let mut b = [0.0; 5];
     for i in 0..5 {
         b[i] = 2.0 * mid[i] - a[i];
     }
-    let hand = HandModel::nao_open();
+    // The phalanges as the world sees them: the URDF body at the hand's opening.
+    let urdf = UrdfBody::nao();
+    let radius = HandModel::nao_open().finger_radius;
+    let opening = rig.body.position[Arm::Left.hand().index()];
     let (_, body, _) = rig.world.obstacles()[0];
     let depth = |q: &[f32; 5]| {
-        let fk = forward_unchecked(Arm::Left, q);
-        hand.fingers
+        urdf.arm(Arm::Left, q, opening)
+            .phalanges
             .iter()
-            .map(|f| {
-                let (p, q) = (fk.hand.transform_point(f.a), fk.hand.transform_point(f.b));
-                capsule_depth(&body, p, q, hand.finger_radius).unwrap_or(f32::MIN)
-            })
+            .map(|&(p, q)| capsule_depth(&body, p, q, radius).unwrap_or(f32::MIN))
             .fold(f32::MIN, f32::max)
     };
     assert!(
@@ -320,7 +403,7 @@ fn a_held_cup_moves_with_the_hand_and_falls_when_it_opens() {
     q[0] -= 0.3;
     q[4] = (q[4] + 0.5).min(1.8);
     rig.move_arm(Arm::Left, q, 20);
-    let hand = forward(Arm::Left, &q).unwrap().hand;
+    let hand = UrdfBody::nao().arm(Arm::Left, &q, 0.0).hand;
     let expected = hand.compose(&hand_from_cup);
     let cup = rig.world.cup_in_torso();
     assert!((cup.translation - expected.translation).length() < 1e-5);

@@ -25,11 +25,12 @@ use grab_core::geometry::{Intrinsics, Pose};
 use super::{CupWorld, CupWorldConfig, FLOOR_Z, PEDESTAL_RADIUS};
 use crate::mug;
 use crate::render::{
-    clip_near, left_from_torso, nao_rig, radiance_and_depth, raster_region, world_triangles,
-    Material, Mesh, Object, Scene, Texture, NEAR,
+    clip_near, nao_rig, radiance_and_depth, raster_region, world_triangles, Material, Mesh, Object,
+    Scene, Texture, NEAR,
 };
 use crate::rng::Rng;
 use crate::scene::{FrameRequest, SceneSource};
+use crate::urdf_body::UrdfBody;
 
 /// Noise table length (a power of two); each row reads a contiguous run at a random offset.
 const NOISE_TABLE: usize = 1 << 16;
@@ -298,8 +299,9 @@ pub struct ViewStats {
     pub cup_reused: u64,
 }
 
-/// The [`SceneSource`] of a [`CupWorld`]: the NAO's stereo head (`render::nao_rig`, mounted by
-/// `render::left_from_torso` on the request's head joints) looking at the world.
+/// The [`SceneSource`] of a [`CupWorld`]: the NAO's stereo head (`render::nao_rig`'s
+/// intrinsics, mounted at the URDF body's optical frames for the request's head joints) looking
+/// at the world.
 pub struct CupView {
     world: CupWorld,
     mug: Mesh,
@@ -360,12 +362,14 @@ impl CupView {
         &self.scene.as_ref().expect("set above").1
     }
 
-    /// `(intrinsics, camera_from_world)` of both cameras for a request.
+    /// `(intrinsics, camera_from_world)` of both cameras for a request: the URDF body's optical
+    /// frames ([`UrdfBody::cameras`]) at the request's head joints, `render::nao_rig`'s
+    /// intrinsics.
     pub fn cameras(request: &FrameRequest<'_>) -> [(Intrinsics, Pose); 2] {
         let rig = nao_rig(Vec3::Z);
         let j = request.joints;
-        let left = left_from_torso(j[0], j[1]);
-        let right = rig.right_from_left.compose(&left);
+        let (left, right) = UrdfBody::shared().cameras(j[0], j[1]);
+        let (left, right) = (left.inverse(), right.inverse());
         let scale = |k: Intrinsics| {
             let (sx, sy) = (
                 request.width as f32 / k.width as f32,
