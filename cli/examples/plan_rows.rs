@@ -32,7 +32,7 @@ fn main() {
             let rep = planner.plan(&space, r, &mut path).expect("valid request");
             let cells: Vec<String> = path
                 .iter()
-                .map(|w| format!("{:08x}{:08x}", w.palm.x.to_bits(), w.dir.x.to_bits()))
+                .map(|w| format!("{:08x}{:08x}", w.reference.x.to_bits(), w.dir.x.to_bits()))
                 .collect();
             println!(
                 "case {i}: {:?} cost {:08x} expanded {} evaluated {} dropped {} path {}",

@@ -104,6 +104,15 @@ impl Pose {
     }
 }
 
+/// A line segment from `a` to `b` (a finger phalanx, a cylinder's axis).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    /// Start.
+    pub a: Vec3,
+    /// End.
+    pub b: Vec3,
+}
+
 /// Pinhole intrinsics without distortion, in pixels.
 ///
 /// ```

@@ -16,7 +16,9 @@
 use glam::Vec3;
 
 use crate::geometry::Pose;
-use crate::kinematics::arm::{inverse, shoulder_in_torso, IkRequest};
+use crate::kinematics::arm::{
+    hand_axes, inverse, reference_from_palm, shoulder_in_torso, IkRequest,
+};
 use crate::plan::astar::{AngleLimit, CellSpace, HandModel};
 use crate::plan::collision::Cylinder;
 use crate::plan::realise::{realise_at, ArmContext, RealiseParams, Realised};
@@ -90,8 +92,12 @@ pub struct GraspChoice {
     pub rule: usize,
     /// At which shoulder position.
     pub shoulder: ShoulderPosition,
-    /// Palm point, standing torso frame.
+    /// Palm point (the rule's point), standing torso frame.
     pub palm: Vec3,
+    /// The map's reference point that puts the palm there with the lower arm along `direction`
+    /// and the hand's z axis toward `hand_up` ([`reference_from_palm`]), standing torso frame:
+    /// where the planner's path ends.
+    pub reference: Vec3,
     /// The reachable lower-arm direction chosen, standing torso frame.
     pub direction: Vec3,
     /// Angle between it and the rule's preferred direction, rad.
@@ -120,18 +126,44 @@ pub fn match_rule<const CAP: usize>(
     if !palm.is_finite() || wanted == Vec3::ZERO || rule.max_angle.is_nan() {
         return None;
     }
+    let hand_up = object_in_torso
+        .transform_vector(rule.hand_up)
+        .normalize_or(Vec3::Z);
     let cos_max = libm::cosf(rule.max_angle);
-    let (_, set) = map.directions_at(palm, shoulder)?;
     let w = map.dir_to_shoulder(wanted, shoulder);
+    // The map holds reference points, and the reference point of the palm depends on the lower
+    // arm's direction (the hand's z axis lies across it): a direction counts where the cell of
+    // its own reference point holds it. The cell of the preferred direction's reference point is
+    // tried first; if none of its directions stays in it, the cell the best of them moves to.
+    let reference_of = |i: usize| {
+        let d = map.direction_in_standing(i, shoulder);
+        reference_from_palm(palm, hand_axes(d, hand_up).2)
+    };
+    let mut at = reference_from_palm(palm, hand_axes(wanted, hand_up).2);
     let mut matches = 0u32;
     let mut top: Option<(usize, f32)> = None;
-    for i in set.iter() {
-        let c = DIRECTIONS[i].dot(w);
-        if c >= cos_max {
+    for _pass in 0..2 {
+        let (cell, set) = map.directions_at(at, shoulder)?;
+        let mut moved: Option<(usize, f32)> = None;
+        for i in set.iter() {
+            let c = DIRECTIONS[i].dot(w);
+            if c < cos_max {
+                continue;
+            }
+            if map.cell_of(reference_of(i), shoulder) != Some(cell) {
+                if moved.is_none_or(|(_, b)| c > b) {
+                    moved = Some((i, c));
+                }
+                continue;
+            }
             matches += 1;
             if top.is_none_or(|(_, b)| c > b) {
                 top = Some((i, c));
             }
+        }
+        match (top, moved) {
+            (None, Some((i, _))) => at = reference_of(i),
+            _ => break,
         }
     }
     let (index, c) = top?;
@@ -141,17 +173,17 @@ pub fn match_rule<const CAP: usize>(
     } else {
         POSTURE_PENALTY
     };
+    let direction = map.direction_in_standing(index, shoulder);
     Some(GraspChoice {
         rule: rule_index,
         shoulder,
         palm,
-        direction: map.direction_in_standing(index, shoulder),
+        reference: reference_of(index),
+        direction,
         angle,
         matches,
         score: angle + penalty - 0.001 * matches as f32,
-        hand_up: object_in_torso
-            .transform_vector(rule.hand_up)
-            .normalize_or(Vec3::Z),
+        hand_up,
     })
 }
 
@@ -233,40 +265,8 @@ fn torso_from_standing(shoulder: ShoulderPosition) -> Pose {
     shoulder.standing_from_torso().inverse()
 }
 
-/// WristYaw that turns the hand's z axis as close to `up` (the arm's torso frame) as the limits
-/// allow, for the position joints `q` (the same formula for both arms: the hand frame is the forearm
-/// frame turned about its x axis by WristYaw). The ideal angle is taken modulo 2π nearest to
-/// `near` before it is clamped, so that a wanted orientation beyond the limits (the NAO's wrist
-/// turns ±104°) does not flip the wrist from one limit to the other as it passes ±180°.
-pub fn wrist_yaw_toward(arm: crate::joints::Arm, q: &[f32; 5], up: Vec3, near: f32) -> f32 {
-    let (lo, hi) = arm.joints()[4].limits();
-    let forearm = crate::kinematics::arm::forward_unchecked(arm, &[q[0], q[1], q[2], q[3], 0.0])
-        .hand
-        .rotation;
-    let local = forearm.transpose() * up;
-    if !local.is_finite() || libm::hypotf(local.y, local.z) < 1e-6 {
-        return 0.0f32.clamp(lo, hi);
-    }
-    let ideal = libm::atan2f(-local.y, local.z);
-    let near = if near.is_finite() { near } else { 0.0 };
-    let tau = core::f32::consts::TAU;
-    let k = libm::roundf((near - ideal) / tau);
-    (ideal + k * tau).clamp(lo, hi)
-}
-
-/// Whether the open hand of the arm at `joints` (torso frame of `shoulder`) touches one of the
-/// `obstacles` (standing torso frame), by forward kinematics.
-pub fn hand_collides(
-    arm: crate::joints::Arm,
-    joints: &[f32; 5],
-    shoulder: ShoulderPosition,
-    hand_model: &HandModel,
-    obstacles: &[Cylinder],
-) -> bool {
-    let fk = crate::kinematics::arm::forward_unchecked(arm, joints);
-    let hand = shoulder.standing_from_torso().compose(&fk.hand);
-    hand_model.collides_at(&hand, obstacles)
-}
+pub use crate::kinematics::arm::wrist_yaw_toward;
+pub use crate::plan::realise::hand_collides;
 
 /// Choose the best grasp the arm can really take at the current shoulder position `shoulder`.
 ///
@@ -308,8 +308,12 @@ pub fn select_reachable_grasp<const CAP: usize>(
         let rule = &rules[c.rule];
         let wanted = object_in_torso.transform_vector(rule.direction);
         let up = to_torso.transform_vector(c.hand_up);
+        // The palm exactly on the rule's point, the hand turned toward the rule's "up" (its
+        // WristYaw continuous with the wrist's now).
         let req = IkRequest {
             max_dir_error: rule.max_angle,
+            hand_up: Some(up),
+            wrist_near: check.wrist_yaw,
             ..IkRequest::new(
                 to_torso.transform_point(c.palm),
                 to_torso.transform_vector(wanted),
@@ -319,8 +323,6 @@ pub fn select_reachable_grasp<const CAP: usize>(
             continue;
         };
         for s in sols.iter() {
-            let mut s = *s;
-            s.joints[4] = wrist_yaw_toward(arm, &s.joints, up, check.wrist_yaw);
             if hand_collides(arm, &s.joints, shoulder, hand_model, obstacles) {
                 reason = NoGrasp::Collides;
                 continue;
@@ -328,9 +330,10 @@ pub fn select_reachable_grasp<const CAP: usize>(
             let fk = crate::kinematics::arm::forward_unchecked(arm, &s.joints);
             let standing_from_torso = shoulder.standing_from_torso();
             let direction = standing_from_torso.transform_vector(fk.lower_arm_dir);
+            let reference = standing_from_torso.transform_point(fk.reference);
             let at_grasp = Realised {
                 waypoint: crate::plan::spline::Waypoint {
-                    palm: c.palm,
+                    reference,
                     dir: direction,
                 },
                 joints: s.joints,
@@ -351,7 +354,7 @@ pub fn select_reachable_grasp<const CAP: usize>(
                 for (k, back) in [(1, 0.5 * check.approach), (0, check.approach)] {
                     match realise_at(
                         &ctx,
-                        c.palm - direction * back,
+                        reference - direction * back,
                         direction,
                         &prev,
                         &check.realise,
@@ -375,6 +378,7 @@ pub fn select_reachable_grasp<const CAP: usize>(
             return Ok(ReachableGrasp {
                 choice: GraspChoice {
                     direction,
+                    reference,
                     angle: s.dir_error,
                     score: s.dir_error + penalty - 0.001 * c.matches as f32,
                     ..*c
@@ -624,7 +628,8 @@ pub struct NaoArmSolver {
 impl Default for NaoArmSolver {
     /// No wanted hand orientation; any direction error (the nearest is taken). The map is discrete (20 mm cells, 512
     /// directions): a waypoint's direction is realisable somewhere in its cell, not always exactly
-    /// at the cell centre, so palm points are honoured exactly and directions as closely as the arm allows.
+    /// at the cell centre, so reference points are honoured exactly and directions as closely as
+    /// the arm allows.
     fn default() -> Self {
         NaoArmSolver {
             hand_up: None,
@@ -640,12 +645,12 @@ impl crate::plan::trajectory::ArmSolver for NaoArmSolver {
         target: &crate::plan::spline::Waypoint,
         near: &[f32; 5],
     ) -> Option<[f32; 5]> {
-        let req = crate::kinematics::arm::IkRequest {
+        let req = crate::kinematics::arm::ReferenceIkRequest {
             hand_up: self.hand_up,
             max_dir_error: self.max_dir_error,
-            ..crate::kinematics::arm::IkRequest::new(target.palm, target.dir)
+            ..crate::kinematics::arm::ReferenceIkRequest::new(target.reference, target.dir)
         };
-        let sols = crate::kinematics::arm::inverse(arm, &req).ok()?;
+        let sols = crate::kinematics::arm::inverse_reference(arm, &req).ok()?;
         let dist = |q: &[f32; 5]| q.iter().zip(near).map(|(a, b)| (a - b).abs()).sum::<f32>();
         sols.iter()
             .map(|s| s.joints)

@@ -7,7 +7,7 @@ use grab_core::grasp::{
     NoGrasp, MUG_BODY, MUG_RULES,
 };
 use grab_core::joints::Arm;
-use grab_core::kinematics::arm::forward;
+use grab_core::kinematics::arm::{forward, hand_axes, reference_from_palm};
 use grab_core::plan::astar::CellSpace;
 use grab_core::plan::astar::HandModel;
 use grab_core::plan::collision::Cylinder;
@@ -48,9 +48,9 @@ fn selected_grasps_match_a_rule_and_the_map() {
                         (g.angle - g.direction.dot(wanted).clamp(-1.0, 1.0).acos()).abs() < 1e-3
                     );
                     // ... and the map says the arm can do it at that shoulder position.
-                    assert!(map.is_reachable(g.palm, g.direction, 1e-3, g.shoulder));
+                    assert!(map.is_reachable(g.reference, g.direction, 1e-3, g.shoulder));
                     let space = MapSpace::new(&map, g.shoulder);
-                    let cell = space.cell_of(g.palm).unwrap();
+                    let cell = space.cell_of(g.reference).unwrap();
                     let d = space.nearest_direction(cell, g.direction, 1e-3).unwrap();
                     assert!(d.dot(g.direction) > 0.9999);
                     // Nothing scores better among the stand-only choices when stand was chosen.
@@ -80,8 +80,10 @@ fn the_mug_rules_keep_the_open_fingers_out_of_the_body() {
     let mug = Pose::IDENTITY;
     let body = [object_obstacle(&mug, Vec3::Z, MUG_BODY.0, MUG_BODY.1)];
     for (i, r) in MUG_RULES.iter().enumerate() {
+        // The hand model is placed by its reference point (the rule's point is the palm's).
+        let reference = reference_from_palm(r.point, hand_axes(r.direction, r.hand_up).2);
         assert!(
-            !hand.collides(r.point, r.direction, r.hand_up, &body),
+            !hand.collides(reference, r.direction, r.hand_up, &body),
             "rule {i} puts the fingers into the body"
         );
         assert!(
@@ -94,7 +96,7 @@ fn the_mug_rules_keep_the_open_fingers_out_of_the_body() {
             ..body[0]
         }];
         assert!(
-            hand.collides(r.point, r.direction, r.hand_up, &inflated),
+            hand.collides(reference, r.direction, r.hand_up, &inflated),
             "rule {i} is not at the mug"
         );
     }
@@ -136,7 +138,7 @@ fn reachable_grasps_are_checked_by_inverse_kinematics() {
                         assert!(by_map.is_some(), "the map is the first filter");
                         let rule = &MUG_RULES[g.choice.rule];
                         let fk = forward(Arm::Left, &g.joints).unwrap();
-                        assert!((fk.palm - object.transform_point(rule.point)).length() < 5e-4);
+                        assert!((fk.palm - object.transform_point(rule.point)).length() < 1e-4);
                         assert!((fk.lower_arm_dir - g.choice.direction).length() < 1e-4);
                         let wanted = object.transform_vector(rule.direction).normalize();
                         assert!(fk.lower_arm_dir.dot(wanted) >= rule.max_angle.cos() - 1e-4);
@@ -149,7 +151,7 @@ fn reachable_grasps_are_checked_by_inverse_kinematics() {
                         ));
                         // The approach: straight back along the lower arm, clear.
                         for (k, a) in g.approach.iter().enumerate() {
-                            let back = g.choice.palm - a.waypoint.palm;
+                            let back = g.choice.reference - a.waypoint.reference;
                             let want = 0.03 * [1.0, 0.5][k];
                             assert!(
                                 (back.length() - want).abs() < 1e-3,

@@ -8,7 +8,7 @@ use glam::{Mat3, Vec3};
 use grab_core::geometry::Pose;
 use grab_core::grasp::{leg_obstacles, object_obstacle, wrist_yaw_toward, MUG_BODY, MUG_RULES};
 use grab_core::joints::Arm;
-use grab_core::kinematics::arm::{arm_limits, forward, inverse, IkRequest};
+use grab_core::kinematics::arm::{arm_limits, forward, inverse_reference, ReferenceIkRequest};
 use grab_core::plan::astar::HandModel;
 use grab_core::plan::collision::Cylinder;
 use grab_core::plan::session::{GraspScene, MapPlanSession, ReplanError, SessionConfig};
@@ -76,10 +76,11 @@ fn plan_and_follow(object: Pose) -> Option<Result<usize, ReplanError>> {
     // Every waypoint: an IK solution within limits whose open hand touches nothing.
     let wps = session.waypoints().to_vec();
     assert_eq!(wps.len() as u32, report.waypoints);
-    assert!((wps[0].palm - forward(Arm::Left, &REST).unwrap().palm).length() < 1e-6);
-    assert_eq!(wps[wps.len() - 1].palm, grasp.choice.palm);
+    assert!((wps[0].reference - forward(Arm::Left, &REST).unwrap().reference).length() < 1e-6);
+    assert_eq!(wps[wps.len() - 1].reference, grasp.choice.reference);
     for (i, w) in wps.iter().enumerate() {
-        let sols = inverse(Arm::Left, &IkRequest::new(w.palm, w.dir)).unwrap();
+        let sols =
+            inverse_reference(Arm::Left, &ReferenceIkRequest::new(w.reference, w.dir)).unwrap();
         assert!(!sols.is_empty(), "waypoint {i} {w:?} has no IK solution");
         let clear = sols.iter().any(|s| {
             let mut q = s.joints;
@@ -92,12 +93,15 @@ fn plan_and_follow(object: Pose) -> Option<Result<usize, ReplanError>> {
     let path = session.path().unwrap().clone();
     for (i, w) in wps.iter().enumerate() {
         let (e, _) = path.eval(path.knot(i));
-        assert!((e.palm - w.palm).length() < 1e-5, "misses waypoint {i}");
+        assert!(
+            (e.reference - w.reference).length() < 1e-5,
+            "misses waypoint {i}"
+        );
     }
     for i in 1..wps.len() - 1 {
         let (a, b) = (&path.segments()[i - 1], &path.segments()[i]);
-        let end = (a.palm[3] - a.palm[2]) * (3.0 / a.span);
-        let start = (b.palm[1] - b.palm[0]) * (3.0 / b.span);
+        let end = (a.reference[3] - a.reference[2]) * (3.0 / a.span);
+        let start = (b.reference[1] - b.reference[0]) * (3.0 / b.span);
         assert!((end - start).length() <= 1e-4 * end.length().max(1.0));
     }
 

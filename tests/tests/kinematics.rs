@@ -57,17 +57,21 @@ fn point(m: &M4) -> [f64; 3] {
     [m[0][3], m[1][3], m[2][3]]
 }
 
-/// (elbow, palm, lower-arm direction) of NAO.md's chain; `s` = +1 left, −1 right (mirrored offsets).
-fn reference_arm(s: f64, q: &[f64; 5]) -> ([f64; 3], [f64; 3], [f64; 3]) {
+/// (elbow, palm, lower-arm direction, reference point) of NAO.md's chain; `s` = +1 left, −1 right
+/// (mirrored offsets).
+fn reference_arm(s: f64, q: &[f64; 5]) -> ([f64; 3], [f64; 3], [f64; 3], [f64; 3]) {
     let shoulder = mul(&trans(0.0, s * 0.098, 0.100), &rot('y', q[0]));
     let upper = mul(&shoulder, &rot('z', q[1]));
     let elbow = mul(&upper, &trans(0.105, s * 0.015, 0.0));
     let forearm = mul(&mul(&elbow, &rot('x', q[2])), &rot('z', q[3]));
     let wrist = mul(&forearm, &trans(0.05595, 0.0, 0.0));
-    // The palm offset is fixed to the forearm (WristYaw moves neither palm nor lower arm).
-    let palm = mul(&wrist, &trans(0.05775, 0.0, -0.01231));
+    // The palm (URDF gripper) hangs off the hand frame after WristYaw; the map's reference point
+    // lies on the lower-arm axis.
+    let hand = mul(&wrist, &rot('x', q[4]));
+    let palm = mul(&hand, &trans(0.05775, 0.0, -0.01231));
+    let reference = mul(&wrist, &trans(0.05775, 0.0, 0.0));
     let dir = [forearm[0][0], forearm[1][0], forearm[2][0]];
-    (point(&elbow), point(&palm), dir)
+    (point(&elbow), point(&palm), dir, point(&reference))
 }
 
 fn close(a: Vec3, b: [f64; 3], tol: f64) -> bool {
@@ -76,7 +80,7 @@ fn close(a: Vec3, b: [f64; 3], tol: f64) -> bool {
 
 #[test]
 fn zero_angles_match_the_nao_md_check_value() {
-    let (_, palm, _) = reference_arm(1.0, &[0.0; 5]);
+    let (_, palm, _, _) = reference_arm(1.0, &[0.0; 5]);
     for (got, want) in palm.iter().zip([0.2187, 0.113, 0.08769]) {
         assert!((got - want).abs() < 1e-9);
     }
@@ -101,9 +105,10 @@ proptest! {
     fn fk_matches_the_reference_chain(left in config(Arm::Left), right in config(Arm::Right)) {
         for (arm, q, s) in [(Arm::Left, left, 1.0), (Arm::Right, right, -1.0)] {
             let pose = forward(arm, &q).unwrap();
-            let (elbow, palm, dir) = reference_arm(s, &q.map(|x| x as f64));
+            let (elbow, palm, dir, reference) = reference_arm(s, &q.map(|x| x as f64));
             prop_assert!(close(pose.elbow, elbow, 2e-6), "{arm:?} elbow {} vs {elbow:?}", pose.elbow);
             prop_assert!(close(pose.palm, palm, 2e-6), "{arm:?} palm {} vs {palm:?}", pose.palm);
+            prop_assert!(close(pose.reference, reference, 2e-6));
             prop_assert!(close(pose.lower_arm_dir, dir, 2e-6));
         }
     }
@@ -120,11 +125,11 @@ proptest! {
                 // Checked again here, independently of the solver's own check.
                 let back = forward(arm, &s.joints).unwrap();
                 prop_assert!((back.palm - pose.palm).length() <= 1e-4, "{arm:?} {q:?} → {s:?}");
-                prop_assert!(s.palm_error <= 1e-4);
+                prop_assert!(s.position_error <= 1e-4);
             }
             let best = forward(arm, &sols[0].joints).unwrap();
-            // The direction is a search result (palm exact, ElbowYaw searched); near joint limits the
-            // search is coarser: within 1.7°.
+            // The direction is a search result (palm exact, ElbowYaw searched for the reference
+            // point); near joint limits the search is coarser: within 1.7°.
             prop_assert!(best.lower_arm_dir.dot(pose.lower_arm_dir) > (3e-2f32).cos(), "{arm:?} {q:?}: direction off by {}", best.lower_arm_dir.angle_between(pose.lower_arm_dir));
             // WristYaw from the wanted hand up (exact unless clamped, and q[4] is within limits).
             prop_assert!(best.hand.rotation.z_axis.dot(pose.hand.rotation.z_axis) > 0.999);

@@ -3,7 +3,9 @@
 
 use glam::Vec3;
 use grab_core::joints::Arm;
-use grab_core::kinematics::{forward, head_cameras, inverse, EyeMount, IkRequest};
+use grab_core::kinematics::{
+    forward, head_cameras, inverse_reference, EyeMount, ReferenceIkRequest,
+};
 use grab_core::reach::map::DEFAULT_CAPACITY;
 use grab_core::reach::spiral::nearest;
 use grab_core::reach::{ReachMap, ShoulderPosition};
@@ -36,16 +38,20 @@ fn kinematics_and_map_queries_do_not_allocate() {
                 0.5 - t,
             ];
             let pose = forward(Arm::Left, &q).unwrap();
-            let sols = inverse(Arm::Left, &IkRequest::new(pose.palm, pose.lower_arm_dir)).unwrap();
+            let sols = inverse_reference(
+                Arm::Left,
+                &ReferenceIkRequest::new(pose.reference, pose.lower_arm_dir),
+            )
+            .unwrap();
             reached += sols.len();
             let cams = head_cameras(t - 0.5, 0.3 * t, &EyeMount::DEFAULT).unwrap();
             let _ = cams.up_in_left(Vec3::Z);
             let _ = nearest(pose.lower_arm_dir);
             for s in ShoulderPosition::ALL {
-                if map.is_reachable(pose.palm, pose.lower_arm_dir, 0.2, s) {
+                if map.is_reachable(pose.reference, pose.lower_arm_dir, 0.2, s) {
                     reached += 1;
                 }
-                let _ = map.nearest_reachable(pose.palm, Vec3::X, s);
+                let _ = map.nearest_reachable(pose.reference, Vec3::X, s);
             }
         }
         reached

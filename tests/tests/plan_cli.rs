@@ -27,7 +27,7 @@ fn the_committed_scenarios_are_planned_and_followed() {
         assert!(out["reason"].is_null());
         let wps = out["waypoints"].as_array().unwrap();
         assert!(wps.len() >= 4, "{file}: {} waypoints", wps.len());
-        assert_eq!(wps.last().unwrap()["palm"], out["grasp"]["palm"]);
+        assert_eq!(wps.last().unwrap()["reference"], out["grasp"]["reference"]);
         assert!(out["nodes_expanded"].as_u64().unwrap() > 0);
         assert!(out["cost"].as_f64().unwrap() > 0.0);
         assert!(out["time_us"]["replan"].as_f64().unwrap() > 0.0);

@@ -82,8 +82,8 @@ impl Ord for Entry {
 /// Textbook Dijkstra over the planner's graph: same usable cells, same directions, same edges.
 fn dijkstra(space: &Grid, req: &PlanRequest<'_>) -> Option<f32> {
     let id = |c: [u32; 3]| (c[0] + N * (c[1] + N * c[2])) as usize;
-    let start = space.cell_of(req.grasp.palm)?;
-    let goal = space.cell_of(req.hand.palm)?;
+    let start = space.cell_of(req.grasp.reference)?;
+    let goal = space.cell_of(req.hand.reference)?;
     let mut dir = vec![None; (N * N * N) as usize];
     for z in 0..N {
         for y in 0..N {
@@ -164,16 +164,16 @@ proptest! {
                 prop_assert!(optimal);
                 prop_assert!((report.cost - best).abs() <= 1e-4 * best.max(1.0), "A* {} vs Dijkstra {}", report.cost, best);
                 // The path starts at the hand and ends at the grasp, and each step respects the turn limit.
-                prop_assert_eq!(path[0].palm, req.hand.palm);
-                prop_assert_eq!(path[path.len() - 1].palm, req.grasp.palm);
+                prop_assert_eq!(path[0].reference, req.hand.reference);
+                prop_assert_eq!(path[path.len() - 1].reference, req.grasp.reference);
                 for w in path.windows(2) {
                     prop_assert!(w[0].dir.dot(w[1].dir) >= params.max_turn.cos() - 1e-5);
-                    prop_assert!((w[0].palm - w[1].palm).length() <= 0.02 * 3f32.sqrt() + 1e-5 + 0.02);
+                    prop_assert!((w[0].reference - w[1].reference).length() <= 0.02 * 3f32.sqrt() + 1e-5 + 0.02);
                 }
                 // No waypoint between the ends lets a finger touch an obstacle.
                 // (Start and goal in one cell give the one-waypoint path.)
                 for w in path.iter().skip(1).take(path.len().saturating_sub(2)) {
-                    prop_assert!(!hand.collides(w.palm, w.dir, params.hand_up, &obstacles));
+                    prop_assert!(!hand.collides(w.reference, w.dir, params.hand_up, &obstacles));
                 }
             }
             (PlanStatus::NoPath { proven }, None) => prop_assert!(proven),
@@ -192,11 +192,11 @@ fn dijkstra_case_request<'a>(
 ) -> PlanRequest<'a> {
     PlanRequest {
         grasp: Waypoint {
-            palm: grasp,
+            reference: grasp,
             dir: Vec3::new(1.0, 0.2, 0.0).normalize(),
         },
         hand: Waypoint {
-            palm: hand,
+            reference: hand,
             dir: Vec3::new(0.8, -0.3, 0.4).normalize(),
         },
         obstacles,
@@ -213,11 +213,11 @@ fn simple_request<'a>(
 ) -> PlanRequest<'a> {
     PlanRequest {
         grasp: Waypoint {
-            palm: grid.center([1, 1, 1]),
+            reference: grid.center([1, 1, 1]),
             dir: Vec3::X,
         },
         hand: Waypoint {
-            palm: grid.center([8, 8, 8]),
+            reference: grid.center([8, 8, 8]),
             dir: Vec3::X,
         },
         obstacles,
@@ -293,12 +293,12 @@ fn bad_requests_are_errors() {
     let mut planner = Box::new(BigPlanner::new());
     let mut path = heapless::Vec::<Waypoint, 8>::new();
     let mut req = simple_request(&grid, &[], &hand, &params);
-    req.grasp.palm = Vec3::new(5.0, 0.0, 0.0);
+    req.grasp.reference = Vec3::new(5.0, 0.0, 0.0);
     assert_eq!(
         planner.plan(&grid, &req, &mut path),
         Err(PlanError::StartOutside)
     );
-    req.grasp.palm = Vec3::NAN;
+    req.grasp.reference = Vec3::NAN;
     assert_eq!(
         planner.plan(&grid, &req, &mut path),
         Err(PlanError::NotFinite)
@@ -346,7 +346,7 @@ fn an_entry_left_from_before_a_failed_finger_check_does_not_expand_the_cell() {
         report.cost
     );
     for w in &path[1..path.len() - 1] {
-        assert!(!hand.collides(w.palm, w.dir, params.hand_up, &obstacles));
+        assert!(!hand.collides(w.reference, w.dir, params.hand_up, &obstacles));
     }
 }
 

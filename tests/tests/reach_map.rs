@@ -119,7 +119,14 @@ fn coarse_map_is_complete_on_its_grid() {
         let pose = forward(Arm::Left, &q).unwrap();
         // f32 here, f64 in the generator: allow for a point or direction on a boundary.
         assert!(
-            lands_on_set_bits(&map, Arm::Left, pose.palm, pose.lower_arm_dir, 1e-5, 1e-5),
+            lands_on_set_bits(
+                &map,
+                Arm::Left,
+                pose.reference,
+                pose.lower_arm_dir,
+                1e-5,
+                1e-5
+            ),
             "grid configuration {q:?} not in the map"
         );
     }
@@ -139,10 +146,10 @@ fn committed_maps_are_complete_for_random_configurations() {
             // Off-grid configurations are within 0.25° per joint of a grid one: the palm within
             // ~2 mm and the lower arm within ~0.6°.
             assert!(
-                lands_on_set_bits(&map, arm, pose.palm, pose.lower_arm_dir, 0.0025, 0.012),
+                lands_on_set_bits(&map, arm, pose.reference, pose.lower_arm_dir, 0.0025, 0.012),
                 "{arm:?} {q:?} not in the map"
             );
-            if lands_on_set_bits(&map, arm, pose.palm, pose.lower_arm_dir, 0.0, 0.0) {
+            if lands_on_set_bits(&map, arm, pose.reference, pose.lower_arm_dir, 0.0, 0.0) {
                 exact += 1;
             }
         }
@@ -184,7 +191,7 @@ fn coarse_map_is_sound_and_complete_against_a_naive_grid_search() {
             for &ey in &grid(2) {
                 for &er in &grid(3) {
                     let pose = forward(Arm::Left, &[sp, sr, ey, er, 0.0]).unwrap();
-                    let c = geo.cell_of(pose.palm - shoulder).unwrap();
+                    let c = geo.cell_of(pose.reference - shoulder).unwrap();
                     naive[geo.linear(c).unwrap()].insert(nearest(pose.lower_arm_dir).unwrap());
                 }
             }

@@ -92,7 +92,7 @@ pub fn cases(map: &ReachMap<'_, 13824>) -> Vec<Case> {
     let hand_model = HandModel::nao_open();
     let rest = forward(Arm::Left, &rest_joints(Arm::Left)).expect("rest within limits");
     let hand = Waypoint {
-        palm: rest.palm,
+        reference: rest.reference,
         dir: rest.lower_arm_dir,
     };
     let mut out = Vec::new();
@@ -187,8 +187,8 @@ pub struct PeerResult {
 /// heuristic (6).
 pub fn peer_astar<S: CellSpace>(space: &S, req: &PlanRequest<'_>) -> Option<PeerResult> {
     let [nx, ny, nz] = space.dims();
-    let start_c = space.cell_of(req.grasp.palm)?;
-    let goal_c = space.cell_of(req.hand.palm)?;
+    let start_c = space.cell_of(req.grasp.reference)?;
+    let goal_c = space.cell_of(req.hand.reference)?;
     let (start, goal) = (cell_id(space, start_c), cell_id(space, goal_c));
     let cells = (nx * ny * nz) as usize;
     // 0 = not evaluated, 1 = usable, 2 = unusable.
@@ -308,7 +308,7 @@ pub fn register(b: &mut Bench) {
                 optimal += o as u32;
                 length += path
                     .windows(2)
-                    .map(|w| (w[1].palm - w[0].palm).length() as f64)
+                    .map(|w| (w[1].reference - w[0].reference).length() as f64)
                     .sum::<f64>();
                 if let Some(p) = &peer {
                     cost_equal &= (p.cost - rep.cost).abs() <= 1e-4 * rep.cost.max(1.0);

@@ -3,6 +3,7 @@
 use clap::{Args, ValueEnum};
 use glam::Vec3;
 use grab_core::joints::Arm;
+use grab_core::kinematics::arm::fingers;
 use grab_core::kinematics::{forward, inverse, IkRequest};
 use serde_json::json;
 
@@ -57,6 +58,14 @@ pub fn parse_vec3(what: &str, s: &str) -> CmdResult<Vec3> {
 
 /// Arguments of `grab fk`.
 #[derive(Args, Debug)]
+#[command(after_help = "Prints, in the torso frame (x forward, y left, z up; metres):\n  \
+palm           the URDF gripper point (l_gripper/r_gripper): (57.75, 0, -12.31) mm in the hand\n                 \
+frame after WristYaw, so it depends on all five joints\n  \
+reference      the reachability map's point: on the lower-arm axis 57.75 mm past the wrist\n                 \
+(independent of WristYaw; palm = reference - 12.31 mm * hand z)\n  \
+lower_arm_dir, elbow, wrist, hand_z (the hand frame's z axis)\n  \
+fingers        the 8 phalanges of the URDF hand (joint to next joint or tip) at --hand\n\n\
+Example: grab fk --arm left --joints 0.3,0.5,-1.0,-0.8,1.0")]
 pub struct FkArgs {
     /// Which arm.
     #[arg(long, value_enum)]
@@ -64,17 +73,38 @@ pub struct FkArgs {
     /// The five joint angles in radians: ShoulderPitch,ShoulderRoll,ElbowYaw,ElbowRoll,WristYaw.
     #[arg(long, allow_hyphen_values = true)]
     joints: String,
+    /// Hand opening for the fingers, as NAOqi and LoLA count it: 1 = open … 0 = closed.
+    #[arg(long, default_value_t = 1.0)]
+    hand: f32,
 }
 
-/// `grab fk`: palm, lower-arm direction and elbow in the torso frame.
+/// The phalanges [`fingers`] gives, in its order.
+const PHALANX_NAMES: [&str; 8] = [
+    "Finger11", "Finger12", "Finger13", "Finger21", "Finger22", "Finger23", "Thumb1", "Thumb2",
+];
+
+/// `grab fk`: palm, reference point, lower-arm direction, elbow and fingers in the torso frame.
 pub fn run_fk(args: &FkArgs) -> CmdResult {
     let q = parse_numbers::<5>("--joints", &args.joints)?;
-    let pose = forward(args.arm.arm(), &q).map_err(|e| cli_err!("--joints: {e}"))?;
+    if !(args.hand.is_finite() && (0.0..=1.0).contains(&args.hand)) {
+        return Err(cli_err!("--hand: expected a number from 0 (closed) to 1 (open), got {}", args.hand));
+    }
+    let arm = args.arm.arm();
+    let pose = forward(arm, &q).map_err(|e| cli_err!("--joints: {e}"))?;
+    let fingers: Vec<_> = fingers(arm, &q, args.hand)
+        .iter()
+        .zip(PHALANX_NAMES)
+        .map(|(s, name)| json!({"name": name, "from": s.a.to_array(), "to": s.b.to_array()}))
+        .collect();
     let v = json!({
         "palm": pose.palm.to_array(),
         "lower_arm_dir": pose.lower_arm_dir.to_array(),
         "elbow": pose.elbow.to_array(),
         "wrist": pose.wrist.to_array(),
+        "reference": pose.reference.to_array(),
+        "hand_z": pose.hand.rotation.z_axis.to_array(),
+        "hand_opening": args.hand,
+        "fingers": fingers,
     });
     println!("{v}");
     Ok(())
@@ -82,6 +112,9 @@ pub fn run_fk(args: &FkArgs) -> CmdResult {
 
 /// Arguments of `grab ik`.
 #[derive(Args, Debug)]
+#[command(after_help = "The palm is grab fk's palm (the URDF gripper point); grab fk of the printed \
+joints gives it back within 0.1 mm.\n\nExample: grab ik --arm left --palm 0.19219,0.16288,0.10227 \
+--dir 0.62,0.38,-0.69")]
 pub struct IkArgs {
     /// Which arm.
     #[arg(long, value_enum)]
@@ -93,11 +126,12 @@ pub struct IkArgs {
     #[arg(long, allow_hyphen_values = true)]
     dir: String,
     /// Wanted hand "up" (the hand frame's z axis) in the torso frame, which sets WristYaw: X,Y,Z.
-    /// Without it WristYaw is 0.
+    /// Without it the hand's roll is free and palm and direction are solved exactly (five
+    /// equations, five joints) where the arm can.
     #[arg(long, allow_hyphen_values = true)]
     up: Option<String>,
-    /// The palm goes exactly where asked; the lower arm may deviate from --dir by at most this
-    /// many degrees (four joints cannot match five numbers in general).
+    /// The palm goes where asked (within 0.1 mm); the lower arm may deviate from --dir by at most
+    /// this many degrees (with --up, or where no exact solution lies within the limits).
     #[arg(long, default_value_t = 10.0)]
     max_dir_error_deg: f32,
 }
@@ -121,10 +155,10 @@ pub fn run_ik(args: &IkArgs) -> CmdResult {
         Some(s) => json!({
             "reachable": true,
             "joints": s.joints,
-            "palm_error_m": s.palm_error,
+            "palm_error_m": s.position_error,
             "dir_error_rad": s.dir_error,
             "solutions": sols.iter().map(|s| json!({
-                "joints": s.joints, "palm_error_m": s.palm_error, "dir_error_rad": s.dir_error
+                "joints": s.joints, "palm_error_m": s.position_error, "dir_error_rad": s.dir_error
             })).collect::<Vec<_>>(),
         }),
         None => json!({ "reachable": false }),

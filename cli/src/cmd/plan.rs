@@ -52,7 +52,7 @@ fn v3(v: Vec3) -> Value {
 fn waypoints_json(w: &[Waypoint]) -> Value {
     Value::Array(
         w.iter()
-            .map(|w| json!({"palm": v3(w.palm), "dir": v3(w.dir)}))
+            .map(|w| json!({"reference": v3(w.reference), "dir": v3(w.dir)}))
             .collect(),
     )
 }
@@ -177,7 +177,7 @@ pub fn plan(sc: &Scenario, map: &ReachMap<'_, CELLS>) -> CmdResult<(Value, Plot2
         let req = PlanRequest {
             grasp: g.approach[0].waypoint,
             hand: Waypoint {
-                palm: st.transform_point(fk.palm),
+                reference: st.transform_point(fk.reference),
                 dir: st.transform_vector(fk.lower_arm_dir),
             },
             obstacles: &sc.obstacles,
@@ -216,7 +216,11 @@ pub fn plan(sc: &Scenario, map: &ReachMap<'_, CELLS>) -> CmdResult<(Value, Plot2
                 Ok(s) => {
                     steps += 1;
                     let fk = forward(sc.arm, &s.joints).map_err(|e| cli_err!("{e:?}"))?;
-                    followed.push(sc.shoulder.standing_from_torso().transform_point(fk.palm));
+                    followed.push(
+                        sc.shoulder
+                            .standing_from_torso()
+                            .transform_point(fk.reference),
+                    );
                     if s.done {
                         break;
                     }
@@ -255,10 +259,11 @@ pub fn plan(sc: &Scenario, map: &ReachMap<'_, CELLS>) -> CmdResult<(Value, Plot2
             "rule": g.choice.rule,
             "shoulder": g.choice.shoulder.name(),
             "palm": v3(g.choice.palm),
+            "reference": v3(g.choice.reference),
             "direction": v3(g.choice.direction),
             "angle_deg": g.choice.angle.to_degrees(),
             "joints": g.joints,
-            "pre_grasp": v3(g.approach[0].waypoint.palm),
+            "pre_grasp": v3(g.approach[0].waypoint.reference),
         })
     });
     let out = json!({
@@ -310,7 +315,7 @@ pub struct FigureScene<'a> {
 
 /// The top view of a session's last plan (paper Fig. 10–12): u = −y (the robot's right to the
 /// right), v = x (forward up); evaluated and expanded cells, the waypoints with their lower-arm
-/// directions, the Bezier path, the followed palm and the obstacles.
+/// directions, the Bezier path, the followed reference point and the obstacles.
 pub fn plan_figure<const OPEN: usize>(
     sc: &FigureScene<'_>,
     map: &ReachMap<'_, CELLS>,
@@ -364,7 +369,7 @@ pub fn plan_figure<const OPEN: usize>(
     if let Some(path) = session.path() {
         let n = 200;
         let points: Vec<(f32, f32)> = (0..=n)
-            .map(|k| top(path.eval(path.total() * k as f32 / n as f32).0.palm))
+            .map(|k| top(path.eval(path.total() * k as f32 / n as f32).0.reference))
             .collect();
         pts.extend(points.iter().copied());
         shapes.push(Shape::Polyline {
@@ -376,26 +381,26 @@ pub fn plan_figure<const OPEN: usize>(
     let c_planned = [120, 0, 0];
     for w in session.planned_waypoints() {
         shapes.push(Shape::Dot {
-            at: top(w.palm),
+            at: top(w.reference),
             r: 2.0,
             color: c_planned,
         });
     }
     let c_dir = [220, 30, 30];
     for w in session.waypoints() {
-        // The lower arm: from the palm back toward the elbow.
+        // The lower arm: from the reference point back toward the elbow.
         shapes.push(Shape::Line {
-            a: top(w.palm),
-            b: top(w.palm - w.dir * 0.06),
+            a: top(w.reference),
+            b: top(w.reference - w.dir * 0.06),
             width: 1.5,
             color: c_dir,
         });
         shapes.push(Shape::Dot {
-            at: top(w.palm),
+            at: top(w.reference),
             r: 2.5,
             color: c_dir,
         });
-        pts.push(top(w.palm));
+        pts.push(top(w.reference));
     }
     let c_followed = [30, 160, 60];
     if followed.len() > 1 {
@@ -407,11 +412,11 @@ pub fn plan_figure<const OPEN: usize>(
     }
     if let Some(g) = session.last_report().grasp {
         shapes.push(Shape::Dot {
-            at: top(g.choice.palm),
+            at: top(g.choice.reference),
             r: 4.0,
             color: c_followed,
         });
-        pts.push(top(g.choice.palm));
+        pts.push(top(g.choice.reference));
     }
     let (mut u0, mut u1, mut v0, mut v1) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
     for (u, v) in &pts {
@@ -447,7 +452,7 @@ pub fn plan_figure<const OPEN: usize>(
             ("A* waypoints (cell centres)".into(), c_planned),
             ("waypoints + lower arm".into(), c_dir),
             ("Bezier path".into(), c_path),
-            ("followed palm, grasp".into(), c_followed),
+            ("followed reference point, grasp".into(), c_followed),
             ("obstacles (cylinder ends)".into(), c_obstacle),
         ],
         axes: ("−y (right)".into(), "x (forward)".into()),

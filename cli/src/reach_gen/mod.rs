@@ -1,8 +1,9 @@
 //! The offline generator of the reachability map (`grab reach build`).
 //!
 //! Forward kinematics at every `step` (default 0.5°) of the four position joints of an arm within
-//! their limits — 7.6·10⁹ configurations at 0.5° — marks the cell of the palm and the direction
-//! bin of the lower arm. Everything that depends only on the outer joints is hoisted out of the
+//! their limits — 7.6·10⁹ configurations at 0.5° — marks the cell of the reference point (on the
+//! lower-arm axis 57.75 mm past the wrist, `ArmPose::reference`: WristYaw moves the palm about it,
+//! not the point itself) and the direction bin of the lower arm. Everything that depends only on the outer joints is hoisted out of the
 //! inner loop: the joint angles are sampled once into sine/cosine tables, and for each
 //! (ShoulderRoll, ElbowYaw, ElbowRoll) the palm and the lower-arm direction *before*
 //! ShoulderPitch are computed once. The innermost loop, over ShoulderPitch, is a rotation about y
@@ -24,7 +25,7 @@ use std::sync::OnceLock;
 use std::time::Instant;
 
 use grab_core::joints::Arm;
-use grab_core::kinematics::arm::{arm_limits, ELBOW_IN_UPPER_ARM, PALM_IN_FOREARM};
+use grab_core::kinematics::arm::{arm_limits, ELBOW_IN_UPPER_ARM, REFERENCE_IN_FOREARM};
 use grab_core::reach::{DirectionSet, MapGeometry};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -147,7 +148,7 @@ fn generate_with(cfg: &GenConfig, sweep: Sweep) -> CmdResult<Generated> {
     }
 }
 
-/// The palm `w` and the lower-arm direction `u` of the left arm in its shoulder frame, before
+/// The reference point `w` and the lower-arm direction `u` of the left arm in its shoulder frame, before
 /// ShoulderPitch, from `(sin, cos)` of ShoulderRoll, ElbowYaw and ElbowRoll.
 #[inline]
 fn before_pitch(
@@ -156,8 +157,9 @@ fn before_pitch(
     (s_er, c_er): (f64, f64),
 ) -> ([f64; 3], [f64; 3]) {
     let (a, b) = (ELBOW_IN_UPPER_ARM.x as f64, ELBOW_IN_UPPER_ARM.y as f64);
-    let (l, h) = (PALM_IN_FOREARM.x as f64, PALM_IN_FOREARM.z as f64);
-    // Forearm frame, then ElbowYaw: the palm relative to the upper-arm frame.
+    let (l, h) = (REFERENCE_IN_FOREARM.x as f64, REFERENCE_IN_FOREARM.z as f64);
+    // Forearm frame, then ElbowYaw: the reference point relative to the upper-arm frame (h = 0:
+    // it lies on the lower-arm axis; the formula holds for any point of the forearm frame).
     let f = [l * c_er, l * s_er, h];
     let fy = c_ey * f[1] - s_ey * f[2];
     let fz = s_ey * f[1] + c_ey * f[2];

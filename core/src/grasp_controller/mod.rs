@@ -53,7 +53,7 @@ use crate::grasp::{
 };
 use crate::image::{ImageError, StereoPair};
 use crate::joints::{Arm, Joint, JOINT_COUNT, SPEED_LIMITS};
-use crate::kinematics::arm::{forward, forward_unchecked, inverse, IkRequest};
+use crate::kinematics::arm::{forward, forward_unchecked, inverse_reference, ReferenceIkRequest};
 use crate::kinematics::head::{head_cameras, EyeMount};
 use crate::model::blob::Model;
 use crate::motion::step_toward;
@@ -423,7 +423,7 @@ pub struct GraspController<'a> {
     unreachable_frames: u32,
     last_plan: Option<PlanOutcome>,
     last_detection: Option<Detection>,
-    /// The lift: start palm, lower-arm direction, height so far, and the line's direction.
+    /// The lift: start reference point, lower-arm direction, height so far, and the line's direction.
     lift_from: Option<(Vec3, Vec3, f32, Vec3)>,
     /// The held object in the hand frame, and its height when the hand closed.
     lift_carry: Option<(Pose, f32)>,
@@ -500,17 +500,18 @@ fn model_bounds(model: &Model<'_>) -> (Vec3, Vec3) {
     }
 }
 
-/// Inverse kinematics for a lift sample: the palm at `palm`, the lower arm within 0.3 rad of
-/// `dir`, the solution nearest to `q`.
-fn lift_ik(arm: Arm, palm: Vec3, dir: Vec3, q: &[f32; 5]) -> Option<[f32; 5]> {
-    let request = IkRequest {
+/// Inverse kinematics for a lift sample: the reference point at `reference`, the lower arm within
+/// 0.3 rad of `dir`, the solution nearest to `q`, the wrist kept at `q`'s WristYaw (the hand
+/// holds its roll about the forearm while it lifts, so the palm moves with the reference point).
+fn lift_ik(arm: Arm, reference: Vec3, dir: Vec3, q: &[f32; 5]) -> Option<[f32; 5]> {
+    let request = ReferenceIkRequest {
         max_dir_error: 0.3,
-        ..IkRequest::new(palm, dir)
+        ..ReferenceIkRequest::new(reference, dir)
     };
-    let sols = inverse(arm, &request).ok()?;
+    let sols = inverse_reference(arm, &request).ok()?;
     let dist = |s: &[f32; 5]| (0..4).map(|k| (s[k] - q[k]).abs()).sum::<f32>();
     sols.iter()
-        .map(|s| s.joints)
+        .map(|s| [s.joints[0], s.joints[1], s.joints[2], s.joints[3], q[4]])
         .min_by(|a, b| dist(a).total_cmp(&dist(b)))
 }
 
@@ -526,7 +527,7 @@ fn lift_line(
 ) -> Option<(Vec3, Vec3, f32, Vec3)> {
     let p = forward(arm, q).ok()?;
     let hand_from_object = object.map(|o| p.hand.inverse().compose(o));
-    let inward = (crate::kinematics::arm::shoulder_in_torso(arm) - p.palm)
+    let inward = (crate::kinematics::arm::shoulder_in_torso(arm) - p.reference)
         .with_z(0.0)
         .normalize_or_zero();
     let candidates = [
@@ -544,7 +545,7 @@ fn lift_line(
         let steps = libm::ceilf(lift / 0.01).max(1.0) as u32;
         for k in 1..=steps {
             let h = lift * k as f32 / steps as f32;
-            let n = lift_ik(arm, p.palm + u * h, p.lower_arm_dir, &prev)?;
+            let n = lift_ik(arm, p.reference + u * h, p.lower_arm_dir, &prev)?;
             if (0..4).any(|j| (n[j] - prev[j]).abs() >= 0.25) {
                 return None;
             }
@@ -569,7 +570,7 @@ fn lift_line(
         }
     }
     let up = best.map_or(Vec3::Z, |(u, _)| u);
-    Some((p.palm, p.lower_arm_dir, 0.0, up))
+    Some((p.reference, p.lower_arm_dir, 0.0, up))
 }
 
 /// Arm → slot in the `[left, right]` arrays.
@@ -1121,7 +1122,7 @@ impl<'a> GraspController<'a> {
             }
             Phase::Lift { arm } => {
                 cmd[arm.hand().index()] = 0.0;
-                let Some((palm, dir, done, up)) = self.lift_from else {
+                let Some((reference, dir, done, up)) = self.lift_from else {
                     self.phase = Phase::Holding { arm };
                     return;
                 };
@@ -1132,7 +1133,7 @@ impl<'a> GraspController<'a> {
                 for (k, j) in arm.joints().iter().enumerate() {
                     q[k] = cmd[j.index()];
                 }
-                let next = lift_ik(arm, palm + up * h, dir, &q);
+                let next = lift_ik(arm, reference + up * h, dir, &q);
                 let limits = &self.config.session.limits;
                 match next {
                     Some(mut target) if (0..4).all(|k| (target[k] - q[k]).abs() < 0.2) => {
@@ -1141,7 +1142,7 @@ impl<'a> GraspController<'a> {
                             let max = j.max_speed() * limits.speed_fraction * dt;
                             cmd[j.index()] = step_toward(q[k], target[k], max);
                         }
-                        self.lift_from = Some((palm, dir, h, up));
+                        self.lift_from = Some((reference, dir, h, up));
                         let risen = match self.lift_carry {
                             Some((hand_from_object, z0)) => {
                                 forward_unchecked(arm, &target)

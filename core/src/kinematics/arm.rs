@@ -1,30 +1,50 @@
-//! Forward and inverse kinematics of the NAO's arms.
+//! Forward and inverse kinematics of the NAO's arms and hands.
 //!
-//! The left arm's chain (NAO.md), from the torso frame: translate to the shoulder, ShoulderPitch
-//! about y, ShoulderRoll about z, translate by the upper arm (105 mm forward, 15 mm elbow offset),
-//! ElbowYaw about x, ElbowRoll about z — this is the *forearm frame*, whose x axis is the lower-arm
-//! direction — then WristYaw about x, which turns only the hand.
+//! The left arm's chain (NAO.md, the NAO's URDF), from the torso frame: translate to the shoulder,
+//! ShoulderPitch about y, ShoulderRoll about z, translate by the upper arm (105 mm forward, 15 mm
+//! elbow offset), ElbowYaw about x, ElbowRoll about z — this is the *forearm frame*, whose x axis
+//! is the lower-arm direction — then 55.95 mm along it to the wrist and WristYaw about x: the
+//! *hand frame* (`ArmPose::hand`, origin at the wrist). The fingers hang off the hand frame.
 //!
-//! The palm point sits at `PALM_IN_FOREARM` in the forearm frame: the lower arm (55.95 mm) plus the
-//! hand offset (57.75 mm along x, −12.31 mm along z). NAO.md states that WristYaw changes neither the
-//! palm point nor the lower-arm direction, so the hand offset is applied before WristYaw; this is
-//! what lets the reachability map get by with four joints. With all angles zero both conventions
-//! agree and the left palm is at (0.2187, 0.113, 0.08769).
+//! Two points of the hand matter, and they are kept apart:
+//!
+//! * The **palm** is the URDF's gripper point (`l_gripper`/`r_gripper`), [`PALM_IN_HAND`] =
+//!   (57.75, 0, −12.31) mm in the hand frame. It lies 12.31 mm *off* the lower-arm axis, so
+//!   WristYaw moves it on a circle of that radius: it depends on all five joints. This is the
+//!   point that touches the cup, that grasp rules place and that `grab fk`/`grab ik` speak of.
+//! * The **reference** point is the reachability map's point: on the lower-arm axis,
+//!   [`HAND_OFFSET_X`] past the wrist ([`REFERENCE_IN_FOREARM`] in the forearm frame). WristYaw
+//!   turns the hand about that axis, so the reference point and the lower-arm direction are
+//!   functions of the four position joints only — the paper's four-joint map. Given the hand's z
+//!   axis (a unit vector across the lower arm, which WristYaw chooses), the two points are one
+//!   fixed offset apart: `palm = reference + HAND_OFFSET_Z · hand_z` ([`palm_from_reference`]),
+//!   whatever the arm's configuration. That is why the map stores this point and not the palm:
+//!   the palm of a (cell, direction) pair is not fixed until the hand's roll is chosen, the
+//!   reference point is.
 //!
 //! The right arm is the mirror image (y → −y): its joints `(sp, sr, ey, er, wy)` give the mirror of
-//! the left arm at `(sp, −sr, −ey, −er, −wy)`, and its roll limits are the mirrored left ones.
+//! the left arm at `(sp, −sr, −ey, −er, −wy)`, and its roll limits are the mirrored left ones. The
+//! right hand's fingers have the same numbers as the left's in its own hand frame (URDF).
 //!
-//! Inverse kinematics: a palm point and a lower-arm direction are five numbers, the four position
-//! joints only four, so the pair is in general only approximately reachable (the paper: for a fixed
-//! hand position only one degree of freedom is left for the lower arm). [`inverse`] therefore puts
-//! the palm exactly where it was asked (analytically, for each ElbowYaw) and chooses ElbowYaw by a
-//! one-dimensional search so that the lower arm points as close as possible to the wanted direction.
+//! Inverse kinematics:
+//! * [`inverse_reference`] (the planner's, at the motion rate): a reference point and a lower-arm
+//!   direction are five numbers, the four position joints only four, so the pair is in general
+//!   only approximately reachable (the paper: for a fixed hand position only one degree of freedom
+//!   is left for the lower arm). It puts the reference point exactly where asked (analytically,
+//!   for each ElbowYaw) and chooses ElbowYaw by a one-dimensional search so that the lower arm
+//!   points as close as possible to the wanted direction; WristYaw then turns the hand toward a
+//!   wanted "up".
+//! * [`inverse`] (the palm's): with no wanted hand roll, a palm point and a lower-arm direction
+//!   are five equations in five joints, solved in closed form (the elbow lies on a sphere about the
+//!   shoulder and on a circle about the palm); with a wanted hand "up", the reference point that
+//!   puts the palm there is found by a few corrections of [`inverse_reference`].
+//!
 //! Every solution is checked by forward kinematics before it is returned.
 
 use glam::{Mat3, Vec3};
 
 use super::{KinematicsError, LIMIT_TOLERANCE};
-use crate::geometry::Pose;
+use crate::geometry::{Pose, Segment};
 use crate::joints::Arm;
 
 /// The left shoulder joint in the torso frame (the right one mirrors y).
@@ -37,21 +57,29 @@ pub const ELBOW_OFFSET_Y: f32 = 0.015;
 pub const LOWER_ARM_LENGTH: f32 = 0.05595;
 /// Wrist to palm along the hand, metres.
 pub const HAND_OFFSET_X: f32 = 0.05775;
-/// Palm offset below the lower-arm axis, metres.
+/// Palm offset along the hand frame's z axis (below the lower-arm axis when the hand's z is up),
+/// metres.
 pub const HAND_OFFSET_Z: f32 = -0.01231;
-/// The palm point in the (left) forearm frame, whose origin is the elbow.
-pub const PALM_IN_FOREARM: Vec3 = Vec3::new(LOWER_ARM_LENGTH + HAND_OFFSET_X, 0.0, HAND_OFFSET_Z);
+/// The palm point (URDF gripper) in the hand frame (after WristYaw, origin at the wrist).
+pub const PALM_IN_HAND: Vec3 = Vec3::new(HAND_OFFSET_X, 0.0, HAND_OFFSET_Z);
+/// The reachability map's reference point in the (left) forearm frame, whose origin is the elbow:
+/// on the lower-arm axis, [`HAND_OFFSET_X`] past the wrist.
+pub const REFERENCE_IN_FOREARM: Vec3 = Vec3::new(LOWER_ARM_LENGTH + HAND_OFFSET_X, 0.0, 0.0);
 /// The elbow in the (left) upper-arm frame, whose origin is the shoulder.
 pub const ELBOW_IN_UPPER_ARM: Vec3 = Vec3::new(UPPER_ARM_LENGTH, ELBOW_OFFSET_Y, 0.0);
 
 /// The largest possible distance from the shoulder to the palm, metres (triangle inequality over
 /// the two rigid links): every palm point lies within this ball around the shoulder.
 pub const MAX_PALM_DISTANCE: f32 = 0.106_066_02 + 0.114_362_9;
+/// The largest possible distance from the shoulder to the reference point, metres.
+pub const MAX_REFERENCE_DISTANCE: f32 = 0.106_066_02 + 0.1137;
 
 /// [`IkRequest::max_dir_error`] unless set: 10°, about the spacing of the map's 512 directions.
 pub const DEFAULT_MAX_DIR_ERROR: f32 = 0.174_532_92;
-/// [`IkRequest::max_palm_error`] unless set: 0.5 mm.
-pub const DEFAULT_MAX_PALM_ERROR: f32 = 5e-4;
+/// [`ReferenceIkRequest::max_reference_error`] unless set: 0.5 mm.
+pub const DEFAULT_MAX_REFERENCE_ERROR: f32 = 5e-4;
+/// [`IkRequest::max_palm_error`] unless set: 0.1 mm.
+pub const DEFAULT_MAX_PALM_ERROR: f32 = 1e-4;
 
 /// The shoulder joint of an arm in the torso frame: the origin of its reachability map.
 pub const fn shoulder_in_torso(arm: Arm) -> Vec3 {
@@ -81,7 +109,11 @@ pub struct ArmPose {
     pub elbow: Vec3,
     /// The wrist joint (on the lower-arm axis, 55.95 mm past the elbow).
     pub wrist: Vec3,
-    /// The palm point.
+    /// The reachability map's reference point: on the lower-arm axis, 57.75 mm past the wrist
+    /// (independent of WristYaw).
+    pub reference: Vec3,
+    /// The palm point: the URDF's gripper point, [`PALM_IN_HAND`] in the hand frame (depends on
+    /// all five joints).
     pub palm: Vec3,
     /// Unit x axis of the forearm frame.
     pub lower_arm_dir: Vec3,
@@ -123,18 +155,24 @@ fn check_joints(arm: Arm, q: &[f32; 5]) -> Result<(), KinematicsError> {
 }
 
 /// Forward kinematics of an arm: joints `[ShoulderPitch, ShoulderRoll, ElbowYaw, ElbowRoll,
-/// WristYaw]` (radians) to elbow, palm, lower-arm direction and hand frame in the torso frame.
+/// WristYaw]` (radians) to elbow, wrist, reference point, palm, lower-arm direction and hand frame
+/// in the torso frame.
 ///
 /// Rejects non-finite angles and angles outside the joint limits.
 ///
 /// ```
 /// use grab_core::joints::Arm;
 /// use grab_core::kinematics::forward;
+/// use glam::Vec3;
 /// // Zero is outside ElbowRoll's limits; use the nearest limit, −0.0349 rad (left) / +0.0349 (right).
 /// let left = forward(Arm::Left, &[0.0, 0.0, 0.0, -0.0349066, 0.0]).unwrap();
-/// assert!((left.elbow - glam::Vec3::new(0.105, 0.113, 0.100)).length() < 1e-6);
+/// assert!((left.elbow - Vec3::new(0.105, 0.113, 0.100)).length() < 1e-6);
 /// let right = forward(Arm::Right, &[0.0, 0.0, 0.0, 0.0349066, 0.0]).unwrap();
 /// assert!((right.palm.y + left.palm.y).abs() < 1e-6);
+/// // WristYaw moves the palm (12.31 mm off the lower-arm axis), not the map's reference point.
+/// let turned = forward(Arm::Left, &[0.0, 0.0, 0.0, -0.0349066, 1.0]).unwrap();
+/// assert!((turned.palm - left.palm).length() > 0.01);
+/// assert!((turned.reference - left.reference).length() < 1e-6);
 /// assert!(forward(Arm::Left, &[f32::NAN; 5]).is_err());
 /// ```
 pub fn forward(arm: Arm, joints: &[f32; 5]) -> Result<ArmPose, KinematicsError> {
@@ -149,11 +187,13 @@ pub fn forward_unchecked(arm: Arm, joints: &[f32; 5]) -> ArmPose {
     let forearm = upper * Mat3::from_rotation_x(q[2]) * Mat3::from_rotation_z(q[3]);
     let elbow = LEFT_SHOULDER_IN_TORSO + upper * ELBOW_IN_UPPER_ARM;
     let wrist = elbow + forearm.x_axis * LOWER_ARM_LENGTH;
-    let palm = elbow + forearm * PALM_IN_FOREARM;
+    let reference = elbow + forearm.x_axis * REFERENCE_IN_FOREARM.x;
     let hand = forearm * Mat3::from_rotation_x(q[4]);
+    let palm = wrist + hand * PALM_IN_HAND;
     let pose = ArmPose {
         elbow,
         wrist,
+        reference,
         palm,
         lower_arm_dir: forearm.x_axis,
         hand: Pose::new(hand, wrist),
@@ -163,6 +203,7 @@ pub fn forward_unchecked(arm: Arm, joints: &[f32; 5]) -> ArmPose {
         Arm::Right => ArmPose {
             elbow: mirror(pose.elbow),
             wrist: mirror(pose.wrist),
+            reference: mirror(pose.reference),
             palm: mirror(pose.palm),
             lower_arm_dir: mirror(pose.lower_arm_dir),
             hand: Pose::new(
@@ -173,17 +214,192 @@ pub fn forward_unchecked(arm: Arm, joints: &[f32; 5]) -> ArmPose {
     }
 }
 
-/// What [`inverse`] is asked for (torso frame).
+/// The hand frame's axes `(x, y, z)` for a lower-arm direction `dir` and a wanted hand "up": x
+/// along the lower arm, z the component of `up` across it (as close to `up` as WristYaw can turn
+/// the hand about the lower arm), normalised. A degenerate `up` (along `dir`) falls back to the
+/// torso's z (or y when the arm points up or down). The planner's hand model and the palm ↔
+/// reference conversions use these axes.
+pub fn hand_axes(dir: Vec3, up: Vec3) -> (Vec3, Vec3, Vec3) {
+    let x = dir.normalize_or(Vec3::X);
+    let mut z = up - x * up.dot(x);
+    if z.length_squared() < 1e-8 {
+        let alt = if x.z.abs() < 0.9 { Vec3::Z } else { Vec3::Y };
+        z = alt - x * alt.dot(x);
+    }
+    let z = z.normalize();
+    (x, z.cross(x), z)
+}
+
+/// The palm of a hand whose reference point is `reference` and whose hand-frame z axis is
+/// `hand_z` (unit, across the lower arm; [`hand_axes`]): exact for every arm configuration.
+#[inline]
+pub fn palm_from_reference(reference: Vec3, hand_z: Vec3) -> Vec3 {
+    reference + hand_z * HAND_OFFSET_Z
+}
+
+/// The reference point of a hand whose palm is `palm` and whose hand-frame z axis is `hand_z`
+/// (the inverse of [`palm_from_reference`]).
+#[inline]
+pub fn reference_from_palm(palm: Vec3, hand_z: Vec3) -> Vec3 {
+    palm - hand_z * HAND_OFFSET_Z
+}
+
+/// Each finger joint's angle per unit of hand opening (URDF: the finger joints mimic LHand/RHand
+/// with this multiplier; 1 = open, 0 = closed).
+pub const FINGER_MIMIC: f32 = 0.999_899;
+/// Length of a finger phalanx (joint to joint, and the last one to its tip), metres.
+pub const FINGER_PHALANX: f32 = 0.014_36;
+/// Length of a thumb phalanx, metres.
+pub const THUMB_PHALANX: f32 = 0.012_36;
+/// How many phalanges [`fingers`] gives: three per finger, two for the thumb.
+pub const PHALANX_COUNT: usize = 8;
+
+/// One finger of the URDF: its first joint's origin (xyz, rpy) in the hand frame, the origin of
+/// each further joint in the previous phalanx, and the number and length of its phalanges.
+struct FingerChain {
+    origin: Vec3,
+    rpy: [f32; 3],
+    next: Vec3,
+    phalanges: usize,
+    length: f32,
+}
+
+/// The URDF's fingers: Finger1 (y > 0), Finger2 (y < 0), Thumb (NAO.md's finger table).
+// −1.5708 is the URDF's own rounding of −π/2; kept as published.
+#[allow(clippy::approx_constant)]
+const FINGER_CHAINS: [FingerChain; 3] = [
+    FingerChain {
+        origin: Vec3::new(0.069_07, 0.011_57, -0.003_04),
+        rpy: [1.8862, 0.976_662, 0.264_067],
+        next: Vec3::new(FINGER_PHALANX, 0.0, 0.0),
+        phalanges: 3,
+        length: FINGER_PHALANX,
+    },
+    FingerChain {
+        origin: Vec3::new(0.069_07, -0.011_57, -0.003_04),
+        rpy: [1.255_39, 0.976_662, -0.264_067],
+        next: Vec3::new(FINGER_PHALANX, 0.0, 0.0),
+        phalanges: 3,
+        length: FINGER_PHALANX,
+    },
+    FingerChain {
+        origin: Vec3::new(0.048_95, 0.0, -0.026_38),
+        rpy: [-1.5708, 0.047_298_4, 0.0],
+        next: Vec3::new(THUMB_PHALANX, -0.0015, 0.0),
+        phalanges: 2,
+        length: THUMB_PHALANX,
+    },
+];
+
+/// URDF rpy (fixed-axis roll, pitch, yaw): `Rz(yaw)·Ry(pitch)·Rx(roll)`.
+fn rpy(r: [f32; 3]) -> Mat3 {
+    Mat3::from_rotation_z(r[2]) * Mat3::from_rotation_y(r[1]) * Mat3::from_rotation_x(r[0])
+}
+
+/// The phalanges of a hand in its own hand frame for a hand opening (0 = closed … 1 = open;
+/// clamped): each from its joint to the next joint (the last to its tip), in the order Finger11,
+/// Finger12, Finger13, Finger21, Finger22, Finger23, Thumb1, Thumb2. Both hands have the same
+/// numbers. Open (1), each finger's phalanges are collinear along the hand's x axis; closed, each
+/// joint bends by about −1 rad.
+///
+/// ```
+/// use grab_core::kinematics::arm::fingers_in_hand;
+/// let open = fingers_in_hand(1.0);
+/// // The first finger's tip, straight ahead of its base at x = 69.07 mm.
+/// assert!((open[2].b.x - (0.06907 + 3.0 * 0.01436)).abs() < 1e-6);
+/// let closed = fingers_in_hand(0.0);
+/// assert!(closed[2].b.z < -0.02, "closed fingers curl down under the palm");
+/// ```
+pub fn fingers_in_hand(opening: f32) -> [Segment; PHALANX_COUNT] {
+    let opening = if opening.is_nan() {
+        opening
+    } else {
+        opening.clamp(0.0, 1.0)
+    };
+    let bend = Mat3::from_rotation_z(opening * FINGER_MIMIC);
+    let fixed = Mat3::from_rotation_z(-FINGER_MIMIC);
+    let mut out = [Segment {
+        a: Vec3::ZERO,
+        b: Vec3::ZERO,
+    }; PHALANX_COUNT];
+    let mut k = 0;
+    for chain in &FINGER_CHAINS {
+        let mut r = rpy(chain.rpy) * bend;
+        let mut at = chain.origin;
+        for i in 0..chain.phalanges {
+            let step = if i + 1 < chain.phalanges {
+                chain.next
+            } else {
+                Vec3::new(chain.length, 0.0, 0.0)
+            };
+            let end = at + r * step;
+            out[k] = Segment { a: at, b: end };
+            k += 1;
+            at = end;
+            r = r * fixed * bend;
+        }
+    }
+    out
+}
+
+/// The phalanges of an arm's hand in the torso frame ([`fingers_in_hand`] placed by the hand
+/// frame of [`forward_unchecked`]).
+pub fn fingers(arm: Arm, joints: &[f32; 5], opening: f32) -> [Segment; PHALANX_COUNT] {
+    let hand = forward_unchecked(arm, joints).hand;
+    fingers_in_hand(opening).map(|s| Segment {
+        a: hand.transform_point(s.a),
+        b: hand.transform_point(s.b),
+    })
+}
+
+/// What [`inverse_reference`] is asked for (torso frame): the planner's request, in the
+/// reachability map's terms.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct IkRequest {
-    /// Wanted palm point.
-    pub palm: Vec3,
+pub struct ReferenceIkRequest {
+    /// Wanted reference point ([`ArmPose::reference`]).
+    pub reference: Vec3,
     /// Wanted lower-arm direction (any length but zero).
     pub lower_arm_dir: Vec3,
     /// Wanted "up" of the hand: the hand frame's z axis (straight up when the arm points forward
     /// with all angles zero). WristYaw turns the hand so that its z axis comes as close to this as
     /// the limits allow. `None`: WristYaw = 0.
     pub hand_up: Option<Vec3>,
+    /// WristYaw toward `hand_up` is taken modulo 2π nearest to this before it is clamped to the
+    /// limits (see [`wrist_yaw_toward`]); 0 unless set.
+    pub wrist_near: f32,
+    /// Solutions whose lower arm is further than this from the wanted direction are dropped, rad.
+    pub max_dir_error: f32,
+    /// Solutions whose reference point (by forward kinematics) is further than this from the
+    /// wanted one are dropped, metres.
+    pub max_reference_error: f32,
+}
+
+impl ReferenceIkRequest {
+    /// A request with no wanted hand orientation and the default tolerances.
+    pub const fn new(reference: Vec3, lower_arm_dir: Vec3) -> Self {
+        ReferenceIkRequest {
+            reference,
+            lower_arm_dir,
+            hand_up: None,
+            wrist_near: 0.0,
+            max_dir_error: DEFAULT_MAX_DIR_ERROR,
+            max_reference_error: DEFAULT_MAX_REFERENCE_ERROR,
+        }
+    }
+}
+
+/// What [`inverse`] is asked for (torso frame): the palm, as `grab ik` and grasp rules speak of it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IkRequest {
+    /// Wanted palm point ([`ArmPose::palm`], the URDF gripper).
+    pub palm: Vec3,
+    /// Wanted lower-arm direction (any length but zero).
+    pub lower_arm_dir: Vec3,
+    /// Wanted "up" of the hand (its frame's z axis), as in [`ReferenceIkRequest::hand_up`]. `None`:
+    /// the hand's roll is free, and the five joints are solved for palm and direction exactly.
+    pub hand_up: Option<Vec3>,
+    /// As [`ReferenceIkRequest::wrist_near`] (used with `hand_up`).
+    pub wrist_near: f32,
     /// Solutions whose lower arm is further than this from the wanted direction are dropped, rad.
     pub max_dir_error: f32,
     /// Solutions whose palm (by forward kinematics) is further than this from the wanted one are
@@ -198,6 +414,7 @@ impl IkRequest {
             palm,
             lower_arm_dir,
             hand_up: None,
+            wrist_near: 0.0,
             max_dir_error: DEFAULT_MAX_DIR_ERROR,
             max_palm_error: DEFAULT_MAX_PALM_ERROR,
         }
@@ -209,13 +426,14 @@ impl IkRequest {
 pub struct IkSolution {
     /// `[ShoulderPitch, ShoulderRoll, ElbowYaw, ElbowRoll, WristYaw]`, within the limits.
     pub joints: [f32; 5],
-    /// Distance of the forward-kinematics palm from the wanted palm, metres.
-    pub palm_error: f32,
+    /// Distance of the forward-kinematics point from the wanted one, metres: the palm for
+    /// [`inverse`], the reference point for [`inverse_reference`].
+    pub position_error: f32,
     /// Angle between the forward-kinematics lower-arm direction and the wanted one, rad.
     pub dir_error: f32,
 }
 
-/// Up to two solutions of [`inverse`], best direction first.
+/// Up to two solutions of [`inverse`] or [`inverse_reference`], best direction first.
 pub type IkSolutions = heapless::Vec<IkSolution, 2>;
 
 /// Samples of ElbowYaw over its range before refinement.
@@ -228,8 +446,10 @@ const REFINE_ITERATIONS: usize = 48;
 
 const A: f32 = UPPER_ARM_LENGTH;
 const B: f32 = ELBOW_OFFSET_Y;
-const L: f32 = PALM_IN_FOREARM.x;
-const H: f32 = PALM_IN_FOREARM.z;
+const L: f32 = REFERENCE_IN_FOREARM.x;
+// The reference point's offset from the lower-arm axis (zero: it lies on the axis). The equations
+// below keep it, as they were written for a point off the axis.
+const H: f32 = REFERENCE_IN_FOREARM.z;
 
 #[inline]
 fn wrap(a: f32) -> f32 {
@@ -493,8 +713,9 @@ fn refine(
     }
 }
 
-/// WristYaw that turns the hand's z axis closest to `up` (left frame), clamped to the limits.
-fn wrist_yaw(q: &[f32; 4], up: Option<Vec3>, limit: (f32, f32)) -> f32 {
+/// WristYaw that turns the hand's z axis closest to `up` (left frame), taken modulo 2π nearest
+/// to `near` and clamped to the limits.
+fn wrist_yaw(q: &[f32; 4], up: Option<Vec3>, limit: (f32, f32), near: f32) -> f32 {
     let Some(up) = up else {
         return 0.0_f32.clamp(limit.0, limit.1);
     };
@@ -504,41 +725,65 @@ fn wrist_yaw(q: &[f32; 4], up: Option<Vec3>, limit: (f32, f32)) -> f32 {
         * Mat3::from_rotation_z(q[3]);
     let local = forearm.transpose() * up;
     // Rx(wy)·ẑ = (0, −sin wy, cos wy).
-    if libm::hypotf(local.y, local.z) < 1e-6 {
+    if !local.is_finite() || libm::hypotf(local.y, local.z) < 1e-6 {
         return 0.0_f32.clamp(limit.0, limit.1);
     }
-    libm::atan2f(-local.y, local.z).clamp(limit.0, limit.1)
+    let ideal = libm::atan2f(-local.y, local.z);
+    let near = if near.is_finite() { near } else { 0.0 };
+    let tau = core::f32::consts::TAU;
+    let k = libm::roundf((near - ideal) / tau);
+    (ideal + k * tau).clamp(limit.0, limit.1)
 }
 
-/// Analytic inverse kinematics: joints that put the palm at `req.palm` with the lower arm as close
-/// as possible to `req.lower_arm_dir`, and WristYaw from `req.hand_up`.
+/// WristYaw that turns the hand's z axis as close to `up` (the arm's torso frame) as the limits
+/// allow, for the position joints `q` (`q[4]` is ignored). The ideal angle is taken modulo 2π
+/// nearest to `near` before it is clamped, so that a wanted orientation beyond the limits (the
+/// NAO's wrist turns ±104°) does not flip the wrist from one limit to the other as it passes
+/// ±180°.
+pub fn wrist_yaw_toward(arm: Arm, q: &[f32; 5], up: Vec3, near: f32) -> f32 {
+    let (m, sign) = match arm {
+        Arm::Left => (Vec3::ONE, 1.0),
+        Arm::Right => (Vec3::new(1.0, -1.0, 1.0), -1.0),
+    };
+    let l = to_left(arm, q);
+    let limits = arm_limits(Arm::Left)[4];
+    sign * wrist_yaw(&[l[0], l[1], l[2], l[3]], Some(up * m), limits, sign * near)
+}
+
+/// Analytic inverse kinematics of the reference point: joints that put the reference point
+/// ([`ArmPose::reference`]) at `req.reference` with the lower arm as close as possible to
+/// `req.lower_arm_dir`, and WristYaw from `req.hand_up`. This is the planner's solver: map cells
+/// and waypoints are reference points.
 ///
 /// Returns up to two solutions (different elbow configurations), best direction first, each
-/// within the joint limits and checked by [`forward`]; none when the palm is out of reach or no
+/// within the joint limits and checked by [`forward`]; none when the point is out of reach or no
 /// configuration comes within `req.max_dir_error` of the direction. Non-finite input and a zero
 /// direction are errors.
 ///
 /// ```
 /// use grab_core::joints::Arm;
-/// use grab_core::kinematics::{forward, inverse, IkRequest};
+/// use grab_core::kinematics::{forward, inverse_reference, ReferenceIkRequest};
 /// let q = [0.3, 0.4, -1.0, -0.8, 0.2];
 /// let pose = forward(Arm::Left, &q).unwrap();
-/// let sols = inverse(Arm::Left, &IkRequest::new(pose.palm, pose.lower_arm_dir)).unwrap();
-/// let best = sols[0];
-/// assert!(best.palm_error < 1e-4 && best.dir_error < 1e-3);
+/// let req = ReferenceIkRequest::new(pose.reference, pose.lower_arm_dir);
+/// let best = inverse_reference(Arm::Left, &req).unwrap()[0];
+/// assert!(best.position_error < 1e-4 && best.dir_error < 1e-3);
 /// let back = forward(Arm::Left, &best.joints).unwrap();
-/// assert!((back.palm - pose.palm).length() < 1e-4);
+/// assert!((back.reference - pose.reference).length() < 1e-4);
 /// // Far out of reach: no solution, not an error.
-/// let far = IkRequest::new(glam::Vec3::new(1.0, 0.0, 0.0), glam::Vec3::X);
-/// assert!(inverse(Arm::Left, &far).unwrap().is_empty());
+/// let far = ReferenceIkRequest::new(glam::Vec3::new(1.0, 0.0, 0.0), glam::Vec3::X);
+/// assert!(inverse_reference(Arm::Left, &far).unwrap().is_empty());
 /// ```
-pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError> {
+pub fn inverse_reference(
+    arm: Arm,
+    req: &ReferenceIkRequest,
+) -> Result<IkSolutions, KinematicsError> {
     let up_finite = req.hand_up.is_none_or(|u| u.is_finite());
-    if !(req.palm.is_finite()
+    if !(req.reference.is_finite()
         && req.lower_arm_dir.is_finite()
         && up_finite
         && !req.max_dir_error.is_nan()
-        && !req.max_palm_error.is_nan())
+        && !req.max_reference_error.is_nan())
     {
         return Err(KinematicsError::NonFinite);
     }
@@ -551,12 +796,12 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
         Arm::Left => (Vec3::ONE, false),
         Arm::Right => (Vec3::new(1.0, -1.0, 1.0), true),
     };
-    let p = req.palm * m_in - LEFT_SHOULDER_IN_TORSO;
+    let p = req.reference * m_in - LEFT_SHOULDER_IN_TORSO;
     let d = req.lower_arm_dir * m_in / n;
     let up = req.hand_up.map(|u| u * m_in);
     let limits = arm_limits(Arm::Left);
     let mut out = IkSolutions::new();
-    if p.length() > MAX_PALM_DISTANCE + 1e-3 {
+    if p.length() > MAX_REFERENCE_DISTANCE + 1e-3 {
         return Ok(out);
     }
 
@@ -718,7 +963,12 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
         let Some((q4, _)) = palm_branch(p, ey, branch, &limits) else {
             continue;
         };
-        let wy = wrist_yaw(&q4, up, limits[4]);
+        let near = if right {
+            -req.wrist_near
+        } else {
+            req.wrist_near
+        };
+        let wy = wrist_yaw(&q4, up, limits[4], near);
         let mut joints = [q4[0], q4[1], q4[2], q4[3], wy];
         for (x, lim) in joints.iter_mut().zip(limits) {
             *x = x.clamp(lim.0, lim.1);
@@ -728,10 +978,10 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
         }
         // The check by forward kinematics, in the caller's frame.
         let pose = forward_unchecked(arm, &joints);
-        let palm_error = (pose.palm - req.palm).length();
+        let position_error = (pose.reference - req.reference).length();
         let cos = (pose.lower_arm_dir.dot(req.lower_arm_dir) / n).clamp(-1.0, 1.0);
         let dir_error = libm::acosf(cos);
-        if palm_error <= req.max_palm_error && dir_error <= req.max_dir_error {
+        if position_error <= req.max_reference_error && dir_error <= req.max_dir_error {
             let dup = candidates.iter().any(|s| {
                 s.joints
                     .iter()
@@ -741,7 +991,7 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
             if !dup {
                 let _ = candidates.push(IkSolution {
                     joints,
-                    palm_error,
+                    position_error,
                     dir_error,
                 });
             }
@@ -759,6 +1009,245 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
         let _ = out.push(*s);
     }
     Ok(out)
+}
+
+/// Corrections of the reference point [`inverse`] makes at most when a hand "up" is wanted (each
+/// one [`inverse_reference`]); the palm's error shrinks about tenfold per correction.
+const PALM_CORRECTIONS: usize = 6;
+/// [`inverse`] stops correcting a solution once its palm is this close, metres.
+const PALM_CONVERGED: f32 = 2e-6;
+
+/// Inverse kinematics of the palm (the URDF gripper point, [`ArmPose::palm`]): joints whose
+/// forward kinematics put the palm at `req.palm` with the lower arm along `req.lower_arm_dir`.
+///
+/// * No `hand_up`: the hand's roll is free, so palm and direction are five equations in the five
+///   joints, solved in closed form (the elbow lies on the sphere its upper arm allows about the
+///   shoulder and on the 12.31 mm circle about the point `palm − 113.7 mm · dir`): exact
+///   solutions, best WristYaw-centred first. Where no exact solution lies within the limits,
+///   the hand is tried at four rolls about the lower arm as below, and the best direction wins.
+/// * With `hand_up`: the reference point that puts the palm there with the hand's z axis toward
+///   `hand_up` ([`reference_from_palm`]) is solved by [`inverse_reference`], then corrected by the
+///   palm's remaining error (the direction is only approximately reachable, and WristYaw may stop
+///   at a limit) until the palm is within a few µm.
+///
+/// Solutions whose palm is further than `req.max_palm_error` (default 0.1 mm) or whose lower arm
+/// is further than `req.max_dir_error` from the wanted one are dropped; none left means the pose
+/// is out of reach (not an error). Non-finite input and a zero direction are errors.
+///
+/// ```
+/// use grab_core::joints::Arm;
+/// use grab_core::kinematics::{forward, inverse, IkRequest};
+/// let q = [0.3, 0.5, -1.0, -0.8, 1.0];
+/// let pose = forward(Arm::Left, &q).unwrap();
+/// let best = inverse(Arm::Left, &IkRequest::new(pose.palm, pose.lower_arm_dir)).unwrap()[0];
+/// assert!(best.position_error < 1e-4 && best.dir_error < 1e-3);
+/// let back = forward(Arm::Left, &best.joints).unwrap();
+/// assert!((back.palm - pose.palm).length() < 1e-4);
+/// // With the hand's roll given, the palm still lands where asked.
+/// let req = IkRequest { hand_up: Some(pose.hand.rotation.z_axis), ..IkRequest::new(pose.palm, pose.lower_arm_dir) };
+/// let s = inverse(Arm::Left, &req).unwrap()[0];
+/// assert!((forward(Arm::Left, &s.joints).unwrap().palm - pose.palm).length() < 1e-4);
+/// assert!(inverse(Arm::Left, &IkRequest::new(glam::Vec3::new(1.0, 0.0, 0.0), glam::Vec3::X)).unwrap().is_empty());
+/// ```
+pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError> {
+    let up_finite = req.hand_up.is_none_or(|u| u.is_finite());
+    if !(req.palm.is_finite()
+        && req.lower_arm_dir.is_finite()
+        && up_finite
+        && !req.max_dir_error.is_nan()
+        && !req.max_palm_error.is_nan())
+    {
+        return Err(KinematicsError::NonFinite);
+    }
+    let n = req.lower_arm_dir.length();
+    if n.is_nan() || n <= 1e-9 {
+        return Err(KinematicsError::ZeroDirection);
+    }
+    let d = req.lower_arm_dir / n;
+    let mut out = IkSolutions::new();
+    if (req.palm - shoulder_in_torso(arm)).length() > MAX_PALM_DISTANCE + 1e-3 {
+        return Ok(out);
+    }
+    let mut candidates: heapless::Vec<IkSolution, 8> = heapless::Vec::new();
+    match req.hand_up {
+        Some(up) => palm_with_hand_up(arm, req, d, up, &mut candidates)?,
+        None => {
+            for joints in exact_palm_joints(arm, req.palm, d) {
+                push_checked(arm, req, d, joints, &mut candidates);
+            }
+            if candidates.is_empty() {
+                // No exact solution within the limits: the best approximate direction over a few
+                // hand rolls.
+                let (x, y, z) = hand_axes(d, Vec3::Z);
+                for up in [z, y, -z, -y] {
+                    palm_with_hand_up(arm, req, x, up, &mut candidates)?;
+                }
+            }
+        }
+    }
+    // Best direction first, then the least twisted wrist (insertion sort of at most eight).
+    let key = |s: &IkSolution| (s.dir_error, s.joints[4].abs());
+    for i in 1..candidates.len() {
+        let mut j = i;
+        while j > 0 && key(&candidates[j]) < key(&candidates[j - 1]) {
+            candidates.swap(j, j - 1);
+            j -= 1;
+        }
+    }
+    for s in candidates.iter().take(2) {
+        let _ = out.push(*s);
+    }
+    Ok(out)
+}
+
+/// Keeps `joints` (clamped to the limits) as a solution of `req` if forward kinematics puts the
+/// palm and the lower arm within the request's tolerances and no kept solution has the same
+/// joints.
+fn push_checked(
+    arm: Arm,
+    req: &IkRequest,
+    d: Vec3,
+    mut joints: [f32; 5],
+    out: &mut heapless::Vec<IkSolution, 8>,
+) {
+    for (x, lim) in joints.iter_mut().zip(arm_limits(arm)) {
+        *x = x.clamp(lim.0, lim.1);
+    }
+    let pose = forward_unchecked(arm, &joints);
+    let position_error = (pose.palm - req.palm).length();
+    let dir_error = libm::acosf(pose.lower_arm_dir.dot(d).clamp(-1.0, 1.0));
+    if !(position_error <= req.max_palm_error && dir_error <= req.max_dir_error) {
+        return;
+    }
+    let dup = out.iter().any(|s| {
+        s.joints
+            .iter()
+            .zip(joints.iter())
+            .all(|(a, b)| (a - b).abs() < 1e-3)
+    });
+    if !dup {
+        let _ = out.push(IkSolution {
+            joints,
+            position_error,
+            dir_error,
+        });
+    }
+}
+
+/// [`inverse`] with a wanted hand "up": solve the reference point, correct it by the palm's error.
+fn palm_with_hand_up(
+    arm: Arm,
+    req: &IkRequest,
+    d: Vec3,
+    up: Vec3,
+    out: &mut heapless::Vec<IkSolution, 8>,
+) -> Result<(), KinematicsError> {
+    let (_, _, z) = hand_axes(d, up);
+    let first = ReferenceIkRequest {
+        reference: reference_from_palm(req.palm, z),
+        lower_arm_dir: d,
+        hand_up: Some(up),
+        wrist_near: req.wrist_near,
+        max_dir_error: req.max_dir_error,
+        max_reference_error: DEFAULT_MAX_REFERENCE_ERROR,
+    };
+    for start in inverse_reference(arm, &first)? {
+        let mut joints = start.joints;
+        let mut reference = first.reference;
+        for _ in 0..PALM_CORRECTIONS {
+            let error = req.palm - forward_unchecked(arm, &joints).palm;
+            if error.length() <= PALM_CONVERGED {
+                break;
+            }
+            reference += error;
+            let again = ReferenceIkRequest { reference, ..first };
+            // The solution nearest the one being corrected (the same elbow configuration).
+            let near = inverse_reference(arm, &again)?.into_iter().min_by(|a, b| {
+                joint_distance(&a.joints, &joints).total_cmp(&joint_distance(&b.joints, &joints))
+            });
+            match near {
+                Some(s) => joints = s.joints,
+                None => break,
+            }
+        }
+        push_checked(arm, req, d, joints, out);
+    }
+    Ok(())
+}
+
+fn joint_distance(a: &[f32; 5], b: &[f32; 5]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
+
+/// The exact solutions (up to four, within the limits or not yet clamped) of palm `palm` and unit
+/// lower-arm direction `d` with the hand's roll free, in the caller's arm and frame.
+fn exact_palm_joints(arm: Arm, palm: Vec3, d: Vec3) -> heapless::Vec<[f32; 5], 4> {
+    let mut out = heapless::Vec::new();
+    let m = match arm {
+        Arm::Left => Vec3::ONE,
+        Arm::Right => Vec3::new(1.0, -1.0, 1.0),
+    };
+    let p = palm * m - LEFT_SHOULDER_IN_TORSO;
+    let d = d * m;
+    let limits = arm_limits(Arm::Left);
+    // palm = elbow + (lower arm + hand)·d + HAND_OFFSET_Z·n, n the hand's z axis (across d):
+    // the elbow is q − h·n, on the circle of radius |h| about q, and at |elbow| = |(A, B)| from
+    // the shoulder. So q·n = (|q|² + h² − A² − B²) / 2h: one trigonometric equation in n's angle.
+    let h = HAND_OFFSET_Z;
+    let q = p - d * REFERENCE_IN_FOREARM.x;
+    let c = (q.length_squared() + h * h - A * A - B * B) / (2.0 * h);
+    let (u1, u2) = d.any_orthonormal_pair();
+    let Some((base, delta)) = solve_trig_parts(q.dot(u1), q.dot(u2), c) else {
+        return out;
+    };
+    for sign in [-1.0, 1.0] {
+        let (s_phi, c_phi) = libm::sincosf(base + sign * delta);
+        let n = u1 * c_phi + u2 * s_phi;
+        let e = q - n * h;
+        // The elbow is Ry(sp)·Rz(sr)·(A, B, 0): its y is A·sin sr + B·cos sr.
+        let Some((sr_base, sr_delta)) = solve_trig_parts(B, A, e.y) else {
+            continue;
+        };
+        for sr_sign in [1.0, -1.0] {
+            let sr = trig_branch(sr_base, sr_delta, sr_sign);
+            if !within(sr, limits[1]) {
+                continue;
+            }
+            let (s_sr, c_sr) = libm::sincosf(sr);
+            let xp = A * c_sr - B * s_sr;
+            if xp.abs() < 1e-9 {
+                continue;
+            }
+            // Ry(sp)·(xp, y, 0) = (xp·cos sp, y, −xp·sin sp).
+            let sp = libm::atan2f(-e.z / xp, e.x / xp);
+            let upper = Mat3::from_rotation_y(sp) * Mat3::from_rotation_z(sr);
+            // The lower arm in the upper-arm frame is Rx(ey)·Rz(er)·x̂ = (cos er, cos ey·sin er,
+            // sin ey·sin er); the left ElbowRoll is negative.
+            let dl = upper.transpose() * d;
+            let er = -libm::acosf(dl.x.clamp(-1.0, 1.0));
+            let s_er = libm::sinf(er);
+            if s_er.abs() < 1e-6 {
+                continue;
+            }
+            let ey = libm::atan2f(dl.z / s_er, dl.y / s_er);
+            let forearm = upper * Mat3::from_rotation_x(ey) * Mat3::from_rotation_z(er);
+            // The hand's z axis in the forearm frame is Rx(wy)·ẑ = (0, −sin wy, cos wy).
+            let nl = forearm.transpose() * n;
+            let wy = libm::atan2f(-nl.y, nl.z);
+            let q5 = [sp, sr, ey, er, wy];
+            if q5.iter().zip(limits).all(|(&x, lim)| within(x, lim)) {
+                let joints = match arm {
+                    Arm::Left => q5,
+                    Arm::Right => [sp, -sr, -ey, -er, -wy],
+                };
+                let _ = out.push(joints);
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -798,8 +1287,15 @@ mod tests {
     fn wrist_yaw_moves_only_the_hand() {
         let a = forward(Arm::Left, &[0.2, 0.3, -0.4, -0.9, -1.0]).unwrap();
         let b = forward(Arm::Left, &[0.2, 0.3, -0.4, -0.9, 1.2]).unwrap();
-        assert!((a.palm - b.palm).length() < 1e-6);
+        assert!((a.reference - b.reference).length() < 1e-6);
         assert!((a.lower_arm_dir - b.lower_arm_dir).length() < 1e-6);
+        // The palm turns with the hand on a circle of 12.31 mm about the lower-arm axis.
+        for p in [a.palm, b.palm] {
+            let off = p - a.reference;
+            assert!(off.dot(a.lower_arm_dir).abs() < 1e-6);
+            assert!((off.length() - 0.01231).abs() < 1e-6);
+        }
+        assert!((a.palm - b.palm).length() > 0.015);
         assert!((a.hand.rotation.z_axis - b.hand.rotation.z_axis).length() > 0.1);
     }
 
@@ -835,6 +1331,81 @@ mod tests {
         assert!(back.hand.rotation.z_axis.dot(pose.hand.rotation.z_axis) > 0.999);
     }
 
+    #[test]
+    fn palm_is_the_urdf_gripper() {
+        // Values of the NAO's published URDF (l_gripper), from the issue that found the old palm
+        // ignoring WristYaw.
+        let at = |wy: f32| {
+            forward(Arm::Left, &[0.3, 0.5, -1.0, -0.8, wy])
+                .unwrap()
+                .palm
+        };
+        for (wy, urdf) in [
+            (1.0, Vec3::new(0.19219, 0.16288, 0.10227)),
+            (-1.5, Vec3::new(0.18510, 0.15189, 0.12163)),
+        ] {
+            assert!((at(wy) - urdf).length() < 1e-5, "{wy}: {}", at(wy));
+        }
+        // The right arm is the mirror image.
+        let r = forward(Arm::Right, &[0.3, -0.5, 1.0, 0.8, -1.0])
+            .unwrap()
+            .palm;
+        assert!((r - Vec3::new(0.19219, -0.16288, 0.10227)).length() < 1e-5);
+    }
+
+    #[test]
+    fn fingers_follow_the_urdf_chain() {
+        let open = fingers_in_hand(1.0);
+        // Open: each finger's phalanges are collinear along the hand's x axis.
+        for f in 0..2 {
+            for p in &open[3 * f..3 * f + 3] {
+                let d = (p.b - p.a).normalize();
+                assert!((d - Vec3::X).length() < 1e-5, "{p:?}");
+                assert!(((p.b - p.a).length() - FINGER_PHALANX).abs() < 1e-6);
+            }
+        }
+        assert!((open[2].b - Vec3::new(0.11215, 0.01157, -0.00304)).length() < 1e-5);
+        // The open thumb points forward and down: its second joint sits 12.36 mm along its
+        // first phalanx's x axis, (0.5, 0, −0.866), and 1.5 mm across it.
+        assert!(
+            (open[6].b - Vec3::new(0.05643, 0.0, -0.03633)).length() < 2e-5,
+            "{:?}",
+            open[6]
+        );
+        // Closed: the first finger's tip curls back under the palm (URDF chain evaluated by hand).
+        let closed = fingers_in_hand(0.0);
+        assert!(
+            (closed[2].b - Vec3::new(0.05664, 0.01629, -0.0298)).length() < 5e-5,
+            "{:?}",
+            closed[2]
+        );
+        // Placed by the hand frame, the segments move with WristYaw.
+        let q = [0.3, 0.5, -1.0, -0.8, 1.0];
+        let pose = forward(Arm::Left, &q).unwrap();
+        let placed = fingers(Arm::Left, &q, 1.0);
+        assert!((placed[0].a - pose.hand.transform_point(open[0].a)).length() < 1e-7);
+        assert!(fingers_in_hand(f32::NAN)[0].b.is_nan());
+    }
+
+    #[test]
+    fn exact_palm_ik_recovers_a_turned_wrist() {
+        for arm in [Arm::Left, Arm::Right] {
+            let s = arm.sign();
+            let q = [0.3, 0.5 * s, -1.0 * s, -0.8 * s, 1.2 * s];
+            let pose = forward(arm, &q).unwrap();
+            let sols = inverse(arm, &IkRequest::new(pose.palm, pose.lower_arm_dir)).unwrap();
+            assert!(!sols.is_empty(), "{arm:?}");
+            for sol in &sols {
+                let back = forward(arm, &sol.joints).unwrap();
+                assert!((back.palm - pose.palm).length() < 2e-5, "{arm:?} {sol:?}");
+                assert!(back.lower_arm_dir.dot(pose.lower_arm_dir) > 1.0 - 1e-6);
+            }
+            assert!(sols
+                .iter()
+                .any(|sol| joint_distance(&sol.joints, &q) < 1e-3));
+        }
+    }
+
     fn config(arm: Arm) -> impl Strategy<Value = [f32; 5]> {
         let l = arm_limits(arm);
         (
@@ -854,9 +1425,13 @@ mod tests {
         // narrower than the 16 mrad sample spacing. Found by the proptest below.
         let q = [0.0, 1.326_054_7, 1.767_166_7, -0.976_738_2, 0.0];
         let pose = forward(Arm::Left, &q).unwrap();
-        let sols = inverse(Arm::Left, &IkRequest::new(pose.palm, pose.lower_arm_dir)).unwrap();
+        let sols = inverse_reference(
+            Arm::Left,
+            &ReferenceIkRequest::new(pose.reference, pose.lower_arm_dir),
+        )
+        .unwrap();
         assert!(!sols.is_empty());
-        assert!(sols[0].palm_error <= 1e-4, "{:?}", sols[0]);
+        assert!(sols[0].position_error <= 1e-4, "{:?}", sols[0]);
         assert!(sols[0].dir_error <= 2e-3, "{:?}", sols[0]);
     }
 
@@ -876,7 +1451,11 @@ mod tests {
             ),
         ] {
             let pose = forward(arm, &q).unwrap();
-            let sols = inverse(arm, &IkRequest::new(pose.palm, pose.lower_arm_dir)).unwrap();
+            let sols = inverse_reference(
+                arm,
+                &ReferenceIkRequest::new(pose.reference, pose.lower_arm_dir),
+            )
+            .unwrap();
             assert!(!sols.is_empty(), "{q:?}");
             assert!(sols[0].dir_error <= 2e-3, "{q:?}: {:?}", sols[0]);
         }
@@ -888,14 +1467,14 @@ mod tests {
         /// of forward kinematics of its joints, on every branch that has a solution.
         #[test]
         fn branch_direction_is_that_of_forward_kinematics(q in config(Arm::Left)) {
-            let p = forward_unchecked(Arm::Left, &q).palm - LEFT_SHOULDER_IN_TORSO;
+            let p = forward_unchecked(Arm::Left, &q).reference - LEFT_SHOULDER_IN_TORSO;
             let limits = arm_limits(Arm::Left);
             let mut solved = 0;
             for branch in 0..4 {
                 if let Some((q4, dir)) = palm_branch(p, q[2], branch, &limits) {
                     let fk = forward_unchecked(Arm::Left, &[q4[0], q4[1], q4[2], q4[3], 0.0]);
                     prop_assert!((fk.lower_arm_dir - dir).length() < 1e-5, "{q:?} branch {branch}");
-                    prop_assert!((fk.palm - LEFT_SHOULDER_IN_TORSO - p).length() < 1e-4);
+                    prop_assert!((fk.reference - LEFT_SHOULDER_IN_TORSO - p).length() < 1e-4);
                     solved += 1;
                 }
             }
@@ -914,7 +1493,7 @@ mod tests {
             d in proptest::array::uniform3(-1.0f32..1.0),
         ) {
             let pose = forward_unchecked(Arm::Left, &q);
-            let p = pose.palm - LEFT_SHOULDER_IN_TORSO;
+            let p = pose.reference - LEFT_SHOULDER_IN_TORSO;
             let limits = arm_limits(Arm::Left);
             let d = Vec3::from(d).normalize_or(Vec3::X);
             // Bit for bit where f32 arithmetic rounds every operation (SSE); the x87 of the
@@ -948,24 +1527,47 @@ mod tests {
         #[test]
         fn ik_inverts_fk_left(q in config(Arm::Left)) {
             let pose = forward(Arm::Left, &q).unwrap();
-            let sols = inverse(Arm::Left, &IkRequest::new(pose.palm, pose.lower_arm_dir)).unwrap();
+            let sols = inverse_reference(Arm::Left, &ReferenceIkRequest::new(pose.reference, pose.lower_arm_dir)).unwrap();
             prop_assert!(!sols.is_empty(), "no solution for {q:?}");
-            prop_assert!(sols[0].palm_error <= 1e-4, "{:?}", sols[0]);
+            prop_assert!(sols[0].position_error <= 1e-4, "{:?}", sols[0]);
             prop_assert!(sols[0].dir_error <= 2e-3, "{:?}", sols[0]);
         }
 
         #[test]
         fn ik_inverts_fk_right(q in config(Arm::Right)) {
             let pose = forward(Arm::Right, &q).unwrap();
-            let sols = inverse(Arm::Right, &IkRequest::new(pose.palm, pose.lower_arm_dir)).unwrap();
+            let sols = inverse_reference(Arm::Right, &ReferenceIkRequest::new(pose.reference, pose.lower_arm_dir)).unwrap();
             prop_assert!(!sols.is_empty(), "no solution for {q:?}");
-            prop_assert!(sols[0].palm_error <= 1e-4, "{:?}", sols[0]);
+            prop_assert!(sols[0].position_error <= 1e-4, "{:?}", sols[0]);
+            prop_assert!(sols[0].dir_error <= 2e-3, "{:?}", sols[0]);
+        }
+
+        /// The palm's inverse returns to the palm (and the direction) of any configuration, with
+        /// the hand's roll free and with it given.
+        #[test]
+        fn palm_ik_inverts_fk(q in config(Arm::Left), right in any::<bool>(), roll in any::<bool>()) {
+            let (arm, q) = if right {
+                (Arm::Right, [q[0], -q[1], -q[2], -q[3], -q[4]])
+            } else {
+                (Arm::Left, q)
+            };
+            let pose = forward(arm, &q).unwrap();
+            let req = IkRequest {
+                hand_up: roll.then_some(pose.hand.rotation.z_axis),
+                ..IkRequest::new(pose.palm, pose.lower_arm_dir)
+            };
+            let sols = inverse(arm, &req).unwrap();
+            prop_assert!(!sols.is_empty(), "no solution for {arm:?} {q:?}");
+            let back = forward(arm, &sols[0].joints).unwrap();
+            prop_assert!((back.palm - pose.palm).length() <= 1e-4, "{:?}", sols[0]);
             prop_assert!(sols[0].dir_error <= 2e-3, "{:?}", sols[0]);
         }
 
         #[test]
         fn ik_never_panics(p in proptest::array::uniform3(-1.0f32..1.0), d in proptest::array::uniform3(-1.0f32..1.0)) {
             let _ = inverse(Arm::Left, &IkRequest::new(Vec3::from_array(p), Vec3::from_array(d)));
+            let req = ReferenceIkRequest::new(Vec3::from_array(p), Vec3::from_array(d));
+            let _ = inverse_reference(Arm::Left, &req);
         }
     }
 }

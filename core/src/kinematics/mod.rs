@@ -6,7 +6,10 @@
 pub mod arm;
 pub mod head;
 
-pub use arm::{forward, inverse, ArmPose, IkRequest, IkSolution, IkSolutions};
+pub use arm::{
+    fingers, forward, inverse, inverse_reference, ArmPose, IkRequest, IkSolution, IkSolutions,
+    ReferenceIkRequest,
+};
 pub use head::{head_cameras, EyeMount, HeadCameras};
 
 /// Why a kinematics function refused its input.

@@ -114,54 +114,47 @@ impl AngleLimit {
     }
 }
 
-/// The open hand's finger segments in the wrist frame (after WristYaw), from `shared/NAO.md`:
-/// two fingers of three 14.36 mm phalanges and a thumb of two 12.36 mm phalanges, modelled
-/// straight (hand open).
+/// The open hand's finger segments in the hand frame (after WristYaw, origin at the wrist), from
+/// the URDF's finger chains ([`crate::kinematics::arm::fingers_in_hand`] at opening 1): each
+/// finger's three phalanges are collinear when open, so one segment each; the thumb's two
+/// phalanges meet at a 1.5 mm kink, so two.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HandModel {
-    /// Finger segments in the wrist frame.
-    pub fingers: [Segment; 3],
+    /// Finger segments in the hand frame.
+    pub fingers: [Segment; 4],
     /// Radius of a finger, m.
     pub finger_radius: f32,
-    /// The palm point in the wrist frame.
-    pub palm_in_wrist: Vec3,
+    /// The reachability map's reference point in the hand frame: on the lower-arm axis,
+    /// 57.75 mm past the wrist (the planner's positions are reference points).
+    pub reference_in_wrist: Vec3,
 }
 
 impl HandModel {
     /// The NAO's open hand.
     pub fn nao_open() -> Self {
-        let finger = |y: f32| Segment {
-            a: Vec3::new(0.06907, y, -0.00304),
-            b: Vec3::new(0.06907 + 3.0 * 0.01436, y, -0.00304),
-        };
-        // The open thumb points forward and away from the palm (about 25° down).
-        let (c, s) = (0.906_307_8, -0.422_618_3);
-        let thumb_base = Vec3::new(0.04895, 0.0, -0.02638);
+        let p = crate::kinematics::arm::fingers_in_hand(1.0);
         HandModel {
             fingers: [
-                finger(0.01157),
-                finger(-0.01157),
                 Segment {
-                    a: thumb_base,
-                    b: thumb_base + Vec3::new(c, 0.0, s) * (2.0 * 0.01236),
+                    a: p[0].a,
+                    b: p[2].b,
                 },
+                Segment {
+                    a: p[3].a,
+                    b: p[5].b,
+                },
+                p[6],
+                p[7],
             ],
             finger_radius: 0.007,
-            palm_in_wrist: Vec3::new(0.05775, 0.0, -0.01231),
+            reference_in_wrist: Vec3::new(crate::kinematics::arm::HAND_OFFSET_X, 0.0, 0.0),
         }
     }
 
-    /// The wrist frame's axes for a lower-arm direction `dir` and a wanted hand "up" (the wrist
-    /// frame's z axis as close to `up` as the forearm allows): returns (x, y, z).
+    /// The hand frame's axes for a lower-arm direction `dir` and a wanted hand "up"
+    /// ([`crate::kinematics::arm::hand_axes`]): returns (x, y, z).
     pub fn wrist_axes(dir: Vec3, up: Vec3) -> (Vec3, Vec3, Vec3) {
-        let x = dir.normalize_or(Vec3::X);
-        let mut z = up - x * up.dot(x);
-        if z.length_squared() < 1e-8 {
-            let alt = if x.z.abs() < 0.9 { Vec3::Z } else { Vec3::Y };
-            z = alt - x * alt.dot(x);
-        }
-        let z = z.normalize();
-        (x, z.cross(x), z)
+        crate::kinematics::arm::hand_axes(dir, up)
     }
 
     /// A sphere around every finger in the wrist frame: (centre, radius including the finger
@@ -181,11 +174,11 @@ impl HandModel {
         (c, r + self.finger_radius)
     }
 
-    /// The distance from the palm point beyond which no part of a finger lies (finger radius
-    /// included), whatever the hand's orientation.
-    pub fn reach_from_palm(&self) -> f32 {
+    /// The distance from the reference point beyond which no part of a finger lies (finger
+    /// radius included), whatever the hand's orientation.
+    pub fn reach_from_reference(&self) -> f32 {
         let (c, r) = self.bounds();
-        (c - self.palm_in_wrist).length() + r
+        (c - self.reference_in_wrist).length() + r
     }
 
     /// Whether the fingers, placed by `to_torso` (a point of the wrist frame to the torso frame),
@@ -203,7 +196,7 @@ impl HandModel {
         obstacles: &[Cylinder],
     ) -> bool {
         let centre = to_torso(c);
-        let mut segs: Option<[Segment; 3]> = None;
+        let mut segs: Option<[Segment; 4]> = None;
         for o in obstacles {
             let point = Segment {
                 a: centre,
@@ -242,23 +235,23 @@ impl HandModel {
     fn collides_near(
         &self,
         centre: Vec3,
-        palm: Vec3,
+        reference: Vec3,
         dir: Vec3,
         up: Vec3,
         obstacles: &[Cylinder],
         near: &[NearAxis],
     ) -> bool {
-        self.collides_turned(&self.turned(centre, dir, up), palm, obstacles, near)
+        self.collides_turned(&self.turned(centre, dir, up), reference, obstacles, near)
     }
 
     /// The wrist-frame points the finger check places, turned into the torso frame for a
-    /// lower-arm direction `dir` (not yet moved to a palm point): they depend on the direction
+    /// lower-arm direction `dir` (not yet moved to a reference point): they depend on the direction
     /// only, so the planner reuses them for every cell with the same direction.
     fn turned(&self, centre: Vec3, dir: Vec3, up: Vec3) -> TurnedHand {
         let (x, y, z) = Self::wrist_axes(dir, up);
         let to_torso = |p: Vec3| x * p.x + y * p.y + z * p.z;
         TurnedHand {
-            palm: to_torso(self.palm_in_wrist),
+            reference: to_torso(self.reference_in_wrist),
             centre: to_torso(centre),
             fingers: self.fingers.map(|f| [to_torso(f.a), to_torso(f.b)]),
         }
@@ -271,13 +264,13 @@ impl HandModel {
     fn collides_turned(
         &self,
         turned: &TurnedHand,
-        palm: Vec3,
+        reference: Vec3,
         obstacles: &[Cylinder],
         near: &[NearAxis],
     ) -> bool {
-        let origin = palm - turned.palm;
+        let origin = reference - turned.reference;
         let centre = origin + turned.centre;
-        let mut segs: Option<[Segment; 3]> = None;
+        let mut segs: Option<[Segment; 4]> = None;
         for (o, t) in obstacles.iter().zip(near) {
             if !t.is_near(centre) {
                 continue;
@@ -295,36 +288,37 @@ impl HandModel {
         false
     }
 
-    /// Whether the hand with its palm at `palm` and lower-arm direction `dir` touches an obstacle
-    /// (the wrist turned so that its z axis is as close to `up` as the forearm allows).
-    pub fn collides(&self, palm: Vec3, dir: Vec3, up: Vec3, obstacles: &[Cylinder]) -> bool {
-        self.collides_within(self.bounds(), palm, dir, up, obstacles)
+    /// Whether the hand with its reference point at `reference` and lower-arm direction `dir`
+    /// touches an obstacle (the wrist turned so that its z axis is as close to `up` as the forearm
+    /// allows).
+    pub fn collides(&self, reference: Vec3, dir: Vec3, up: Vec3, obstacles: &[Cylinder]) -> bool {
+        self.collides_within(self.bounds(), reference, dir, up, obstacles)
     }
 
     /// [`Self::collides`] with the bounding sphere ([`Self::bounds`]) computed once by the caller.
     fn collides_within(
         &self,
         bounds: (Vec3, f32),
-        palm: Vec3,
+        reference: Vec3,
         dir: Vec3,
         up: Vec3,
         obstacles: &[Cylinder],
     ) -> bool {
         let (x, y, z) = Self::wrist_axes(dir, up);
         let to_torso = |p: Vec3| x * p.x + y * p.y + z * p.z;
-        let origin = palm - to_torso(self.palm_in_wrist);
+        let origin = reference - to_torso(self.reference_in_wrist);
         self.fingers_hit_within(bounds, |p| origin + to_torso(p), obstacles)
     }
 }
 
 /// The open hand's points for one lower-arm direction, turned into the torso frame but not yet
-/// moved to a palm point: the palm point, the bounding sphere's centre and the finger segments'
-/// ends (see `HandModel::collides_turned`).
+/// moved to a reference point: the reference point, the bounding sphere's centre and the finger
+/// segments' ends (see `HandModel::collides_turned`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct TurnedHand {
-    palm: Vec3,
+    reference: Vec3,
     centre: Vec3,
-    fingers: [[Vec3; 2]; 3],
+    fingers: [[Vec3; 2]; 4],
 }
 
 /// Turned hands ([`TurnedHand`]) of one plan by direction, in a few direct-mapped slots: cells
@@ -585,8 +579,8 @@ struct Ends {
 impl Ends {
     fn new<S: CellSpace>(space: &S, request: &PlanRequest<'_>) -> Option<Ends> {
         Some(Ends {
-            x_start: space.center(space.cell_of(request.grasp.palm)?),
-            x_goal: space.center(space.cell_of(request.hand.palm)?),
+            x_start: space.center(space.cell_of(request.grasp.reference)?),
+            x_goal: space.center(space.cell_of(request.hand.reference)?),
             d_start: request.grasp.dir.normalize_or(Vec3::X),
             d_goal: request.hand.dir.normalize_or(Vec3::X),
         })
@@ -851,8 +845,8 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
     /// let params = PlannerParams::default();
     /// let hand = HandModel::nao_open();
     /// let req = PlanRequest {
-    ///     grasp: Waypoint { palm: Open.center([0, 0, 0]), dir: Vec3::X },
-    ///     hand: Waypoint { palm: Open.center([5, 0, 0]), dir: Vec3::X },
+    ///     grasp: Waypoint { reference: Open.center([0, 0, 0]), dir: Vec3::X },
+    ///     hand: Waypoint { reference: Open.center([5, 0, 0]), dir: Vec3::X },
     ///     obstacles: &[], hand_model: &hand, params: &params,
     /// };
     /// let mut planner = Box::new(Planner::<512, 8, 256>::new());
@@ -930,17 +924,17 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
             return Err(PlanError::StorageTooSmall { cells, capacity });
         }
         let g_ok = |w: &Waypoint| {
-            w.palm.is_finite() && w.dir.is_finite() && w.dir.length_squared() > 1e-12
+            w.reference.is_finite() && w.dir.is_finite() && w.dir.length_squared() > 1e-12
         };
         if !g_ok(&request.grasp) || !g_ok(&request.hand) {
             return Err(PlanError::NotFinite);
         }
         let p = request.params;
         let start_c = space
-            .cell_of(request.grasp.palm)
+            .cell_of(request.grasp.reference)
             .ok_or(PlanError::StartOutside)?;
         let goal_c = space
-            .cell_of(request.hand.palm)
+            .cell_of(request.hand.reference)
             .ok_or(PlanError::GoalOutside)?;
         let id = |c: [u32; 3]| c[0] + nx * (c[1] + ny * c[2]);
         let coords = CellCoords::new(nx, ny, cells);
@@ -1003,7 +997,7 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         // than the hand reaches from its palm (plus a margin for rounding) touches nothing, so
         // most cells need one point-to-axis distance per obstacle and no hand frame. The prune
         // only skips checks the full one would pass (it is conservative).
-        let reach = request.hand_model.reach_from_palm() + 1e-4;
+        let reach = request.hand_model.reach_from_reference() + 1e-4;
         let mut near_tests = Vec::<NearAxis, MAX_PRUNED_OBSTACLES>::new();
         for o in request.obstacles.iter().take(MAX_PRUNED_OBSTACLES) {
             let _ = near_tests.push(NearAxis::new(o, reach + o.radius));
@@ -1356,16 +1350,16 @@ impl<const C: usize, const W: usize, const OPEN: usize> Planner<C, W, OPEN> {
         let mut cell = goal;
         let mut guard = 0usize;
         loop {
-            let palm = if cell == goal {
-                request.hand.palm
+            let reference = if cell == goal {
+                request.hand.reference
             } else if cell == start {
-                request.grasp.palm
+                request.grasp.reference
             } else {
                 space.center(unid(cell))
             };
             if path
                 .push(Waypoint {
-                    palm,
+                    reference,
                     dir: self.rec[cell as usize].dir,
                 })
                 .is_err()
@@ -1441,14 +1435,18 @@ mod tests {
         let (mut hits, mut misses) = (0, 0);
         for i in 0..4000u32 {
             let t = i as f32 * 0.37;
-            let palm = Vec3::new(
+            let reference = Vec3::new(
                 0.1 * t.sin(),
                 0.15 * (1.3 * t).cos(),
                 0.05 * (0.7 * t).sin(),
             );
             let dir = Vec3::new((2.1 * t).cos(), (1.7 * t).sin(), 0.5 * (0.3 * t).cos());
-            let got = hand.collides_near(bounds.0, palm, dir, Vec3::Z, &obstacles, &near);
-            assert_eq!(got, hand.collides(palm, dir, Vec3::Z, &obstacles), "{i}");
+            let got = hand.collides_near(bounds.0, reference, dir, Vec3::Z, &obstacles, &near);
+            assert_eq!(
+                got,
+                hand.collides(reference, dir, Vec3::Z, &obstacles),
+                "{i}"
+            );
             if got {
                 hits += 1;
             } else {
@@ -1483,7 +1481,16 @@ mod tests {
             let points = |t: &TurnedHand| {
                 let f = t.fingers;
                 [
-                    t.palm, t.centre, f[0][0], f[0][1], f[1][0], f[1][1], f[2][0], f[2][1],
+                    t.reference,
+                    t.centre,
+                    f[0][0],
+                    f[0][1],
+                    f[1][0],
+                    f[1][1],
+                    f[2][0],
+                    f[2][1],
+                    f[3][0],
+                    f[3][1],
                 ]
             };
             for (a, b) in points(&got).iter().zip(points(&want)) {
@@ -1499,7 +1506,7 @@ mod tests {
         /// the full check's answer.
         #[test]
         fn collides_near_agrees_with_collides(
-            palm in (-0.1f32..0.1, -0.1f32..0.1, -0.1f32..0.1),
+            reference in (-0.1f32..0.1, -0.1f32..0.1, -0.1f32..0.1),
             dir in (-1f32..1.0, -1f32..1.0, -1f32..1.0),
             up in (-1f32..1.0, -1f32..1.0, 0.2f32..1.0),
             radius in 0.005f32..0.05,
@@ -1509,7 +1516,7 @@ mod tests {
             let dir = Vec3::new(dir.0, dir.1, dir.2);
             prop_assume!(dir.length() > 0.1);
             let up = Vec3::new(up.0, up.1, up.2).normalize();
-            let palm = Vec3::new(palm.0, palm.1, palm.2);
+            let reference = Vec3::new(reference.0, reference.1, reference.2);
             let obstacles = [
                 Cylinder {
                     axis: Segment { a: Vec3::new(0.0, 0.0, -0.1), b: Vec3::new(tilt, 0.0, 0.1) },
@@ -1523,8 +1530,8 @@ mod tests {
                 .map(|o| NearAxis::new(o, bounds.1 + 1e-4 + o.radius))
                 .collect();
             prop_assert_eq!(
-                hand.collides_near(bounds.0, palm, dir, up, &obstacles, &near),
-                hand.collides(palm, dir, up, &obstacles)
+                hand.collides_near(bounds.0, reference, dir, up, &obstacles, &near),
+                hand.collides(reference, dir, up, &obstacles)
             );
         }
     }

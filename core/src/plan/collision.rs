@@ -7,14 +7,7 @@
 
 use glam::Vec3;
 
-/// A segment from `a` to `b`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Segment {
-    /// Start.
-    pub a: Vec3,
-    /// End.
-    pub b: Vec3,
-}
+pub use crate::geometry::Segment;
 
 /// A cylinder obstacle: axis from `a` to `b`, radius `radius`.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -20,9 +20,10 @@ use super::astar::HandModel;
 use super::collision::Cylinder;
 use super::spline::Waypoint;
 use crate::geometry::Pose;
-use crate::grasp::{hand_collides, wrist_yaw_toward};
 use crate::joints::Arm;
-use crate::kinematics::arm::{inverse, IkRequest, MAX_PALM_DISTANCE};
+use crate::kinematics::arm::{
+    inverse_reference, wrist_yaw_toward, ReferenceIkRequest, MAX_REFERENCE_DISTANCE,
+};
 use crate::reach::ShoulderPosition;
 
 /// Tolerances of [`realise`].
@@ -34,7 +35,7 @@ pub struct RealiseParams {
     pub max_joint_jump: f32,
     /// How far the second palm candidate moves from the cell centre toward the shoulder, m.
     pub nudge: f32,
-    /// How far inside full stretch ([`MAX_PALM_DISTANCE`] from the shoulder) a planned waypoint
+    /// How far inside full stretch ([`MAX_REFERENCE_DISTANCE`] from the shoulder) a planned waypoint
     /// must be, m.
     pub stretch_margin: f32,
 }
@@ -61,7 +62,7 @@ pub struct ArmContext<'a> {
     /// The wanted wrist z axis, standing torso frame.
     pub hand_up: Vec3,
     /// The WristYaw the wanted orientation is unwrapped toward (see
-    /// [`crate::grasp::wrist_yaw_toward`]): the grasp's, so that the whole path turns the wrist
+    /// [`crate::kinematics::arm::wrist_yaw_toward`]): the grasp's, so that the whole path turns the wrist
     /// the same way round as the grasp.
     pub wrist_ref: f32,
     /// The open hand.
@@ -161,6 +162,20 @@ impl RealiseCache {
     }
 }
 
+/// Whether the open hand of the arm at `joints` (torso frame of `shoulder`) touches one of the
+/// `obstacles` (standing torso frame), by forward kinematics.
+pub fn hand_collides(
+    arm: Arm,
+    joints: &[f32; 5],
+    shoulder: ShoulderPosition,
+    hand_model: &HandModel,
+    obstacles: &[Cylinder],
+) -> bool {
+    let fk = crate::kinematics::arm::forward_unchecked(arm, joints);
+    let hand = shoulder.standing_from_torso().compose(&fk.hand);
+    hand_model.collides_at(&hand, obstacles)
+}
+
 /// The largest change of the four position joints between `a` and `b` (WristYaw, which moves
 /// neither palm nor direction, left out), rad.
 pub(crate) fn max_jump(a: &[f32; 5], b: &[f32; 5]) -> f32 {
@@ -172,24 +187,24 @@ pub(crate) fn max_jump(a: &[f32; 5], b: &[f32; 5]) -> f32 {
 /// passes the joint-jump and finger checks.
 pub fn realise_at(
     ctx: &ArmContext<'_>,
-    palm: Vec3,
+    reference: Vec3,
     dir: Vec3,
     prev: &[f32; 5],
     params: &RealiseParams,
 ) -> Option<Realised> {
-    if !(palm.is_finite() && dir.is_finite()) || dir.length_squared() < 1e-12 {
+    if !(reference.is_finite() && dir.is_finite()) || dir.length_squared() < 1e-12 {
         return None;
     }
     let standing_from_torso = ctx.shoulder.standing_from_torso();
     let to_torso: Pose = standing_from_torso.inverse();
-    let req = IkRequest {
+    let req = ReferenceIkRequest {
         max_dir_error: params.max_dir_error,
-        ..IkRequest::new(
-            to_torso.transform_point(palm),
+        ..ReferenceIkRequest::new(
+            to_torso.transform_point(reference),
             to_torso.transform_vector(dir),
         )
     };
-    let sols = inverse(ctx.arm, &req).ok()?;
+    let sols = inverse_reference(ctx.arm, &req).ok()?;
     let mut cand = Candidate {
         tried: true,
         ..Candidate::default()
@@ -244,7 +259,7 @@ fn pick(
         let fk = crate::kinematics::arm::forward_unchecked(ctx.arm, &q);
         return Some(Realised {
             waypoint: Waypoint {
-                palm: standing_from_torso.transform_point(fk.palm),
+                reference: standing_from_torso.transform_point(fk.reference),
                 dir: standing_from_torso.transform_vector(fk.lower_arm_dir),
             },
             joints: q,
@@ -260,24 +275,24 @@ pub fn realise(
     cache: &mut RealiseCache,
     ctx: &ArmContext<'_>,
     cell: u32,
-    palm: Vec3,
+    reference: Vec3,
     dir: Vec3,
     prev: &[f32; 5],
     params: &RealiseParams,
 ) -> Option<Realised> {
-    if !(palm.is_finite() && dir.is_finite()) || dir.length_squared() < 1e-12 {
+    if !(reference.is_finite() && dir.is_finite()) || dir.length_squared() < 1e-12 {
         return None;
     }
     let standing_from_torso = ctx.shoulder.standing_from_torso();
     let to_torso: Pose = standing_from_torso.inverse();
     let shoulder =
         standing_from_torso.transform_point(crate::kinematics::arm::shoulder_in_torso(ctx.arm));
-    let inward = (shoulder - palm).normalize_or_zero() * params.nudge;
+    let inward = (shoulder - reference).normalize_or_zero() * params.nudge;
     let dir_torso = to_torso.transform_vector(dir);
     let mut calls = 0;
     let entry = cache.entry(cell, dir);
     let mut found = None;
-    for (k, at) in [palm, palm + inward].into_iter().enumerate() {
+    for (k, at) in [reference, reference + inward].into_iter().enumerate() {
         let cand = &mut entry.candidates[k];
         if !cand.tried {
             cand.tried = true;
@@ -286,12 +301,12 @@ pub fn realise(
             // Keep clear of full stretch, where the arm is singular and the spline between two
             // waypoints can leave the workspace.
             let stretch = (at_torso - crate::kinematics::arm::shoulder_in_torso(ctx.arm)).length();
-            let req = IkRequest {
+            let req = ReferenceIkRequest {
                 max_dir_error: params.max_dir_error,
-                ..IkRequest::new(at_torso, dir_torso)
+                ..ReferenceIkRequest::new(at_torso, dir_torso)
             };
-            if stretch <= MAX_PALM_DISTANCE - params.stretch_margin {
-                if let Ok(sols) = inverse(ctx.arm, &req) {
+            if stretch <= MAX_REFERENCE_DISTANCE - params.stretch_margin {
+                if let Ok(sols) = inverse_reference(ctx.arm, &req) {
                     for s in sols.iter().take(2) {
                         let j = s.joints;
                         cand.joints[cand.count as usize] = [j[0], j[1], j[2], j[3]];
@@ -373,7 +388,7 @@ pub fn sample_key(waypoints: &[Waypoint], s: f32) -> u64 {
         }
     };
     for w in waypoints {
-        for x in w.palm.to_array().into_iter().chain(w.dir.to_array()) {
+        for x in w.reference.to_array().into_iter().chain(w.dir.to_array()) {
             eat(x);
         }
     }
@@ -437,17 +452,17 @@ fn sample_candidates(
             tried: true,
             ..Candidate::default()
         };
-        let palm = to_torso.transform_point(sample.palm);
+        let reference = to_torso.transform_point(sample.reference);
         let dir = to_torso.transform_vector(sample.dir);
         let inward =
-            (crate::kinematics::arm::shoulder_in_torso(ctx.arm) - palm).normalize_or_zero();
+            (crate::kinematics::arm::shoulder_in_torso(ctx.arm) - reference).normalize_or_zero();
         for &pull in core::iter::once(&0.0).chain(pulls.iter()) {
             cache.ik_calls = cache.ik_calls.wrapping_add(1);
-            let req = IkRequest {
+            let req = ReferenceIkRequest {
                 max_dir_error: core::f32::consts::PI,
-                ..IkRequest::new(palm + inward * pull, dir)
+                ..ReferenceIkRequest::new(reference + inward * pull, dir)
             };
-            if let Ok(sols) = inverse(ctx.arm, &req) {
+            if let Ok(sols) = inverse_reference(ctx.arm, &req) {
                 if !sols.is_empty() {
                     for s in sols.iter().take(2) {
                         let j = s.joints;
@@ -483,13 +498,13 @@ mod tests {
         let fk = forward(Arm::Left, &q).unwrap();
         let mut cache = RealiseCache::new();
         let p = RealiseParams::default();
-        let r = realise(&mut cache, &ctx, 7, fk.palm, fk.lower_arm_dir, &q, &p).unwrap();
-        assert!((r.waypoint.palm - fk.palm).length() < 1e-3);
+        let r = realise(&mut cache, &ctx, 7, fk.reference, fk.lower_arm_dir, &q, &p).unwrap();
+        assert!((r.waypoint.reference - fk.reference).length() < 1e-3);
         assert!(r.waypoint.dir.dot(fk.lower_arm_dir) > 0.999);
         assert!(max_jump(&r.joints, &q) < 1e-2);
         let calls = cache.ik_calls();
         assert_eq!(calls, 1);
-        let again = realise(&mut cache, &ctx, 7, fk.palm, fk.lower_arm_dir, &q, &p).unwrap();
+        let again = realise(&mut cache, &ctx, 7, fk.reference, fk.lower_arm_dir, &q, &p).unwrap();
         assert_eq!(again, r);
         assert_eq!(
             cache.ik_calls(),
@@ -498,12 +513,21 @@ mod tests {
         );
         // A joint jump from far away is refused.
         let far = [-1.5, 1.2, 1.5, -0.1, 0.0];
-        assert!(realise(&mut cache, &ctx, 7, fk.palm, fk.lower_arm_dir, &far, &p).is_none());
+        assert!(realise(
+            &mut cache,
+            &ctx,
+            7,
+            fk.reference,
+            fk.lower_arm_dir,
+            &far,
+            &p
+        )
+        .is_none());
         // Out of reach and bad input are refused.
         let out = Vec3::new(0.5, 0.0, 0.0);
         assert!(realise(&mut cache, &ctx, 8, out, Vec3::X, &q, &p).is_none());
         assert!(realise(&mut cache, &ctx, 9, Vec3::NAN, Vec3::X, &q, &p).is_none());
-        assert!(realise(&mut cache, &ctx, 9, fk.palm, Vec3::ZERO, &q, &p).is_none());
+        assert!(realise(&mut cache, &ctx, 9, fk.reference, Vec3::ZERO, &q, &p).is_none());
     }
 
     #[test]
@@ -511,7 +535,7 @@ mod tests {
         let hand = HandModel::nao_open();
         let q = [0.3, 0.2, -1.0, -0.9, 0.0];
         let fk = forward(Arm::Left, &q).unwrap();
-        let tip = fk.palm + fk.lower_arm_dir * 0.03;
+        let tip = fk.reference + fk.lower_arm_dir * 0.03;
         let obstacles = [Cylinder::upright(tip - Vec3::Z * 0.1, 0.2, 0.02)];
         let ctx = ArmContext {
             arm: Arm::Left,
@@ -523,6 +547,6 @@ mod tests {
         };
         let mut cache = RealiseCache::new();
         let p = RealiseParams::default();
-        assert!(realise(&mut cache, &ctx, 1, fk.palm, fk.lower_arm_dir, &q, &p).is_none());
+        assert!(realise(&mut cache, &ctx, 1, fk.reference, fk.lower_arm_dir, &q, &p).is_none());
     }
 }

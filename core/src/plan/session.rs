@@ -39,7 +39,7 @@ use crate::grasp::{
     NoGrasp, ReachableGrasp,
 };
 use crate::joints::Arm;
-use crate::kinematics::arm::{forward, inverse, IkRequest};
+use crate::kinematics::arm::{forward, inverse_reference, ReferenceIkRequest};
 use crate::plan::astar::CellSpace;
 use crate::reach::{MapGeometry, ReachMap, ShoulderPosition};
 
@@ -216,12 +216,12 @@ struct PostureSolver {
 }
 
 impl PostureSolver {
-    fn solve_at(&self, arm: Arm, palm: Vec3, dir: Vec3, near: &[f32; 5]) -> Option<[f32; 5]> {
-        let req = IkRequest {
+    fn solve_at(&self, arm: Arm, reference: Vec3, dir: Vec3, near: &[f32; 5]) -> Option<[f32; 5]> {
+        let req = ReferenceIkRequest {
             max_dir_error: core::f32::consts::PI,
-            ..IkRequest::new(palm, dir)
+            ..ReferenceIkRequest::new(reference, dir)
         };
-        let sols = inverse(arm, &req).ok()?;
+        let sols = inverse_reference(arm, &req).ok()?;
         let dist = |q: &[f32; 5]| (0..4).map(|k| (q[k] - near[k]).abs()).sum::<f32>();
         let nearest = sols
             .iter()
@@ -244,15 +244,15 @@ impl PostureSolver {
 
 impl ArmSolver for PostureSolver {
     fn solve(&self, arm: Arm, target: &Waypoint, near: &[f32; 5]) -> Option<[f32; 5]> {
-        let palm = self.to_torso.transform_point(target.palm);
+        let reference = self.to_torso.transform_point(target.reference);
         let dir = self.to_torso.transform_vector(target.dir);
-        if let Some(q) = self.solve_at(arm, palm, dir, near) {
+        if let Some(q) = self.solve_at(arm, reference, dir, near) {
             return Some(q);
         }
-        let inward = (self.shoulder - palm).normalize_or_zero();
+        let inward = (self.shoulder - reference).normalize_or_zero();
         SAMPLE_PULL
             .iter()
-            .find_map(|&d| self.solve_at(arm, palm + inward * d, dir, near))
+            .find_map(|&d| self.solve_at(arm, reference + inward * d, dir, near))
     }
 }
 
@@ -418,23 +418,23 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
         self.report.grasp = Some(grasp);
         let standing_from_torso = shoulder.standing_from_torso();
         let hand = Waypoint {
-            palm: standing_from_torso.transform_point(hand_now.palm),
+            reference: standing_from_torso.transform_point(hand_now.reference),
             dir: standing_from_torso.transform_vector(hand_now.lower_arm_dir),
         };
         let grasp_wp = Waypoint {
-            palm: grasp.choice.palm,
+            reference: grasp.choice.reference,
             dir: grasp.choice.direction,
         };
         let [pre, mid] = grasp.approach;
         // A hand already on the approach (or at the grasp) goes straight in.
         let d = grasp.choice.direction;
-        let along = (hand.palm - pre.waypoint.palm).dot(d);
-        let lateral = (hand.palm - pre.waypoint.palm - d * along).length();
+        let along = (hand.reference - pre.waypoint.reference).dot(d);
+        let lateral = (hand.reference - pre.waypoint.reference - d * along).length();
         let on_approach = along > 0.0
             && along <= approach + 0.002
             && lateral <= 0.01
             && hand.dir.dot(d) >= libm::cosf(20f32.to_radians());
-        if on_approach || (hand.palm - grasp_wp.palm).length() < 0.005 {
+        if on_approach || (hand.reference - grasp_wp.reference).length() < 0.005 {
             self.waypoints.clear();
             self.cells.clear();
             self.joints.clear();
@@ -489,7 +489,9 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
                 });
             }
             // (A hand in the pre-grasp pose's cell gets the one-waypoint path [hand].)
-            if self.raw.len() > 1 && self.raw.last().map(|w| w.palm) != Some(pre.waypoint.palm) {
+            if self.raw.len() > 1
+                && self.raw.last().map(|w| w.reference) != Some(pre.waypoint.reference)
+            {
                 return Err(ReplanError::PathTooLong);
             }
             // Realise the waypoints between the hand (exact: its own joints) and the approach
@@ -505,7 +507,7 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
             let n = self.raw.len();
             for i in 1..n.saturating_sub(1) {
                 let w = self.raw[i];
-                let Some(c) = space.cell_of(w.palm) else {
+                let Some(c) = space.cell_of(w.reference) else {
                     return Err(ReplanError::BadInput);
                 };
                 let id = cell_id(&space, c);
@@ -513,7 +515,7 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
                     &mut self.cache,
                     &check_ctx,
                     id,
-                    w.palm,
+                    w.reference,
                     w.dir,
                     &prev,
                     &self.config.realise,
@@ -693,7 +695,7 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
         self.report.path_length = self
             .waypoints
             .windows(2)
-            .map(|w| (w[1].palm - w[0].palm).length())
+            .map(|w| (w[1].reference - w[0].reference).length())
             .sum();
         self.path = Some(path);
         self.follower = TrajectoryFollower::new(arm, self.config.limits, scene.joints);

@@ -16,7 +16,7 @@ pub const DIRECTION_WEIGHT: f32 = 0.05;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Waypoint {
     /// Palm point, m.
-    pub palm: Vec3,
+    pub reference: Vec3,
     /// Lower-arm direction (unit).
     pub dir: Vec3,
 }
@@ -36,7 +36,7 @@ pub enum SplineError {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BezierSegment {
     /// Control points of the palm.
-    pub palm: [Vec3; 4],
+    pub reference: [Vec3; 4],
     /// Control points of the (unnormalised) direction.
     pub dir: [Vec3; 4],
     /// Length of the knot interval.
@@ -58,13 +58,13 @@ fn bezier_d(c: &[Vec3; 4], s: f32) -> Vec3 {
 /// ```
 /// use grab_core::plan::spline::{BezierPath, Waypoint};
 /// use glam::Vec3;
-/// let wp = |x: f32, y: f32| Waypoint { palm: Vec3::new(x, y, 0.0), dir: Vec3::X };
+/// let wp = |x: f32, y: f32| Waypoint { reference: Vec3::new(x, y, 0.0), dir: Vec3::X };
 /// let path: BezierPath<8> = BezierPath::from_waypoints(&[wp(0.0, 0.0), wp(0.1, 0.0), wp(0.1, 0.1)]).unwrap();
 /// assert_eq!(path.segments().len(), 2);
 /// let (start, v0) = path.eval(0.0);
-/// assert!((start.palm - Vec3::ZERO).length() < 1e-6 && v0.length() < 1e-6); // at rest
+/// assert!((start.reference - Vec3::ZERO).length() < 1e-6 && v0.length() < 1e-6); // at rest
 /// let (mid, _) = path.eval(path.knot(1));
-/// assert!((mid.palm - Vec3::new(0.1, 0.0, 0.0)).length() < 1e-6); // through the waypoint
+/// assert!((mid.reference - Vec3::new(0.1, 0.0, 0.0)).length() < 1e-6); // through the waypoint
 /// ```
 #[derive(Clone, Debug)]
 pub struct BezierPath<const N: usize> {
@@ -84,13 +84,13 @@ impl<const N: usize> BezierPath<N> {
             return Err(SplineError::TooManyWaypoints);
         }
         for w in waypoints {
-            if !w.palm.is_finite() || !w.dir.is_finite() || w.dir.length_squared() < 1e-12 {
+            if !w.reference.is_finite() || !w.dir.is_finite() || w.dir.length_squared() < 1e-12 {
                 return Err(SplineError::NotFinite);
             }
         }
         let dir = |i: usize| waypoints[i].dir.normalize();
         let span = |i: usize| {
-            let dp = (waypoints[i + 1].palm - waypoints[i].palm).length();
+            let dp = (waypoints[i + 1].reference - waypoints[i].reference).length();
             let dd = (dir(i + 1) - dir(i)).length();
             libm::sqrtf(dp + DIRECTION_WEIGHT * dd).max(1e-4)
         };
@@ -105,9 +105,9 @@ impl<const N: usize> BezierPath<N> {
             };
             (
                 t(
-                    waypoints[i - 1].palm,
-                    waypoints[i].palm,
-                    waypoints[i + 1].palm,
+                    waypoints[i - 1].reference,
+                    waypoints[i].reference,
+                    waypoints[i + 1].reference,
                 ),
                 t(dir(i - 1), dir(i), dir(i + 1)),
             )
@@ -119,10 +119,10 @@ impl<const N: usize> BezierPath<N> {
             let h = span(i);
             let (mp0, md0) = tangent(i);
             let (mp1, md1) = tangent(i + 1);
-            let (p0, p1) = (waypoints[i].palm, waypoints[i + 1].palm);
+            let (p0, p1) = (waypoints[i].reference, waypoints[i + 1].reference);
             let (q0, q1) = (dir(i), dir(i + 1));
             let seg = BezierSegment {
-                palm: [p0, p0 + mp0 * (h / 3.0), p1 - mp1 * (h / 3.0), p1],
+                reference: [p0, p0 + mp0 * (h / 3.0), p1 - mp1 * (h / 3.0), p1],
                 dir: [q0, q0 + md0 * (h / 3.0), q1 - md1 * (h / 3.0), q1],
                 span: h,
             };
@@ -176,14 +176,17 @@ impl<const N: usize> BezierPath<N> {
         } else {
             ((u - self.knots[k]) / seg.span).clamp(0.0, 1.0)
         };
-        let palm = bezier(&seg.palm, s);
+        let reference = bezier(&seg.reference, s);
         let d = bezier(&seg.dir, s);
         let dir = if d.length_squared() > 1e-12 {
             d.normalize()
         } else {
             seg.dir[0].normalize()
         };
-        (Waypoint { palm, dir }, bezier_d(&seg.palm, s) / seg.span)
+        (
+            Waypoint { reference, dir },
+            bezier_d(&seg.reference, s) / seg.span,
+        )
     }
 
     /// The largest palm speed `|d palm / du|` over `samples` evenly spaced parameters.
@@ -202,7 +205,7 @@ mod tests {
 
     fn wp(p: (f32, f32, f32), d: (f32, f32, f32)) -> Waypoint {
         Waypoint {
-            palm: Vec3::new(p.0, p.1, p.2),
+            reference: Vec3::new(p.0, p.1, p.2),
             dir: Vec3::new(d.0, d.1, d.2 + 2.0),
         }
     }
@@ -218,15 +221,15 @@ mod tests {
             let path: BezierPath<16> = BezierPath::from_waypoints(&wps).unwrap();
             for (i, w) in wps.iter().enumerate() {
                 let (e, _) = path.eval(path.knot(i));
-                prop_assert!((e.palm - w.palm).length() < 1e-4);
+                prop_assert!((e.reference - w.reference).length() < 1e-4);
                 prop_assert!((e.dir - w.dir.normalize()).length() < 1e-3);
             }
             for i in 1..wps.len() - 1 {
                 // Exact one-sided derivatives at the joint of segments i-1 and i.
                 let (a, b) = (&path.segments()[i - 1], &path.segments()[i]);
-                let end = (a.palm[3] - a.palm[2]) * (3.0 / a.span);
-                let start = (b.palm[1] - b.palm[0]) * (3.0 / b.span);
-                prop_assert!((end - start).length() <= 1e-4 * end.length().max(1.0), "palm velocity jumps at waypoint {}", i);
+                let end = (a.reference[3] - a.reference[2]) * (3.0 / a.span);
+                let start = (b.reference[1] - b.reference[0]) * (3.0 / b.span);
+                prop_assert!((end - start).length() <= 1e-4 * end.length().max(1.0), "reference velocity jumps at waypoint {}", i);
                 let end = (a.dir[3] - a.dir[2]) * (3.0 / a.span);
                 let start = (b.dir[1] - b.dir[0]) * (3.0 / b.span);
                 prop_assert!((end - start).length() <= 1e-4 * end.length().max(1.0), "direction rate jumps at waypoint {}", i);
@@ -234,7 +237,7 @@ mod tests {
                 let u = path.knot(i);
                 let (p0, _) = path.eval(u - 1e-5);
                 let (p1, _) = path.eval(u + 1e-5);
-                prop_assert!((p0.palm - p1.palm).length() < 1e-3);
+                prop_assert!((p0.reference - p1.reference).length() < 1e-3);
             }
             prop_assert!(path.eval(0.0).1.length() < 1e-6);
             prop_assert!(path.eval(path.total()).1.length() < 1e-6);
@@ -253,7 +256,7 @@ mod tests {
             Some(SplineError::TooManyWaypoints)
         );
         let bad = Waypoint {
-            palm: Vec3::NAN,
+            reference: Vec3::NAN,
             dir: Vec3::X,
         };
         assert_eq!(
@@ -261,7 +264,7 @@ mod tests {
             Some(SplineError::NotFinite)
         );
         let zero = Waypoint {
-            palm: Vec3::ZERO,
+            reference: Vec3::ZERO,
             dir: Vec3::ZERO,
         };
         assert_eq!(
@@ -270,6 +273,6 @@ mod tests {
         );
         // Coincident waypoints are fine.
         let p: BezierPath<4> = BezierPath::from_waypoints(&[w, w]).unwrap();
-        assert!(p.eval(0.5).0.palm.is_finite());
+        assert!(p.eval(0.5).0.reference.is_finite());
     }
 }

@@ -67,10 +67,10 @@ pub enum TrajectoryError {
 /// struct Toy;
 /// impl ArmSolver for Toy {
 ///     fn solve(&self, _: Arm, t: &Waypoint, _: &[f32; 5]) -> Option<[f32; 5]> {
-///         Some([t.palm.x, t.palm.y, t.palm.z, 0.0, 0.0])
+///         Some([t.reference.x, t.reference.y, t.reference.z, 0.0, 0.0])
 ///     }
 /// }
-/// let wp = |x| Waypoint { palm: Vec3::new(x, 0.0, 0.0), dir: Vec3::X };
+/// let wp = |x| Waypoint { reference: Vec3::new(x, 0.0, 0.0), dir: Vec3::X };
 /// let path: BezierPath<4> = BezierPath::from_waypoints(&[wp(0.0), wp(0.1)]).unwrap();
 /// let mut f = TrajectoryFollower::new(Arm::Left, MotionLimits::default(), [0.0; 5]);
 /// let mut steps = 0;
@@ -176,7 +176,7 @@ impl TrajectoryFollower {
             let (target, _) = path.eval(u_next);
             // The palm's step is checked first (no IK needed), then the joints' speeds on the
             // actual step; either shrinks the step.
-            if (target.palm - here.palm).length() > max_step * 1.0001 && du > floor {
+            if (target.reference - here.reference).length() > max_step * 1.0001 && du > floor {
                 du *= 0.5;
                 continue;
             }
@@ -241,13 +241,19 @@ mod tests {
     struct Jumpy<F: Fn(f32, f32) -> f32>(F);
     impl<F: Fn(f32, f32) -> f32> ArmSolver for Jumpy<F> {
         fn solve(&self, _: Arm, t: &Waypoint, near: &[f32; 5]) -> Option<[f32; 5]> {
-            Some([t.palm.x, (self.0)(t.palm.x, near[1]), 0.0, 0.0, 0.0])
+            Some([
+                t.reference.x,
+                (self.0)(t.reference.x, near[1]),
+                0.0,
+                0.0,
+                0.0,
+            ])
         }
     }
 
     fn line() -> BezierPath<4> {
         let wp = |x| Waypoint {
-            palm: Vec3::new(x, 0.0, 0.0),
+            reference: Vec3::new(x, 0.0, 0.0),
             dir: Vec3::X,
         };
         BezierPath::from_waypoints(&[wp(0.0), wp(0.1)]).unwrap()

@@ -260,7 +260,7 @@ pub struct MapGeometry {
 
 impl MapGeometry {
     /// The smallest cube of `cell_size` cells, centred on the shoulder, that holds every palm point
-    /// ([`MAX_PALM_DISTANCE`]); `None` for a cell size that is not positive and finite or that would
+    /// ([`MAX_PALM_DISTANCE`]), and so every reference point (which lies nearer the shoulder); `None` for a cell size that is not positive and finite or that would
     /// need more than 2²⁴ cells.
     ///
     /// ```
@@ -423,11 +423,11 @@ pub struct ReachableDirection {
 ///
 /// let map = ReachMap::<64>::parse(&blob).unwrap();
 /// // The left shoulder is at (0, 0.098, 0.1) in the torso frame.
-/// let palm = Vec3::new(0.15, 0.098, 0.1);
-/// let (cell, set) = map.directions_at(palm, ShoulderPosition::Stand).unwrap();
+/// let reference = Vec3::new(0.15, 0.098, 0.1);
+/// let (cell, set) = map.directions_at(reference, ShoulderPosition::Stand).unwrap();
 /// assert_eq!((cell, set.len()), (here, 1));
 /// let d = grab_core::reach::spiral::DIRECTIONS[257];
-/// assert!(map.is_reachable(palm, d, 0.01, ShoulderPosition::Stand));
+/// assert!(map.is_reachable(reference, d, 0.01, ShoulderPosition::Stand));
 /// blob[100] ^= 1;
 /// assert!(ReachMap::<64>::parse(&blob).is_err());
 /// ```
@@ -581,31 +581,35 @@ impl<'a, const CAP: usize> ReachMap<'a, CAP> {
         shoulder.standing_from_torso().rotation * d
     }
 
-    /// The cell of a palm point given in the standing torso frame, at a posture.
-    pub fn cell_of(&self, palm_standing: Vec3, shoulder: ShoulderPosition) -> Option<CellIndex> {
+    /// The cell of a reference point given in the standing torso frame, at a posture.
+    pub fn cell_of(
+        &self,
+        reference_standing: Vec3,
+        shoulder: ShoulderPosition,
+    ) -> Option<CellIndex> {
         self.geometry
-            .cell_of(self.to_shoulder(palm_standing, shoulder))
+            .cell_of(self.to_shoulder(reference_standing, shoulder))
     }
 
-    /// The cell of a palm point (standing torso frame) and its direction set (map frame indices).
+    /// The cell of a reference point (standing torso frame) and its direction set (map frame indices).
     pub fn directions_at(
         &self,
-        palm_standing: Vec3,
+        reference_standing: Vec3,
         shoulder: ShoulderPosition,
     ) -> Option<(CellIndex, DirectionSet)> {
-        let c = self.cell_of(palm_standing, shoulder)?;
+        let c = self.cell_of(reference_standing, shoulder)?;
         Some((c, self.cell(c)))
     }
 
-    /// The reachable direction of the palm's cell nearest to `wanted` (standing torso frame);
+    /// The reachable direction of the reference point's cell nearest to `wanted` (standing torso frame);
     /// `None` outside the cube, for an empty cell, or for zero/non-finite input.
     pub fn nearest_reachable(
         &self,
-        palm_standing: Vec3,
+        reference_standing: Vec3,
         wanted: Vec3,
         shoulder: ShoulderPosition,
     ) -> Option<ReachableDirection> {
-        let (_, set) = self.directions_at(palm_standing, shoulder)?;
+        let (_, set) = self.directions_at(reference_standing, shoulder)?;
         let n = wanted.length();
         if !(n.is_finite() && n > 1e-12) {
             return None;
@@ -625,16 +629,16 @@ impl<'a, const CAP: usize> ReachMap<'a, CAP> {
         })
     }
 
-    /// Whether the palm can be in its cell with the lower arm within `max_angle` (rad) of `dir`
+    /// Whether the reference point can be in its cell with the lower arm within `max_angle` (rad) of `dir`
     /// (both in the standing torso frame), judged by the cell's direction set.
     pub fn is_reachable(
         &self,
-        palm_standing: Vec3,
+        reference_standing: Vec3,
         dir: Vec3,
         max_angle: f32,
         shoulder: ShoulderPosition,
     ) -> bool {
-        match self.nearest_reachable(palm_standing, dir, shoulder) {
+        match self.nearest_reachable(reference_standing, dir, shoulder) {
             Some(r) => r.angle <= max_angle,
             None => false,
         }
