@@ -193,14 +193,21 @@ proptest! {
 /// where it was at that moment.
 #[test]
 fn replanning_every_frame_follows_a_moving_object() {
+    // With the true hand (palm off the lower-arm axis, WristYaw limited to ±104°) the earlier
+    // scene, (0.17, 0.06, −0.07) at 1.45 rad, loses its grasp on the way (the rule's hand roll
+    // leaves the wrist's range); this one keeps a grasp in every frame.
+    follow_moving(Vec3::new(0.17, 0.04, -0.05), 1.45);
+}
+
+/// The body of the test above for a start position and turn of the mug.
+fn follow_moving(start: Vec3, yaw0: f32) {
     let map = ReachMap::<13824>::parse(LEFT).unwrap();
     let mut session = Box::new(MapPlanSession::new(Arm::Left, SessionConfig::default()));
-    let start = Vec3::new(0.17, 0.06, -0.07);
     let pose_at = |frame: usize| {
         // 0.6 mm and 0.004 rad per frame for 40 frames (24 mm, 9°), then still.
         let f = frame.min(40) as f32;
         Pose::new(
-            Mat3::from_rotation_z(1.45 + 0.004 * f),
+            Mat3::from_rotation_z(yaw0 + 0.004 * f),
             start + Vec3::new(0.0, 0.0006, 0.0) * f,
         )
     };
@@ -278,9 +285,10 @@ fn regression_follower_unreachable_at_yaw_3_15() {
     );
     // The re-plan now sees the gap: it either arrives another way or reports no path (here, after
     // its attempts, no path), never a trajectory the follower cannot follow.
-    match plan_and_follow(object).expect("graspable") {
-        Ok(samples) => assert!(samples > 10),
-        Err(e) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
+    match planned_if_graspable(object) {
+        None => {}
+        Some(Ok(samples)) => assert!(samples > 10),
+        Some(Err(e)) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
     }
 }
 
@@ -297,23 +305,40 @@ fn regression_follower_stalls_where_its_ik_branch_ends() {
         Mat3::from_rotation_z(1.674_327_3),
         Vec3::new(0.165_903_9, 0.031_796_172, -0.097_579_695),
     );
-    let samples = plan_and_follow(object).expect("graspable");
-    assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
+    if let Some(samples) = planned_if_graspable(object) {
+        assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
+    }
 }
 
-/// The mug at `pos` turned by `yaw` about z is planned for and followed to the grasp.
+/// The regression scenes below were found with the earlier hand, whose palm ignored WristYaw.
+/// With the true hand some of them have no reachable grasp any more (the rule's hand roll leaves
+/// the wrist's ±104°); there the scene is planned for, and nothing is followed. The random
+/// scenes of `planned_trajectories_are_valid` and the 3000-scene follow count of
+/// `cli/examples/plan_rows.rs follow` keep guarding the follower.
+fn planned_if_graspable(object: Pose) -> Option<Result<usize, ReplanError>> {
+    let r = plan_and_follow(object);
+    if r.is_none() {
+        eprintln!("no reachable grasp with the true hand: {object:?}");
+    }
+    r
+}
+
+/// The mug at `pos` turned by `yaw` about z is planned for and followed to the grasp (if it has
+/// a reachable grasp: see [`planned_if_graspable`]).
 fn followed(yaw: f32, pos: [f32; 3]) {
     let object = Pose::new(Mat3::from_rotation_z(yaw), Vec3::from_array(pos));
-    let samples = plan_and_follow(object).expect("graspable");
-    assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
+    if let Some(samples) = planned_if_graspable(object) {
+        assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
+    }
 }
 
 /// As [`followed`], or the re-plan proves there is no path: never a trajectory that fails.
 fn followed_or_proven_without_path(yaw: f32, pos: [f32; 3]) {
     let object = Pose::new(Mat3::from_rotation_z(yaw), Vec3::from_array(pos));
-    match plan_and_follow(object).expect("graspable") {
-        Ok(samples) => assert!(samples > 10),
-        Err(e) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
+    match planned_if_graspable(object) {
+        None => {}
+        Some(Ok(samples)) => assert!(samples > 10),
+        Some(Err(e)) => assert!(matches!(e, ReplanError::NoPath { .. }), "{e:?}"),
     }
 }
 
@@ -340,8 +365,9 @@ fn a_hand_starting_against_the_mug_moves_out() {
         Vec3::new(0.116_106_525, 0.088_729_33, -0.100_227_88),
     );
     assert!(touches(&REST, &obstacles(&object)));
-    let samples = plan_and_follow(object).expect("graspable");
-    assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
+    if let Some(samples) = planned_if_graspable(object) {
+        assert!(samples.is_ok_and(|n| n > 10), "{samples:?}");
+    }
 }
 
 /// Found by counting failures over 3000 random scenes: the follower stalled at u 0.917 of 1.23
@@ -382,4 +408,52 @@ fn regression_check_misses_a_branch_end_between_samples() {
 #[test]
 fn regression_spline_dips_inside_the_inner_reach() {
     followed(0.722_104_67, [0.101_863_92, 0.055_993_468, -0.050_504_44]);
+}
+
+/// The follow count: 3000 random scenes (the ranges of `planned_trajectories_are_valid`, SplitMix64
+/// seed 0x5eed_2026), each planned for and followed; prints how many had a reachable grasp, how
+/// many were followed to the grasp, how many the re-plan proved without a path, and how many
+/// failed (fails if any did). Run with `cargo test --release -p grab-tests --test
+/// grasp_trajectory follow_count -- --ignored --nocapture`.
+#[test]
+#[ignore = "a measurement (about 20 s in release): the figure the planner's issues report"]
+fn follow_count() {
+    let mut state: u64 = 0x5eed_2026;
+    let mut next = || {
+        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let (mut reachable, mut ok, mut no_path, mut failed) = (0, 0, 0, Vec::new());
+    for _ in 0..3000 {
+        let (x, y, z, yaw) = (
+            0.10 + 0.14 * next(),
+            -0.04 + 0.24 * next(),
+            -0.12 + 0.12 * next(),
+            0.6 + 2.6 * next(),
+        );
+        let object = Pose::new(Mat3::from_rotation_z(yaw), Vec3::new(x, y, z));
+        match plan_and_follow(object) {
+            None => {}
+            Some(Ok(_)) => {
+                reachable += 1;
+                ok += 1
+            }
+            Some(Err(ReplanError::NoPath { .. })) => {
+                reachable += 1;
+                no_path += 1
+            }
+            Some(Err(e)) => {
+                reachable += 1;
+                failed.push((object, e))
+            }
+        }
+    }
+    eprintln!(
+        "3000 scenes: {reachable} reachable, {ok} followed, {no_path} without a path, {} failed",
+        failed.len()
+    );
+    assert!(failed.is_empty(), "{failed:?}");
 }

@@ -6,14 +6,18 @@ use glam::Vec3;
 use grab_core::controller::{Controller, FrameInput};
 use grab_core::joints::{Arm, Joint, JOINT_COUNT, SPEED_LIMITS};
 use grab_core::kinematics::arm::{forward, inverse, IkRequest};
+use grab_core::plan::astar::HandModel;
 use grab_core::robot::JointCommand;
 use grab_core::time::Instant;
 use grab_hal::frame_loop::FrameLoop;
 use grab_hal_mock::faults::Faults;
+use grab_hal_mock::grasp_world::contact::capsule_depth;
 use grab_hal_mock::grasp_world::view::CupView;
 use grab_hal_mock::grasp_world::{CupState, CupWorld, CupWorldConfig};
 use grab_hal_mock::scene::{FrameRequest, SceneSource};
 use grab_hal_mock::sim::{SimConfig, SimNao};
+use grab_hal_mock::urdf_body::UrdfBody;
+use grab_hal_mock::world::initial_posture;
 
 /// One target of the script: all joints it sets (the others hold).
 #[derive(Clone, Copy, Debug)]
@@ -80,16 +84,47 @@ impl Controller for Script {
     }
 }
 
-fn ik(palm: Vec3, dir: Vec3, up: Vec3) -> Option<[f32; 5]> {
+/// The palm at `palm` with the hand toward `up`: the solution nearest `near` (the script moves
+/// in straight lines through joint space, so a pose must be on the same elbow branch as the one
+/// before it), or the best direction.
+fn ik(palm: Vec3, dir: Vec3, up: Vec3, near: Option<&[f32; 5]>) -> Option<[f32; 5]> {
     let req = IkRequest {
         hand_up: Some(up),
         max_dir_error: 0.45,
         ..IkRequest::new(palm, dir)
     };
-    inverse(Arm::Left, &req).ok()?.first().map(|s| s.joints)
+    let sols = inverse(Arm::Left, &req).ok()?;
+    let dist = |q: &[f32; 5]| near.map_or(0.0, |n| (0..5).map(|k| (q[k] - n[k]).abs()).sum());
+    sols.iter()
+        .map(|s| s.joints)
+        .min_by(|a, b| dist(a).total_cmp(&dist(b)))
 }
 
-/// Approach, grasp, close, lift for the first rule the left arm reaches.
+/// The deepest any phalanx of the left hand reaches into an obstacle of `world` (as the world's
+/// URDF body sees it; negative: clear by that much) on the straight joint-space path from `from`
+/// to `to`, the hand going from opening `h0` to `h1`.
+fn path_depth(world: &CupWorld, from: &[f32; 5], to: &[f32; 5], h0: f32, h1: f32) -> f32 {
+    let body = UrdfBody::nao();
+    let radius = HandModel::nao_open().finger_radius;
+    let mut worst = f32::MIN;
+    for s in 0..=100 {
+        let f = s as f32 / 100.0;
+        let q: [f32; 5] = core::array::from_fn(|i| from[i] + (to[i] - from[i]) * f);
+        let arm = body.arm(Arm::Left, &q, h0 + (h1 - h0) * f);
+        for (_, cyl, _) in world.obstacles() {
+            for &(a, b) in &arm.phalanges {
+                if let Some(d) = capsule_depth(&cyl, a, b, radius) {
+                    worst = worst.max(d);
+                }
+            }
+        }
+    }
+    worst
+}
+
+/// Approach, grasp, close, lift for the first rule the left arm reaches along a script whose
+/// straight joint-space moves the world's URDF body finds clear of the cup (the script is the
+/// test's, not the controller's: it must not fail by its own clumsiness).
 fn grasp_script(world: &CupWorld) -> Vec<Target> {
     let cup = world.cup_in_torso();
     let centre = cup.transform_point(Vec3::new(0.0, 0.0, 0.05));
@@ -97,32 +132,49 @@ fn grasp_script(world: &CupWorld) -> Vec<Target> {
         (centre.y).atan2(centre.x),
         Joint::HeadPitch.limits().1 - 0.01,
     ];
+    let rest = Arm::Left.joints().map(|j| initial_posture()[j.index()]);
     for rule in world.config().rules {
         let point = cup.transform_point(rule.point);
         let up = cup.transform_vector(rule.hand_up);
-        let Some(q) = ik(point, cup.transform_vector(rule.direction), up) else {
-            continue;
+        let req = IkRequest {
+            hand_up: Some(up),
+            max_dir_error: 0.45,
+            ..IkRequest::new(point, cup.transform_vector(rule.direction))
         };
-        let fk = forward(Arm::Left, &q).unwrap();
-        let dir = fk.lower_arm_dir;
-        let back = [0.06, 0.05, 0.04].map(|d| ik(fk.palm - dir * d, dir, up));
-        let (Some(approach), Some(lift)) = (
-            back.into_iter().flatten().next(),
-            ik(fk.palm + Vec3::Z * 0.05, dir, up),
-        ) else {
-            continue;
-        };
-        // Out to the side first, hand open, so the fingers come to the handle from behind it.
-        let mut aside = approach;
-        aside[1] = (aside[1] + 0.35).min(Joint::LShoulderRoll.limits().1);
-        let t = |arm, hand| Target { arm, hand, head };
-        return vec![
-            t(aside, 1.0),
-            t(approach, 1.0),
-            t(q, 1.0),
-            t(q, 0.0),
-            t(lift, 0.0),
-        ];
+        for q in inverse(Arm::Left, &req).unwrap().iter().map(|s| s.joints) {
+            if path_depth(world, &q, &q, 1.0, 1.0) >= 0.0 {
+                continue;
+            }
+            let fk = forward(Arm::Left, &q).unwrap();
+            let dir = fk.lower_arm_dir;
+            let Some(lift) = ik(fk.palm + Vec3::Z * 0.05, dir, up, Some(&q)) else {
+                continue;
+            };
+            let away = (fk.palm - centre).with_z(0.0).normalize();
+            for back in [0.06, 0.05, 0.04, 0.03, 0.02] {
+                for side in [0.0, 0.005, 0.01, 0.02] {
+                    let Some(approach) = ik(fk.palm - dir * back + away * side, dir, up, Some(&q))
+                    else {
+                        continue;
+                    };
+                    // To the approach with the hand closed, open it there, slide in along the
+                    // forearm, close, lift.
+                    if path_depth(world, &rest, &approach, 0.0, 0.0) < 0.0
+                        && path_depth(world, &approach, &approach, 0.0, 1.0) < 0.0
+                        && path_depth(world, &approach, &q, 1.0, 1.0) < 0.0
+                    {
+                        let t = |arm, hand| Target { arm, hand, head };
+                        return vec![
+                            t(approach, 0.0),
+                            t(approach, 1.0),
+                            t(q, 1.0),
+                            t(q, 0.0),
+                            t(lift, 0.0),
+                        ];
+                    }
+                }
+            }
+        }
     }
     panic!("no left-arm grasp of the cup");
 }
