@@ -39,8 +39,8 @@ impl World {
             limit_violations: sim.counters().limit_violations,
             lifted_at: o.lifted_at,
             account: format!(
-                "cup {:?}; {} missed closes; last close {:?}",
-                o.state, o.missed_closes, o.last_close_errors
+                "cup {:?}; {} missed closes; last close {:?}; first collision {:?}",
+                o.state, o.missed_closes, o.last_close_errors, o.first_collision
             ),
         }
     }

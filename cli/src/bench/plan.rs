@@ -87,7 +87,9 @@ pub fn case_requests<'a>(
 }
 
 /// The fixed scenarios: mugs in front of the left hand at several places and turns (those with a
-/// reachable grasp), one with an extra post in the way (like the paper's Fig. 12).
+/// reachable grasp), one with an extra post in the way (like the paper's Fig. 12). Three places
+/// and the post moved when the hand became the URDF's (session 10): at the old ones the true
+/// hand has no grasp with a clear straight approach.
 pub fn cases(map: &ReachMap<'_, 13824>) -> Vec<Case> {
     let hand_model = HandModel::nao_open();
     let rest = forward(Arm::Left, &rest_joints(Arm::Left)).expect("rest within limits");
@@ -100,12 +102,12 @@ pub fn cases(map: &ReachMap<'_, 13824>) -> Vec<Case> {
         (0.17, 0.08, 1.5, None),
         (0.11, 0.00, 1.0, None),
         (0.14, 0.04, 1.0, None),
-        (0.14, 0.08, 1.5, None),
+        (0.15, 0.08, 1.25, None),
         (0.17, 0.12, 2.0, None),
         (0.17, 0.04, 1.5, None),
-        (0.20, 0.08, 2.0, None),
-        (0.20, 0.12, 2.5, None),
-        (0.17, 0.08, 1.5, Some(Vec3::new(0.12, 0.14, -0.2))),
+        (0.19, 0.08, 1.75, None),
+        (0.19, 0.12, 2.0, None),
+        (0.17, 0.08, 1.5, Some(Vec3::new(0.10, 0.14, -0.2))),
     ];
     for (x, y, yaw, post) in places {
         let object = Pose::new(Mat3::from_rotation_z(yaw), Vec3::new(x, y, -0.07));

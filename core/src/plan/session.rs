@@ -79,11 +79,15 @@ pub struct SessionConfig {
     /// Extra finger radius for the checks made while planning (waypoints and path samples), m, so
     /// that the samples between the checked ones keep clear too.
     pub clearance: f32,
+    /// Extra finger radius for the grasp pose and its approach poses, m: the object is where the
+    /// detector put it, a millimetre or so from where it is, and a grasp that only just clears
+    /// the body by the estimate touches the real one.
+    pub grasp_clearance: f32,
 }
 
 impl Default for SessionConfig {
     /// Table I row 1, the default tolerances and limits, the NAO's open hand, 8 attempts, a 30 mm
-    /// approach, 3 mm clearance.
+    /// approach, 3 mm clearance while planning, 1.5 mm at the grasp.
     fn default() -> Self {
         SessionConfig {
             params: PlannerParams::default(),
@@ -93,6 +97,7 @@ impl Default for SessionConfig {
             max_attempts: 8,
             approach: 0.03,
             clearance: 0.003,
+            grasp_clearance: 0.0015,
         }
     }
 }
@@ -405,8 +410,12 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
         }
         let hm = self.config.hand_model;
         let approach = self.config.approach.max(0.0);
+        let grasp_hm = HandModel {
+            finger_radius: hm.finger_radius + self.config.grasp_clearance.max(0.0),
+            ..hm
+        };
         let check = GraspCheck {
-            hand_model: &hm,
+            hand_model: &grasp_hm,
             obstacles: scene.obstacles,
             approach,
             realise: self.config.realise,
