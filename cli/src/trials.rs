@@ -12,7 +12,7 @@ use grab_core::grasp::{select_reachable_grasp, GraspCheck, ReachableGrasp, MUG_B
 use grab_core::grasp_controller::scene_obstacles;
 use grab_core::joints::Arm;
 use grab_core::kinematics::head::{head_cameras, EyeMount};
-use grab_core::plan::astar::HandModel;
+use grab_core::plan::session::SessionConfig;
 use grab_core::plan::realise::RealiseParams;
 use grab_core::reach::{ReachMap, ShoulderPosition};
 use grab_hal_mock::rng::Rng;
@@ -175,7 +175,8 @@ impl WorkspaceSampler {
     /// starting from its rest posture.
     pub fn grasp(&self, cup: &Pose) -> Option<(Arm, ReachableGrasp)> {
         let obstacles = scene_obstacles(cup, Vec3::Z, MUG_BODY, self.ws.support_depth, &[]);
-        let hm = HandModel::nao_open();
+        // The hand as the controller checks its grasps (open, 1.5 mm clearance).
+        let hm = SessionConfig::default().grasp_hand_model();
         [Arm::Left, Arm::Right].into_iter().find_map(|arm| {
             let check = GraspCheck {
                 hand_model: &hm,

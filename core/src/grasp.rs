@@ -20,7 +20,9 @@ use crate::kinematics::arm::{
     hand_axes, inverse, reference_from_palm, shoulder_in_torso, IkRequest,
 };
 use crate::plan::astar::{AngleLimit, CellSpace, HandModel};
-use crate::plan::collision::Cylinder;
+use crate::geometry::Segment;
+use crate::joints::Arm;
+use crate::plan::collision::{finger_hits, Cylinder};
 use crate::plan::realise::{realise_at, ArmContext, RealiseParams, Realised};
 use crate::reach::map::{CellIndex, ReachMap};
 use crate::reach::shoulder::ShoulderPosition;
@@ -268,13 +270,50 @@ fn torso_from_standing(shoulder: ShoulderPosition) -> Pose {
 pub use crate::kinematics::arm::wrist_yaw_toward;
 pub use crate::plan::realise::hand_collides;
 
+/// The largest roll of the hand about the forearm away from a rule's `hand_up` that a grasp
+/// accepts, rad (0.5 rad, 29°): the hand holds the bar between its fingers and its thumb, which a
+/// hand rolled much further does not. Inverse kinematics treats the roll as a preference (it
+/// leaves it free when the wrist cannot reach it); this is where it becomes a requirement.
+pub const MAX_HAND_ROLL: f32 = 0.5;
+/// `cos(MAX_HAND_ROLL)`.
+const MIN_ROLL_COS: f32 = 0.877_582_6;
+
+/// Openings at which [`closing_hand_collides`] checks the closing hand (1 open, 0 closed). The
+/// fingers curl inward as the hand closes round the handle, and their tips sweep toward the
+/// object's body: a grasp whose open hand clears the body can still brush it while closing.
+pub const CLOSING_OPENINGS: [f32; 3] = [0.8, 0.6, 0.4];
+
+/// Whether the hand at `joints`, closing through [`CLOSING_OPENINGS`], touches an obstacle
+/// (standing torso frame): all eight phalanges of the true hand, each a capsule of
+/// `finger_radius`.
+pub fn closing_hand_collides(
+    arm: Arm,
+    joints: &[f32; 5],
+    shoulder: ShoulderPosition,
+    finger_radius: f32,
+    obstacles: &[Cylinder],
+) -> bool {
+    let standing_from_torso = shoulder.standing_from_torso();
+    CLOSING_OPENINGS.iter().any(|&opening| {
+        crate::kinematics::arm::fingers(arm, joints, opening)
+            .iter()
+            .any(|s| {
+                let s = Segment {
+                    a: standing_from_torso.transform_point(s.a),
+                    b: standing_from_torso.transform_point(s.b),
+                };
+                obstacles.iter().any(|o| finger_hits(&s, finger_radius, o))
+            })
+    })
+}
+
 /// Choose the best grasp the arm can really take at the current shoulder position `shoulder`.
 ///
 /// The map ranks the rules cheaply ([`match_rule`]); then, best score first, inverse kinematics
 /// puts the palm exactly on the rule's point with the lower arm as close to the rule's preferred
 /// direction as the arm allows (within the cone), and the open hand, its wrist turned toward the
-/// rule's hand "up", must be clear of the obstacles (standing torso frame), at the grasp and at the
-/// two approach poses. The first that passes wins. At most [`MAX_RULES`] rules; up to six inverse
+/// rule's hand "up", must be clear of the obstacles (standing torso frame), at the grasp (open and
+/// closing, [`closing_hand_collides`]) and at the two approach poses. The first that passes wins. At most [`MAX_RULES`] rules; up to six inverse
 /// kinematics calls (~0.1 ms each) per candidate tried.
 pub fn select_reachable_grasp<const CAP: usize>(
     map: &ReachMap<'_, CAP>,
@@ -323,11 +362,25 @@ pub fn select_reachable_grasp<const CAP: usize>(
             continue;
         };
         for s in sols.iter() {
-            if hand_collides(arm, &s.joints, shoulder, hand_model, obstacles) {
+            let fk = crate::kinematics::arm::forward_unchecked(arm, &s.joints);
+            let (_, _, wanted_z) = hand_axes(fk.lower_arm_dir, up);
+            if fk.hand.rotation.z_axis.dot(wanted_z) < MIN_ROLL_COS {
+                // The wrist cannot turn the hand far enough: the bar would not lie between the
+                // fingers and the thumb.
+                continue;
+            }
+            if hand_collides(arm, &s.joints, shoulder, hand_model, obstacles)
+                || closing_hand_collides(
+                    arm,
+                    &s.joints,
+                    shoulder,
+                    hand_model.finger_radius,
+                    obstacles,
+                )
+            {
                 reason = NoGrasp::Collides;
                 continue;
             }
-            let fk = crate::kinematics::arm::forward_unchecked(arm, &s.joints);
             let standing_from_torso = shoulder.standing_from_torso();
             let direction = standing_from_torso.transform_vector(fk.lower_arm_dir);
             let reference = standing_from_torso.transform_point(fk.reference);

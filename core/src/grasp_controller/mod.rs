@@ -930,7 +930,7 @@ impl<'a> GraspController<'a> {
         obstacles: &[Cylinder],
         cmd: &[f32; JOINT_COUNT],
     ) -> Option<(Arm, ShoulderPosition)> {
-        let hand_model = self.config.session.hand_model;
+        let hand_model = self.config.session.grasp_hand_model();
         for shoulder in ShoulderPosition::ALL {
             if shoulder == ShoulderPosition::Stand {
                 continue;

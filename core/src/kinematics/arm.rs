@@ -397,6 +397,8 @@ pub struct IkRequest {
     pub lower_arm_dir: Vec3,
     /// Wanted "up" of the hand (its frame's z axis), as in [`ReferenceIkRequest::hand_up`]. `None`:
     /// the hand's roll is free, and the five joints are solved for palm and direction exactly.
+    /// A wanted roll is a preference: when no solution with it puts the palm on the point, the
+    /// roll is left free.
     pub hand_up: Option<Vec3>,
     /// As [`ReferenceIkRequest::wrist_near`] (used with `hand_up`).
     pub wrist_near: f32,
@@ -1069,20 +1071,22 @@ pub fn inverse(arm: Arm, req: &IkRequest) -> Result<IkSolutions, KinematicsError
         return Ok(out);
     }
     let mut candidates: heapless::Vec<IkSolution, 8> = heapless::Vec::new();
-    match req.hand_up {
-        Some(up) => palm_with_hand_up(arm, req, d, up, &mut candidates)?,
-        None => {
-            for joints in exact_palm_joints(arm, req.palm, d) {
-                push_checked(arm, req, d, joints, &mut candidates);
-            }
-            if candidates.is_empty() {
-                // No exact solution within the limits: the best approximate direction over a few
-                // hand rolls.
-                let (x, y, z) = hand_axes(d, Vec3::Z);
-                for up in [z, y, -z, -y] {
-                    palm_with_hand_up(arm, req, x, up, &mut candidates)?;
-                }
-            }
+    if let Some(up) = req.hand_up {
+        palm_with_hand_up(arm, req, d, up, &mut candidates)?;
+    }
+    // Without a wanted roll, or when the wanted one cannot put the palm on the point (the
+    // wrist's yaw at its limit): the palm matters more than the roll.
+    if candidates.is_empty() {
+        for joints in exact_palm_joints(arm, req.palm, d) {
+            push_checked(arm, req, d, joints, &mut candidates);
+        }
+    }
+    if candidates.is_empty() {
+        // No exact solution within the limits: the best approximate direction over a few
+        // hand rolls.
+        let (x, y, z) = hand_axes(d, Vec3::Z);
+        for up in [z, y, -z, -y] {
+            palm_with_hand_up(arm, req, x, up, &mut candidates)?;
         }
     }
     // Best direction first, then the least twisted wrist (insertion sort of at most eight).

@@ -85,6 +85,17 @@ pub struct SessionConfig {
     pub grasp_clearance: f32,
 }
 
+impl SessionConfig {
+    /// The hand model for the grasp pose and its approach: [`Self::hand_model`] with its fingers
+    /// [`Self::grasp_clearance`] thicker.
+    pub fn grasp_hand_model(&self) -> HandModel {
+        HandModel {
+            finger_radius: self.hand_model.finger_radius + self.grasp_clearance.max(0.0),
+            ..self.hand_model
+        }
+    }
+}
+
 impl Default for SessionConfig {
     /// Table I row 1, the default tolerances and limits, the NAO's open hand, 8 attempts, a 30 mm
     /// approach, 3 mm clearance while planning, 1.5 mm at the grasp.
@@ -410,10 +421,7 @@ impl<const C: usize, const W: usize, const OPEN: usize, const P: usize> PlanSess
         }
         let hm = self.config.hand_model;
         let approach = self.config.approach.max(0.0);
-        let grasp_hm = HandModel {
-            finger_radius: hm.finger_radius + self.config.grasp_clearance.max(0.0),
-            ..hm
-        };
+        let grasp_hm = self.config.grasp_hand_model();
         let check = GraspCheck {
             hand_model: &grasp_hm,
             obstacles: scene.obstacles,

@@ -26,8 +26,9 @@
 //!   lower-arm direction (the URDF forearm's x axis) are compared with every rule moved by the
 //!   cup's current pose: the palm within `palm_tolerance` of the rule's point and the lower-arm
 //!   direction at most `direction_tolerance` outside the rule's cone makes the cup
-//!   [`CupState::Held`]; otherwise the close is recorded as missed. The hand's roll about the
-//!   forearm (wrist yaw against the rule's `hand_up`) is reported, not judged.
+//!   [`CupState::Held`], if the hand's roll about the forearm is also within `roll_tolerance`
+//!   of the rule's `hand_up` (the handle's bar lies between the fingers and the thumb only when
+//!   the hand is turned about right); otherwise the close is recorded as missed.
 //! * **Held.** The cup follows the URDF's hand frame (its pose in the wrist frame is frozen at
 //!   the grasp); [`CupState::Lifted`] once its bottom is `lift_height` above where it rested. A
 //!   holding hand that opens above `close_below` again drops it ([`CupState::Dropped`]).
@@ -102,6 +103,10 @@ pub struct CupWorldConfig {
     /// (default 0.35 rad, 20°). Fingers that would not fit are caught by the collision check, not
     /// by this angle.
     pub direction_tolerance: f32,
+    /// How far the hand's roll about the forearm may be from the rule's `hand_up`, rad (default
+    /// 0.6 rad, 34°): rolled further, the fingers and the thumb no longer close on opposite
+    /// sides of the bar.
+    pub roll_tolerance: f32,
     /// A hand opening below this counts as closed (0 closed, 1 open).
     pub close_below: f32,
     /// Lifted once the cup's bottom is this far above where it rested, m.
@@ -126,7 +131,7 @@ impl CupWorldConfig {
 }
 
 impl Default for CupWorldConfig {
-    /// [`CupWorldConfig::default_cup_in_torso`], `MUG_RULES`, 12 mm, 0.35 rad, closed below 0.3,
+    /// [`CupWorldConfig::default_cup_in_torso`], `MUG_RULES`, 12 mm, 0.35 rad, 0.6 rad roll, closed below 0.3,
     /// lifted at 30 mm, seed 1, with clutter.
     fn default() -> Self {
         CupWorldConfig {
@@ -134,6 +139,7 @@ impl Default for CupWorldConfig {
             rules: MUG_RULES,
             palm_tolerance: 0.012,
             direction_tolerance: 0.35,
+            roll_tolerance: 0.6,
             close_below: 0.3,
             lift_height: 0.03,
             seed: 1,
@@ -234,6 +240,8 @@ pub struct Contact {
     pub obstacle: Obstacle,
     /// How deep the finger's surface was inside the obstacle, m.
     pub depth: f32,
+    /// The hand's opening then (0 closed, 1 open): a closing hand sweeps its fingers inward.
+    pub hand: f32,
 }
 
 /// How a close of a hand compared with the rules (the accepted rule, or the nearest one).
@@ -249,7 +257,8 @@ pub struct CloseErrors {
     pub direction_error: f32,
     /// Angle between the lower-arm direction and the rule's preferred direction, rad.
     pub direction_angle: f32,
-    /// Angle between the wrist's z axis and the rule's `hand_up`, rad (reported, not judged).
+    /// The hand's roll about the forearm away from the rule's `hand_up`: the angle between the
+    /// wrist's z axis and `hand_up` made square to the forearm, rad.
     pub hand_up_error: f32,
     /// Whether the close took the cup.
     pub accepted: bool,
@@ -472,6 +481,7 @@ impl Inner {
                         finger,
                         obstacle,
                         depth,
+                        hand: q[arm.hand().index()],
                     };
                     self.outcome.collisions += 1;
                     if self.outcome.first_collision.is_none() {
@@ -530,9 +540,12 @@ impl Inner {
             let palm_error = (fk.palm - point).length();
             let direction_angle = angle_between(fk.lower_arm_dir, dir);
             let direction_error = (direction_angle - rule.max_angle).max(0.0);
-            let hand_up_error = angle_between(wrist_z, self.cup.transform_vector(rule.hand_up));
-            let accepted =
-                palm_error <= c.palm_tolerance && direction_error <= c.direction_tolerance;
+            let up = self.cup.transform_vector(rule.hand_up);
+            let up_square = up - fk.lower_arm_dir * up.dot(fk.lower_arm_dir);
+            let hand_up_error = angle_between(wrist_z, up_square);
+            let accepted = palm_error <= c.palm_tolerance
+                && direction_error <= c.direction_tolerance
+                && hand_up_error <= c.roll_tolerance;
             // Accepted rules first, then the nearest in tolerance units.
             let score = if accepted { 0.0 } else { 1.0 }
                 + palm_error / c.palm_tolerance.max(1e-6)
