@@ -410,7 +410,7 @@ pub fn parse_scenario(text: &str) -> CmdResult<Scenario> {
 mod tests {
     use super::*;
 
-    const GOOD: &str = r#"{"object": {"position": [0.17, 0.08, -0.07], "yaw_deg": 86}}"#;
+    const GOOD: &str = r#"{"object": {"position": [0.12, 0.08, -0.06], "yaw_deg": 57}}"#;
 
     #[test]
     fn defaults_are_the_mug_the_left_arm_and_table_i_row_1() {

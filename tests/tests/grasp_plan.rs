@@ -3,8 +3,8 @@
 use glam::{Mat3, Vec3};
 use grab_core::geometry::Pose;
 use grab_core::grasp::{
-    hand_collides, object_obstacle, select_grasp, select_reachable_grasp, GraspCheck, MapSpace,
-    NoGrasp, MUG_BODY, MUG_RULES,
+    closing_hand_collides, hand_collides, object_obstacle, select_grasp, select_reachable_grasp, GraspCheck, MapSpace,
+    NoGrasp, MAX_HAND_ROLL, MUG_BODY, MUG_RULES,
 };
 use grab_core::joints::Arm;
 use grab_core::kinematics::arm::{forward, hand_axes, reference_from_palm};
@@ -66,7 +66,7 @@ fn selected_grasps_match_a_rule_and_the_map() {
     // The handle must face the hand: a minority of poses, but many.
     assert!(found > total / 20 && found < total, "{found} of {total}");
     // A mug in front of the left hand with its handle to the left has a grasp.
-    let object = Pose::new(Mat3::from_rotation_z(1.5), Vec3::new(0.17, 0.08, -0.07));
+    let object = Pose::new(Mat3::from_rotation_z(1.0), Vec3::new(0.12, 0.08, -0.06));
     assert!(select_grasp(&map, &MUG_RULES, &object, &[ShoulderPosition::Stand]).is_some());
     let far = Pose::new(Mat3::IDENTITY, Vec3::new(1.0, 0.0, 0.0));
     assert!(select_grasp(&map, &MUG_RULES, &far, &ShoulderPosition::ALL).is_none());
@@ -149,6 +149,21 @@ fn reachable_grasps_are_checked_by_inverse_kinematics() {
                             &hand,
                             &body
                         ));
+                        assert!(!closing_hand_collides(
+                            Arm::Left,
+                            &g.joints,
+                            ShoulderPosition::Stand,
+                            hand.finger_radius,
+                            &body
+                        ));
+                        // The hand turned as the rule wants, within MAX_HAND_ROLL.
+                        let up = g.choice.hand_up;
+                        let square = (up - fk.lower_arm_dir * up.dot(fk.lower_arm_dir)).normalize();
+                        assert!(
+                            fk.hand.rotation.z_axis.dot(square) >= MAX_HAND_ROLL.cos() - 1e-4,
+                            "rolled {} rad",
+                            fk.hand.rotation.z_axis.dot(square).acos()
+                        );
                         // The approach: straight back along the lower arm, clear.
                         for (k, a) in g.approach.iter().enumerate() {
                             let back = g.choice.reference - a.waypoint.reference;
@@ -177,7 +192,9 @@ fn reachable_grasps_are_checked_by_inverse_kinematics() {
             }
         }
     }
-    assert!(found >= 20, "{found} reachable grasps");
+    // 216 scenes; 12 have a grasp of the true hand turned as the rules want (the old four-joint
+    // palm, which ignored the roll, had over 20).
+    assert!(found >= 10, "{found} reachable grasps");
     // The map marks a cell when any point in it is reachable: some map matches are not reachable.
     assert!(map_only > 0);
 }

@@ -142,8 +142,9 @@ fn plan_and_follow(object: Pose) -> Option<Result<usize, ReplanError>> {
 
 #[test]
 fn a_mug_in_front_is_grasped_along_a_collision_free_trajectory() {
-    // Handle toward the robot's left, in front of the left hand.
-    let object = Pose::new(Mat3::from_rotation_z(1.5), Vec3::new(0.17, 0.08, -0.07));
+    // Handle toward the robot's left front, in front of the left hand (the true hand, whose
+    // wrist cannot roll it toward a cup farther out, takes it from 25° above).
+    let object = Pose::new(Mat3::from_rotation_z(1.0), Vec3::new(0.12, 0.08, -0.06));
     let samples = plan_and_follow(object)
         .expect("graspable")
         .expect("a trajectory");
@@ -156,9 +157,10 @@ fn most_reachable_grasps_get_a_trajectory() {
     for xi in 0..4 {
         for yi in 0..4 {
             for yaw_i in 0..4 {
+                // Where the true hand's grasps are (x 0.10–0.16 m, turns 0.6–1.2 rad).
                 let object = Pose::new(
-                    Mat3::from_rotation_z(1.0 + 0.5 * yaw_i as f32),
-                    Vec3::new(0.11 + 0.03 * xi as f32, 0.0 + 0.04 * yi as f32, -0.07),
+                    Mat3::from_rotation_z(0.6 + 0.2 * yaw_i as f32),
+                    Vec3::new(0.10 + 0.02 * xi as f32, 0.0 + 0.04 * yi as f32, -0.06),
                 );
                 match plan_and_follow(object) {
                     None => {}
@@ -193,10 +195,10 @@ proptest! {
 /// where it was at that moment.
 #[test]
 fn replanning_every_frame_follows_a_moving_object() {
-    // With the true hand (palm off the lower-arm axis, WristYaw limited to ±104°) the earlier
-    // scene, (0.17, 0.06, −0.07) at 1.45 rad, loses its grasp on the way (the rule's hand roll
-    // leaves the wrist's range); this one keeps a grasp in every frame.
-    follow_moving(Vec3::new(0.17, 0.04, -0.05), 1.45);
+    // With the true hand (palm off the lower-arm axis, WristYaw limited to ±104°, the roll
+    // required within MAX_HAND_ROLL) the earlier scene, (0.17, 0.06, −0.07) at 1.45 rad, has no
+    // grasp; this one keeps a grasp in every frame.
+    follow_moving(Vec3::new(0.12, 0.08, -0.06), 0.8);
 }
 
 /// The body of the test above for a start position and turn of the mug.
@@ -457,3 +459,4 @@ fn follow_count() {
     );
     assert!(failed.is_empty(), "{failed:?}");
 }
+

@@ -146,6 +146,13 @@ fn grasp_script(world: &CupWorld) -> Vec<Target> {
                 continue;
             }
             let fk = forward(Arm::Left, &q).unwrap();
+            // Only a hand turned as the rule wants holds the bar (IK leaves the roll free when
+            // the wrist cannot reach it).
+            let d = fk.lower_arm_dir;
+            let square = (up - d * up.dot(d)).normalize();
+            if fk.hand.rotation.z_axis.dot(square) < grab_core::grasp::MAX_HAND_ROLL.cos() {
+                continue;
+            }
             let dir = fk.lower_arm_dir;
             let Some(lift) = ik(fk.palm + Vec3::Z * 0.05, dir, up, Some(&q)) else {
                 continue;

@@ -31,8 +31,8 @@ fn replanning_and_following_do_not_allocate() {
         let (mut plans, mut steps) = (0, 0);
         for frame in 0..12 {
             let object = Pose::new(
-                Mat3::from_rotation_z(1.5),
-                Vec3::new(0.17, 0.08 + 0.001 * frame as f32, -0.07),
+                Mat3::from_rotation_z(1.0),
+                Vec3::new(0.12, 0.08 + 0.001 * frame as f32, -0.06),
             );
             let [l, r] = leg_obstacles();
             let obstacles = [

@@ -45,7 +45,7 @@ fn unplannable_scenarios_say_why() {
     assert!(out["reason"].as_str().unwrap().starts_with("no grasp"));
     // A budget of one expansion: no path, not proven.
     let (out, _) = run(
-        r#"{"object": {"position": [0.17, 0.08, -0.07], "yaw_deg": 86},
+        r#"{"object": {"position": [0.12, 0.08, -0.06], "yaw_deg": 57},
             "params": {"f_c0": 1, "f_c1": 0.5, "f_h0": 1, "f_h1": 0.5, "max_expansions": 1}}"#,
     );
     assert_eq!(out["status"], "no_path");
@@ -61,7 +61,7 @@ fn unplannable_scenarios_say_why() {
         })
         .collect();
     let (out, _) = run(&format!(
-        r#"{{"object": {{"position": [0.17, 0.08, -0.07], "yaw_deg": 86}}, "obstacles": [{}]}}"#,
+        r#"{{"object": {{"position": [0.12, 0.08, -0.06], "yaw_deg": 57}}, "obstacles": [{}]}}"#,
         wall.join(",")
     ));
     assert_eq!(out["found"], false, "{out}");

@@ -87,9 +87,9 @@ pub fn case_requests<'a>(
 }
 
 /// The fixed scenarios: mugs in front of the left hand at several places and turns (those with a
-/// reachable grasp), one with an extra post in the way (like the paper's Fig. 12). Three places
-/// and the post moved when the hand became the URDF's (session 10): at the old ones the true
-/// hand has no grasp with a clear straight approach.
+/// reachable grasp), one with an extra post in the way (like the paper's Fig. 12). The places
+/// and the post moved when the hand became the URDF's (session 10): the true hand, its roll
+/// required, grasps our mug only nearer the body (x 0.10–0.16 m) and turned 0.6–1.8 rad.
 pub fn cases(map: &ReachMap<'_, 13824>) -> Vec<Case> {
     let hand_model = HandModel::nao_open();
     let rest = forward(Arm::Left, &rest_joints(Arm::Left)).expect("rest within limits");
@@ -98,19 +98,19 @@ pub fn cases(map: &ReachMap<'_, 13824>) -> Vec<Case> {
         dir: rest.lower_arm_dir,
     };
     let mut out = Vec::new();
-    let places: [(f32, f32, f32, Option<Vec3>); 9] = [
-        (0.17, 0.08, 1.5, None),
-        (0.11, 0.00, 1.0, None),
-        (0.14, 0.04, 1.0, None),
-        (0.15, 0.08, 1.25, None),
-        (0.17, 0.12, 2.0, None),
-        (0.17, 0.04, 1.5, None),
-        (0.19, 0.08, 1.75, None),
-        (0.19, 0.12, 2.0, None),
-        (0.17, 0.08, 1.5, Some(Vec3::new(0.10, 0.14, -0.2))),
+    let places: [(f32, f32, f32, f32, Option<Vec3>); 9] = [
+        (0.12, 0.08, -0.06, 1.0, None),
+        (0.10, 0.04, -0.06, 0.6, None),
+        (0.12, 0.00, -0.04, 0.6, None),
+        (0.12, 0.12, -0.06, 1.2, None),
+        (0.12, 0.16, -0.06, 1.6, None),
+        (0.14, 0.02, -0.06, 0.8, None),
+        (0.12, 0.20, -0.06, 1.8, None),
+        (0.14, -0.02, -0.04, 0.6, None),
+        (0.12, 0.08, -0.06, 1.0, Some(Vec3::new(0.08, 0.18, -0.2))),
     ];
-    for (x, y, yaw, post) in places {
-        let object = Pose::new(Mat3::from_rotation_z(yaw), Vec3::new(x, y, -0.07));
+    for (x, y, z, yaw, post) in places {
+        let object = Pose::new(Mat3::from_rotation_z(yaw), Vec3::new(x, y, z));
         let mut obstacles = vec![object_obstacle(&object, Vec3::Z, MUG_BODY.0, MUG_BODY.1)];
         obstacles.extend(leg_obstacles());
         if let Some(base) = post {

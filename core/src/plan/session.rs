@@ -289,7 +289,7 @@ pub type MapPlanSession = PlanSession<13824, 216, 8192, 128>;
 /// # let blob = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/../cli/assets/reach/left_20mm.reach")).unwrap();
 /// let map = ReachMap::<13824>::parse(&blob).unwrap();
 /// // A mug in front of the left hand, its handle to the robot's left.
-/// let mug = Pose::new(Mat3::from_rotation_z(1.5), Vec3::new(0.17, 0.08, -0.07));
+/// let mug = Pose::new(Mat3::from_rotation_z(1.0), Vec3::new(0.12, 0.08, -0.06));
 /// let [left_leg, right_leg] = leg_obstacles();
 /// let obstacles = [object_obstacle(&mug, Vec3::Z, MUG_BODY.0, MUG_BODY.1), left_leg, right_leg];
 /// let mut session = Box::new(MapPlanSession::new(map.arm(), SessionConfig::default()));

@@ -118,14 +118,14 @@ pub struct CupWorldConfig {
 }
 
 impl CupWorldConfig {
-    /// The default cup placement: upright, handle to the left (+y), 20 cm ahead and 6 cm left of
+    /// The default cup placement: upright, handle to the left (+y), 20 cm ahead and 5 cm left of
     /// the torso origin, 1 cm below it, where the left arm takes the handle with the forearm
-    /// pointing forward (rule 0, 8° inside its cone) and the head cameras see it 37° below the
-    /// horizon (with the head pitched fully down, 29.5°, it is near the image centre).
+    /// coming from 25° above (rule 2) and the hand turned as the rule wants (the true hand cannot
+    /// take rule 0 there: its wrist does not roll that far), in view of both head cameras.
     pub fn default_cup_in_torso() -> Pose {
         Pose::new(
             Mat3::from_rotation_z(core::f32::consts::FRAC_PI_2),
-            Vec3::new(0.20, 0.06, -0.01),
+            Vec3::new(0.20, 0.05, -0.01),
         )
     }
 }

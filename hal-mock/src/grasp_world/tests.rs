@@ -76,12 +76,32 @@ fn ik(arm: Arm, palm: Vec3, dir: Vec3, up: Vec3, near: Option<&[f32; 5]>) -> Opt
         max_dir_error: 0.45,
         ..IkRequest::new(palm, dir)
     };
+    // Only hands turned about as wanted (IK leaves the roll free when it cannot reach it).
+    let rolled_right = |q: &[f32; 5]| {
+        let fk = forward(arm, q).unwrap();
+        let d = fk.lower_arm_dir;
+        let square = (up - d * up.dot(d)).normalize();
+        fk.hand.rotation.z_axis.dot(square) >= grab_core::grasp::MAX_HAND_ROLL.cos()
+    };
     let sols = inverse(arm, &req).ok()?;
+    let mut sols = sols.iter().map(|s| s.joints).filter(rolled_right);
     let Some(near) = near else {
-        return sols.first().map(|s| s.joints);
+        return sols.next();
     };
     let dist = |q: &[f32; 5]| q.iter().zip(near).map(|(a, b)| (a - b).abs()).sum::<f32>();
-    sols.iter()
+    sols.min_by(|a, b| dist(a).total_cmp(&dist(b)))
+}
+
+/// Inverse kinematics for a palm and direction, the roll free: the solution nearest `near`.
+fn ik_any_roll(arm: Arm, palm: Vec3, dir: Vec3, near: &[f32; 5]) -> Option<[f32; 5]> {
+    let req = IkRequest {
+        max_dir_error: 0.45,
+        ..IkRequest::new(palm, dir)
+    };
+    let dist = |q: &[f32; 5]| q.iter().zip(near).map(|(a, b)| (a - b).abs()).sum::<f32>();
+    inverse(arm, &req)
+        .ok()?
+        .iter()
         .map(|s| s.joints)
         .min_by(|a, b| dist(a).total_cmp(&dist(b)))
 }
@@ -330,29 +350,15 @@ fn legs_count_once_per_contact() {
 #[test]
 fn a_fast_sweep_through_the_cup_in_one_step_is_still_seen() {
     let mut rig = Rig::new(CupWorldConfig::default());
-    let (rule, grasp, _) = left_grasp(&rig.world);
+    let (_, grasp, _) = left_grasp(&rig.world);
     let fk = forward(Arm::Left, &grasp).unwrap();
     let cup = rig.world.cup_in_torso();
-    let up = cup.transform_vector(rig.world.config().rules[rule].hand_up);
     let axis = cup.transform_point(Vec3::new(0.0, 0.0, 0.05));
     let toward = (axis - fk.palm).with_z(0.0).normalize();
     // A joint-space move that starts and ends clear of the cup but passes deep through it.
-    let a = ik(
-        Arm::Left,
-        fk.palm - toward * 0.03,
-        fk.lower_arm_dir,
-        up,
-        Some(&grasp),
-    )
-    .unwrap();
-    let mid = ik(
-        Arm::Left,
-        fk.palm + toward * 0.06,
-        fk.lower_arm_dir,
-        up,
-        Some(&grasp),
-    )
-    .unwrap();
+    // The roll does not matter for a sweep.
+    let a = ik_any_roll(Arm::Left, fk.palm - toward * 0.03, fk.lower_arm_dir, &grasp).unwrap();
+    let mid = ik_any_roll(Arm::Left, fk.palm + toward * 0.06, fk.lower_arm_dir, &grasp).unwrap();
     let mut b = [0.0; 5];
     for i in 0..5 {
         b[i] = 2.0 * mid[i] - a[i];
@@ -467,3 +473,4 @@ fn installed_on_a_sim_the_world_steps_with_the_bus_and_sees_the_true_joints() {
     sim.advance(1_000_000);
     assert_eq!(world.outcome().missed_closes, 1);
 }
+
