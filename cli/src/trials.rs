@@ -12,8 +12,8 @@ use grab_core::grasp::{select_reachable_grasp, GraspCheck, ReachableGrasp, MUG_B
 use grab_core::grasp_controller::scene_obstacles;
 use grab_core::joints::Arm;
 use grab_core::kinematics::head::{head_cameras, EyeMount};
-use grab_core::plan::session::SessionConfig;
 use grab_core::plan::realise::RealiseParams;
+use grab_core::plan::session::SessionConfig;
 use grab_core::reach::{ReachMap, ShoulderPosition};
 use grab_hal_mock::rng::Rng;
 

@@ -16,12 +16,12 @@
 use glam::Vec3;
 
 use crate::geometry::Pose;
+use crate::geometry::Segment;
+use crate::joints::Arm;
 use crate::kinematics::arm::{
     hand_axes, inverse, reference_from_palm, shoulder_in_torso, IkRequest,
 };
 use crate::plan::astar::{AngleLimit, CellSpace, HandModel};
-use crate::geometry::Segment;
-use crate::joints::Arm;
 use crate::plan::collision::{finger_hits, Cylinder};
 use crate::plan::realise::{realise_at, ArmContext, RealiseParams, Realised};
 use crate::reach::map::{CellIndex, ReachMap};

@@ -56,7 +56,11 @@ fn a_cup_at_the_edge_seen_turned_is_left_alone_safely() {
     let r = run_trial(shared, cup, &TrialOptions::new(812_547)).unwrap();
     assert_eq!((r.collisions, r.limit_violations), (0, 0), "{}", r.account);
     assert!(
-        r.success || matches!(r.final_phase, Phase::Blocked { .. } | Phase::Unreachable | Phase::Search),
+        r.success
+            || matches!(
+                r.final_phase,
+                Phase::Blocked { .. } | Phase::Unreachable | Phase::Search
+            ),
         "{:?}: {}",
         r.final_phase,
         r.account

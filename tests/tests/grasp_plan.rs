@@ -3,8 +3,8 @@
 use glam::{Mat3, Vec3};
 use grab_core::geometry::Pose;
 use grab_core::grasp::{
-    closing_hand_collides, hand_collides, object_obstacle, select_grasp, select_reachable_grasp, GraspCheck, MapSpace,
-    NoGrasp, MAX_HAND_ROLL, MUG_BODY, MUG_RULES,
+    closing_hand_collides, hand_collides, object_obstacle, select_grasp, select_reachable_grasp,
+    GraspCheck, MapSpace, NoGrasp, MAX_HAND_ROLL, MUG_BODY, MUG_RULES,
 };
 use grab_core::joints::Arm;
 use grab_core::kinematics::arm::{forward, hand_axes, reference_from_palm};

@@ -459,4 +459,3 @@ fn follow_count() {
     );
     assert!(failed.is_empty(), "{failed:?}");
 }
-

@@ -179,3 +179,41 @@ fn a_palm_that_ignores_wrist_yaw_would_fail() {
     assert!(w.palm.0 > 0.019, "{:?}", w.palm);
     assert!(w.palm.0 > 100.0 * POSITION_TOLERANCE);
 }
+
+/// `grab ik` round trips through the independent body: for 10 000 random arm configurations
+/// within the limits, the URDF's palm and forearm direction are solved by the core's inverse
+/// kinematics (no roll wanted), and every solution, put back through the URDF body, lands within
+/// 0.5 mm of that palm with the forearm along that direction. None may fail.
+#[test]
+fn inverse_kinematics_round_trips_through_the_urdf_body() {
+    use grab_core::kinematics::arm::{inverse, IkRequest};
+    let body = UrdfBody::nao();
+    let mut rng = SplitMix64(0x1c0f_fee5);
+    let (mut worst_palm, mut worst_dir) = (0.0f32, 0.0f32);
+    let mut failures = Vec::new();
+    for sample in 0..SAMPLES {
+        let arm = [Arm::Left, Arm::Right][sample % 2];
+        let q = random_joints(&mut rng);
+        let q5 = arm.joints().map(|j| q[j.index()]);
+        let want = body.arm(arm, &q5, 1.0);
+        let sols = inverse(arm, &IkRequest::new(want.palm, want.lower_arm_dir)).unwrap();
+        if sols.is_empty() {
+            failures.push((arm, q5));
+            continue;
+        }
+        for s in sols.iter() {
+            let got = body.arm(arm, &s.joints, 1.0);
+            worst_palm = worst_palm.max((got.palm - want.palm).length());
+            worst_dir = worst_dir.max(got.lower_arm_dir.angle_between(want.lower_arm_dir));
+        }
+    }
+    println!("worst palm {worst_palm:e} m, direction {worst_dir:e} rad");
+    assert!(
+        failures.is_empty(),
+        "{} failures: {:?}",
+        failures.len(),
+        &failures[..failures.len().min(5)]
+    );
+    assert!(worst_palm <= 5e-4, "palm {worst_palm} m off");
+    assert!(worst_dir <= 1e-3, "direction {worst_dir} rad off");
+}

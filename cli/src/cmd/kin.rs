@@ -58,14 +58,16 @@ pub fn parse_vec3(what: &str, s: &str) -> CmdResult<Vec3> {
 
 /// Arguments of `grab fk`.
 #[derive(Args, Debug)]
-#[command(after_help = "Prints, in the torso frame (x forward, y left, z up; metres):\n  \
+#[command(
+    after_help = "Prints, in the torso frame (x forward, y left, z up; metres):\n  \
 palm           the URDF gripper point (l_gripper/r_gripper): (57.75, 0, -12.31) mm in the hand\n                 \
 frame after WristYaw, so it depends on all five joints\n  \
 reference      the reachability map's point: on the lower-arm axis 57.75 mm past the wrist\n                 \
 (independent of WristYaw; palm = reference - 12.31 mm * hand z)\n  \
 lower_arm_dir, elbow, wrist, hand_z (the hand frame's z axis)\n  \
 fingers        the 8 phalanges of the URDF hand (joint to next joint or tip) at --hand\n\n\
-Example: grab fk --arm left --joints 0.3,0.5,-1.0,-0.8,1.0")]
+Example: grab fk --arm left --joints 0.3,0.5,-1.0,-0.8,1.0"
+)]
 pub struct FkArgs {
     /// Which arm.
     #[arg(long, value_enum)]
@@ -87,7 +89,10 @@ const PHALANX_NAMES: [&str; 8] = [
 pub fn run_fk(args: &FkArgs) -> CmdResult {
     let q = parse_numbers::<5>("--joints", &args.joints)?;
     if !(args.hand.is_finite() && (0.0..=1.0).contains(&args.hand)) {
-        return Err(cli_err!("--hand: expected a number from 0 (closed) to 1 (open), got {}", args.hand));
+        return Err(cli_err!(
+            "--hand: expected a number from 0 (closed) to 1 (open), got {}",
+            args.hand
+        ));
     }
     let arm = args.arm.arm();
     let pose = forward(arm, &q).map_err(|e| cli_err!("--joints: {e}"))?;
@@ -112,9 +117,11 @@ pub fn run_fk(args: &FkArgs) -> CmdResult {
 
 /// Arguments of `grab ik`.
 #[derive(Args, Debug)]
-#[command(after_help = "The palm is grab fk's palm (the URDF gripper point); grab fk of the printed \
+#[command(
+    after_help = "The palm is grab fk's palm (the URDF gripper point); grab fk of the printed \
 joints gives it back within 0.1 mm.\n\nExample: grab ik --arm left --palm 0.19219,0.16288,0.10227 \
---dir 0.62,0.38,-0.69")]
+--dir 0.62,0.38,-0.69"
+)]
 pub struct IkArgs {
     /// Which arm.
     #[arg(long, value_enum)]

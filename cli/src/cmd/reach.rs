@@ -26,7 +26,10 @@ pub struct ReachArgs {
 enum ReachCommand {
     /// Generate a map offline from forward kinematics (progress on stderr, summary on stdout).
     Build(BuildArgs),
-    /// The cell of a palm point and its reachable lower-arm directions.
+    /// The cell of a point and its reachable lower-arm directions. The map indexes the reference
+    /// point (`grab fk`'s "reference": on the lower-arm axis, 57.75 mm past the wrist), which
+    /// the four position joints fix; the gripper palm is 12.31 mm off that axis and moves with
+    /// WristYaw.
     Query(QueryArgs),
     /// Draw slices of a map and the union over the four shoulder positions (paper Fig. 4).
     Plot(PlotArgs),
@@ -83,8 +86,9 @@ struct QueryArgs {
     /// The map blob (from `grab reach build`).
     #[arg(long)]
     map: PathBuf,
-    /// Palm point in the standing torso frame, metres: X,Y,Z.
-    #[arg(long, allow_hyphen_values = true)]
+    /// The map's reference point (`grab fk`'s "reference", not its "palm") in the standing
+    /// torso frame, metres: X,Y,Z. The flag keeps the name of the contract.
+    #[arg(long, allow_hyphen_values = true, visible_alias = "reference")]
     palm: String,
     /// Shoulder position (torso posture) the query assumes.
     #[arg(long, value_enum, default_value = "stand")]

@@ -1395,7 +1395,7 @@ mod tests {
     fn exact_palm_ik_recovers_a_turned_wrist() {
         for arm in [Arm::Left, Arm::Right] {
             let s = arm.sign();
-            let q = [0.3, 0.5 * s, -1.0 * s, -0.8 * s, 1.2 * s];
+            let q = [0.3, 0.5 * s, -s, -0.8 * s, 1.2 * s];
             let pose = forward(arm, &q).unwrap();
             let sols = inverse(arm, &IkRequest::new(pose.palm, pose.lower_arm_dir)).unwrap();
             assert!(!sols.is_empty(), "{arm:?}");

@@ -473,4 +473,3 @@ fn installed_on_a_sim_the_world_steps_with_the_bus_and_sees_the_true_joints() {
     sim.advance(1_000_000);
     assert_eq!(world.outcome().missed_closes, 1);
 }
-
