@@ -13,7 +13,8 @@
 //!
 //! [`Kernel::best`] picks the fastest kernel the CPU has: at compile time from
 //! `cfg(target_feature)` (which works in `no_std`), and with the crate's `std` feature also at run
-//! time (`is_x86_feature_detected!`). The `scalar` feature makes [`Kernel::best`] return the
+//! time (`is_x86_feature_detected!`; the `static-dispatch` feature turns that off again, so a
+//! build for one robot CPU runs exactly the kernels `-C target-cpu` enabled). The `scalar` feature makes [`Kernel::best`] return the
 //! reference. Every kernel can also be called explicitly through the `*_with` functions, which is
 //! how the tests and `grab bench` compare them; a kernel the CPU lacks is never run (the `*_with`
 //! functions fall back to the reference for it, see [`Kernel::or_scalar`]).
@@ -276,11 +277,11 @@ impl Kernel {
 
 #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
 fn has_sse2() -> bool {
-    #[cfg(feature = "std")]
+    #[cfg(all(feature = "std", not(feature = "static-dispatch")))]
     {
         cfg!(target_feature = "sse2") || std::is_x86_feature_detected!("sse2")
     }
-    #[cfg(not(feature = "std"))]
+    #[cfg(any(not(feature = "std"), feature = "static-dispatch"))]
     {
         cfg!(target_feature = "sse2")
     }
@@ -288,11 +289,11 @@ fn has_sse2() -> bool {
 
 #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
 fn has_ssse3() -> bool {
-    #[cfg(feature = "std")]
+    #[cfg(all(feature = "std", not(feature = "static-dispatch")))]
     {
         cfg!(target_feature = "ssse3") || std::is_x86_feature_detected!("ssse3")
     }
-    #[cfg(not(feature = "std"))]
+    #[cfg(any(not(feature = "std"), feature = "static-dispatch"))]
     {
         cfg!(target_feature = "ssse3")
     }
@@ -300,11 +301,11 @@ fn has_ssse3() -> bool {
 
 #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
 fn has_avx2() -> bool {
-    #[cfg(feature = "std")]
+    #[cfg(all(feature = "std", not(feature = "static-dispatch")))]
     {
         cfg!(target_feature = "avx2") || std::is_x86_feature_detected!("avx2")
     }
-    #[cfg(not(feature = "std"))]
+    #[cfg(any(not(feature = "std"), feature = "static-dispatch"))]
     {
         cfg!(target_feature = "avx2")
     }
