@@ -172,11 +172,14 @@ fn finite(what: &str, v: &[f32]) -> CmdResult<()> {
 
 fn unit(what: &str, v: [f32; 3]) -> CmdResult<Vec3> {
     finite(what, &v)?;
-    let v = Vec3::from_array(v);
-    if v.length() < 1e-6 {
+    // In f64: the f32 length of finite components above ~1.8e19 overflows to infinity, and
+    // normalising by it gave a zero "direction".
+    let v = Vec3::from_array(v).as_dvec3();
+    let n = v.length();
+    if n < 1e-6 {
         return Err(cli_err!("{what}: a direction must not be zero"));
     }
-    Ok(v.normalize())
+    Ok((v / n).as_vec3())
 }
 
 /// The Table I parameter set of a name: `table-i-1` … `table-i-4`.
@@ -515,6 +518,31 @@ mod tests {
                 ),
             }
         }
+    }
+
+    /// Found while writing the scenario fuzz target (`fuzz/FINDINGS.md`), whose check that rule
+    /// directions are unit fails on it: components above ~1.8e19 overflowed the f32 length, and
+    /// the rule's direction came out as (0, 0, 0).
+    #[test]
+    fn huge_direction_components_still_give_unit_directions() {
+        let s = parse_scenario(
+            r#"{"object": {"position": [0.17, 0.08, -0.07],
+                "cylinder": {"up": [0, 0, 3e38]},
+                "rules": [{"point": [0.06,0,0.05], "direction": [1e38, 1e38, 0],
+                           "max_angle_deg": 25, "hand_up": [0, -2e20, 0]}]}}"#,
+        )
+        .unwrap();
+        let r = s.rules[0];
+        assert!((r.direction - Vec3::new(1.0, 1.0, 0.0).normalize()).length() < 1e-6);
+        assert_eq!(r.hand_up, -Vec3::Y);
+        let axis = s.object_cylinder.axis.b - s.object_cylinder.axis.a;
+        assert!(
+            (axis - Vec3::new(0.0, 0.0, MUG_BODY.0)).length() < 1e-6,
+            "{axis:?}"
+        );
+        let tiny = r#"{"object": {"position": [0,0,0], "rules": [{"point": [0,0,0],
+            "direction": [1e-7, 0, 0], "max_angle_deg": 10, "hand_up": [0,0,1]}]}}"#;
+        assert!(parse_scenario(tiny).is_err());
     }
 
     #[test]

@@ -44,7 +44,7 @@ use grab_hal::bus::{self, ErrorKind, JointBus};
 use grab_hal::clock::Clock;
 
 use crate::clock::MonotonicClock;
-use crate::lola::msgpack::{value_len, ReadError};
+use crate::lola::stream::StreamFramer;
 use crate::lola::{decode_state_into, encode_command, DecodeError, LolaCommand, LolaState};
 
 /// The socket a NAO V6 serves LoLA on.
@@ -537,13 +537,9 @@ const READ_CHUNK: usize = 4096;
 /// How often the I/O thread wakes without traffic (to notice `stop`).
 const IDLE_WAKE: Duration = Duration::from_millis(20);
 
-fn is_map_marker(b: u8) -> bool {
-    (0x80..=0x8f).contains(&b) || b == 0xde || b == 0xdf
-}
-
 fn io_thread(shared: &Shared, config: &LolaConfig, mut clock: MonotonicClock) {
     let mut backoff = config.backoff_min;
-    let mut buf: Vec<u8> = Vec::with_capacity(config.max_message_bytes + READ_CHUNK);
+    let mut framer = StreamFramer::new(config.max_message_bytes);
     let mut decoded = LolaState::zeroed();
     loop {
         if shared.lock().stop {
@@ -584,8 +580,15 @@ fn io_thread(shared: &Shared, config: &LolaConfig, mut clock: MonotonicClock) {
             g.log(LolaEvent::Connected { at });
         }
         backoff = config.backoff_min;
-        buf.clear();
-        let error = serve(shared, config, &mut clock, stream, &mut buf, &mut decoded);
+        framer.reset();
+        let error = serve(
+            shared,
+            config,
+            &mut clock,
+            stream,
+            &mut framer,
+            &mut decoded,
+        );
         let mut g = shared.lock();
         if let Some(w) = g.writer.take() {
             let _ = w.shutdown(std::net::Shutdown::Both);
@@ -627,11 +630,10 @@ fn serve(
     config: &LolaConfig,
     clock: &mut MonotonicClock,
     mut stream: UnixStream,
-    buf: &mut Vec<u8>,
+    framer: &mut StreamFramer,
     decoded: &mut LolaState,
 ) -> io::ErrorKind {
     let mut partial_since: Option<std::time::Instant> = None;
-    let mut resync = false;
     let mut chunk = [0u8; READ_CHUNK];
     loop {
         // Wake for the next arrival, the pending answer's deadline or the partial timeout.
@@ -685,59 +687,27 @@ fn serve(
         }
         // A partial message that stayed partial was cut short by the sender.
         if let Some(t) = partial_since {
-            if arrived >= t + config.partial_timeout && !buf.is_empty() {
-                let bytes = buf.len();
-                buf.clear();
-                partial_since = None;
-                reject(&mut g, clock, DecodeError::Truncated, bytes);
-                resync = true;
+            if arrived >= t + config.partial_timeout {
+                if let Some(bytes) = framer.cut_partial() {
+                    partial_since = None;
+                    reject(&mut g, clock, DecodeError::Truncated, bytes);
+                }
             }
         }
         if got == 0 {
             continue;
         }
-        let data = &chunk[..got];
-        if resync && buf.is_empty() {
-            if !is_map_marker(data[0]) {
-                continue; // the tail of a broken message
-            }
-            resync = false;
-        }
-        buf.extend_from_slice(data);
-        // Frame: find every complete value, keep the newest.
-        let mut start = 0;
-        let mut newest: Option<(usize, usize)> = None;
-        let mut complete = 0u64;
-        let mut failure: Option<DecodeError> = None;
-        loop {
-            match value_len(&buf[start..]) {
-                Ok(n) => {
-                    newest = Some((start, start + n));
-                    complete += 1;
-                    start += n;
-                }
-                Err(ReadError::Incomplete) => {
-                    if buf.len() - start > config.max_message_bytes {
-                        failure = Some(DecodeError::Truncated);
-                    }
-                    break;
-                }
-                Err(ReadError::Invalid) => {
-                    failure = Some(DecodeError::Malformed);
-                    break;
-                }
-            }
-        }
         let at = clock.now().unwrap_or(Instant::ZERO);
-        if complete > 1 {
-            g.stats.skipped += complete - 1;
+        let framed = framer.push(&chunk[..got]);
+        if framed.complete > 1 {
+            g.stats.skipped += framed.complete - 1;
             g.log(LolaEvent::Skipped {
                 at,
-                count: complete - 1,
+                count: framed.complete - 1,
             });
         }
-        if let Some((a, b)) = newest {
-            match decode_state_into(&buf[a..b], decoded) {
+        if let Some(message) = framed.newest {
+            match decode_state_into(message, decoded) {
                 Ok(()) => {
                     // The previous state is still unanswered and a newer one is here: answer it.
                     if let Some(p) = g.pending.take() {
@@ -764,26 +734,22 @@ fn serve(
                     shared.new_state.notify_all();
                 }
                 Err(e) => {
-                    reject(&mut g, clock, e, b - a);
+                    reject(&mut g, clock, e, message.len());
                     shared.new_state.notify_all();
                 }
             }
         }
-        match failure {
-            Some(e) => {
-                let bytes = buf.len() - start;
-                buf.clear();
+        match framed.failure {
+            Some((e, bytes)) => {
                 partial_since = None;
                 reject(&mut g, clock, e, bytes);
-                resync = true;
                 shared.new_state.notify_all();
             }
             None => {
-                buf.drain(..start);
-                partial_since = if buf.is_empty() {
-                    None
-                } else {
+                partial_since = if framed.partial {
                     partial_since.or(Some(arrived))
+                } else {
+                    None
                 };
             }
         }

@@ -119,6 +119,20 @@ fn specific_corruptions_give_specific_errors() {
         Model::from_bytes(&b).err(),
         Some(BlobError::BadIndex { part: 0 })
     );
+    // Fuzz finding (fuzz/FINDINGS.md): an edge whose first face is past the faces (but not
+    // `NO_FACE`) was accepted, and `is_contour_edge` then read a face that is not there.
+    let edges_off = u32::from_le_bytes(b[128 + 36..128 + 40].try_into().unwrap()) as usize;
+    let faces = u32::from_le_bytes(b[128 + 4..128 + 8].try_into().unwrap());
+    for first in [faces as u16, 0xFFFE] {
+        let mut b = good.clone();
+        b[edges_off + 4..edges_off + 6].copy_from_slice(&first.to_le_bytes());
+        refresh_crc(&mut b);
+        assert_eq!(
+            Model::from_bytes(&b).err(),
+            Some(BlobError::BadIndex { part: 0 }),
+            "edge 0 with first face {first} of {faces}"
+        );
+    }
     // A NaN vertex.
     let mut b = good.clone();
     let v_off = u32::from_le_bytes(b[128 + 28..128 + 32].try_into().unwrap()) as usize;

@@ -5,6 +5,10 @@ use std::path::Path;
 use crate::cli_err;
 use crate::cmd::CmdResult;
 
+/// Most pixels an image file may have (4096 × 4096; the NAO's cameras give 640 × 480). A header
+/// that claims more is an error before anything is allocated for the image.
+pub const MAX_IMAGE_PIXELS: usize = 1 << 24;
+
 /// An owned grey image, stride = width.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct GrayBuf {
@@ -27,12 +31,16 @@ impl GrayBuf {
 /// Read a PGM (P5, maxval ≤ 255) or PNG file, choosing by content, not by name.
 pub fn read_gray(path: &Path) -> CmdResult<GrayBuf> {
     let bytes = std::fs::read(path).map_err(|e| cli_err!("cannot read {}: {e}", path.display()))?;
-    let r = if bytes.starts_with(b"\x89PNG") {
-        decode_png(&bytes)
+    parse_gray(&bytes).map_err(|e| cli_err!("{}: {e}", path.display()))
+}
+
+/// Parse the bytes of a PGM (P5) or PNG image, choosing by content (what [`read_gray`] does).
+pub fn parse_gray(bytes: &[u8]) -> Result<GrayBuf, String> {
+    if bytes.starts_with(b"\x89PNG") {
+        parse_png(bytes)
     } else {
-        parse_pgm(&bytes)
-    };
-    r.map_err(|e| cli_err!("{}: {e}", path.display()))
+        parse_pgm(bytes)
+    }
 }
 
 /// Parse a binary PGM (P5) with 8-bit samples. Comments (`#`) in the header are allowed.
@@ -92,13 +100,19 @@ pub fn parse_pgm(bytes: &[u8]) -> Result<GrayBuf, String> {
         return Err("truncated PGM header".into());
     }
     pos += 1;
-    let n = width.checked_mul(height).ok_or("PGM size overflows")?;
-    let data = bytes.get(pos..pos + n).ok_or_else(|| {
-        format!(
-            "PGM pixel data truncated: {} of {n} bytes",
-            bytes.len().saturating_sub(pos)
-        )
-    })?;
+    let n = width
+        .checked_mul(height)
+        .filter(|&n| n <= MAX_IMAGE_PIXELS)
+        .ok_or_else(|| too_large("PGM", width, height))?;
+    let data = bytes
+        .get(pos..)
+        .and_then(|rest| rest.get(..n))
+        .ok_or_else(|| {
+            format!(
+                "PGM pixel data truncated: {} of {n} bytes",
+                bytes.len().saturating_sub(pos)
+            )
+        })?;
     let data = if maxval == 255 {
         data.to_vec()
     } else {
@@ -115,10 +129,16 @@ pub fn parse_pgm(bytes: &[u8]) -> Result<GrayBuf, String> {
     })
 }
 
-fn decode_png(bytes: &[u8]) -> Result<GrayBuf, String> {
+/// Decode a PNG (any colour type and depth) to 8-bit luminance.
+pub fn parse_png(bytes: &[u8]) -> Result<GrayBuf, String> {
+    check_palette_chunks(bytes)?;
     let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
     dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
     let mut reader = dec.read_info().map_err(|e| format!("bad PNG: {e}"))?;
+    let (w, h) = (reader.info().width as usize, reader.info().height as usize);
+    if w.checked_mul(h).is_none_or(|n| n > MAX_IMAGE_PIXELS) {
+        return Err(too_large("PNG", w, h));
+    }
     let size = reader.output_buffer_size().ok_or("PNG too large")?;
     let mut buf = vec![0; size];
     let info = reader
@@ -153,6 +173,30 @@ fn decode_png(bytes: &[u8]) -> Result<GrayBuf, String> {
         height: h,
         data,
     })
+}
+
+/// The `png` crate (0.18.1) panics while expanding a palette whose `PLTE` chunk is not a whole
+/// number of RGB entries (an error by the PNG specification; found by fuzzing): refuse it before
+/// decoding.
+fn check_palette_chunks(bytes: &[u8]) -> Result<(), String> {
+    let mut at = 8;
+    while let Some(h) = bytes.get(at..at + 8) {
+        let len = u32::from_be_bytes([h[0], h[1], h[2], h[3]]) as usize;
+        if &h[4..8] == b"PLTE" && len % 3 != 0 {
+            return Err(format!(
+                "bad PNG: palette of {len} bytes (not whole RGB entries)"
+            ));
+        }
+        match at.checked_add(len).and_then(|a| a.checked_add(12)) {
+            Some(next) => at = next,
+            None => break,
+        }
+    }
+    Ok(())
+}
+
+fn too_large(what: &str, width: usize, height: usize) -> String {
+    format!("{what} of {width}x{height} pixels is too large (at most {MAX_IMAGE_PIXELS} pixels)")
 }
 
 /// Write a binary PGM (P5), creating the folder.
@@ -198,6 +242,76 @@ mod tests {
         }
         assert!(read_gray(&dir.join("missing.pgm")).is_err());
         let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// Fuzz finding (`fuzz/FINDINGS.md`): a PNG header claiming 24 × 50 331 648 pixels made the
+    /// reader allocate its 1.2 GB output before looking at the data. Both readers now refuse
+    /// images of more than `MAX_IMAGE_PIXELS` pixels from the header alone. (A PGM claiming
+    /// `usize::MAX` × 1 pixels also overflowed `pos + n` in debug builds.)
+    #[test]
+    fn headers_claiming_huge_images_are_errors_before_any_allocation() {
+        let png = b"\x89PNG\r\n\x1a\n\x00\x00\x00\x0dIHDR\x00\x00\x00\x18\x03\x00\x00\x00\x10\x00\x00\x00\x00\x43\x84\x02\x54\
+                    \x00\x00\x00\x00IDAT\x35\xaf\x06\x1e\x00\x00\x00\x00IEND\xae\x42\x60\x82";
+        let e = parse_png(png).unwrap_err();
+        assert!(e.contains("24x50331648") && e.contains("too large"), "{e}");
+        assert_eq!(parse_gray(png).unwrap_err(), e);
+        for pgm in [
+            &b"P5 18446744073709551615 1 255 \x00"[..],
+            b"P5 4294967296 4294967296 255 \x00",
+            b"P5 4097 4096 255 \x00",
+        ] {
+            let e = parse_pgm(pgm).unwrap_err();
+            assert!(e.contains("too large"), "{e}");
+        }
+        // At the limit the header is fine; the data is what is missing.
+        let e = parse_pgm(b"P5 4096 4096 255 \x00").unwrap_err();
+        assert!(e.contains("truncated"), "{e}");
+    }
+
+    /// A PNG of a 2 × 1 indexed image with the given PLTE and tRNS chunk data (CRCs correct).
+    fn indexed_png(plte: &[u8], trns: &[u8]) -> Vec<u8> {
+        let chunk = |out: &mut Vec<u8>, kind: &[u8], data: &[u8]| {
+            out.extend_from_slice(&(data.len() as u32).to_be_bytes());
+            let start = out.len();
+            out.extend_from_slice(kind);
+            out.extend_from_slice(data);
+            let crc = grab_core::crc32::crc32(&out[start..]);
+            out.extend_from_slice(&crc.to_be_bytes());
+        };
+        let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
+        chunk(&mut out, b"IHDR", &[0, 0, 0, 2, 0, 0, 0, 1, 8, 3, 0, 0, 0]);
+        chunk(&mut out, b"PLTE", plte);
+        if !trns.is_empty() {
+            chunk(&mut out, b"tRNS", trns);
+        }
+        // zlib, one stored block: filter byte 0 and the indices 0, 1.
+        let raw = [0u8, 0, 1];
+        let (mut a, mut b) = (1u32, 0u32);
+        for &x in &raw {
+            a = (a + x as u32) % 65_521;
+            b = (b + a) % 65_521;
+        }
+        let mut z = vec![0x78, 0x01, 1, 3, 0, 0xfc, 0xff];
+        z.extend_from_slice(&raw);
+        z.extend_from_slice(&((b << 16) | a).to_be_bytes());
+        chunk(&mut out, b"IDAT", &z);
+        chunk(&mut out, b"IEND", &[]);
+        out
+    }
+
+    /// Fuzz finding (`fuzz/FINDINGS.md`): the `png` crate panicked (slice index out of range in
+    /// its palette expansion) on a `PLTE` chunk of 49 bytes; a palette that is not whole RGB
+    /// entries is an error now.
+    #[test]
+    fn broken_palettes_are_errors_not_panics() {
+        let plte = [0, 0, 0, 255, 255, 255];
+        let g = parse_png(&indexed_png(&plte, &[])).unwrap();
+        assert_eq!((g.width, g.height, g.data), (2, 1, vec![0, 255]));
+        assert!(parse_png(&indexed_png(&plte, &[0, 128])).is_ok());
+        let e = parse_png(&indexed_png(&[0, 0, 0, 255, 255, 255, 7], &[])).unwrap_err();
+        assert!(e.contains("palette of 7 bytes"), "{e}");
+        // More transparency entries than colours: no panic either.
+        let _ = parse_png(&indexed_png(&plte, &[0, 0, 0, 0, 0]));
     }
 
     #[test]

@@ -624,8 +624,9 @@ impl<'a> Model<'a> {
         for i in 0..h.edge_count as usize {
             let e = p.edge(i);
             let face_ok = |f: u16| f == NO_FACE || (f as usize) < nf;
+            // The first face must exist; the second may be absent (an open boundary).
             if e.vertices.iter().any(|&v| v as usize >= nv)
-                || e.faces[0] == NO_FACE
+                || e.faces[0] as usize >= nf
                 || !face_ok(e.faces[1])
             {
                 return Err(bad_index);

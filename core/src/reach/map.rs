@@ -470,14 +470,22 @@ impl<'a, const CAP: usize> ReachMap<'a, CAP> {
                 capacity: CAP,
             });
         }
-        let count = count as usize;
-        let payload = count * CELL_BYTES;
-        if u32_at(bytes, 52) as u64 != payload as u64 {
-            return Err(BlobError::BadHeader {
-                field: "payload length",
+        // Checked: with a large `CAP` the cell count times 64 can overflow (it would wrap to a
+        // small payload in release builds and describe cells the blob does not hold).
+        let payload = match count.checked_mul(CELL_BYTES as u64) {
+            Some(p) if p == u32_at(bytes, 52) as u64 => p as usize,
+            _ => {
+                return Err(BlobError::BadHeader {
+                    field: "payload length",
+                })
+            }
+        };
+        let Some(expected) = payload.checked_add(HEADER_LEN + CRC_LEN) else {
+            return Err(BlobError::BadLength {
+                expected: usize::MAX,
+                found: bytes.len(),
             });
-        }
-        let expected = HEADER_LEN + payload + CRC_LEN;
+        };
         if bytes.len() != expected {
             return Err(BlobError::BadLength {
                 expected,
@@ -555,10 +563,8 @@ impl<'a, const CAP: usize> ReachMap<'a, CAP> {
     /// The directions of the cell at a payload index (empty past the end).
     #[inline]
     pub fn cell_linear(&self, linear: usize) -> DirectionSet {
-        match self
-            .cells
-            .get(linear * CELL_BYTES..(linear + 1) * CELL_BYTES)
-        {
+        let at = linear.saturating_mul(CELL_BYTES);
+        match self.cells.get(at..at.saturating_add(CELL_BYTES)) {
             Some(b) => DirectionSet::from_le_bytes(b),
             None => DirectionSet::EMPTY,
         }
@@ -739,6 +745,53 @@ mod tests {
         assert_eq!(parse(&b), Some(BlobError::BadHeader { field: "cell size" }));
         let mut out = [0u8; 10];
         assert_eq!(g.write_blob(&cells, &mut out), Err(BlobError::SizeMismatch));
+    }
+
+    /// Fuzz finding (`fuzz/FINDINGS.md`): with a reader capacity of `usize::MAX` (the commands')
+    /// a cell count whose payload (count × 64) overflows panicked in debug builds and, in release
+    /// builds, wrapped to a small payload: a 68-byte blob then parsed as a map of 2⁵⁸ cells.
+    #[test]
+    fn a_cell_count_whose_payload_overflows_is_rejected() {
+        let (g, cells) = small();
+        let mut base = [0u8; HEADER_LEN + 27 * CELL_BYTES + CRC_LEN];
+        g.write_blob(&cells, &mut base).unwrap();
+        // 2²⁰ × 2²⁰ × 2¹⁸ cells: × 64 = 2⁶⁴, which wraps to 0 = the payload length field.
+        let mut b = [0u8; HEADER_LEN + CRC_LEN];
+        b[..HEADER_LEN].copy_from_slice(&base[..HEADER_LEN]);
+        for (a, n) in [1u32 << 20, 1 << 20, 1 << 18].into_iter().enumerate() {
+            b[16 + 4 * a..20 + 4 * a].copy_from_slice(&n.to_le_bytes());
+        }
+        b[52..56].copy_from_slice(&0u32.to_le_bytes());
+        let crc = crc32::crc32(&b[..HEADER_LEN]);
+        b[HEADER_LEN..].copy_from_slice(&crc.to_le_bytes());
+        // On a 64-bit target the cell count fits and its payload overflows; on a 32-bit one
+        // (the NAO V4/V5) the count itself is already beyond the capacity.
+        let err = ReachMap::<{ usize::MAX }>::parse(&b).err();
+        assert!(
+            matches!(
+                err,
+                Some(BlobError::BadHeader {
+                    field: "payload length"
+                }) | Some(BlobError::TooManyCells { .. })
+            ),
+            "{err:?}"
+        );
+        #[cfg(target_pointer_width = "64")]
+        assert_eq!(
+            err,
+            Some(BlobError::BadHeader {
+                field: "payload length"
+            })
+        );
+        // The input the fuzzer found: cells (0xFFFF0003, 0xFF, 0x0060004A), the blob cut short.
+        let mut found = base;
+        for (a, n) in [0xFFFF_0003u32, 0xFF, 0x0060_004A].into_iter().enumerate() {
+            found[16 + 4 * a..20 + 4 * a].copy_from_slice(&n.to_le_bytes());
+        }
+        assert!(ReachMap::<{ usize::MAX }>::parse(&found).is_err());
+        let map = ReachMap::<27>::parse(&base).unwrap();
+        assert!(map.cell_linear(usize::MAX).is_empty());
+        assert!(map.cell_linear(usize::MAX / CELL_BYTES).is_empty());
     }
 
     #[test]

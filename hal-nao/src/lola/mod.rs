@@ -13,6 +13,8 @@
 //! * [`encode_command`] writes a command into a caller's `Vec` (cleared, capacity kept), with the
 //!   exact keys, in a fixed order, as fixstr keys and float32 values.
 //! * [`msgpack::value_len`] frames the byte stream: where the first complete message ends.
+//! * [`stream::StreamFramer`] keeps the bytes between reads and hands out the newest complete
+//!   message (the bus's I/O thread feeds it).
 //!
 //! ```
 //! use grab_hal_nao::lola::{decode_state, encode_command, LolaCommand};
@@ -26,6 +28,7 @@
 //! ```
 
 pub mod msgpack;
+pub mod stream;
 
 use core::fmt;
 

@@ -216,12 +216,18 @@ pub fn yuyv_to_y(
     stride: usize,
     out: &mut [u8],
 ) -> Result<(), ErrorKind> {
-    if stride < width * 2 || out.len() < width * height {
+    let (Some(row), Some(plane)) = (width.checked_mul(2), width.checked_mul(height)) else {
+        return Err(ErrorKind::Device);
+    };
+    if width == 0 || height == 0 || stride < row || out.len() < plane {
         return Err(ErrorKind::Device);
     }
-    let needed = stride * height.saturating_sub(1) + width * 2;
-    if height == 0 || frame.len() < needed {
-        return Err(ErrorKind::Device);
+    match stride
+        .checked_mul(height - 1)
+        .and_then(|n| n.checked_add(row))
+    {
+        Some(needed) if frame.len() >= needed => {}
+        _ => return Err(ErrorKind::Device),
     }
     for (y, dst) in out.chunks_exact_mut(width).take(height).enumerate() {
         let src = &frame[y * stride..y * stride + width * 2];
@@ -263,6 +269,17 @@ pub struct Camera<D: CaptureDevice> {
 impl<D: CaptureDevice> Camera<D> {
     /// Negotiate the format and frame rate, set the controls and start streaming.
     pub fn open(mut device: D, config: CameraConfig) -> Result<Self, CaptureError> {
+        // A frame of no rows (or one whose size does not fit V4L2's u32) is not a camera.
+        let bytes = u64::from(config.width) * u64::from(config.height) * 2;
+        if bytes == 0 || bytes > u64::from(u32::MAX) {
+            return Err(CaptureError::Io(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                format!(
+                    "camera size {}x{} is not a frame size",
+                    config.width, config.height
+                ),
+            )));
+        }
         let wanted = Format::yuyv(config.width, config.height);
         let got = device.set_format(wanted)?;
         let format = negotiate(wanted, got)?;
@@ -725,5 +742,55 @@ mod tests {
         let frame = [1, 0, 2, 0, 99, 99, 3, 0, 4, 0];
         yuyv_to_y(&frame, 2, 2, 6, &mut y).unwrap();
         assert_eq!(y, [1, 2, 3, 4]);
+    }
+
+    /// Fuzz finding (`fuzz/FINDINGS.md`): a camera configured with zero rows opened and then
+    /// panicked at its first frame (`height - 1` in the short-buffer check); now `open` refuses
+    /// zero sizes and sizes whose frame does not fit a u32.
+    #[test]
+    fn a_camera_of_zero_size_does_not_open() {
+        for (width, height) in [(8, 0), (0, 4), (0, 0), (65_536, 65_536)] {
+            let cfg = CameraConfig {
+                width,
+                height,
+                ..small()
+            };
+            assert!(
+                matches!(
+                    Camera::open(FakeDevice::new(), cfg),
+                    Err(CaptureError::Io(_))
+                ),
+                "{width}x{height}"
+            );
+        }
+        assert!(Camera::open(FakeDevice::new(), small()).is_ok());
+    }
+
+    /// Fuzz finding (`fuzz/FINDINGS.md`): a zero width panicked (`chunks_exact_mut(0)`) instead
+    /// of being an error; sizes whose products overflow are errors too (on i686 they are not far).
+    #[test]
+    fn zero_and_overflowing_sizes_are_errors_not_panics() {
+        let mut y = [0u8; 4];
+        // The input the fuzzer found: width 0, height 39, stride 42.
+        assert_eq!(
+            yuyv_to_y(&[0; 4], 0, 39, 42, &mut y),
+            Err(ErrorKind::Device)
+        );
+        assert_eq!(yuyv_to_y(&[0; 4], 0, 1, 0, &mut []), Err(ErrorKind::Device));
+        assert_eq!(yuyv_to_y(&[0; 4], 2, 0, 4, &mut y), Err(ErrorKind::Device));
+        let big = usize::MAX / 2 + 1;
+        assert_eq!(
+            yuyv_to_y(&[0; 4], big, 1, 4, &mut y),
+            Err(ErrorKind::Device)
+        );
+        assert_eq!(
+            yuyv_to_y(&[0; 4], 1, 3, big, &mut y),
+            Err(ErrorKind::Device)
+        );
+        let quarter = usize::MAX / 4;
+        assert_eq!(
+            yuyv_to_y(&[0; 4], quarter, quarter, usize::MAX, &mut y),
+            Err(ErrorKind::Device)
+        );
     }
 }
