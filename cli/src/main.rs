@@ -30,10 +30,13 @@ enum Command {
     Eval(cmd::eval::EvalArgs),
     /// Time every stage with its peer and its limit in one run.
     Bench(cmd::bench::BenchArgs),
-    /// Run on the NAO through LoLA and V4L2 (`--no-camera --cycles N`: hold the posture for N
-    /// states and print the cycle latency). The grasp controller is not plugged in yet: the loop
-    /// holds the measured posture.
+    /// Grasp on the NAO through LoLA and V4L2, under the safety supervisor (`--sim`: against the
+    /// simulated NAO behind the real socket and capture code; `--no-camera --cycles N`: the link
+    /// check, holding the posture for N states).
     Robot(cmd::robot::RobotArgs),
+    /// Re-run the controller on a log recorded by `grab robot --record` and check every command
+    /// bit for bit; writes the pictures `grab demo` writes.
+    Replay(cmd::replay::ReplayArgs),
     /// Forward kinematics of an arm: palm, lower-arm direction and elbow in the torso frame.
     Fk(cmd::kin::FkArgs),
     /// Inverse kinematics of an arm: the five joints for a palm point and lower-arm direction.
@@ -59,6 +62,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => cmd::eval::run(&args),
         Command::Bench(args) => cmd::bench::run(&args),
         Command::Robot(args) => cmd::robot::run(&args),
+        Command::Replay(args) => cmd::replay::run(&args),
         Command::Fk(args) => cmd::kin::run_fk(&args),
         Command::Ik(args) => cmd::kin::run_ik(&args),
         Command::Reach(args) => cmd::reach::run(&args),

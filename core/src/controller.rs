@@ -48,6 +48,12 @@ pub trait Controller {
     fn step(&mut self, input: &FrameInput<'_>) -> JointCommand;
 }
 
+impl<C: Controller + ?Sized> Controller for &mut C {
+    fn step(&mut self, input: &FrameInput<'_>) -> JointCommand {
+        (**self).step(input)
+    }
+}
+
 /// One key posture of a [`PostureController`] script: arm angles and hand opening to reach.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KeyPosture {

@@ -42,5 +42,6 @@ pub mod motion;
 pub mod plan;
 pub mod reach;
 pub mod robot;
+pub mod safety;
 pub mod time;
 pub mod vision;

@@ -26,7 +26,14 @@ pub struct JointState {
     pub temperature: [f32; JOINT_COUNT],
     /// Motor currents, A.
     pub current: [f32; JOINT_COUNT],
+    /// LoLA's touch sensors and buttons (1 = pressed), in LoLA's order: [`TOUCH_CHEST`] first.
+    pub touch: [f32; TOUCH_COUNT],
 }
+
+/// Number of LoLA touch sensors and buttons.
+pub const TOUCH_COUNT: usize = 14;
+/// Index of the chest button in [`JointState::touch`].
+pub const TOUCH_CHEST: usize = 0;
 
 impl JointState {
     /// All zeros at time 0.
@@ -37,7 +44,13 @@ impl JointState {
             stiffness: [0.0; JOINT_COUNT],
             temperature: [0.0; JOINT_COUNT],
             current: [0.0; JOINT_COUNT],
+            touch: [0.0; TOUCH_COUNT],
         }
+    }
+
+    /// Whether the chest button is pressed.
+    pub fn chest_button(&self) -> bool {
+        self.touch[TOUCH_CHEST] > 0.5
     }
 
     /// The five arm angles (ShoulderPitch, ShoulderRoll, ElbowYaw, ElbowRoll, WristYaw).

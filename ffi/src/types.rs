@@ -244,6 +244,8 @@ impl GrabJointState {
             stiffness: self.stiffness,
             temperature: self.temperature,
             current: self.current,
+            // The C ABI has no touch sensors yet: the caller's supervisor watches the buttons.
+            touch: [0.0; grab_core::robot::TOUCH_COUNT],
         }
     }
 }

@@ -30,9 +30,15 @@ fuzz_target!(|data: &[u8]| {
         write(&again) == canonical,
         "writing a parsed log is not stable"
     );
+    // Writing back loses nothing but what the records do not keep: a pair's duplicated time,
+    // the time stamps of setup and model records, the tag of a touch state whose touch is zero.
     let simple = log.unknown == 0
         && log.truncated_tail == 0
-        && !log.records.iter().any(|r| matches!(r, Record::Pair(_)));
+        && !log
+            .records
+            .iter()
+            .any(|r| matches!(r, Record::Pair(_) | Record::Setup(_) | Record::Model(_)))
+        && !has_zero_touch_state(data);
     if simple {
         assert!(
             canonical == data,
@@ -40,23 +46,55 @@ fuzz_target!(|data: &[u8]| {
         );
     }
 
-    // Play it back as the frame loop would: a state, then the camera, then a command.
+    // Play it back as the frame loop would: events, a state (or a recorded failed read), the
+    // substitute, the clock, the camera, then a command.
     let (mut bus, mut camera, mut clock) = log.player();
     let mut states = 0;
+    let mut failed = 0;
     let mut pairs = 0;
-    while let Ok(s) = bus.read_state() {
-        states += 1;
-        assert_eq!(clock.now().unwrap(), s.time);
-        if let Ok(p) = camera.read_pair() {
-            check_pair(&p);
-            pairs += 1;
+    loop {
+        let _ = bus.take_events();
+        if bus.at_end() {
+            break;
         }
-        let _ = bus.write_command(&grab_core::robot::JointCommand::hold_measured(&s));
+        match bus.read_state() {
+            Ok(s) => {
+                states += 1;
+                let _ = bus.take_substitute();
+                let _ = clock.now().unwrap();
+                if let Ok(p) = camera.read_pair() {
+                    check_pair(&p);
+                    pairs += 1;
+                }
+                let _ = bus.write_command(&grab_core::robot::JointCommand::hold_measured(&s));
+            }
+            Err(_) if bus.at_end() => break,
+            Err(_) => failed += 1,
+        }
     }
     assert_eq!(states, log.states());
+    assert!(failed <= log.records.iter().filter(|r| matches!(r, Record::BusError(..))).count());
     assert!(pairs <= log.pairs());
     assert_eq!(bus.commands().len(), states);
 });
+
+/// Whether the file holds a touch state (tag 4) whose touch sensors are all zero bits (written
+/// back as a plain state, tag 1).
+fn has_zero_touch_state(data: &[u8]) -> bool {
+    let mut at = MAGIC.len();
+    while at + 13 <= data.len() {
+        let len = u32::from_le_bytes([data[at + 9], data[at + 10], data[at + 11], data[at + 12]])
+            as usize;
+        let Some(end) = (at + 13).checked_add(len).filter(|e| *e <= data.len()) else {
+            break;
+        };
+        if data[at] == 4 && len == 456 && data[at + 13 + 400..end].iter().all(|b| *b == 0) {
+            return true;
+        }
+        at = end;
+    }
+    false
+}
 
 fn check_pair(p: &StereoPair<'_>) {
     let (w, h) = (p.left.image.width(), p.left.image.height());
@@ -71,6 +109,12 @@ fn write(log: &Log) -> Vec<u8> {
         match r {
             Record::State(s) => rec.state(s).unwrap(),
             Record::Command(t, c) => rec.command(*t, c).unwrap(),
+            Record::Substitute(t, c) => rec.substitute(*t, c).unwrap(),
+            Record::Clock(t) => rec.clock(*t).unwrap(),
+            Record::BusError(t, k) => rec.bus_error(*t, *k).unwrap(),
+            Record::Event(t, code) => rec.event(*t, *code).unwrap(),
+            Record::Setup(text) => rec.setup(text).unwrap(),
+            Record::Model(m) => rec.model(m).unwrap(),
             Record::Pair(p) => {
                 let (w, h) = (p.width, p.height);
                 let img = |px| {

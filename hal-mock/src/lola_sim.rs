@@ -35,7 +35,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use grab_core::joints::JOINT_COUNT;
-use grab_core::robot::JointCommand;
+use grab_core::robot::{JointCommand, JointState, TOUCH_COUNT};
 use serde::{Deserialize, Serialize};
 
 use crate::rng::Rng;
@@ -60,6 +60,58 @@ pub enum SimFault {
     Stall(Duration),
     /// Close the connection and the socket, stay away this long, listen again.
     Restart(Duration),
+    /// Touch sensor `index` (0 = the chest button) reads 1 in this and the next `states - 1`
+    /// states (a valid message).
+    Press {
+        /// LoLA `Touch` index.
+        index: usize,
+        /// For how many states.
+        states: u64,
+    },
+    /// From this state on, joint `joint` reports `celsius` (a valid message).
+    Heat {
+        /// Joint index (LoLA order).
+        joint: usize,
+        /// Temperature reported, °C.
+        celsius: f32,
+    },
+    /// From this state on, joint `joint` reports `amps` (the arm pushing against something; a
+    /// valid message).
+    Load {
+        /// Joint index (LoLA order).
+        joint: usize,
+        /// Current reported, A.
+        amps: f32,
+    },
+}
+
+/// The body behind a [`LolaSim`], created in the server's thread (so it need not be `Send`):
+/// stepped once per period, told every command.
+pub trait LolaRobot {
+    /// One period of `period_us` simulated µs passed: step, then say what the sensors read
+    /// (encoder noise may come from `rng`, the server's seeded stream).
+    fn tick(&mut self, period_us: u64, rng: &mut Rng) -> JointState;
+    /// A well-formed command arrived.
+    fn command(&mut self, command: &JointCommand);
+    /// The true body now (for [`LolaSim::body`]).
+    fn body(&self) -> Body;
+}
+
+/// The plain simulated [`Body`] (joints that follow commands), the default robot.
+#[derive(Clone, Debug, Default)]
+pub struct BodyRobot(pub Body);
+
+impl LolaRobot for BodyRobot {
+    fn tick(&mut self, period_us: u64, rng: &mut Rng) -> JointState {
+        self.0.step(period_us as f32 * 1e-6);
+        self.0.measure(grab_core::time::Instant::ZERO, rng)
+    }
+    fn command(&mut self, command: &JointCommand) {
+        self.0.command(command);
+    }
+    fn body(&self) -> Body {
+        self.0.clone()
+    }
 }
 
 /// Settings of a [`LolaSim`].
@@ -225,8 +277,17 @@ fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
 }
 
 impl LolaSim {
-    /// Bind the socket (now, so a client can connect as soon as this returns) and start serving.
+    /// Bind the socket (now, so a client can connect as soon as this returns) and start serving
+    /// the plain simulated [`Body`].
     pub fn spawn(config: LolaSimConfig) -> io::Result<Self> {
+        Self::spawn_with(config, || Box::new(BodyRobot::default()))
+    }
+
+    /// Like [`spawn`](Self::spawn), serving the robot `make` builds in the server's thread.
+    pub fn spawn_with<F>(config: LolaSimConfig, make: F) -> io::Result<Self>
+    where
+        F: FnOnce() -> Box<dyn LolaRobot> + Send + 'static,
+    {
         let listener = bind(&config.socket)?;
         let shared = Arc::new(Mutex::new(Shared {
             stats: LolaSimStats::default(),
@@ -241,7 +302,11 @@ impl LolaSim {
             let stop = stop.clone();
             std::thread::Builder::new()
                 .name("lola-sim".into())
-                .spawn(move || run(config, listener, &shared, &stop))?
+                .spawn(move || {
+                    let mut robot = make();
+                    lock(&shared).body = robot.body();
+                    run(config, listener, &shared, &stop, &mut *robot)
+                })?
         };
         Ok(LolaSim {
             shared,
@@ -332,10 +397,14 @@ fn run(
     mut listener: UnixListener,
     shared: &Mutex<Shared>,
     stop: &AtomicBool,
+    robot: &mut dyn LolaRobot,
 ) -> io::Result<()> {
     let period = config.wall_period();
-    let dt = config.period_us as f32 * 1e-6;
     let mut rng = Rng::new(config.seed);
+    // Sensor overrides of the Press/Heat/Load faults: (pressed until state, temperature, current).
+    let mut pressed_until = [0u64; TOUCH_COUNT];
+    let mut heat: [Option<f32>; JOINT_COUNT] = [None; JOINT_COUNT];
+    let mut load: [Option<f32>; JOINT_COUNT] = [None; JOINT_COUNT];
     let mut link: Option<Link> = None;
     let mut next = Instant::now();
     let mut sent = 0u64;
@@ -352,7 +421,7 @@ fn run(
                 if now >= end {
                     break;
                 }
-                if receive(l, shared, end - now) == Received::Closed {
+                if receive(l, shared, robot, end - now) == Received::Closed {
                     close_books(l, shared);
                     link = None;
                 }
@@ -383,7 +452,7 @@ fn run(
         // Read commands until the next tick.
         let now = Instant::now();
         if now < next {
-            if receive(l, shared, next - now) == Received::Closed {
+            if receive(l, shared, robot, next - now) == Received::Closed {
                 close_books(l, shared);
                 link = None;
             }
@@ -392,7 +461,7 @@ fn run(
         // Commands already in the socket count for the state they answer.
         let mut closed = false;
         loop {
-            match receive(l, shared, Duration::ZERO) {
+            match receive(l, shared, robot, Duration::ZERO) {
                 Received::Data => {}
                 Received::Idle => break,
                 Received::Closed => {
@@ -412,13 +481,34 @@ fn run(
         }
         // One tick: close the books on the previous state, step the body, send the next state.
         close_books(l, shared);
-        lock(shared).body.step(dt);
+        let mut js = robot.tick(config.period_us, &mut rng);
+        lock(shared).body = robot.body();
         sent += 1;
         let fault = config.faults.get(&sent).cloned();
-        let state = {
-            let g = lock(shared);
-            measure(&g.body, &mut rng, fault.as_ref())
-        };
+        match fault {
+            Some(SimFault::Press { index, states }) if index < TOUCH_COUNT => {
+                pressed_until[index] = sent + states.max(1) - 1;
+            }
+            Some(SimFault::Heat { joint, celsius }) if joint < JOINT_COUNT => {
+                heat[joint] = Some(celsius)
+            }
+            Some(SimFault::Load { joint, amps }) if joint < JOINT_COUNT => load[joint] = Some(amps),
+            _ => {}
+        }
+        for (t, until) in js.touch.iter_mut().zip(pressed_until) {
+            if sent <= until {
+                *t = 1.0;
+            }
+        }
+        for i in 0..JOINT_COUNT {
+            if let Some(c) = heat[i] {
+                js.temperature[i] = c;
+            }
+            if let Some(a) = load[i] {
+                js.current[i] = a;
+            }
+        }
+        let state = measure(&js, &mut rng, fault.as_ref());
         encoded.clear();
         rmp_serde::encode::write_named(&mut encoded, &state)
             .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e.to_string()))?;
@@ -464,7 +554,7 @@ fn run(
     }
     // The last state's answer: take what is already in the socket first.
     if let Some(mut l) = link {
-        while receive(&mut l, shared, Duration::ZERO) == Received::Data {}
+        while receive(&mut l, shared, robot, Duration::ZERO) == Received::Data {}
         close_books(&l, shared);
     }
     Ok(())
@@ -498,7 +588,12 @@ enum Received {
 }
 
 /// Read and apply commands, waiting up to `wait` for the first bytes.
-fn receive(l: &mut Link, shared: &Mutex<Shared>, wait: Duration) -> Received {
+fn receive(
+    l: &mut Link,
+    shared: &Mutex<Shared>,
+    robot: &mut dyn LolaRobot,
+    wait: Duration,
+) -> Received {
     match wait_readable(&l.stream, wait) {
         Ok(true) => {}
         Ok(false) => return Received::Idle,
@@ -527,7 +622,8 @@ fn receive(l: &mut Link, shared: &Mutex<Shared>, wait: Duration) -> Received {
                     let mut c = JointCommand::zeroed();
                     c.position.copy_from_slice(&cmd.position);
                     c.stiffness.copy_from_slice(&cmd.stiffness);
-                    g.body.command(&c);
+                    robot.command(&c);
+                    g.body = robot.body();
                     g.last_command = Some(c);
                     g.stats.commands += 1;
                     if let Some(n) = l.since_state.as_mut() {
@@ -571,9 +667,8 @@ fn is_eof(e: &rmp_serde::decode::Error) -> bool {
     }
 }
 
-/// What the body's sensors say now, as a NAO V6 would send it.
-fn measure(body: &Body, rng: &mut Rng, fault: Option<&SimFault>) -> SimState {
-    let js = body.measure(grab_core::time::Instant::ZERO, rng);
+/// The sensor readings `js` as a NAO V6 would send them.
+fn measure(js: &JointState, rng: &mut Rng, fault: Option<&SimFault>) -> SimState {
     let position = match fault {
         Some(SimFault::MissingKey) => None,
         Some(SimFault::WrongType) => Some(Numbers::Texts(
@@ -601,7 +696,7 @@ fn measure(body: &Body, rng: &mut Rng, fault: Option<&SimFault>) -> SimState {
         angles: vec![0.0, 0.0],
         sonar: vec![1.2, 1.3],
         fsr: vec![0.3; 8],
-        touch: vec![0.0; 14],
+        touch: js.touch.to_vec(),
         status,
         robot_config: vec![
             "P0000073A07S94700017".into(),
@@ -620,7 +715,11 @@ mod tests {
     #[test]
     fn a_state_is_896_bytes_like_the_robot() {
         let mut rng = Rng::new(3);
-        let s = measure(&Body::new(), &mut rng, None);
+        let s = measure(
+            &Body::new().measure(grab_core::time::Instant::ZERO, &mut rng),
+            &mut rng,
+            None,
+        );
         let bytes = rmp_serde::to_vec_named(&s).unwrap();
         assert_eq!(bytes.len(), 896);
         assert_eq!(bytes[0], 0x8d);
@@ -631,16 +730,12 @@ mod tests {
     #[test]
     fn faults_change_the_message() {
         let mut rng = Rng::new(3);
-        let missing = rmp_serde::to_vec_named(&measure(
-            &Body::new(),
-            &mut rng,
-            Some(&SimFault::MissingKey),
-        ))
-        .unwrap();
+        let js = Body::new().measure(grab_core::time::Instant::ZERO, &mut rng);
+        let missing =
+            rmp_serde::to_vec_named(&measure(&js, &mut rng, Some(&SimFault::MissingKey))).unwrap();
         assert_eq!(missing[0], 0x8c);
         let extra =
-            rmp_serde::to_vec_named(&measure(&Body::new(), &mut rng, Some(&SimFault::ExtraKey)))
-                .unwrap();
+            rmp_serde::to_vec_named(&measure(&js, &mut rng, Some(&SimFault::ExtraKey))).unwrap();
         assert_eq!(extra[0], 0x8e);
     }
 }

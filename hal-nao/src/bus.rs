@@ -8,11 +8,13 @@
 //!
 //! Every state is answered within its cycle:
 //! * if the controller has not answered `answer_budget` after the state arrived, the I/O thread
-//!   sends a **safe command** — hold the measured positions at the measured stiffness — so the
-//!   robot's HAL never sees silence (a silent client makes a NAO go limp); the controller's late
-//!   command is then dropped and counted;
+//!   sends a **safe command** — the last command sent again (the body keeps heading where it was
+//!   heading, no jump in position or stiffness), or the measured positions at the measured
+//!   stiffness before anything was sent on this connection — so the robot's HAL never sees
+//!   silence (a silent client makes a NAO go limp); the controller's late command is then dropped
+//!   and counted, and [`JointBus::take_substitute`] tells the frame loop what went out instead;
 //! * a message that cannot be decoded (truncated, wrong types, missing keys) is answered with the
-//!   safe command of the last good state, reported once through `read_state` as
+//!   safe command, reported once through `read_state` as
 //!   [`ErrorKind::Protocol`], and the stream is resynchronised at the next message boundary;
 //! * a partial message not completed within `partial_timeout` is a truncated message (the robot
 //!   writes each message at once);
@@ -280,6 +282,11 @@ struct Inner {
     events: Vec<LolaEvent>,
     event_capacity: usize,
     last_latency_us: Option<u64>,
+    /// The last command sent to the robot on this connection (the client's or a safe one).
+    last_sent: Option<JointCommand>,
+    /// The last command the client wrote (sent or dropped as late), or the substitute it was
+    /// last told about: when it differs from `last_sent`, the robot got something else.
+    client_last: Option<JointCommand>,
 }
 
 impl Inner {
@@ -299,7 +306,10 @@ impl Inner {
             return Err(LolaError::Disconnected);
         };
         match w.write_all(&self.encode_buf) {
-            Ok(()) => Ok(()),
+            Ok(()) => {
+                self.last_sent = Some(*cmd);
+                Ok(())
+            }
             Err(e) => {
                 self.stats.write_errors += 1;
                 self.writer = None;
@@ -322,7 +332,10 @@ impl Inner {
         at: Instant,
         received: Option<std::time::Instant>,
     ) {
-        if self.send(hold).is_ok() {
+        // Repeat what the robot is already heading to (no jump in position or stiffness); hold
+        // the measured posture only when nothing was sent on this connection yet.
+        let cmd = self.last_sent.unwrap_or(*hold);
+        if self.send(&cmd).is_ok() {
             self.note_answer(received);
             match reason {
                 SafeReason::Late => self.stats.late += 1,
@@ -383,6 +396,8 @@ impl LolaBus {
                 events: Vec::with_capacity(config.event_capacity.min(4096)),
                 event_capacity: config.event_capacity,
                 last_latency_us: None,
+                last_sent: None,
+                client_last: None,
             }),
             new_state: Condvar::new(),
         });
@@ -504,6 +519,7 @@ impl JointBus for LolaBus {
 
     fn write_command(&mut self, command: &JointCommand) -> Result<(), LolaError> {
         let mut g = self.shared.lock();
+        g.client_last = Some(*command);
         let Some(p) = g.pending else {
             // The safe command already answered this state: drop the late one.
             g.stats.late_commands += 1;
@@ -531,6 +547,23 @@ impl JointBus for LolaBus {
         }
         Ok(())
     }
+    /// What the robot got last, when that is not what the client wrote last: a safe command
+    /// went out for a late answer (and the answer was dropped), or a late answer went out for a
+    /// newer state and the client's next answer found no state to answer.
+    fn take_substitute(&mut self) -> Option<JointCommand> {
+        let mut g = self.shared.lock();
+        let sent = g.last_sent?;
+        if g.client_last.map(|c| bits(&c)) == Some(bits(&sent)) {
+            return None;
+        }
+        g.client_last = Some(sent);
+        Some(sent)
+    }
+}
+
+/// A command's bits (NaN-safe equality).
+fn bits(c: &JointCommand) -> [[u32; grab_core::joints::JOINT_COUNT]; 2] {
+    [c.position.map(f32::to_bits), c.stiffness.map(f32::to_bits)]
 }
 
 const READ_CHUNK: usize = 4096;
@@ -575,6 +608,8 @@ fn io_thread(shared: &Shared, config: &LolaConfig, mut clock: MonotonicClock) {
             let mut g = shared.lock();
             g.writer = Some(writer);
             g.connected = true;
+            // A new connection may be a restarted robot: nothing to repeat yet.
+            g.last_sent = None;
             g.stats.connects += 1;
             let at = clock.now().unwrap_or(Instant::ZERO);
             g.log(LolaEvent::Connected { at });

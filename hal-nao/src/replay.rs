@@ -13,6 +13,19 @@
 //!                        right_time_us u64 · exposure_us u32 · left Y plane (w·h, rows packed) ·
 //!                        right Y plane
 //!   tag 3  command       payload 200 B: position[25] stiffness[25] (f32)
+//!   tag 4  joint state     payload 456 B: as tag 1, then touch[14] (f32, LoLA's `Touch`); written
+//!          with touch     instead of tag 1 when a touch sensor or button reads non-zero
+//!   tag 5  clock reading  payload 0 B: `time_us` is what the cycle's clock said
+//!   tag 6  bus error      payload 1 B: the kind (1 timeout, 2 stale, 3 disconnected, 4 protocol,
+//!                         5 other) of a failed `read_state`
+//!   tag 7  event          payload 1 B: something from outside the traits that the controller
+//!                         was told before the next cycle (1 = stop requested, e.g. a signal;
+//!                         2 = the program's time limit passed)
+//!   tag 8  setup          payload: UTF-8 JSON written by the program (what `grab replay` needs to
+//!                         build the same controller); at most 16 MiB
+//!   tag 9  model          payload: the object model blob the detector used; at most 64 MiB
+//!   tag 10 substitute     payload 200 B: as tag 3, a command the bus sent on its own instead of
+//!                         a late answer (`JointBus::take_substitute`), taken in this cycle
 //! ```
 //!
 //! `time_us` is the record's time stamp (the state's, the left image's, the cycle's). Unknown tags
@@ -29,7 +42,7 @@
 //! ```
 //! use grab_hal_nao::replay::{Log, Recorder};
 //! use grab_hal::bus::JointBus;
-//! use grab_core::robot::{JointCommand, JointState};
+//! use grab_core::robot::{JointCommand, JointState, TOUCH_COUNT};
 //! let mut rec = Recorder::new(Vec::new()).unwrap();
 //! let mut s = JointState::zeroed();
 //! s.time = grab_core::time::Instant::from_micros(12_000);
@@ -50,7 +63,7 @@ use std::rc::Rc;
 
 use grab_core::image::{CameraImage, GrayImage, StereoPair};
 use grab_core::joints::JOINT_COUNT;
-use grab_core::robot::{JointCommand, JointState};
+use grab_core::robot::{JointCommand, JointState, TOUCH_COUNT};
 use grab_core::time::Instant;
 use grab_hal::bus::{self, JointBus};
 use grab_hal::camera::{self, StereoCamera};
@@ -64,8 +77,53 @@ pub const TAG_STATE: u8 = 1;
 pub const TAG_PAIR: u8 = 2;
 /// Record tag of a command.
 pub const TAG_COMMAND: u8 = 3;
+/// Record tag of a joint state with touch sensors.
+pub const TAG_STATE_TOUCH: u8 = 4;
+/// Record tag of a clock reading.
+pub const TAG_CLOCK: u8 = 5;
+/// Record tag of a failed state read.
+pub const TAG_BUS_ERROR: u8 = 6;
+/// Record tag of an outside event.
+pub const TAG_EVENT: u8 = 7;
+/// Record tag of the setup (JSON).
+pub const TAG_SETUP: u8 = 8;
+/// Record tag of the object model blob.
+pub const TAG_MODEL: u8 = 9;
+/// Record tag of a command the bus sent on its own.
+pub const TAG_SUBSTITUTE: u8 = 10;
+/// Event code: a stop was requested (SIGINT, SIGTERM).
+pub const EVENT_STOP_REQUESTED: u8 = 1;
+/// Event code: the program's time limit passed.
+pub const EVENT_TIME_LIMIT: u8 = 2;
+/// Largest setup record accepted, bytes.
+pub const MAX_SETUP_BYTES: usize = 16 << 20;
+/// Largest model record accepted, bytes.
+pub const MAX_MODEL_BYTES: usize = 64 << 20;
 const HEADER: usize = 13;
 const STATE_BYTES: usize = 4 * JOINT_COUNT * 4;
+const TOUCH_BYTES: usize = TOUCH_COUNT * 4;
+
+/// The log's code of a bus error kind.
+pub fn bus_error_code(kind: bus::ErrorKind) -> u8 {
+    match kind {
+        bus::ErrorKind::Timeout => 1,
+        bus::ErrorKind::Stale => 2,
+        bus::ErrorKind::Disconnected => 3,
+        bus::ErrorKind::Protocol => 4,
+        _ => 5,
+    }
+}
+
+fn bus_error_kind(code: u8) -> Option<bus::ErrorKind> {
+    Some(match code {
+        1 => bus::ErrorKind::Timeout,
+        2 => bus::ErrorKind::Stale,
+        3 => bus::ErrorKind::Disconnected,
+        4 => bus::ErrorKind::Protocol,
+        5 => bus::ErrorKind::Other,
+        _ => return None,
+    })
+}
 const COMMAND_BYTES: usize = 2 * JOINT_COUNT * 4;
 
 /// Writes records to any `Write` (a `BufWriter<File>` on the robot).
@@ -110,8 +168,64 @@ impl<W: Write> Recorder<W> {
         for a in [&s.position, &s.stiffness, &s.temperature, &s.current] {
             put_f32s(&mut self.scratch, a);
         }
-        self.record(TAG_STATE, s.time, STATE_BYTES)?;
+        // Bits, not values: -0.0 is a reading too.
+        if s.touch.iter().all(|t| t.to_bits() == 0) {
+            self.record(TAG_STATE, s.time, STATE_BYTES)?;
+        } else {
+            put_f32s(&mut self.scratch, &s.touch);
+            self.record(TAG_STATE_TOUCH, s.time, STATE_BYTES + TOUCH_BYTES)?;
+        }
         self.out.write_all(&self.scratch)
+    }
+
+    /// Record what the cycle's clock said.
+    pub fn clock(&mut self, now: Instant) -> io::Result<()> {
+        self.record(TAG_CLOCK, now, 0)
+    }
+
+    /// Record a command the bus sent on its own (taken at `time`, the last state's time).
+    pub fn substitute(&mut self, time: Instant, c: &JointCommand) -> io::Result<()> {
+        self.scratch.clear();
+        put_f32s(&mut self.scratch, &c.position);
+        put_f32s(&mut self.scratch, &c.stiffness);
+        self.record(TAG_SUBSTITUTE, time, COMMAND_BYTES)?;
+        self.out.write_all(&self.scratch)
+    }
+
+    /// Record a failed state read at `time` (the last state's time).
+    pub fn bus_error(&mut self, time: Instant, kind: bus::ErrorKind) -> io::Result<()> {
+        self.record(TAG_BUS_ERROR, time, 1)?;
+        self.out.write_all(&[bus_error_code(kind)])
+    }
+
+    /// Record an outside event (see [`EVENT_STOP_REQUESTED`]) before the next cycle.
+    pub fn event(&mut self, time: Instant, code: u8) -> io::Result<()> {
+        self.record(TAG_EVENT, time, 1)?;
+        self.out.write_all(&[code])
+    }
+
+    /// Record the object model blob.
+    pub fn model(&mut self, blob: &[u8]) -> io::Result<()> {
+        if blob.len() > MAX_MODEL_BYTES {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                "model record too large",
+            ));
+        }
+        self.record(TAG_MODEL, Instant::ZERO, blob.len())?;
+        self.out.write_all(blob)
+    }
+
+    /// Record the setup (JSON text).
+    pub fn setup(&mut self, json: &str) -> io::Result<()> {
+        if json.len() > MAX_SETUP_BYTES {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                "setup record too large",
+            ));
+        }
+        self.record(TAG_SETUP, Instant::ZERO, json.len())?;
+        self.out.write_all(json.as_bytes())
     }
 
     /// Record the command sent at `time`.
@@ -214,6 +328,8 @@ pub struct PairRecord {
 }
 
 /// One record.
+// States are most of a log: boxing them would be an allocation per record for no gain.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq)]
 pub enum Record {
     /// A joint state.
@@ -222,6 +338,18 @@ pub enum Record {
     Pair(PairRecord),
     /// A command and when it was sent.
     Command(Instant, JointCommand),
+    /// What the cycle's clock said.
+    Clock(Instant),
+    /// A failed state read and when (the last state's time).
+    BusError(Instant, bus::ErrorKind),
+    /// An outside event before the next cycle: its time and code.
+    Event(Instant, u8),
+    /// The program's setup (JSON text).
+    Setup(String),
+    /// The object model blob.
+    Model(Vec<u8>),
+    /// A command the bus sent on its own, and when it was taken.
+    Substitute(Instant, JointCommand),
 }
 
 /// A parsed log.
@@ -281,9 +409,18 @@ impl Log {
                 why,
             };
             match tag {
-                TAG_STATE => {
-                    if len != STATE_BYTES {
-                        return Err(bad("a joint state is 400 bytes"));
+                TAG_STATE | TAG_STATE_TOUCH => {
+                    let want = if tag == TAG_STATE {
+                        STATE_BYTES
+                    } else {
+                        STATE_BYTES + TOUCH_BYTES
+                    };
+                    if len != want {
+                        return Err(bad(if tag == TAG_STATE {
+                            "a joint state is 400 bytes"
+                        } else {
+                            "a joint state with touch is 456 bytes"
+                        }));
                     }
                     let n = JOINT_COUNT * 4;
                     log.records.push(Record::State(JointState {
@@ -291,21 +428,60 @@ impl Log {
                         position: f32s(&p[..n]),
                         stiffness: f32s(&p[n..2 * n]),
                         temperature: f32s(&p[2 * n..3 * n]),
-                        current: f32s(&p[3 * n..]),
+                        current: f32s(&p[3 * n..4 * n]),
+                        touch: f32s(&p[4 * n..]),
                     }));
                 }
-                TAG_COMMAND => {
+                TAG_CLOCK => {
+                    if len != 0 {
+                        return Err(bad("a clock reading has no payload"));
+                    }
+                    log.records.push(Record::Clock(time));
+                }
+                TAG_BUS_ERROR => {
+                    let kind = (len == 1).then(|| bus_error_kind(p[0])).flatten();
+                    match kind {
+                        Some(k) => log.records.push(Record::BusError(time, k)),
+                        None => return Err(bad("a bus error is one byte, a kind from 1 to 5")),
+                    }
+                }
+                TAG_EVENT => {
+                    if len != 1 || !matches!(p[0], EVENT_STOP_REQUESTED | EVENT_TIME_LIMIT) {
+                        return Err(bad(
+                            "an event is one byte, 1 (stop requested) or 2 (time limit)",
+                        ));
+                    }
+                    log.records.push(Record::Event(time, p[0]));
+                }
+                TAG_SETUP => {
+                    if len > MAX_SETUP_BYTES {
+                        return Err(bad("a setup record is at most 16 MiB"));
+                    }
+                    match std::str::from_utf8(p) {
+                        Ok(text) => log.records.push(Record::Setup(text.to_string())),
+                        Err(_) => return Err(bad("a setup record is UTF-8 text")),
+                    }
+                }
+                TAG_MODEL => {
+                    if len > MAX_MODEL_BYTES {
+                        return Err(bad("a model record is at most 64 MiB"));
+                    }
+                    log.records.push(Record::Model(p.to_vec()));
+                }
+                TAG_COMMAND | TAG_SUBSTITUTE => {
                     if len != COMMAND_BYTES {
                         return Err(bad("a command is 200 bytes"));
                     }
                     let n = JOINT_COUNT * 4;
-                    log.records.push(Record::Command(
-                        time,
-                        JointCommand {
-                            position: f32s(&p[..n]),
-                            stiffness: f32s(&p[n..]),
-                        },
-                    ));
+                    let c = JointCommand {
+                        position: f32s(&p[..n]),
+                        stiffness: f32s(&p[n..]),
+                    };
+                    log.records.push(if tag == TAG_COMMAND {
+                        Record::Command(time, c)
+                    } else {
+                        Record::Substitute(time, c)
+                    });
                 }
                 TAG_PAIR => {
                     if len < 28 {
@@ -351,6 +527,33 @@ impl Log {
             .count()
     }
 
+    /// The setup the program recorded first, if any.
+    pub fn setup(&self) -> Option<&str> {
+        self.records.iter().find_map(|r| match r {
+            Record::Setup(s) => Some(s.as_str()),
+            _ => None,
+        })
+    }
+
+    /// The model blob the program recorded, if any.
+    pub fn model(&self) -> Option<&[u8]> {
+        self.records.iter().find_map(|r| match r {
+            Record::Model(m) => Some(m.as_slice()),
+            _ => None,
+        })
+    }
+
+    /// The recorded commands in order.
+    pub fn commands(&self) -> Vec<JointCommand> {
+        self.records
+            .iter()
+            .filter_map(|r| match r {
+                Record::Command(_, c) => Some(*c),
+                _ => None,
+            })
+            .collect()
+    }
+
     /// Number of stereo pairs.
     pub fn pairs(&self) -> usize {
         self.records
@@ -368,6 +571,7 @@ impl Log {
             pair: None,
             pair_fresh: false,
             commands: Vec::new(),
+            substitute: None,
         }));
         (
             ReplayBus {
@@ -389,6 +593,7 @@ struct Cursor {
     pair: Option<usize>,
     pair_fresh: bool,
     commands: Vec<JointCommand>,
+    substitute: Option<JointCommand>,
 }
 
 /// The replayed joint bus: the log's states in order; commands are collected, not sent.
@@ -401,43 +606,71 @@ impl ReplayBus {
     pub fn commands(&self) -> Vec<JointCommand> {
         self.shared.borrow().commands.clone()
     }
+
+    /// Number of commands written so far.
+    pub fn command_count(&self) -> usize {
+        self.shared.borrow().commands.len()
+    }
+
+    /// Whether every record has been played.
+    pub fn at_end(&self) -> bool {
+        let c = self.shared.borrow();
+        c.next >= c.log.records.len()
+    }
+
+    /// The outside events recorded before the next cycle (codes, in order), taken once.
+    pub fn take_events(&mut self) -> Vec<u8> {
+        let mut c = self.shared.borrow_mut();
+        let mut out = Vec::new();
+        while let Some(Record::Event(_, code)) = c.log.records.get(c.next) {
+            out.push(*code);
+            c.next += 1;
+        }
+        out
+    }
 }
 
 impl JointBus for ReplayBus {
     type Error = bus::ErrorKind;
 
-    /// The next state; the newest pair recorded in its cycle becomes the camera's. The end of
+    /// The next state (or the next recorded failed read, as that error); the newest pair
+    /// recorded in its cycle becomes the camera's and its clock reading the clock's. The end of
     /// the log is [`bus::ErrorKind::Disconnected`].
     fn read_state(&mut self) -> Result<JointState, bus::ErrorKind> {
-        let mut c = self.shared.borrow_mut();
-        while c.next < c.log.records.len() {
+        let mut guard = self.shared.borrow_mut();
+        let c = &mut *guard;
+        let n = c.log.records.len();
+        while c.next < n {
             let i = c.next;
             c.next += 1;
-            match &c.log.records[i] {
-                Record::State(s) => {
-                    let s = *s;
-                    c.now = s.time;
-                    // The pairs recorded in this state's cycle (up to the next state) are the
-                    // camera's for this cycle.
-                    while c.next < c.log.records.len() {
-                        match c.log.records[c.next] {
-                            Record::State(_) => break,
-                            Record::Pair(_) => {
-                                c.pair = Some(c.next);
-                                c.pair_fresh = true;
-                            }
-                            Record::Command(..) => {}
-                        }
-                        c.next += 1;
-                    }
-                    return Ok(s);
-                }
+            let result = match &c.log.records[i] {
+                Record::State(s) => Ok(*s),
+                Record::BusError(_, kind) => Err(*kind),
                 Record::Pair(_) => {
                     c.pair = Some(i);
                     c.pair_fresh = true;
+                    continue;
                 }
-                Record::Command(..) => {}
+                _ => continue,
+            };
+            if let Ok(s) = &result {
+                c.now = s.time;
             }
+            // This cycle's records, up to the next read or outside event.
+            while c.next < n {
+                match &c.log.records[c.next] {
+                    Record::State(_) | Record::BusError(..) | Record::Event(..) => break,
+                    Record::Pair(_) => {
+                        c.pair = Some(c.next);
+                        c.pair_fresh = true;
+                    }
+                    Record::Clock(t) => c.now = *t,
+                    Record::Substitute(_, cmd) => c.substitute = Some(*cmd),
+                    Record::Command(..) | Record::Setup(_) | Record::Model(_) => {}
+                }
+                c.next += 1;
+            }
+            return result;
         }
         Err(bus::ErrorKind::Disconnected)
     }
@@ -446,12 +679,23 @@ impl JointBus for ReplayBus {
         self.shared.borrow_mut().commands.push(*command);
         Ok(())
     }
+
+    fn take_substitute(&mut self) -> Option<JointCommand> {
+        self.shared.borrow_mut().substitute.take()
+    }
 }
 
 /// The replayed camera: the newest recorded pair up to the current state, once.
 pub struct ReplayCamera {
     shared: Rc<RefCell<Cursor>>,
     current: Option<PairRecord>,
+}
+
+impl ReplayCamera {
+    /// The pair handed out last, if any.
+    pub fn current(&self) -> Option<&PairRecord> {
+        self.current.as_ref()
+    }
 }
 
 impl StereoCamera for ReplayCamera {
@@ -534,12 +778,40 @@ impl<B: JointBus, W: Write> JointBus for RecordingBus<B, W> {
     type Error = B::Error;
 
     fn read_state(&mut self) -> Result<JointState, B::Error> {
-        let s = self.inner.read_state()?;
-        self.last_time = s.time;
-        if self.recorder.borrow_mut().state(&s).is_err() {
+        match self.inner.read_state() {
+            Ok(s) => {
+                self.last_time = s.time;
+                if self.recorder.borrow_mut().state(&s).is_err() {
+                    self.write_errors += 1;
+                }
+                Ok(s)
+            }
+            Err(e) => {
+                use grab_hal::bus::Error as _;
+                if self
+                    .recorder
+                    .borrow_mut()
+                    .bus_error(self.last_time, e.kind())
+                    .is_err()
+                {
+                    self.write_errors += 1;
+                }
+                Err(e)
+            }
+        }
+    }
+
+    fn take_substitute(&mut self) -> Option<JointCommand> {
+        let c = self.inner.take_substitute()?;
+        if self
+            .recorder
+            .borrow_mut()
+            .substitute(self.last_time, &c)
+            .is_err()
+        {
             self.write_errors += 1;
         }
-        Ok(s)
+        Some(c)
     }
 
     fn write_command(&mut self, command: &JointCommand) -> Result<(), B::Error> {
@@ -553,6 +825,38 @@ impl<B: JointBus, W: Write> JointBus for RecordingBus<B, W> {
             self.write_errors += 1;
         }
         Ok(())
+    }
+}
+
+/// A clock that records every reading (the frame loop reads it once per cycle), so a replay
+/// hands the controller the same times.
+pub struct RecordingClock<K, W: Write> {
+    inner: K,
+    recorder: Rc<RefCell<Recorder<W>>>,
+    /// Record write failures.
+    pub write_errors: u64,
+}
+
+impl<K: Clock, W: Write> RecordingClock<K, W> {
+    /// Wrap `inner`, writing to `recorder`.
+    pub fn new(inner: K, recorder: Rc<RefCell<Recorder<W>>>) -> Self {
+        RecordingClock {
+            inner,
+            recorder,
+            write_errors: 0,
+        }
+    }
+}
+
+impl<K: Clock, W: Write> Clock for RecordingClock<K, W> {
+    type Error = K::Error;
+
+    fn now(&mut self) -> Result<Instant, K::Error> {
+        let t = self.inner.now()?;
+        if self.recorder.borrow_mut().clock(t).is_err() {
+            self.write_errors += 1;
+        }
+        Ok(t)
     }
 }
 
@@ -670,8 +974,85 @@ mod tests {
             Err(LogError::BadRecord { tag: 2, .. })
         ));
         let mut unknown = MAGIC.to_vec();
-        unknown.extend_from_slice(&[9, 0, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0, 0, 7, 7]);
+        unknown.extend_from_slice(&[99, 0, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0, 0, 7, 7]);
         assert_eq!(Log::parse(&unknown).unwrap().unknown, 1);
+        // The newer records with payloads of the wrong size or value.
+        for (tag, payload, why) in [
+            (TAG_STATE_TOUCH, vec![0u8; 400], "456 bytes"),
+            (TAG_CLOCK, vec![1], "no payload"),
+            (TAG_BUS_ERROR, vec![9], "kind from 1 to 5"),
+            (TAG_BUS_ERROR, vec![], "kind from 1 to 5"),
+            (TAG_EVENT, vec![3], "stop requested"),
+            (TAG_SETUP, vec![0xff, 0xfe], "UTF-8"),
+            (TAG_SUBSTITUTE, vec![0; 100], "200 bytes"),
+        ] {
+            let mut b = MAGIC.to_vec();
+            b.push(tag);
+            b.extend_from_slice(&[0; 8]);
+            b.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+            b.extend_from_slice(&payload);
+            match Log::parse(&b) {
+                Err(LogError::BadRecord { tag: t, why: w, .. }) => {
+                    assert_eq!(t, tag);
+                    assert!(w.contains(why), "{tag}: {w}");
+                }
+                other => panic!("tag {tag}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn the_whole_cycle_replays_in_order_with_touch_errors_substitutes_and_events() {
+        let mut rec = Recorder::new(Vec::new()).unwrap();
+        rec.setup("{\"format\":1}").unwrap();
+        rec.model(&[1, 2, 3]).unwrap();
+        let mut s = JointState::zeroed();
+        s.time = Instant::from_micros(12_000);
+        s.touch[0] = 1.0;
+        rec.state(&s).unwrap();
+        let safe = JointCommand::hold_measured(&s);
+        rec.substitute(s.time, &safe).unwrap();
+        rec.clock(Instant::from_micros(12_345)).unwrap();
+        rec.command(s.time, &safe).unwrap();
+        rec.event(s.time, EVENT_STOP_REQUESTED).unwrap();
+        rec.bus_error(s.time, bus::ErrorKind::Timeout).unwrap();
+        rec.clock(Instant::from_micros(30_000)).unwrap();
+        let mut s2 = s;
+        s2.time = Instant::from_micros(24_000);
+        s2.touch[0] = 0.0;
+        rec.state(&s2).unwrap();
+        let bytes = rec.into_inner().unwrap();
+        let log = Log::parse(&bytes).unwrap();
+        assert_eq!(log.setup(), Some("{\"format\":1}"));
+        assert_eq!(log.model(), Some(&[1u8, 2, 3][..]));
+        assert_eq!(log.states(), 2);
+        let (mut bus, _cam, mut clock) = log.player();
+        let got = bus.read_state().unwrap();
+        assert!(got.chest_button(), "touch survives the log");
+        assert_eq!(bus.take_substitute(), Some(safe));
+        assert_eq!(bus.take_substitute(), None, "taken once");
+        assert_eq!(
+            clock.now().unwrap(),
+            Instant::from_micros(12_345),
+            "the cycle's clock"
+        );
+        assert_eq!(bus.take_events(), vec![EVENT_STOP_REQUESTED]);
+        assert_eq!(bus.read_state(), Err(bus::ErrorKind::Timeout));
+        assert_eq!(clock.now().unwrap(), Instant::from_micros(30_000));
+        let last = bus.read_state().unwrap();
+        assert!(!last.chest_button());
+        assert!(bus.at_end());
+        // A state without touch is written as the 400-byte record older readers know.
+        let tags: Vec<u8> = {
+            let mut at = MAGIC.len();
+            let mut t = Vec::new();
+            while at < bytes.len() {
+                t.push(bytes[at]);
+                at += HEADER + u32_at(&bytes, at + 9) as usize;
+            }
+            t
+        };
+        assert_eq!(tags, vec![8, 9, 4, 10, 5, 3, 7, 6, 5, 1]);
     }
 
     proptest::proptest! {

@@ -73,6 +73,13 @@ pub trait JointBus {
 
     /// Send one command.
     fn write_command(&mut self, command: &JointCommand) -> Result<(), Self::Error>;
+
+    /// The command the bus sent on its own since this was last asked — because the controller's
+    /// answer was late, or a state was bad — and so what the robot is heading to instead of the
+    /// last written command; taken once. Buses that never substitute keep the default (`None`).
+    fn take_substitute(&mut self) -> Option<JointCommand> {
+        None
+    }
 }
 
 impl<T: JointBus + ?Sized> JointBus for &mut T {
@@ -82,5 +89,8 @@ impl<T: JointBus + ?Sized> JointBus for &mut T {
     }
     fn write_command(&mut self, command: &JointCommand) -> Result<(), Self::Error> {
         T::write_command(self, command)
+    }
+    fn take_substitute(&mut self) -> Option<JointCommand> {
+        T::take_substitute(self)
     }
 }

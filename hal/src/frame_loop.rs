@@ -74,6 +74,9 @@ pub struct LoopStats {
     pub bus_errors: u64,
     /// Cycles in which the limiter changed the controller's command.
     pub limited: u64,
+    /// Commands the bus sent on its own instead of the controller's (a late answer): the next
+    /// cycle continues from them.
+    pub substituted: u64,
 }
 
 /// Why a cycle could not answer the bus.
@@ -187,6 +190,12 @@ impl<C: StereoCamera, B: JointBus, K: Clock> FrameLoop<C, B, K> {
         controller: &mut R,
     ) -> Result<CycleReport, CycleError<B::Error, K::Error>> {
         let read = self.bus.read_state();
+        // What the robot really got last: a late answer was replaced by the bus's own command,
+        // so the limiter and the controller continue from that, not from the dropped one.
+        if let Some(sent) = self.bus.take_substitute() {
+            self.stats.substituted += 1;
+            self.last_command = Some(sent);
+        }
         // A state not newer than the last one is stale, whether the driver noticed or not.
         let stale = match &read {
             Ok(s) => self.last_state_time.is_some_and(|t| s.time <= t),

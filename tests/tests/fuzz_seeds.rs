@@ -29,12 +29,16 @@ use grab_core::reach::{DirectionSet, MapGeometry, ReachMap};
 use grab_core::robot::JointCommand;
 use grab_hal::bus::JointBus;
 use grab_hal::camera::{StereoCamera, StereoConfig};
+use grab_hal::clock::Clock;
 use grab_hal_mock::lola_sim::{LolaSim, LolaSimConfig, SimFault};
 use grab_hal_mock::render::Mesh;
 use grab_hal_nao::bus::{LolaBus, LolaConfig};
+use grab_hal_nao::clock::MonotonicClock;
 use grab_hal_nao::lola::stream::StreamFramer;
 use grab_hal_nao::lola::{decode_state, encode_command, LolaCommand};
-use grab_hal_nao::replay::{Log, Recorder, RecordingBus, RecordingCamera};
+use grab_hal_nao::replay::{
+    Log, Recorder, RecordingBus, RecordingCamera, RecordingClock, EVENT_STOP_REQUESTED,
+};
 use grab_hal_nao::v4l2::fake::FakeDevice;
 use grab_hal_nao::v4l2::{Camera, CameraConfig, V4l2Stereo};
 
@@ -485,12 +489,27 @@ fn lola_exchange() {
 /// with small frames) behind the recording wrappers.
 fn replay_log() {
     let path = socket("record");
+    let mut faults = std::collections::BTreeMap::new();
+    // The chest button in two states (touch records) and a stall (failed reads).
+    faults.insert(
+        3,
+        SimFault::Press {
+            index: 0,
+            states: 2,
+        },
+    );
+    faults.insert(6, SimFault::Stall(Duration::from_millis(60)));
     let sim = LolaSim::spawn(LolaSimConfig {
         max_states: Some(40),
+        faults,
         ..LolaSimConfig::new(&path, 2.0)
     })
     .unwrap();
-    let bus = LolaBus::connect(LolaConfig::time_scaled(&path, 2.0)).unwrap();
+    let bus = LolaBus::connect(LolaConfig {
+        read_timeout: Duration::from_millis(20),
+        ..LolaConfig::time_scaled(&path, 2.0)
+    })
+    .unwrap();
     let config = CameraConfig {
         width: 8,
         height: 4,
@@ -505,18 +524,31 @@ fn replay_log() {
     };
     let head = V4l2Stereo::new(cam(1), cam(2), StereoConfig::default(), 0);
     let rec = Rc::new(RefCell::new(Recorder::new(Vec::new()).unwrap()));
+    // What `grab robot` writes first: a setup and a (here tiny) model record.
+    rec.borrow_mut()
+        .setup(r#"{"format":1,"mount":"default"}"#)
+        .unwrap();
+    rec.borrow_mut().model(b"GRABMDL1").unwrap();
     let mut bus = RecordingBus::new(bus, rec.clone());
     let mut head = RecordingCamera::new(head, rec.clone());
+    let mut clock = RecordingClock::new(MonotonicClock::new(), rec.clone());
     let mut states = 0;
     let start = Instant::now();
     while states < 12 && start.elapsed() < Duration::from_secs(10) {
-        let Ok(s) = bus.read_state() else { continue };
+        let read = bus.read_state();
+        let _ = bus.take_substitute();
+        let Ok(s) = read else { continue };
         states += 1;
+        let now = clock.now().unwrap();
+        if states == 8 {
+            rec.borrow_mut().event(now, EVENT_STOP_REQUESTED).unwrap();
+        }
         let _ = head.read_pair();
         bus.write_command(&JointCommand::hold_measured(&s)).unwrap();
     }
     drop(bus);
     drop(head);
+    drop(clock);
     drop(sim);
     let bytes = Rc::try_unwrap(rec)
         .ok()

@@ -74,10 +74,19 @@ pub fn run(args: &DemoArgs) -> CmdResult {
 
 /// Where trial `i` of seed `seed` puts its cup and how it seeds the simulation.
 fn trial_setup(shared: &Shared, seed: u64, i: u64) -> CmdResult<(grab_core::geometry::Pose, u64)> {
+    placement(&shared.sampler, seed, i)
+}
+
+/// Where trial `i` of seed `seed` puts its cup and how it seeds the simulation (also what
+/// `grab robot --sim --seed S` puts in front of the robot).
+pub fn placement(
+    sampler: &crate::trials::WorkspaceSampler,
+    seed: u64,
+    i: u64,
+) -> CmdResult<(grab_core::geometry::Pose, u64)> {
     let mut rng = Rng::new(seed).fork(i);
     let sim_seed = rng.next_u64();
-    let placement = shared
-        .sampler
+    let placement = sampler
         .sample(&mut rng, 1_000_000)
         .ok_or_else(|| cli_err!("no graspable cup pose in 10⁶ draws: the workspace is empty"))?;
     Ok((placement.cup_in_torso, sim_seed))
@@ -133,21 +142,7 @@ fn run_one(args: &DemoArgs, shared: &Shared, faults: Faults) -> CmdResult {
     }
     if let Some(mut fig) = r.plan_figure.clone() {
         if let Some(arm) = r.arm {
-            let palm: Vec<(f32, f32)> = r
-                .samples
-                .iter()
-                .filter_map(|s| {
-                    let q: [f32; 5] = std::array::from_fn(|k| s.joints[arm.joints()[k].index()]);
-                    grab_core::kinematics::forward(arm, &q)
-                        .ok()
-                        .map(|p| (-p.palm.y, p.palm.x))
-                })
-                .collect();
-            fig.shapes.push(Shape::Polyline {
-                points: palm,
-                width: 1.0,
-                color: [30, 160, 60],
-            });
+            fig.shapes.push(palm_track(arm, &r.samples));
         }
         let path = args.out.join("plan.svg");
         fig.write(&path)?;
@@ -267,9 +262,37 @@ fn arm_name(a: Arm) -> &'static str {
     }
 }
 
+/// The palm's path in the top view of a plan figure (green).
+pub fn palm_track(arm: Arm, samples: &[crate::grasp_trial::CycleSample]) -> Shape {
+    let points: Vec<(f32, f32)> = samples
+        .iter()
+        .filter_map(|s| {
+            let q: [f32; 5] = std::array::from_fn(|k| s.joints[arm.joints()[k].index()]);
+            grab_core::kinematics::forward(arm, &q)
+                .ok()
+                .map(|p| (-p.palm.y, p.palm.x))
+        })
+        .collect();
+    Shape::Polyline {
+        points,
+        width: 1.0,
+        color: [30, 160, 60],
+    }
+}
+
 /// The grasping arm's joints and its hand over time, phases marked in the title.
 fn motion_svg(r: &TrialResult) -> String {
-    let arm = r.arm.unwrap_or(Arm::Left);
+    motion_svg_of(r.arm, &r.samples, &r.phases, "simulated time [s]")
+}
+
+/// The arm's joints and hand over time (`samples`), phases marked in the title.
+pub fn motion_svg_of(
+    arm: Option<Arm>,
+    samples: &[crate::grasp_trial::CycleSample],
+    phases: &[crate::grasp_trial::PhaseSpan],
+    time_label: &str,
+) -> String {
+    let arm = arm.unwrap_or(Arm::Left);
     let colors = [
         "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#111111",
     ];
@@ -281,16 +304,14 @@ fn motion_svg(r: &TrialResult) -> String {
         .map(|(j, c)| Series {
             name: j.name(),
             color: c,
-            points: r
-                .samples
+            points: samples
                 .iter()
                 .map(|s| (s.t, s.joints[j.index()] as f64))
                 .collect(),
         })
         .collect();
     let mut t = 0.0;
-    let marks: Vec<String> = r
-        .phases
+    let marks: Vec<String> = phases
         .iter()
         .map(|p| {
             let m = format!("{} {:.1}s", p.name, t);
@@ -304,7 +325,7 @@ fn motion_svg(r: &TrialResult) -> String {
             arm_name(arm),
             marks.join(", ")
         ),
-        "simulated time [s]",
+        time_label,
         "angle [rad] / hand opening (1 = open)",
         &series,
     )

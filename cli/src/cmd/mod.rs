@@ -10,6 +10,7 @@ pub mod kin;
 pub mod model;
 pub mod plan;
 pub mod reach;
+pub mod replay;
 pub mod robot;
 
 /// The error type of every command: a message for the user.

@@ -1177,3 +1177,10 @@ impl Controller for GraspController<'_> {
         self.step_timed(input, &mut NoTimer)
     }
 }
+
+impl crate::safety::Task for GraspController<'_> {
+    /// Done when the hand holds the object up.
+    fn done(&self) -> bool {
+        matches!(self.phase, Phase::Holding { .. })
+    }
+}

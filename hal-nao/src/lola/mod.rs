@@ -134,6 +134,7 @@ impl LolaState {
             stiffness: self.stiffness,
             temperature: self.temperature,
             current: self.current,
+            touch: self.touch,
         }
     }
 }
