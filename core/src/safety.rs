@@ -18,8 +18,8 @@
 //!   pushing against something), a request from outside (a signal, a time limit), or a gap in the
 //!   states longer than [`SafetyConfig::resume_gap_s`]. The arms hold where the stop found them
 //!   for [`SafetyConfig::stop_hold_s`], then move to [`SafetyConfig::safe_posture`] at
-//!   [`SafetyConfig::safe_speed`] and hold there: [`SafetyPhase::Stopped`]. The task is not run
-//!   again.
+//!   [`SafetyConfig::safe_speed`] — each arm turns its roll, elbow and wrist first, then swings
+//!   down — and hold there: [`SafetyPhase::Stopped`]. The task is not run again.
 //! * **The link rule**: a gap up to `resume_gap_s` (LoLA stalled for a few cycles; its HAL keeps
 //!   the last command) is ridden out: the task resumes. A longer gap means the HAL has probably
 //!   made the robot limp and the world may have changed unseen: the grasp is aborted as above,
@@ -60,7 +60,7 @@
 //! ```
 
 use crate::controller::{Controller, FrameInput};
-use crate::joints::{Joint, ALL_JOINTS, JOINT_COUNT, POSITION_LIMITS, SPEED_LIMITS};
+use crate::joints::{Arm, Joint, ALL_JOINTS, JOINT_COUNT, POSITION_LIMITS, SPEED_LIMITS};
 use crate::robot::JointCommand;
 use crate::time::Instant;
 
@@ -498,10 +498,23 @@ impl Supervisor {
                 }
             }
             SafetyPhase::Retreating(r) | SafetyPhase::Stopped(r) => {
+                // An arm first turns its roll, elbow and wrist to the safe posture where it is,
+                // then swings down: a hand low in front of the body swung down with the roll
+                // still inward sweeps through the thigh.
+                let mut pitch_waits = [false; JOINT_COUNT];
+                for arm in [Arm::Left, Arm::Right] {
+                    let [pitch, rest @ ..] = arm.joints();
+                    pitch_waits[pitch.index()] = rest.iter().any(|j| {
+                        (previous.position[j.index()] - c.safe_posture[j.index()]).abs() > 1e-4
+                    });
+                }
                 let mut arrived = true;
                 for i in 0..JOINT_COUNT {
                     let from = previous.position[i];
-                    out.position[i] = if upper_body(i) {
+                    out.position[i] = if pitch_waits[i] {
+                        arrived = false;
+                        from
+                    } else if upper_body(i) {
                         let step = c.safe_speed.min(SPEED_LIMITS[i]) * step_dt;
                         let p = toward(from, c.safe_posture[i], step);
                         arrived &= (p - c.safe_posture[i]).abs() <= 1e-4;
