@@ -47,5 +47,6 @@ pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod sim;
+pub mod style;
 pub mod urdf_body;
 pub mod world;

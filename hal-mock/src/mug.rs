@@ -33,6 +33,7 @@ pub const SEGMENTS: usize = 32;
 
 struct Builder {
     mesh: Mesh,
+    segments: usize,
 }
 
 impl Builder {
@@ -55,8 +56,8 @@ impl Builder {
     /// A ring of `SEGMENTS` vertices at height `z` and radius `r`; returns the first index.
     fn ring(&mut self, z: f32, r: f32) -> u32 {
         let first = self.mesh.vertices.len() as u32;
-        for j in 0..SEGMENTS {
-            let a = j as f32 / SEGMENTS as f32 * core::f32::consts::TAU;
+        for j in 0..self.segments {
+            let a = j as f32 / self.segments as f32 * core::f32::consts::TAU;
             self.v(Vec3::new(r * a.cos(), r * a.sin(), z));
         }
         first
@@ -64,7 +65,7 @@ impl Builder {
 
     /// Join ring `lo` to ring `hi`; `outward` faces away from the axis.
     fn band(&mut self, lo: u32, hi: u32, outward: bool, label: u16) {
-        let n = SEGMENTS as u32;
+        let n = self.segments as u32;
         for j in 0..n {
             let k = (j + 1) % n;
             if outward {
@@ -78,7 +79,7 @@ impl Builder {
     /// Close a ring with a fan to a centre vertex; `up` faces +z.
     fn disc(&mut self, ring: u32, z: f32, up: bool, label: u16) {
         let c = self.v(Vec3::new(0.0, 0.0, z));
-        let n = SEGMENTS as u32;
+        let n = self.segments as u32;
         for j in 0..n {
             let k = (j + 1) % n;
             if up {
@@ -90,8 +91,108 @@ impl Builder {
     }
 }
 
+/// The proportions of a mug made by [`mug_shaped`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MugShape {
+    /// Height, m.
+    pub height: f32,
+    /// Outer radius at the bottom, m.
+    pub radius: f32,
+    /// Outer radius at the rim over that at the bottom (1: a cylinder; > 1: flaring).
+    pub flare: f32,
+    /// Wall thickness, m.
+    pub wall: f32,
+    /// Bottom thickness, m.
+    pub bottom: f32,
+    /// Segments around the axis (few: a faceted mug).
+    pub segments: usize,
+    /// How far the handle's "C" reaches out of the wall, m.
+    pub handle_reach: f32,
+    /// Half the height of the handle's "C", m.
+    pub handle_half_height: f32,
+    /// Height of the handle's centre, m.
+    pub handle_centre: f32,
+    /// Half widths of the handle's section: across (y) and along the C, m.
+    pub handle_section: (f32, f32),
+}
+
+impl MugShape {
+    /// Our mug ([`mug`]).
+    pub const OURS: MugShape = MugShape {
+        height: HEIGHT,
+        radius: RADIUS,
+        flare: 1.0,
+        wall: WALL,
+        bottom: BOTTOM,
+        segments: SEGMENTS,
+        handle_reach: 0.026,
+        handle_half_height: 0.030,
+        handle_centre: 0.050,
+        handle_section: (0.005, 0.0035),
+    };
+
+    /// Other mugs for data that does not look like ours: `[tall and slim with a thin handle,
+    /// squat and wide, a faceted 12-sided flaring cup with a thin small handle, a 16-sided
+    /// espresso cup]`.
+    pub const OTHERS: [MugShape; 4] = [
+        MugShape {
+            height: 0.115,
+            radius: 0.030,
+            flare: 1.0,
+            wall: 0.003,
+            bottom: 0.006,
+            segments: 40,
+            handle_reach: 0.022,
+            handle_half_height: 0.038,
+            handle_centre: 0.062,
+            handle_section: (0.0025, 0.002),
+        },
+        MugShape {
+            height: 0.075,
+            radius: 0.045,
+            flare: 1.0,
+            wall: 0.005,
+            bottom: 0.006,
+            segments: 36,
+            handle_reach: 0.028,
+            handle_half_height: 0.022,
+            handle_centre: 0.040,
+            handle_section: (0.006, 0.004),
+        },
+        MugShape {
+            height: 0.090,
+            radius: 0.032,
+            flare: 1.25,
+            wall: 0.004,
+            bottom: 0.006,
+            segments: 12,
+            handle_reach: 0.020,
+            handle_half_height: 0.024,
+            handle_centre: 0.048,
+            handle_section: (0.0025, 0.002),
+        },
+        MugShape {
+            height: 0.060,
+            radius: 0.030,
+            flare: 1.1,
+            wall: 0.004,
+            bottom: 0.005,
+            segments: 16,
+            handle_reach: 0.018,
+            handle_half_height: 0.017,
+            handle_centre: 0.032,
+            handle_section: (0.004, 0.003),
+        },
+    ];
+}
+
 /// The mug mesh.
 pub fn mug() -> Mesh {
+    mug_shaped(&MugShape::OURS)
+}
+
+/// A mug of `shape`, labelled as [`mug`] is (`body`, `rim`, `inside`, `handle`).
+pub fn mug_shaped(shape: &MugShape) -> Mesh {
     const BODY: u16 = 0;
     const RIM: u16 = 1;
     const INSIDE: u16 = 2;
@@ -103,13 +204,23 @@ pub fn mug() -> Mesh {
                 .to_vec(),
             ..Mesh::default()
         },
+        segments: shape.segments.max(3),
     };
-    let inner = RADIUS - WALL;
+    let (height, bottom) = (shape.height, shape.bottom);
+    // Outer radius at height fraction t (our mug: `RADIUS` everywhere, the same floats).
+    let outer = |t: f32| {
+        if shape.flare == 1.0 {
+            shape.radius
+        } else {
+            shape.radius * (1.0 + (shape.flare - 1.0) * t)
+        }
+    };
     // Outer wall: 8 bands.
     let bands = 8;
     let mut rings = Vec::new();
     for k in 0..=bands {
-        rings.push(b.ring(HEIGHT * k as f32 / bands as f32, RADIUS));
+        let t = k as f32 / bands as f32;
+        rings.push(b.ring(height * k as f32 / bands as f32, outer(t)));
     }
     for k in 0..bands {
         b.band(rings[k], rings[k + 1], true, BODY);
@@ -119,25 +230,33 @@ pub fn mug() -> Mesh {
     let ibands = 7;
     let mut irings = Vec::new();
     for k in 0..=ibands {
-        let z = BOTTOM + (HEIGHT - BOTTOM) * k as f32 / ibands as f32;
-        irings.push(b.ring(z, inner));
+        let z = bottom + (height - bottom) * k as f32 / ibands as f32;
+        irings.push(b.ring(z, outer(z / height) - shape.wall));
     }
     for k in 0..ibands {
         b.band(irings[k], irings[k + 1], false, INSIDE);
     }
-    b.disc(irings[0], BOTTOM, true, INSIDE);
+    b.disc(irings[0], bottom, true, INSIDE);
     // Rim: outer top ring to inner top ring, facing up.
     b.band(irings[ibands], rings[bands], false, RIM);
-    handle(&mut b, HANDLE);
+    // The wall radius at the C's lower end: on a flaring mug the wall is narrowest there, and
+    // both ends must run into it.
+    let at = (shape.handle_centre - shape.handle_half_height) / height;
+    handle(&mut b, shape, outer(at), HANDLE);
     b.mesh
 }
 
 /// A closed tube along a "C" in the xz-plane whose ends run horizontally into the wall, so its
 /// end caps lie inside the wall and never show.
-fn handle(b: &mut Builder, label: u16) {
-    let (x0, a, zc, hb) = (RADIUS - 0.0015, 0.026, 0.050, 0.030);
+fn handle(b: &mut Builder, shape: &MugShape, wall_radius: f32, label: u16) {
+    let (x0, a, zc, hb) = (
+        wall_radius - 0.0015,
+        shape.handle_reach,
+        shape.handle_centre,
+        shape.handle_half_height,
+    );
     let (steps, around) = (16usize, 10usize);
-    let (wy, wn) = (0.005f32, 0.0035f32);
+    let (wy, wn) = shape.handle_section;
     let mut first = Vec::new();
     let mut centres = Vec::new();
     for s in 0..=steps {
@@ -210,5 +329,23 @@ mod tests {
         // The handle is a closed tube: positive volume.
         assert!(volume(&m, |l| l == 3) > 1e-6);
         assert_eq!(m.faces.len(), m.labels.len());
+    }
+
+    #[test]
+    fn other_mugs_are_closed_and_have_their_proportions() {
+        for shape in MugShape::OTHERS {
+            let m = mug_shaped(&shape);
+            let (lo, hi) = m.bounds();
+            assert!((hi.z - lo.z - shape.height).abs() < 1e-5, "{shape:?}");
+            // The widest the body gets (at the rim when it flares) and the handle beyond it.
+            let rim = shape.radius * shape.flare.max(1.0);
+            assert!((hi.y - lo.y - 2.0 * rim).abs() < 0.1 * rim, "{shape:?}");
+            assert!(hi.x > shape.radius + shape.handle_reach * 0.8, "{shape:?}");
+            // Body and handle closed and outward (positive volumes), labels as our mug's.
+            assert!(volume(&m, |l| l != 3) > 0.0 && volume(&m, |l| l == 3) > 1e-7);
+            assert_eq!(m.label_names, mug().label_names);
+            assert_eq!(m.faces.len(), m.labels.len());
+        }
+        assert_eq!(mug_shaped(&MugShape::OURS), mug());
     }
 }

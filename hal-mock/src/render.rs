@@ -140,6 +140,28 @@ pub enum Texture {
         /// Lattice seed.
         seed: u32,
     },
+    /// Parallel stripes of period `scale` (m) across the object's x axis turned by `angle` in its
+    /// xy-plane (and along z on vertical faces): wood grain, blinds, book spines.
+    Stripes {
+        /// Period, m.
+        scale: f32,
+        /// 0..1.
+        contrast: f32,
+        /// Direction in the xy-plane, rad.
+        angle: f32,
+    },
+    /// Nested rectangles of random grey (three levels of cells of side `scale`, `scale`/2.7 and
+    /// `scale`/7.3, each overriding the coarser one at random) over fine value noise: a stand-in
+    /// for photographs of posters, shelves and screens, with hard edges of every orientation
+    /// and contrast.
+    Collage {
+        /// Largest cell side, m.
+        scale: f32,
+        /// 0..1.
+        contrast: f32,
+        /// Seed of the cells.
+        seed: u32,
+    },
 }
 
 /// How a surface reflects light.
@@ -231,6 +253,34 @@ impl Texture {
                 let q = p / scale.max(1e-4);
                 let n = 0.65 * value_noise(q, seed) + 0.35 * value_noise(q * 3.1, seed ^ 0x55);
                 1.0 - contrast + contrast * n
+            }
+            Texture::Stripes {
+                scale,
+                contrast,
+                angle,
+            } => {
+                let (sa, ca) = angle.sin_cos();
+                let u = (p.x * ca + p.y * sa + p.z) / scale.max(1e-4);
+                // Soft-edged stripes: a square wave through a steep sine.
+                let w = (u * core::f32::consts::TAU).sin();
+                1.0 - contrast * (0.5 + 0.5 * (3.0 * w).clamp(-1.0, 1.0))
+            }
+            Texture::Collage {
+                scale,
+                contrast,
+                seed,
+            } => {
+                let mut v = 0.5;
+                for (level, div) in [1.0f32, 2.7, 7.3].into_iter().enumerate() {
+                    let q = (p * div / scale.max(1e-4)).floor();
+                    let s = seed.wrapping_add(level as u32 * 0x0123_4567);
+                    let (x, y, z) = (q.x as i32, q.y as i32, q.z as i32);
+                    if level == 0 || hash(x, y, z, s ^ 0xBEEF) < 0.45 {
+                        v = hash(x, y, z, s);
+                    }
+                }
+                let fine = value_noise(p / (scale.max(1e-4) * 0.02), seed ^ 0x77);
+                1.0 - contrast + contrast * (0.85 * v + 0.15 * fine)
             }
         }
     }
@@ -343,11 +393,154 @@ fn render_radiance(
     radiance_and_depth(scene, tris, k, cam_from_world).0
 }
 
+/// How a scene is drawn beyond its geometry and materials. [`Look::default`] is the renderer's
+/// own look (per-face Lambert, no shadows, no highlights, the `[1 2 1]` lens blur only), so
+/// [`render_stereo`] gives the same bytes as before looks existed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Look {
+    /// Interpolate vertex normals across faces (Phong shading; edges sharper than 35° stay
+    /// creases) instead of one normal per face (faceted).
+    pub smooth: bool,
+    /// Hard shadows of the light: a shadow map of this `(centre, radius)` region of the world
+    /// (m), seen from the light.
+    pub shadows: Option<(Vec3, f32)>,
+    /// Blinn–Phong highlight strength as a fraction of full scale (0: none).
+    pub specular: f32,
+    /// Blinn–Phong exponent.
+    pub shininess: f32,
+    /// Standard deviation of an extra Gaussian blur (defocus, motion), pixels (0: none).
+    pub blur: f32,
+}
+
+impl Default for Look {
+    fn default() -> Self {
+        Look {
+            smooth: false,
+            shadows: None,
+            specular: 0.0,
+            shininess: 40.0,
+            blur: 0.0,
+        }
+    }
+}
+
+/// Texels of the shadow map on a side.
+const SHADOW_TEXELS: u32 = 1024;
+/// Distance of the shadow map's camera from the region's centre, m: far enough that its
+/// perspective is nearly the parallel light the shading assumes.
+const SHADOW_DISTANCE: f32 = 4.0;
+/// Edges between faces whose normals differ by more than this stay sharp under smooth shading.
+const CREASE_COS: f32 = 0.819; // cos 35°
+
+/// What [`Look`] needs per scene, made once for both cameras.
+struct LookCtx {
+    look: Look,
+    /// Per world triangle, its corners' normals (world frame) when smooth.
+    corner_normals: Vec<[Vec3; 3]>,
+    /// The light's camera, its intrinsics and its z-buffer (1/z).
+    shadow: Option<(Pose, Intrinsics, Vec<f32>)>,
+}
+
+impl LookCtx {
+    fn new(scene: &Scene, tris: &[WorldTri], look: Look) -> Self {
+        let corner_normals = if look.smooth {
+            smooth_normals(tris)
+        } else {
+            Vec::new()
+        };
+        let shadow = look.shadows.map(|(centre, radius)| {
+            let l = scene.light.normalize_or(Vec3::Z);
+            let pose = look_along(centre + l * SHADOW_DISTANCE, -l, 0.0);
+            let half = SHADOW_TEXELS as f32 * 0.5;
+            let f = half * SHADOW_DISTANCE / radius.max(0.05);
+            let k = Intrinsics {
+                width: SHADOW_TEXELS,
+                height: SHADOW_TEXELS,
+                fx: f,
+                fy: f,
+                cx: half - 0.5,
+                cy: half - 0.5,
+            };
+            let (zbuf, _, _) = rasterize_ids(tris, &k, &pose);
+            (pose, k, zbuf)
+        });
+        LookCtx {
+            look,
+            corner_normals,
+            shadow,
+        }
+    }
+
+    /// Whether the world point `p` lies in the shadow of something nearer the light.
+    fn in_shadow(&self, p: Vec3) -> bool {
+        let Some((pose, k, zbuf)) = &self.shadow else {
+            return false;
+        };
+        let q = pose.transform_point(p);
+        let Some(px) = k.project(q) else {
+            return false;
+        };
+        let (x, y) = (px.x.round(), px.y.round());
+        if x < 0.0 || y < 0.0 || x >= k.width as f32 || y >= k.height as f32 {
+            return false;
+        }
+        let stored = zbuf[y as usize * k.width as usize + x as usize];
+        // A relative bias of 1e-3 is 4 mm at the map's distance: no self-shadowing speckle on
+        // lit faces, and the mug's handle (7 mm thick) still casts.
+        stored > (1.0 / q.z) * (1.0 + 1e-3)
+    }
+}
+
+/// Corner normals of every triangle: the area-weighted mean of the normals of the faces of the
+/// same object that share the corner's position and lie within the crease angle.
+fn smooth_normals(tris: &[WorldTri]) -> Vec<[Vec3; 3]> {
+    use std::collections::HashMap;
+    let key = |o: u32, p: Vec3| {
+        let q = (p * 1e5).round();
+        (o, q.x as i64, q.y as i64, q.z as i64)
+    };
+    let face_n: Vec<Vec3> = tris
+        .iter()
+        .map(|t| (t.p[1] - t.p[0]).cross(t.p[2] - t.p[0]))
+        .collect();
+    let mut at: HashMap<(u32, i64, i64, i64), Vec<usize>> = HashMap::new();
+    for (i, t) in tris.iter().enumerate() {
+        for p in t.p {
+            at.entry(key(t.object, p)).or_default().push(i);
+        }
+    }
+    tris.iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let own = face_n[i].normalize_or_zero();
+            t.p.map(|p| {
+                let mut acc = Vec3::ZERO;
+                for &j in &at[&key(t.object, p)] {
+                    if face_n[j].normalize_or_zero().dot(own) >= CREASE_COS {
+                        acc += face_n[j];
+                    }
+                }
+                acc.normalize_or(own)
+            })
+        })
+        .collect()
+}
+
 /// [`render_radiance`] and its z-buffer (1/z per pixel, 0 where nothing was hit), for renderers
 /// that draw moving objects over a cached static background.
 pub(crate) fn radiance_and_depth(
     scene: &Scene,
     tris: &[WorldTri],
+    k: &Intrinsics,
+    cam_from_world: &Pose,
+) -> (Vec<f32>, Vec<f32>) {
+    radiance_with_look(scene, tris, None, k, cam_from_world)
+}
+
+fn radiance_with_look(
+    scene: &Scene,
+    tris: &[WorldTri],
+    look: Option<&LookCtx>,
     k: &Intrinsics,
     cam_from_world: &Pose,
 ) -> (Vec<f32>, Vec<f32>) {
@@ -370,7 +563,7 @@ pub(crate) fn radiance_and_depth(
                 out[i] = scene.background * scene.gain * (0.9 + 0.2 * y as f32 / h as f32);
                 continue;
             }
-            let (_, mut n, d) = cam_tris[id as usize];
+            let (c, mut n, d) = cam_tris[id as usize];
             let ray = Vec3::new((x as f32 - k.cx) / k.fx, (y as f32 - k.cy) / k.fy, 1.0);
             let den = n.dot(ray);
             let p = if den.abs() > 1e-9 {
@@ -378,18 +571,76 @@ pub(crate) fn radiance_and_depth(
             } else {
                 ray * (1.0 / zbuf[i].max(1e-6))
             };
-            if n.dot(p) > 0.0 {
+            let flip = n.dot(p) > 0.0;
+            if flip {
                 n = -n;
             }
             let oi = tris[id as usize].object as usize;
             let o = &scene.objects[oi];
-            let po = object_from_world[oi].transform_point(inv.transform_point(p));
-            let lambert = n.dot(light).max(0.0);
+            let pw = inv.transform_point(p);
+            let po = object_from_world[oi].transform_point(pw);
+            let Some(lc) = look else {
+                let lambert = n.dot(light).max(0.0);
+                let shade = scene.ambient + (1.0 - scene.ambient) * lambert;
+                out[i] = 255.0 * scene.gain * o.material.albedo * o.material.texture.at(po) * shade;
+                continue;
+            };
+            if lc.look.smooth {
+                // Barycentric weights of `p` in the camera-frame triangle.
+                let cn = lc.corner_normals[id as usize].map(|v| r * v);
+                let area = (c[1] - c[0]).cross(c[2] - c[0]);
+                let a2 = area.length_squared().max(1e-20);
+                let w0 = (c[2] - c[1]).cross(p - c[1]).dot(area) / a2;
+                let w1 = (c[0] - c[2]).cross(p - c[2]).dot(area) / a2;
+                let w2 = 1.0 - w0 - w1;
+                let s = cn[0] * w0 + cn[1] * w1 + cn[2] * w2;
+                let s = if flip { -s } else { s };
+                n = s.normalize_or(n);
+            }
+            let lit = !lc.in_shadow(pw);
+            let lambert = if lit { n.dot(light).max(0.0) } else { 0.0 };
             let shade = scene.ambient + (1.0 - scene.ambient) * lambert;
-            out[i] = 255.0 * scene.gain * o.material.albedo * o.material.texture.at(po) * shade;
+            let mut v = 255.0 * scene.gain * o.material.albedo * o.material.texture.at(po) * shade;
+            if lc.look.specular > 0.0 && lambert > 0.0 {
+                let half = (light - p.normalize_or_zero()).normalize_or_zero();
+                let spec = n.dot(half).max(0.0).powf(lc.look.shininess);
+                v += 255.0 * scene.gain * lc.look.specular * spec;
+            }
+            out[i] = v;
         }
     }
     (out, zbuf)
+}
+
+/// Separable Gaussian blur of `img` (`w × h`) with standard deviation `sigma`, clamped borders.
+fn gaussian_blur(img: &mut [f32], w: usize, h: usize, sigma: f32) {
+    let r = (3.0 * sigma).ceil().max(1.0) as isize;
+    let kernel: Vec<f32> = (-r..=r)
+        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let sum: f32 = kernel.iter().sum();
+    let kernel: Vec<f32> = kernel.iter().map(|v| v / sum).collect();
+    let mut tmp = vec![0f32; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = 0.0;
+            for (j, kv) in kernel.iter().enumerate() {
+                let xx = (x as isize + j as isize - r).clamp(0, w as isize - 1) as usize;
+                acc += kv * img[y * w + xx];
+            }
+            tmp[y * w + x] = acc;
+        }
+    }
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = 0.0;
+            for (j, kv) in kernel.iter().enumerate() {
+                let yy = (y as isize + j as isize - r).clamp(0, h as isize - 1) as usize;
+                acc += kv * tmp[yy * w + x];
+            }
+            img[y * w + x] = acc;
+        }
+    }
 }
 
 pub(crate) fn raster_tri(c: [Vec3; 3], k: &Intrinsics, id: u32, zbuf: &mut [f32], ids: &mut [u32]) {
@@ -518,15 +769,34 @@ pub fn render_stereo(
     left: &mut [u8],
     right: &mut [u8],
 ) {
+    render_stereo_look(scene, None, view, frame, left, right)
+}
+
+/// [`render_stereo`] with a [`Look`] (`None`: the renderer's own, the same bytes as
+/// [`render_stereo`]).
+pub fn render_stereo_look(
+    scene: &Scene,
+    look: Option<&Look>,
+    view: &StereoView,
+    frame: u64,
+    left: &mut [u8],
+    right: &mut [u8],
+) {
     let tris = world_triangles(scene);
+    let ctx = look.map(|l| LookCtx::new(scene, &tris, *l));
     let rng = Rng::new(scene.seed).fork(0x5EED_0000 + frame);
     let right_from_world = view.rig.right_from_left.compose(&view.left_from_world);
     for (k, pose, out, stream) in [
         (&view.rig.left, &view.left_from_world, left, 1u64),
         (&view.rig.right, &right_from_world, right, 2u64),
     ] {
-        let rad = render_radiance(scene, &tris, k, pose);
         let (w, h) = (k.width as usize, k.height as usize);
+        let mut rad = radiance_with_look(scene, &tris, ctx.as_ref(), k, pose).0;
+        if let Some(c) = &ctx {
+            if c.look.blur > 0.0 {
+                gaussian_blur(&mut rad, w, h, c.look.blur);
+            }
+        }
         finish(
             &rad,
             w,
@@ -588,6 +858,21 @@ pub struct Visibility {
     pub right: f32,
     /// Whether the whole object projects inside both images.
     pub in_view: bool,
+    /// Fraction of the object's silhouette (alone in the scene) that falls inside the left
+    /// image, the rest being cut off by its border.
+    pub in_image_left: f32,
+    /// The same in the right image.
+    pub in_image_right: f32,
+    /// Pixels of the object's faces labelled `handle` that each camera sees (unhidden, in the
+    /// image); 0 for meshes without that label.
+    pub handle_px: [u32; 2],
+}
+
+impl Visibility {
+    /// The smallest fraction of the object either camera sees: in the image and not hidden.
+    pub fn seen(&self) -> f32 {
+        (self.left * self.in_image_left).min(self.right * self.in_image_right)
+    }
 }
 
 /// A seeded cluttered scene with (or, for negatives, without) the object.
@@ -601,6 +886,25 @@ pub struct RandomScene {
     pub rig: StereoRig,
     /// The object's pose in the world (`None` for a negative scene).
     pub world_from_model: Option<Pose>,
+    /// What each of `scene.objects` is, in order.
+    pub roles: Vec<Role>,
+    /// How it is drawn (`None`: the renderer's own look).
+    pub look: Option<Look>,
+}
+
+/// What an object of a [`RandomScene`] is there for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    /// The table under everything.
+    Table,
+    /// A wall behind the object.
+    Wall,
+    /// Something standing on the table.
+    Clutter,
+    /// Something between the camera and the object.
+    Occluder,
+    /// The object to find (always the last one).
+    Object,
 }
 
 impl RandomScene {
@@ -651,6 +955,7 @@ impl RandomScene {
         };
 
         let mut objects = Vec::new();
+        let mut roles = vec![Role::Table];
         // The table: a large textured plane.
         let table_tex = if u(0.0, 1.0) < 0.5 {
             Texture::Checker {
@@ -677,6 +982,7 @@ impl RandomScene {
         });
         // A wall behind the object, sometimes.
         if u(0.0, 1.0) < 0.5 {
+            roles.push(Role::Wall);
             let back = u(0.4, 1.0);
             let dir = Vec3::new(az.cos(), az.sin(), 0.0);
             objects.push(Object {
@@ -721,6 +1027,7 @@ impl RandomScene {
             if (pos - eye).truncate().length() < size * 2.0 + 0.03 {
                 continue;
             }
+            roles.push(Role::Clutter);
             objects.push(Object {
                 mesh,
                 world_from_object: Pose::new(Mat3::from_rotation_z(u(0.0, 6.3)), pos),
@@ -746,6 +1053,7 @@ impl RandomScene {
             let base = eye.truncate() + horiz * f + side;
             let r = hd * u(0.06, 0.15);
             let height = u(0.3, 0.9) * eye.z;
+            roles.push(Role::Occluder);
             let mesh = if u(0.0, 1.0) < 0.5 {
                 Mesh::cylinder(r, height, 20)
             } else {
@@ -764,6 +1072,7 @@ impl RandomScene {
         }
         let object_albedo = u(0.55, 0.95);
         if with_object {
+            roles.push(Role::Object);
             objects.push(Object {
                 mesh: object.clone(),
                 world_from_object: world_from_model,
@@ -789,6 +1098,8 @@ impl RandomScene {
             view,
             rig,
             world_from_model: with_object.then_some(world_from_model),
+            roles,
+            look: None,
         }
     }
 
@@ -809,6 +1120,15 @@ impl RandomScene {
         let model = self.model_in_left()?;
         let right_from_world = self.rig.right_from_left.compose(&self.view.left_from_world);
         let mut out = [0.0f32; 2];
+        let mut in_image = [1.0f32; 2];
+        let mut handle_px = [0u32; 2];
+        let first = all.iter().position(|t| t.object == oi).unwrap_or(0);
+        let handle = mesh.label_names.iter().position(|n| n == "handle");
+        let is_handle = |t: usize| {
+            handle.is_some_and(|h| {
+                t >= first && mesh.labels.get(t - first).is_some_and(|&l| l as usize == h)
+            })
+        };
         let mut in_view = true;
         for (c, (k, pose)) in [
             (&self.rig.left, &self.view.left_from_world),
@@ -829,6 +1149,23 @@ impl RandomScene {
             } else {
                 seen as f32 / shown as f32
             };
+            handle_px[c] = ids_all
+                .iter()
+                .filter(|&&i| i != u32::MAX && is_handle(i as usize))
+                .count() as u32;
+            // The silhouette on a canvas twice the image's size around it.
+            let big = Intrinsics {
+                width: k.width * 2,
+                height: k.height * 2,
+                cx: k.cx + k.width as f32 * 0.5,
+                cy: k.cy + k.height as f32 * 0.5,
+                ..*k
+            };
+            let (_, ids_big, _) = rasterize_ids(&alone, &big, pose);
+            let total = ids_big.iter().filter(|&&i| i != u32::MAX).count();
+            if total > 0 {
+                in_image[c] = shown as f32 / total as f32;
+            }
             let in_cam = if c == 0 {
                 model
             } else {
@@ -843,12 +1180,22 @@ impl RandomScene {
             left: out[0],
             right: out[1],
             in_view,
+            in_image_left: in_image[0],
+            in_image_right: in_image[1],
+            handle_px,
         })
     }
 
     /// Render frame `frame` (the noise sub-stream) into two `640·480` buffers.
     pub fn render(&self, frame: u64, left: &mut [u8], right: &mut [u8]) {
-        render_stereo(&self.scene, &self.view, frame, left, right);
+        render_stereo_look(
+            &self.scene,
+            self.look.as_ref(),
+            &self.view,
+            frame,
+            left,
+            right,
+        );
     }
 }
 

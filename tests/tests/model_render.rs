@@ -158,6 +158,10 @@ fn grab_dataset_writes_the_contract_files() {
         mesh: None,
         up_axis: "z".into(),
         overlay: !negatives,
+        style: "default".into(),
+        cut: 0.0,
+        hide: 0.0,
+        other_mugs: false,
     };
     run(&args(&dir.join("a"), false)).unwrap();
     run(&args(&dir.join("b"), false)).unwrap();
@@ -189,6 +193,31 @@ fn grab_dataset_writes_the_contract_files() {
         .unwrap();
         assert_eq!(neg["found"], false);
         assert!(neg.get("model_in_left").is_none());
+    }
+    // A styled set: other mugs (each scene's mesh written), half hidden behind a board.
+    let styled = DatasetArgs {
+        style: "mixed".into(),
+        hide: 0.5,
+        other_mugs: true,
+        overlay: false,
+        ..args(&dir.join("styled"), false)
+    };
+    run(&styled).unwrap();
+    assert!(run(&DatasetArgs {
+        style: "nope".into(),
+        ..args(&dir.join("bad"), false)
+    })
+    .is_err());
+    for i in ["000", "001"] {
+        let s = dir.join("styled").join(i);
+        let truth: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(s.join("truth.json")).unwrap()).unwrap();
+        assert_eq!(truth["style"], "mixed+mugs+hide50");
+        assert_eq!(truth["mesh"], "mesh.obj");
+        let mesh = grab_cli::cmd::model::read_mesh(&s.join("mesh.obj")).unwrap();
+        assert!(mesh.label_names.iter().any(|n| n == "handle"));
+        let seen = truth["visible"]["seen"].as_f64().unwrap();
+        assert!((0.25..0.6).contains(&seen), "{seen}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

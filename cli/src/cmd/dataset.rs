@@ -6,6 +6,15 @@
 //! camera sees: `"visible": {"left": 0.93, "right": 1.0, "in_view": true}` (the unhidden fraction
 //! of its pixels, and whether all of it projects inside both images). With `--overlay`, also `overlay.png`: the pair with the
 //! true pose's rasterized contour drawn over it.
+//!
+//! `--style NAME` draws the scenes in another look (`grab_hal_mock::style`: `smooth`, `shadows`,
+//! `glossy`, `light` (white on white), `dark`, `textured`, `camera` (exposure, noise, blur),
+//! `mixed`); `--cut F` turns the cameras so that the fraction F of the object falls off the
+//! image border, `--hide F` stands a board in front of it hiding F; `--other-mugs` draws each
+//! scene's mug from other shapes (other proportions, thin handles, faceted), writing its mesh as
+//! `NNN/mesh.obj` (`grab eval` uses it). `truth.json` then also holds `"style"`, the visible
+//! fractions in the images (`in_image_left`/`_right`), `seen` (the least fraction either camera
+//! sees) and `handle_px` (handle pixels seen per camera).
 
 use std::path::PathBuf;
 
@@ -14,7 +23,8 @@ use glam::Vec3;
 use grab_core::model::blob::Model;
 use grab_core::model::raster::Rasterizer;
 use grab_core::vision::contour::ContourPoint;
-use grab_hal_mock::render::RandomScene;
+use grab_hal_mock::mug::{mug_shaped, MugShape};
+use grab_hal_mock::style::{SceneStyle, STYLE_NAMES};
 use serde_json::json;
 
 use super::CmdResult;
@@ -48,16 +58,62 @@ pub struct DatasetArgs {
     /// Also write `overlay.png`: the pair with the true pose's rasterized contour.
     #[arg(long)]
     pub overlay: bool,
+    /// The look of the scenes: default, smooth, shadows, glossy, light, dark, textured, camera
+    /// or mixed.
+    #[arg(long, default_value = "default")]
+    pub style: String,
+    /// Fraction of the object cut off by the image border (0..0.9).
+    #[arg(long, default_value_t = 0.0)]
+    pub cut: f32,
+    /// Fraction of the object hidden behind a board (0..0.95).
+    #[arg(long, default_value_t = 0.0)]
+    pub hide: f32,
+    /// Draw each scene's mug from other shapes (writes `NNN/mesh.obj`; ignores `--mesh`).
+    #[arg(long)]
+    pub other_mugs: bool,
+}
+
+/// The style's name as `truth.json` records it: the look, and the cut or hidden fraction.
+pub fn style_label(style: &str, cut: f32, hide: f32, other_mugs: bool) -> String {
+    let mut s = style.to_string();
+    if other_mugs {
+        s += "+mugs";
+    }
+    if cut > 0.0 {
+        s += &format!("+cut{:.0}", cut * 100.0);
+    }
+    if hide > 0.0 {
+        s += &format!("+hide{:.0}", hide * 100.0);
+    }
+    s
 }
 
 /// Run `grab dataset`.
 pub fn run(a: &DatasetArgs) -> CmdResult {
     let up: Vec3 = parse_up_axis(&a.up_axis).map_err(|e| cli_err!("--up-axis: {e}"))?;
-    let mesh = match &a.mesh {
-        Some(p) => super::model::read_mesh(p)?,
-        None => grab_hal_mock::mug::mug(),
+    let style = SceneStyle::named(&a.style).ok_or_else(|| {
+        cli_err!(
+            "--style {}: unknown (one of {})",
+            a.style,
+            STYLE_NAMES.join(", ")
+        )
+    })?;
+    if !(0.0..=0.9).contains(&a.cut) || !(0.0..=0.95).contains(&a.hide) {
+        return Err(cli_err!("--cut must lie in 0..0.9 and --hide in 0..0.95"));
+    }
+    let style = SceneStyle {
+        cut: a.cut,
+        hide: a.hide,
+        ..style
     };
-    let blob = if a.overlay && !a.negatives {
+    let label = style_label(&a.style, a.cut, a.hide, a.other_mugs);
+    let up = if a.other_mugs { Vec3::Z } else { up };
+    let mesh = match &a.mesh {
+        Some(p) if !a.other_mugs => super::model::read_mesh(p)?,
+        _ => grab_hal_mock::mug::mug(),
+    };
+    let others: Vec<_> = MugShape::OTHERS.iter().map(mug_shaped).collect();
+    let blob = if a.overlay && !a.negatives && !a.other_mugs {
         let opts = BuildOptions {
             up,
             ..BuildOptions::default()
@@ -75,7 +131,12 @@ pub fn run(a: &DatasetArgs) -> CmdResult {
     let mut scenes = Vec::new();
     for i in 0..a.n {
         let seed = a.seed.wrapping_mul(1_000_003).wrapping_add(i as u64);
-        let s = RandomScene::generate(seed, &mesh, up, !a.negatives);
+        let mesh = if a.other_mugs {
+            &others[(seed % others.len() as u64) as usize]
+        } else {
+            &mesh
+        };
+        let s = style.generate(seed, mesh, up, !a.negatives);
         let (w, h) = (s.rig.left.width as usize, s.rig.left.height as usize);
         let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
         s.render(0, &mut l, &mut r);
@@ -88,15 +149,25 @@ pub fn run(a: &DatasetArgs) -> CmdResult {
             &dir.join("calib.json"),
             &serde_json::to_string_pretty(&calibration_json(&s.rig)).expect("JSON"),
         )?;
-        let truth = match (s.model_in_left(), s.object_visibility()) {
+        let mut truth = match (s.model_in_left(), s.object_visibility()) {
             (Some(p), Some(v)) => json!({
                 "found": true,
                 "model_in_left": pose_json(&p),
                 "seed": seed,
-                "visible": {"left": v.left, "right": v.right, "in_view": v.in_view},
+                "visible": {"left": v.left, "right": v.right, "in_view": v.in_view,
+                    "in_image_left": v.in_image_left, "in_image_right": v.in_image_right,
+                    "seen": v.seen(), "handle_px": v.handle_px},
             }),
             _ => json!({"found": false, "seed": seed}),
         };
+        truth["style"] = json!(label);
+        if a.other_mugs {
+            write_text(
+                &dir.join("mesh.obj"),
+                &crate::formats::obj::write_obj(mesh, "grab dataset --other-mugs"),
+            )?;
+            truth["mesh"] = json!("mesh.obj");
+        }
         write_text(
             &dir.join("truth.json"),
             &serde_json::to_string_pretty(&truth).expect("JSON"),
@@ -117,7 +188,7 @@ pub fn run(a: &DatasetArgs) -> CmdResult {
     }
     println!(
         "{}",
-        json!({"scenes": a.n, "negatives": a.negatives, "seed": a.seed, "out": a.out.display().to_string(), "dirs": scenes})
+        json!({"scenes": a.n, "negatives": a.negatives, "seed": a.seed, "style": label, "out": a.out.display().to_string(), "dirs": scenes})
     );
     Ok(())
 }
