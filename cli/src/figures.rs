@@ -45,6 +45,47 @@ impl Rgb {
         out
     }
 
+    /// Half the size, each pixel the mean of a 2×2 block (for contact sheets).
+    pub fn halved(&self) -> Rgb {
+        let (w, h) = (self.width / 2, self.height / 2);
+        let mut out = Rgb {
+            width: w.max(1),
+            height: h.max(1),
+            data: vec![0; w.max(1) * h.max(1) * 3],
+        };
+        for y in 0..h {
+            for x in 0..w {
+                for c in 0..3 {
+                    let at =
+                        |xx: usize, yy: usize| u32::from(self.data[(yy * self.width + xx) * 3 + c]);
+                    let sum = at(2 * x, 2 * y)
+                        + at(2 * x + 1, 2 * y)
+                        + at(2 * x, 2 * y + 1)
+                        + at(2 * x + 1, 2 * y + 1);
+                    out.data[(y * w + x) * 3 + c] = (sum / 4) as u8;
+                }
+            }
+        }
+        out
+    }
+
+    /// Pictures one below the other, `gap` white pixels apart, left-aligned.
+    pub fn stacked(rows: &[Rgb], gap: usize) -> Rgb {
+        let w = rows.iter().map(|r| r.width).max().unwrap_or(1);
+        let h = rows.iter().map(|r| r.height + gap).sum::<usize>().max(1);
+        let mut out = Rgb {
+            width: w,
+            height: h,
+            data: vec![255; w * h * 3],
+        };
+        let mut y = 0;
+        for r in rows {
+            out.blit(r, 0, y);
+            y += r.height + gap;
+        }
+        out
+    }
+
     /// Copy `src` with its top-left corner at `(x0, y0)`.
     pub fn blit(&mut self, src: &Rgb, x0: usize, y0: usize) {
         for y in 0..src.height.min(self.height.saturating_sub(y0)) {

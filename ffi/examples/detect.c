@@ -2,7 +2,8 @@
  * detect: find a model in a stereo pair through libgrab_ffi.a, printing the JSON `grab detect`
  * prints (same keys, same numbers, byte for byte; only the timings differ).
  *
- *   detect --model M.model --calib C.json --left L.pgm --right R.pgm [--threshold 0.65]
+ *   detect --model M.model --calib C.json --left L.pgm --right R.pgm [--threshold 0.35]
+ *          [--min-contrast 0.5]
  *
  * Build (see ffi/README.md):
  *   cc -std=c11 -O2 -I ffi/include ffi/examples/detect.c target/release/libgrab_ffi.a \
@@ -353,12 +354,12 @@ static GrabImage image_of(const Gray *g, uint64_t time_us) {
 
 int main(int argc, char **argv) {
     const char *model_path = NULL, *calib_path = NULL, *left_path = NULL, *right_path = NULL;
-    double threshold = 0.65;
+    double threshold = 0.35, min_contrast = 0.5;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
             printf("usage: detect --model M.model --calib C.json --left L.pgm --right R.pgm "
-                   "[--threshold 0.65]\n");
+                   "[--threshold 0.35] [--min-contrast 0.5]\n");
             return 0;
         }
         if (!v) return fail("missing value after", a);
@@ -367,6 +368,7 @@ int main(int argc, char **argv) {
         else if (!strcmp(a, "--left")) left_path = v;
         else if (!strcmp(a, "--right")) right_path = v;
         else if (!strcmp(a, "--threshold")) threshold = strtod(v, NULL);
+        else if (!strcmp(a, "--min-contrast")) min_contrast = strtod(v, NULL);
         else return fail("unknown argument", a);
         i++;
     }
@@ -424,8 +426,10 @@ int main(int argc, char **argv) {
     if (s != GRAB_OK) { fail("grab_detector_search", grab_status_name(s)); goto done; }
 
     /* The JSON of `grab detect` (serde_json: keys sorted, numbers as above). */
-    printf("{\"blocks\":%u,\"found\":%s,\"model_in_left\":{\"rotation\":[", (unsigned)d.blocks,
-           d.response >= (float)threshold ? "true" : "false");
+    printf("{\"blocks\":%u,\"contrast\":", (unsigned)d.blocks);
+    put_num(stdout, (double)d.contrast);
+    printf(",\"found\":%s,\"model_in_left\":{\"rotation\":[",
+           d.response >= (float)threshold && d.contrast >= (float)min_contrast ? "true" : "false");
     for (int r = 0; r < 3; r++) { if (r) putchar(','); put_vec3(stdout, &d.model_in_left.rotation[3 * r]); }
     fputs("],\"translation\":", stdout);
     put_vec3(stdout, d.model_in_left.translation);
@@ -437,7 +441,7 @@ int main(int argc, char **argv) {
     put_num(stdout, t_model);
     fputs(",\"search_and_refine\":", stdout);
     put_num(stdout, t_search);
-    fputs("}}\n", stdout);
+    printf("},\"turn_known\":%s}\n", d.turn_known ? "true" : "false");
     rc = 0;
 
 done:

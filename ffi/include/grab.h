@@ -38,7 +38,7 @@
 /**
  * The version of this ABI: bumped whenever a struct or a function changes incompatibly.
  */
-#define GRAB_ABI_VERSION 1
+#define GRAB_ABI_VERSION 2
 
 /**
  * Stack a thread that calls into the library should have, bytes: init of a controller or a
@@ -636,8 +636,9 @@ typedef struct GrabStereoRig {
  */
 typedef struct GrabDetection {
   /**
-   * Whether the response reaches the threshold: the acceptance threshold (0.65) for a search,
-   * the loss threshold (0.5) for tracking.
+   * Whether the detection holds: for a search, the detector's calibrated decision (response at
+   * least the floor 0.35 and balanced orientation contrast at least 0.5, as `grab detect`);
+   * for tracking, the response at least the loss threshold (0.5).
    */
   bool found;
   /**
@@ -652,6 +653,15 @@ typedef struct GrabDetection {
    * Blocks of 8×8 shifts scored.
    */
   uint32_t blocks;
+  /**
+   * The search's balanced orientation contrast (the decision's score; 0 for tracking).
+   */
+  float contrast;
+  /**
+   * Whether the search decided the turn about up from the images (the handle seen); false
+   * for tracking.
+   */
+  bool turn_known;
 } GrabDetection;
 
 /**
@@ -1175,7 +1185,7 @@ GrabStatus grab_detector_set_pair(struct GrabDetector *detector, const struct Gr
 /**
  * The global search over the whole pair set last, then the refinement of its best candidates —
  * exactly what `grab detect` does (same result, bit for bit). Writes the best pose to `*result`
- * (`found` when its response reaches 0.65).
+ * (`found` by the detector's calibrated decision, as `grab detect`).
  *
  * `rig` is the pair's calibration (`up_in_left` from head kinematics and the IMU on the robot);
  * its size must be the detector's.

@@ -5,6 +5,7 @@
 use core::ffi::c_void;
 use core::ptr::addr_of_mut;
 
+use grab_core::detect::decision::judge;
 use grab_core::detect::global::{GlobalSearch, SearchProgress};
 use grab_core::detect::local::refine;
 use grab_core::detect::tracker::DetectorParams;
@@ -28,8 +29,9 @@ pub struct GrabDetector {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GrabDetection {
-    /// Whether the response reaches the threshold: the acceptance threshold (0.65) for a search,
-    /// the loss threshold (0.5) for tracking.
+    /// Whether the detection holds: for a search, the detector's calibrated decision (response at
+    /// least the floor 0.35 and balanced orientation contrast at least 0.5, as `grab detect`);
+    /// for tracking, the response at least the loss threshold (0.5).
     pub found: bool,
     /// The stereo response of the pose (0..1; 0 without any).
     pub response: f32,
@@ -37,6 +39,11 @@ pub struct GrabDetection {
     pub model_in_left: GrabPose,
     /// Blocks of 8×8 shifts scored.
     pub blocks: u32,
+    /// The search's balanced orientation contrast (the decision's score; 0 for tracking).
+    pub contrast: f32,
+    /// Whether the search decided the turn about up from the images (the handle seen); false
+    /// for tracking.
+    pub turn_known: bool,
 }
 
 #[repr(C)]
@@ -238,7 +245,7 @@ fn rig_for(a: &DetectorArena, rig: *const GrabStereoRig) -> Result<StereoRig, Gr
 
 /// The global search over the whole pair set last, then the refinement of its best candidates —
 /// exactly what `grab detect` does (same result, bit for bit). Writes the best pose to `*result`
-/// (`found` when its response reaches 0.65).
+/// (`found` by the detector's calibrated decision, as `grab detect`).
 ///
 /// `rig` is the pair's calibration (`up_in_left` from head kinematics and the IMU on the robot);
 /// its size must be the detector's.
@@ -270,11 +277,20 @@ pub unsafe extern "C" fn grab_detector_search(
             return Err(GRAB_E_NO_PAIR);
         };
         a.search.reset();
+        let j = judge(
+            &mut scorer,
+            r,
+            &a.params.global.full_refine,
+            &a.params.decision,
+        );
+        let r = j.refined;
         let detection = GrabDetection {
-            found: r.response >= a.params.accept,
+            found: j.accepted(a.params.accept, &a.params.decision),
             response: r.response,
             model_in_left: GrabPose::from_core(&r.pose),
             blocks: r.blocks,
+            contrast: j.contrast,
+            turn_known: j.turn.known,
         };
         // SAFETY: checked non-null, writable by the contract.
         unsafe { out.write(detection) };
@@ -327,6 +343,8 @@ pub unsafe extern "C" fn grab_detector_track(
             response: r.response,
             model_in_left: GrabPose::from_core(&r.pose),
             blocks: r.blocks,
+            contrast: 0.0,
+            turn_known: false,
         };
         // SAFETY: checked non-null, writable by the contract.
         unsafe { out.write(detection) };

@@ -60,7 +60,7 @@ pub use status::*;
 pub use types::*;
 
 /// The version of this ABI: bumped whenever a struct or a function changes incompatibly.
-pub const GRAB_ABI_VERSION: u32 = 1;
+pub const GRAB_ABI_VERSION: u32 = 2;
 
 /// Stack a thread that calls into the library should have, bytes: init of a controller or a
 /// planner builds a planning session (600 KB) on the stack and needs up to 2 MB in a debug

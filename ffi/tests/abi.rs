@@ -216,6 +216,8 @@ fn detector_search_and_track_equal_the_rust_detector() {
         response: -1.0,
         model_in_left: GrabPose::IDENTITY,
         blocks: 0,
+        contrast: 0.0,
+        turn_known: false,
     };
     // SAFETY: storage of the asked size and alignment; the model blob outlives the detector;
     // every other pointer is to a local.
@@ -283,6 +285,8 @@ fn detector_errors() {
         response: 0.0,
         model_in_left: GrabPose::IDENTITY,
         blocks: 0,
+        contrast: 0.0,
+        turn_known: false,
     };
     // SAFETY: as in the test above; the images point into `pixels` with the lengths given, or
     // are NULL.

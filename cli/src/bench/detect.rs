@@ -4,6 +4,7 @@
 //! (refinement from the last pose; paper: 1.8 ms; target ≤ 0.1 ms).
 
 use glam::Vec3;
+use grab_core::detect::decision::judge;
 use grab_core::detect::global::{GlobalSearch, SearchProgress};
 use grab_core::detect::local::refine;
 use grab_core::detect::tracker::DetectorParams;
@@ -142,7 +143,14 @@ pub fn register(b: &mut Bench) {
             if let SearchProgress::Finished(r) =
                 search.step(scorer.as_mut(), &params.global, u32::MAX)
             {
-                blocks += r.blocks as u64;
+                // With the decision and the turn check, as the detector finishes a search.
+                let j = judge(
+                    scorer.as_mut(),
+                    r,
+                    &params.global.full_refine,
+                    &params.decision,
+                );
+                blocks += j.refined.blocks as u64;
             }
             runs += 1;
             i += 1;
@@ -150,11 +158,29 @@ pub fn register(b: &mut Bench) {
         // Less noisy on a shared machine: each scene's fastest of a few runs.
         let best = mean_of_fastest(set.len(), 7, |j| {
             let mut search: Box<GlobalSearch<8>> = Box::new(GlobalSearch::new());
-            std::hint::black_box(search.step(scorers[j].as_mut(), &params.global, u32::MAX));
+            if let SearchProgress::Finished(r) =
+                search.step(scorers[j].as_mut(), &params.global, u32::MAX)
+            {
+                std::hint::black_box(judge(
+                    scorers[j].as_mut(),
+                    r,
+                    &params.global.full_refine,
+                    &params.decision,
+                ));
+            }
         });
         let cpu = mean_of_fastest_cpu(set.len(), 7, |j| {
             let mut search: Box<GlobalSearch<8>> = Box::new(GlobalSearch::new());
-            std::hint::black_box(search.step(scorers[j].as_mut(), &params.global, u32::MAX));
+            if let SearchProgress::Finished(r) =
+                search.step(scorers[j].as_mut(), &params.global, u32::MAX)
+            {
+                std::hint::black_box(judge(
+                    scorers[j].as_mut(),
+                    r,
+                    &params.global.full_refine,
+                    &params.decision,
+                ));
+            }
         });
         b.push_us(names[1], t)
             .extra("mean_of_fastest_us", best)

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
+use grab_core::detect::decision::judge;
 use grab_core::detect::global::{Candidate, GlobalSearch, SearchProgress};
 use grab_core::detect::model_scorer::ModelScorer;
 use grab_core::detect::tracker::DetectorParams;
@@ -41,9 +42,14 @@ pub struct DetectArgs {
     /// The mesh axis that points up when the object stands: x, y, z, -x, -y or -z (OBJ input only).
     #[arg(long, default_value = "z")]
     up_axis: String,
-    /// Response above which the object counts as found.
-    #[arg(long, default_value_t = 0.65)]
+    /// Response the object must reach to count as found (a floor: the orientation contrast
+    /// decides, see `--min-contrast`).
+    #[arg(long, default_value_t = grab_core::detect::tracker::ACCEPT_RESPONSE)]
     threshold: f32,
+    /// Orientation contrast above which the object counts as found (the calibrated decision;
+    /// default: the detector's).
+    #[arg(long)]
+    min_contrast: Option<f32>,
     /// Also write a picture of the detected contour over both images.
     #[arg(long)]
     figure: Option<PathBuf>,
@@ -68,6 +74,14 @@ pub struct PairDetection {
     pub pose: Pose,
     /// Its stereo response.
     pub response: f32,
+    /// Its orientation contrast (the calibrated decision's score).
+    pub contrast: f32,
+    /// Whether its turn about up is decided by the images.
+    pub turn_known: bool,
+    /// The turn check's margin per contour point.
+    pub turn_margin: f32,
+    /// [`ModelScorer::sector_contrast`] of the result, ascending (NaN sectors last).
+    pub sectors: [f32; grab_core::detect::model_scorer::SECTORS],
     /// Blocks of 8×8 shifts scored.
     pub blocks: u32,
     /// Time of both CNS images, µs.
@@ -170,7 +184,23 @@ pub fn detect_pair(
     else {
         return Err(cli_err!("the search did not finish"));
     };
+    let j = judge(
+        scorer.as_mut(),
+        result,
+        &params.global.full_refine,
+        &params.decision,
+    );
+    let result = j.refined;
     let search_us = t2.elapsed().as_secs_f64() * 1e6;
+    let mut sectors = grab_core::detect::StereoScorer::sector_contrast(
+        scorer.as_mut(),
+        Shape::Full,
+        &result.pose,
+    );
+    sectors.sort_by(|a, b| match (a.is_nan(), b.is_nan()) {
+        (false, false) => a.total_cmp(b),
+        (x, y) => x.cmp(&y),
+    });
     let candidates = search
         .candidates()
         .iter()
@@ -180,6 +210,10 @@ pub fn detect_pair(
     Ok(PairDetection {
         pose: result.pose,
         response: result.response,
+        contrast: j.contrast,
+        turn_known: j.turn.known,
+        turn_margin: j.turn.margin,
+        sectors,
         blocks: result.blocks,
         cns_us,
         search_us,
@@ -224,9 +258,12 @@ pub fn run(a: &DetectArgs) -> CmdResult {
     let rig = read_calibration(&a.calib)?;
     let (l, r) = (read_gray(&a.left)?, read_gray(&a.right)?);
     check_sizes(&rig, [(&l, &a.left), (&r, &a.right)])?;
-    let params = DetectorParams::default();
+    let mut params = DetectorParams::default();
+    if let Some(c) = a.min_contrast {
+        params.decision.min_contrast = c;
+    }
     let d = detect_pair(&model, rig, &l, &r, &params)?;
-    let found = d.response >= a.threshold;
+    let found = d.response >= a.threshold && d.contrast >= params.decision.min_contrast;
     if a.verbose {
         for (i, (c, r)) in d.candidates.iter().enumerate() {
             eprintln!(
@@ -249,6 +286,8 @@ pub fn run(a: &DetectArgs) -> CmdResult {
     let v = json!({
         "found": found,
         "response": d.response,
+        "contrast": d.contrast,
+        "turn_known": d.turn_known,
         "model_in_left": pose_json(&d.pose),
         "timings_us": {
             "model": t_model.as_secs_f64() * 1e6,

@@ -17,7 +17,18 @@
 //! - precision and recall over the response threshold (fully visible positives against the
 //!   negatives: the paper's Fig. 8), written as an SVG;
 //! - the probability that refinement converges from start poses offset by Δangle and
-//!   Δtranslation (the paper's Fig. 9), written as an SVG table.
+//!   Δtranslation (the paper's Fig. 9), written as an SVG table;
+//! - per style (`truth.json`'s `"style"`, written by `grab dataset --style`): the ROC of the
+//!   calibrated decision (its orientation contrast, `grab_core::detect::decision`) over fully
+//!   visible positives and the style's negatives, as `roc.svg` (the paper's Fig. 8 per style);
+//!   the operating point chosen *leave one style out* (the lowest contrast threshold that keeps
+//!   precision ≥ 97 % on all other styles) and at it, on the style left out: fully visible found
+//!   rate and precision, partly hidden (seen ≥ 50 %) found rate, position errors, and how often
+//!   the turn is known and within 15° where the handle is visible;
+//! - `worst.png`: a contact sheet of the worst scenes, the detected contour over each left image
+//!   and the true one beside it.
+//!
+//! Scenes with a `mesh.obj` (`grab dataset --other-mugs`) are searched for that mesh.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -26,18 +37,22 @@ use std::time::Instant;
 use clap::Args;
 use glam::{Mat3, Vec3};
 use grab_core::detect::local::{refine, LocalParams};
+use grab_core::detect::model_scorer::ModelScorer;
 use grab_core::detect::pose_ops::pose_errors;
 use grab_core::detect::tracker::DetectorParams;
 use grab_core::detect::Shape;
 use grab_core::geometry::{Pose, StereoRig};
 use grab_core::model::blob::Model;
+use grab_core::vision::cns::{cns_len, CnsImage};
 use serde_json::{json, Value};
 
-use super::detect::{check_sizes, detect_pair, draw_detection, CnsLevels};
+use super::detect::{
+    check_sizes, detect_pair, draw_detection, CnsLevels, MAX_POINTS, MAX_VERTICES,
+};
 use super::model::model_bytes;
 use super::CmdResult;
 use crate::cli_err;
-use crate::figures::{line_plot_svg, write_text, xml, Series};
+use crate::figures::{draw_contour, line_plot_svg, write_text, xml, Rgb, Series};
 use crate::formats::calib::{parse_pose, read_calibration};
 use crate::formats::image::{read_gray, GrayBuf};
 use crate::model_build::parse_up_axis;
@@ -46,21 +61,28 @@ use crate::model_build::parse_up_axis;
 #[derive(Args, Debug)]
 pub struct EvalArgs {
     /// Folder of scenes (`DIR/NNN/{left.pgm,right.pgm,calib.json,truth.json}`), positives and
-    /// negatives mixed as their `truth.json` says.
+    /// negatives mixed as their `truth.json` says; repeat for more folders.
+    #[arg(long, required = true)]
+    dataset: Vec<PathBuf>,
+    /// More folders of scenes, typically negatives from `grab dataset --negatives`.
     #[arg(long)]
-    dataset: PathBuf,
-    /// Another folder of scenes, typically negatives from `grab dataset --negatives`.
-    #[arg(long)]
-    negatives: Option<PathBuf>,
+    negatives: Vec<PathBuf>,
     /// The object: OBJ mesh or model blob; default: the built-in mug.
     #[arg(long)]
     model: Option<PathBuf>,
     /// The mesh axis that points up when the object stands (OBJ input only).
     #[arg(long, default_value = "z")]
     up_axis: String,
-    /// Response threshold of a detection (the operating point).
-    #[arg(long, default_value_t = 0.65)]
+    /// Response floor of a detection (the orientation contrast decides; see `--min-contrast`).
+    #[arg(long, default_value_t = grab_core::detect::tracker::ACCEPT_RESPONSE)]
     threshold: f32,
+    /// Orientation contrast threshold of a detection (the operating point; default: the
+    /// detector's calibrated one).
+    #[arg(long)]
+    min_contrast: Option<f32>,
+    /// Scenes on the contact sheet of the worst.
+    #[arg(long, default_value_t = 8)]
+    worst: usize,
     /// Largest origin error of a correct detection, mm.
     #[arg(long, default_value_t = 10.0)]
     max_error_mm: f32,
@@ -108,6 +130,14 @@ struct Scene {
     right: GrayBuf,
     truth: Option<Pose>,
     fully_visible: bool,
+    /// The least fraction of the object either camera sees (1 without `visible`).
+    seen: f32,
+    /// Handle pixels seen in the camera that sees fewer (`None`: not recorded).
+    handle_px: Option<u32>,
+    /// The style (`truth.json`'s, or the folder's name).
+    style: String,
+    /// The scene's own mesh, if it has one.
+    mesh: Option<PathBuf>,
 }
 
 fn read_scene(dir: &Path, min_visible: f32) -> CmdResult<Scene> {
@@ -138,14 +168,34 @@ fn read_scene(dir: &Path, min_visible: f32) -> CmdResult<Scene> {
     } else {
         None
     };
-    let fully_visible = match v.get("visible") {
-        None => true,
-        Some(vis) => {
-            let f = |k: &str| vis.get(k).and_then(Value::as_f64).unwrap_or(1.0) as f32;
-            let in_view = vis.get("in_view").and_then(Value::as_bool).unwrap_or(true);
-            in_view && f("left") >= min_visible && f("right") >= min_visible
-        }
+    let vis = v.get("visible");
+    let f = |k: &str| {
+        vis.and_then(|vis| vis.get(k))
+            .and_then(Value::as_f64)
+            .unwrap_or(1.0) as f32
     };
+    let in_view = vis
+        .and_then(|vis| vis.get("in_view"))
+        .and_then(Value::as_bool)
+        .unwrap_or(true);
+    let fully_visible = in_view && f("left") >= min_visible && f("right") >= min_visible;
+    let seen = (f("left") * f("in_image_left")).min(f("right") * f("in_image_right"));
+    let handle_px = vis
+        .and_then(|vis| vis.get("handle_px"))
+        .and_then(Value::as_array)
+        .and_then(|a| a.iter().map(Value::as_u64).collect::<Option<Vec<_>>>())
+        .and_then(|a| a.into_iter().min())
+        .map(|m| m as u32);
+    let style = v
+        .get("style")
+        .and_then(Value::as_str)
+        .map(String::from)
+        .unwrap_or_else(|| {
+            dir.parent()
+                .and_then(|p| p.file_name())
+                .map_or("default".into(), |n| n.to_string_lossy().into_owned())
+        });
+    let mesh = v.get("mesh").and_then(Value::as_str).map(|m| dir.join(m));
     Ok(Scene {
         name: dir.display().to_string(),
         rig,
@@ -153,6 +203,10 @@ fn read_scene(dir: &Path, min_visible: f32) -> CmdResult<Scene> {
         right,
         truth,
         fully_visible,
+        seen,
+        handle_px,
+        style,
+        mesh,
     })
 }
 
@@ -190,6 +244,168 @@ struct Outcome {
     correct: bool,
     fully_visible: bool,
     positive: bool,
+}
+
+/// What `grab eval` keeps of a scene for the per-style tables.
+#[derive(Clone, Debug)]
+struct Scored {
+    style: String,
+    positive: bool,
+    fully_visible: bool,
+    seen: f32,
+    /// The decision's score: the orientation contrast (−1 below the response floor).
+    score: f32,
+    /// Position within the limit (ignoring the decision).
+    located: bool,
+    translation_mm: f32,
+    turn_known: bool,
+    /// |turn error|, degrees.
+    turn_deg: f32,
+    handle_visible: bool,
+}
+
+/// Handle pixels (in the camera that sees fewer) from which the handle counts as visible.
+const HANDLE_VISIBLE_PX: u32 = 150;
+
+/// True-positive and false-positive rates over the thresholds of `scored` (fully visible
+/// positives, correct only where located, against negatives): `(threshold, tpr, fpr)`, from the
+/// strictest threshold down.
+fn roc(scored: &[&Scored]) -> Vec<(f32, f64, f64)> {
+    let pos = scored
+        .iter()
+        .filter(|s| s.positive && s.fully_visible)
+        .count();
+    let neg = scored.iter().filter(|s| !s.positive).count();
+    let mut t: Vec<f32> = scored.iter().map(|s| s.score).collect();
+    t.sort_by(|a, b| b.total_cmp(a));
+    t.dedup();
+    let mut out = vec![(f32::INFINITY, 0.0, 0.0)];
+    for &th in &t {
+        let tp = scored
+            .iter()
+            .filter(|s| s.positive && s.fully_visible && s.located && s.score >= th)
+            .count();
+        let fp = scored
+            .iter()
+            .filter(|s| !s.positive && s.score >= th)
+            .count();
+        out.push((
+            th,
+            tp as f64 / pos.max(1) as f64,
+            fp as f64 / neg.max(1) as f64,
+        ));
+    }
+    out
+}
+
+/// Area under an ROC curve (trapezoids).
+fn auc(curve: &[(f32, f64, f64)]) -> f64 {
+    let mut a = 0.0;
+    for w in curve.windows(2) {
+        a += (w[1].2 - w[0].2) * (w[1].1 + w[0].1) * 0.5;
+    }
+    // Close the curve at (1, last tpr).
+    if let Some(l) = curve.last() {
+        a += (1.0 - l.2) * l.1;
+    }
+    a
+}
+
+/// Precision of detections at `th`: correct (located positives) over all above it. Positives
+/// that are not located count as false detections, as partly hidden positives do not count.
+fn precision_at(scored: &[&Scored], th: f32) -> Option<f64> {
+    let above: Vec<&&Scored> = scored
+        .iter()
+        .filter(|s| s.score >= th && (!s.positive || s.fully_visible))
+        .collect();
+    if above.is_empty() {
+        return None;
+    }
+    let ok = above.iter().filter(|s| s.positive && s.located).count();
+    Some(ok as f64 / above.len() as f64)
+}
+
+/// Precision the leave-one-style-out operating point keeps on the other styles.
+const LOSO_PRECISION: f64 = 0.97;
+
+/// The lowest threshold at which `scored` keeps [`LOSO_PRECISION`] (and every stricter one too).
+fn operating_point(scored: &[&Scored]) -> f32 {
+    let mut t: Vec<f32> = scored.iter().map(|s| s.score).collect();
+    t.sort_by(|a, b| b.total_cmp(a));
+    t.dedup();
+    let mut best = t.first().copied().unwrap_or(0.0);
+    for &th in &t {
+        match precision_at(scored, th) {
+            Some(p) if p >= LOSO_PRECISION => best = th,
+            Some(_) => break,
+            None => {}
+        }
+    }
+    best
+}
+
+/// The rates of `scored` at threshold `th`.
+fn rates_at(scored: &[&Scored], th: f32) -> Value {
+    let frac = |hit: usize, n: usize| {
+        if n == 0 {
+            Value::Null
+        } else {
+            json!(hit as f64 / n as f64)
+        }
+    };
+    let fully: Vec<&&Scored> = scored
+        .iter()
+        .filter(|s| s.positive && s.fully_visible)
+        .collect();
+    let partly: Vec<&&Scored> = scored
+        .iter()
+        .filter(|s| s.positive && !s.fully_visible && s.seen >= 0.5)
+        .collect();
+    let found = |v: &[&&Scored]| v.iter().filter(|s| s.located && s.score >= th).count();
+    let detected: Vec<&&Scored> = scored
+        .iter()
+        .filter(|s| s.positive && s.located && s.score >= th)
+        .collect();
+    let err: Vec<f64> = detected
+        .iter()
+        .filter(|s| s.fully_visible)
+        .map(|s| s.translation_mm as f64)
+        .collect();
+    let handle: Vec<&&&Scored> = detected.iter().filter(|s| s.handle_visible).collect();
+    let known = handle.iter().filter(|s| s.turn_known).count();
+    let within = handle
+        .iter()
+        .filter(|s| s.turn_known && s.turn_deg <= 15.0)
+        .count();
+    let hidden: Vec<&&&Scored> = detected.iter().filter(|s| !s.handle_visible).collect();
+    let hidden_known = hidden.iter().filter(|s| s.turn_known).count();
+    let hidden_known_wrong = hidden
+        .iter()
+        .filter(|s| s.turn_known && s.turn_deg > 15.0)
+        .count();
+    let negatives = scored.iter().filter(|s| !s.positive).count();
+    let false_alarms = scored
+        .iter()
+        .filter(|s| !s.positive && s.score >= th)
+        .count();
+    json!({
+        "threshold": th,
+        "fully_visible": fully.len(),
+        "found_fully_visible": frac(found(&fully), fully.len()),
+        "precision": precision_at(scored, th),
+        "partly_hidden": partly.len(),
+        "found_partly_hidden": frac(found(&partly), partly.len()),
+        "negatives": negatives,
+        "false_alarms": false_alarms,
+        "translation_mm": stats(&err),
+        "handle_visible": handle.len(),
+        "turn_known_handle_visible": frac(known, handle.len()),
+        "turn_within_15deg_of_known": frac(within, known),
+        "turn_within_15deg_handle_visible": frac(within, handle.len()),
+        "handle_hidden": hidden.len(),
+        "turn_known_handle_hidden": frac(hidden_known, hidden.len()),
+        "turn_known_wrong_handle_hidden": hidden_known_wrong,
+    })
 }
 
 /// Precision and recall at every distinct threshold (fully visible positives and negatives).
@@ -372,6 +588,37 @@ fn convergence_svg(
     s
 }
 
+/// A model blob per mesh: the default (`None`) and each scene's own `mesh.obj`.
+struct Models {
+    blobs: std::collections::HashMap<Option<PathBuf>, Vec<u8>>,
+}
+
+impl Models {
+    fn blob(&mut self, mesh: &Option<PathBuf>) -> CmdResult<&[u8]> {
+        if !self.blobs.contains_key(mesh) {
+            let p = mesh.as_ref().expect("the default model is made first");
+            let bytes = model_bytes(p, Vec3::Z)?;
+            self.blobs.insert(mesh.clone(), bytes);
+        }
+        Ok(&self.blobs[mesh])
+    }
+}
+
+/// A contact sheet tile: the left image with a contour, halved.
+fn tile(model: &Model<'_>, scene: &Scene, pose: &Pose, color: [u8; 3]) -> CmdResult<Rgb> {
+    let l = &scene.left;
+    let n = cns_len(l.width, l.height).ok_or_else(|| cli_err!("image too large"))?;
+    let flat = vec![128u8; n];
+    let cns = CnsImage::new_checked(&flat, l.width, l.height).map_err(|e| cli_err!("{e}"))?;
+    let mut scorer: Box<ModelScorer<'_, MAX_VERTICES, MAX_POINTS>> =
+        Box::new(ModelScorer::new(model, scene.rig, cns, cns));
+    let mut img = Rgb::from_gray(&l.data, l.width, l.height);
+    if let Some((lp, _)) = scorer.contours(Shape::Full, pose) {
+        draw_contour(&mut img, lp, 0.0, color);
+    }
+    Ok(img.halved())
+}
+
 /// Run `grab eval`.
 pub fn run(a: &EvalArgs) -> CmdResult {
     let up = parse_up_axis(&a.up_axis).map_err(|e| cli_err!("--up-axis: {e}"))?;
@@ -379,38 +626,85 @@ pub fn run(a: &EvalArgs) -> CmdResult {
         Some(p) => model_bytes(p, up)?,
         None => super::model::builtin_mug_model()?,
     };
-    let model = Model::from_bytes(&bytes).map_err(|e| cli_err!("model: {e}"))?;
-    let mut dirs = scene_dirs(&a.dataset)?;
-    if let Some(n) = &a.negatives {
-        dirs.extend(scene_dirs(n)?);
+    let mut models = Models {
+        blobs: [(None, bytes)].into_iter().collect(),
+    };
+    let mut dirs = Vec::new();
+    for d in a.dataset.iter().chain(&a.negatives) {
+        dirs.extend(scene_dirs(d)?);
     }
     std::fs::create_dir_all(&a.out)
         .map_err(|e| cli_err!("cannot create {}: {e}", a.out.display()))?;
     if a.pictures {
         std::fs::create_dir_all(a.out.join("scenes"))?;
     }
-    let params = DetectorParams::default();
+    let mut params = DetectorParams::default();
+    if let Some(c) = a.min_contrast {
+        params.decision.min_contrast = c;
+    }
+    let min_contrast = params.decision.min_contrast;
     let mut outcomes = Vec::new();
+    let mut scored = Vec::new();
     let mut per_scene = Vec::new();
     let (mut et, mut eu, mut ey) = (Vec::new(), Vec::new(), Vec::new());
     let mut search_us = Vec::new();
     let mut convergence_pool = Vec::new();
+    // (badness, scene index, detected pose) of positives, for the contact sheet.
+    let mut worst: Vec<(f32, usize, Pose)> = Vec::new();
+    let pb = progress(dirs.len() as u64, "grab eval: scenes");
     for (i, dir) in dirs.iter().enumerate() {
         let scene = read_scene(dir, a.min_visible)?;
+        // A scene with its own mesh is searched for it (the default model otherwise).
+        let key = if a.model.is_none() {
+            scene.mesh.clone()
+        } else {
+            None
+        };
+        let blob = models.blob(&key)?;
+        let model = Model::from_bytes(blob).map_err(|e| cli_err!("model: {e}"))?;
         let d = detect_pair(&model, scene.rig, &scene.left, &scene.right, &params)?;
         search_us.push(d.search_us);
-        let found = d.response >= a.threshold;
+        let score = if d.response >= a.threshold {
+            d.contrast
+        } else {
+            -1.0
+        };
+        let found = score >= min_contrast;
         let mut entry = json!({
             "scene": dir.display().to_string(),
+            "style": scene.style,
             "response": d.response,
+            "contrast": d.contrast,
+            "turn_known": d.turn_known,
+            "turn_margin": d.turn_margin,
+            "sectors": d.sectors.iter().map(|v| if v.is_nan() { Value::Null } else { json!(v) }).collect::<Vec<_>>(),
             "found": found,
             "search_us": d.search_us,
         });
         let mut correct = false;
+        let mut item = Scored {
+            style: scene.style.clone(),
+            positive: scene.truth.is_some(),
+            fully_visible: scene.fully_visible,
+            seen: scene.seen,
+            score,
+            located: false,
+            translation_mm: f32::NAN,
+            turn_known: d.turn_known,
+            turn_deg: f32::NAN,
+            handle_visible: false,
+        };
         if let Some(truth) = scene.truth {
             let e = pose_errors(&truth, &d.pose, model.up());
-            correct = found && e.translation * 1000.0 <= a.max_error_mm;
+            let located = e.translation * 1000.0 <= a.max_error_mm;
+            correct = found && located;
+            item.located = located;
+            item.translation_mm = e.translation * 1000.0;
+            item.turn_deg = e.about_up.to_degrees().abs();
+            item.handle_visible = scene.handle_px.is_some_and(|p| p >= HANDLE_VISIBLE_PX);
             entry["fully_visible"] = json!(scene.fully_visible);
+            entry["seen"] = json!(scene.seen);
+            entry["handle_px"] = json!(scene.handle_px);
             entry["correct"] = json!(correct);
             entry["translation_error_mm"] = json!(e.translation * 1000.0);
             entry["up_error_deg"] = json!(e.up.to_degrees());
@@ -438,6 +732,16 @@ pub fn run(a: &EvalArgs) -> CmdResult {
                 eu.push(e.up.to_degrees() as f64);
                 ey.push(e.about_up.to_degrees().abs() as f64);
             }
+            // Worst first: missed (by how little contrast), then by position error, then a known
+            // turn that is wrong.
+            let badness = if !correct {
+                1000.0 + (min_contrast - score).max(0.0) + item.translation_mm.min(500.0)
+            } else {
+                item.translation_mm + if d.turn_known { item.turn_deg } else { 0.0 }
+            };
+            if scene.seen >= 0.5 {
+                worst.push((badness, i, d.pose));
+            }
         }
         if a.pictures {
             let path = a.out.join("scenes").join(format!("{i:03}.png"));
@@ -451,21 +755,25 @@ pub fn run(a: &EvalArgs) -> CmdResult {
             )?;
         }
         outcomes.push(Outcome {
-            response: d.response,
+            response: score,
             correct,
             fully_visible: scene.fully_visible,
             positive: scene.truth.is_some(),
         });
+        scored.push(item);
         per_scene.push(entry);
         if scene.truth.is_some()
             && scene.fully_visible
+            && key.is_none()
             && convergence_pool.len() < a.convergence_scenes
         {
             convergence_pool.push(scene);
         }
-        eprint!("\rgrab eval: {}/{} scenes", i + 1, dirs.len());
+        pb.inc(1);
     }
-    eprintln!();
+    pb.finish_and_clear();
+    let default_bytes = models.blobs[&None].clone();
+    let model = Model::from_bytes(&default_bytes).map_err(|e| cli_err!("model: {e}"))?;
     let count = |f: &dyn Fn(&Outcome) -> bool| outcomes.iter().filter(|o| f(o)).count();
     let positives = count(&|o| o.positive);
     let fully = count(&|o| o.positive && o.fully_visible);
@@ -477,17 +785,91 @@ pub fn run(a: &EvalArgs) -> CmdResult {
             json!(hit as f64 / n as f64)
         }
     };
+    let th = min_contrast;
     let hits_fully = count(&|o| o.positive && o.fully_visible && o.correct);
     let hits_all = count(&|o| o.positive && o.correct);
-    let false_alarms = count(&|o| o.response >= a.threshold && !o.correct);
-    let above = count(&|o| o.response >= a.threshold && (!o.positive || o.fully_visible));
+    let false_alarms = count(&|o| o.response >= th && !o.correct);
+    let above = count(&|o| o.response >= th && (!o.positive || o.fully_visible));
     let fp_relevant =
-        count(&|o| o.response >= a.threshold && !o.correct && (!o.positive || o.fully_visible));
+        count(&|o| o.response >= th && !o.correct && (!o.positive || o.fully_visible));
     let precision = if above == 0 {
         Value::Null
     } else {
         json!(1.0 - fp_relevant as f64 / above as f64)
     };
+
+    // Per style: ROC, and the leave-one-style-out operating point.
+    let mut styles: Vec<String> = scored.iter().map(|s| s.style.clone()).collect();
+    styles.sort();
+    styles.dedup();
+    const COLORS: [&str; 10] = [
+        "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+        "#bcbd22", "#17becf",
+    ];
+    let mut per_style = Vec::new();
+    let mut curves = Vec::new();
+    for st in &styles {
+        let own: Vec<&Scored> = scored.iter().filter(|s| &s.style == st).collect();
+        let others: Vec<&Scored> = scored.iter().filter(|s| &s.style != st).collect();
+        let curve = roc(&own);
+        let loso = if others.iter().any(|s| !s.positive) && !others.is_empty() {
+            Some(operating_point(&others))
+        } else {
+            None
+        };
+        per_style.push(json!({
+            "style": st,
+            "scenes": own.len(),
+            "auc": if own.iter().any(|s| !s.positive) { json!(auc(&curve)) } else { Value::Null },
+            "at_default": rates_at(&own, th),
+            "leave_one_out": loso.map(|t| rates_at(&own, t)),
+        }));
+        curves.push((st.clone(), curve));
+    }
+    let roc_path = a.out.join("roc.svg");
+    let series: Vec<Series<'_>> = curves
+        .iter()
+        .enumerate()
+        .filter(|(_, (st, _))| scored.iter().any(|s| &s.style == st && !s.positive))
+        .map(|(i, (st, c))| Series {
+            name: st,
+            color: COLORS[i % COLORS.len()],
+            points: c.iter().map(|&(_, tpr, fpr)| (fpr, tpr)).collect(),
+        })
+        .collect();
+    write_text(
+        &roc_path,
+        &line_plot_svg(
+            "ROC per style: orientation-contrast decision (fully visible mugs found at the right place vs scenes without one)",
+            "false positive rate (scenes without the mug)",
+            "true positive rate (fully visible mugs)",
+            &series,
+        ),
+    )?;
+
+    // The contact sheet of the worst scenes: detected (green found / red not) | truth (blue).
+    worst.sort_by(|x, y| y.0.total_cmp(&x.0));
+    worst.truncate(a.worst);
+    let sheet_path = a.out.join("worst.png");
+    if !worst.is_empty() {
+        let mut rows = Vec::new();
+        for &(_, i, pose) in &worst {
+            let scene = read_scene(&dirs[i], a.min_visible)?;
+            let key = if a.model.is_none() {
+                scene.mesh.clone()
+            } else {
+                None
+            };
+            let blob = models.blob(&key)?;
+            let m = Model::from_bytes(blob).map_err(|e| cli_err!("model: {e}"))?;
+            let found = scored[i].score >= th && scored[i].located;
+            let color = if found { [40, 220, 40] } else { [230, 60, 40] };
+            let det = tile(&m, &scene, &pose, color)?;
+            let truth = tile(&m, &scene, &scene.truth.expect("positive"), [60, 120, 255])?;
+            rows.push(Rgb::side_by_side(&det, &truth, 4));
+        }
+        Rgb::stacked(&rows, 4).write_png(&sheet_path)?;
+    }
 
     // Fig. 8: precision over recall.
     let curve = pr_curve(&outcomes);
@@ -526,6 +908,7 @@ pub fn run(a: &EvalArgs) -> CmdResult {
             )),
             None => None,
         };
+        let pb = progress(convergence_pool.len() as u64, "grab eval: convergence");
         for (si, scene) in convergence_pool.iter().enumerate() {
             let table = convergence(
                 &model,
@@ -544,13 +927,9 @@ pub fn run(a: &EvalArgs) -> CmdResult {
                     *c += tc;
                 }
             }
-            eprint!(
-                "\rgrab eval: convergence {}/{} scenes",
-                si + 1,
-                convergence_pool.len()
-            );
+            pb.inc(1);
         }
-        eprintln!();
+        pb.finish_and_clear();
         if let Some(w) = log_file.as_mut() {
             w.flush()?;
         }
@@ -589,6 +968,7 @@ pub fn run(a: &EvalArgs) -> CmdResult {
         "fully_visible": fully,
         "negatives": negatives,
         "threshold": a.threshold,
+        "min_contrast": th,
         "correct_if_error_mm_below": a.max_error_mm,
         "detection_rate_fully_visible": rate(hits_fully, fully),
         "detection_rate_all_positives": rate(hits_all, positives),
@@ -605,15 +985,50 @@ pub fn run(a: &EvalArgs) -> CmdResult {
             "points": curve.iter().map(|&(t, p, r)| json!({"threshold": t, "precision": p, "recall": r})).collect::<Vec<_>>(),
         },
         "convergence": conv,
+        "roc": {
+            "figure": roc_path.display().to_string(),
+            "leave_one_out_precision": LOSO_PRECISION,
+            "per_style": per_style,
+        },
+        "worst": {
+            "figure": (!worst.is_empty()).then(|| sheet_path.display().to_string()),
+            "scenes": worst.iter().map(|w| dirs[w.1].display().to_string()).collect::<Vec<_>>(),
+        },
         "per_scene": per_scene,
     });
     println!("{v}");
     eprintln!(
-        "grab eval: wrote {} and {}",
+        "grab eval: wrote {} (ROC per style), {} (precision/recall), {}{}",
+        roc_path.display(),
         pr_path.display(),
-        a.out.join("convergence.svg").display()
+        if conv.is_null() {
+            String::new()
+        } else {
+            format!(
+                "{} (convergence), ",
+                a.out.join("convergence.svg").display()
+            )
+        },
+        if worst.is_empty() {
+            "no contact sheet (no positives)".to_string()
+        } else {
+            format!("{} (worst scenes)", sheet_path.display())
+        }
     );
     Ok(())
+}
+
+/// A progress bar on stderr like the reachability map build's (hidden when stderr is not a
+/// terminal, so logs stay clean).
+fn progress(n: u64, what: &str) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::new(n);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{what} [{{elapsed_precise}}] {{bar:40}} {{pos}}/{{len}} eta {{eta}}"
+        ))
+        .expect("valid template"),
+    );
+    pb
 }
 
 #[cfg(test)]
@@ -650,6 +1065,49 @@ mod tests {
         assert_eq!(at(0.8), (0.8, 0.5, 1.0 / 3.0));
         assert_eq!(at(0.7), (0.7, 2.0 / 3.0, 2.0 / 3.0));
         assert_eq!(at(0.3), (0.3, 0.5, 2.0 / 3.0));
+    }
+
+    fn item(positive: bool, score: f32, located: bool) -> Scored {
+        Scored {
+            style: "s".into(),
+            positive,
+            fully_visible: true,
+            seen: 1.0,
+            score,
+            located,
+            translation_mm: 1.0,
+            turn_known: true,
+            turn_deg: 3.0,
+            handle_visible: true,
+        }
+    }
+
+    #[test]
+    fn roc_and_the_operating_point_count_what_they_should() {
+        let v = [
+            item(true, 0.9, true),
+            item(true, 0.8, true),
+            item(false, 0.7, false),
+            item(true, 0.6, false),
+            item(true, 0.5, true),
+            item(false, 0.2, false),
+        ];
+        let r: Vec<&Scored> = v.iter().collect();
+        let c = roc(&r);
+        // From the strictest: nothing, then 1/4 and 2/4 of the positives, then a negative.
+        assert_eq!(c[0], (f32::INFINITY, 0.0, 0.0));
+        assert_eq!(c[2], (0.8, 0.5, 0.0));
+        assert_eq!(c[3], (0.7, 0.5, 0.5));
+        // A positive found at the wrong place is no true positive.
+        assert_eq!(c[4], (0.6, 0.5, 0.5));
+        assert_eq!(c[5], (0.5, 0.75, 0.5));
+        assert!((auc(&c) - 0.625).abs() < 1e-9, "{}", auc(&c));
+        // Precision at 0.7: two right of three; at 0.8: all right.
+        assert_eq!(precision_at(&r, 0.7), Some(2.0 / 3.0));
+        assert_eq!(operating_point(&r), 0.8);
+        let at = rates_at(&r, 0.5);
+        assert_eq!(at["found_fully_visible"], json!(0.75));
+        assert_eq!(at["false_alarms"], json!(1));
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! function with a known maximum.
 #![forbid(unsafe_code)]
 
+pub mod decision;
 pub mod global;
 pub mod local;
 pub mod model_scorer;
@@ -100,6 +101,14 @@ pub trait StereoScorer {
             let _ = self.block(shape, model_in_left, x, y, &mut grid);
             visit(x, y, &grid);
         }
+    }
+
+    /// The orientation contrast of `shape` at `pose` (no shift) per sector of its outline
+    /// ([`model_scorer::SECTORS`] sectors by direction from the contour's centroid, both cameras;
+    /// NaN where a sector has too few points), for [`decision`]. The default gives every sector
+    /// the left camera's contrast over the whole contour ([`decision::orientation_contrast`]).
+    fn sector_contrast(&mut self, shape: Shape, pose: &Pose) -> [f32; model_scorer::SECTORS] {
+        [decision::orientation_contrast(self, shape, pose); model_scorer::SECTORS]
     }
 
     /// [`StereoScorer::window`], but `visit(ox, oy, index, value)` receives only each block's

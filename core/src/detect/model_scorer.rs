@@ -45,6 +45,11 @@ struct Level<'a> {
 /// Resolution levels a scorer holds: full, half and quarter.
 pub const MAX_LEVELS: usize = 3;
 
+/// Sectors of [`ModelScorer::sector_contrast`].
+pub const SECTORS: usize = 8;
+/// Fewest points of a camera in a sector for it to count.
+pub const MIN_SECTOR_POINTS: u32 = 3;
+
 /// Fewest contour points (both cameras) that say anything about a pose.
 pub const MIN_POINTS: usize = 8;
 
@@ -180,6 +185,62 @@ impl<'a, const V: usize, const P: usize> ModelScorer<'a, V, P> {
     ) -> Option<(&[ContourPoint], &[ContourPoint])> {
         let (l, r) = self.rasterize_both(shape, pose)?;
         Some((&self.left_pts[..l.written], &self.right_pts[..r.written]))
+    }
+
+    /// [`StereoScorer::sector_contrast`]: how evenly `shape`'s outline at `pose` is supported: each camera's contour points are
+    /// split into [`SECTORS`] sectors by their direction from the contour's centroid, and each
+    /// sector's mean orientation contrast `(n·cns)² − (n⊥·cns)²` is averaged over the cameras
+    /// that have points there. Returns the sectors' values (NaN where no camera has
+    /// [`MIN_SECTOR_POINTS`]: cut off by the border or too small to say). A mug fitted to the
+    /// straight edges of a box matches its sides but not its round bottom; a real mug's outline
+    /// is supported all round.
+    fn sectors(&mut self, shape: Shape, pose: &Pose) -> [f32; SECTORS] {
+        let mut sum = [0.0f32; SECTORS];
+        let mut cams = [0u32; SECTORS];
+        let Some((l, r)) = self.rasterize_both(shape, pose) else {
+            return [f32::NAN; SECTORS];
+        };
+        for (pts, cns) in [
+            (&self.left_pts[..l.written], &self.left),
+            (&self.right_pts[..r.written], &self.right),
+        ] {
+            if pts.is_empty() {
+                continue;
+            }
+            let n = pts.len() as f32;
+            let (cx, cy) = pts.iter().fold((0.0f32, 0.0f32), |(a, b), p| {
+                (a + p.x as f32 / n, b + p.y as f32 / n)
+            });
+            let mut acc = [0.0f32; SECTORS];
+            let mut count = [0u32; SECTORS];
+            for p in pts {
+                let Some([vx, vy]) = cns.vector(p.x.max(0) as usize, p.y.max(0) as usize) else {
+                    continue;
+                };
+                let scale = 1.0 / crate::vision::contour::NORMAL_SCALE as f32;
+                let (nx, ny) = (p.nx as f32 * scale, p.ny as f32 * scale);
+                let along = nx * vx + ny * vy;
+                let across = -ny * vx + nx * vy;
+                let a = libm::atan2f(p.y as f32 - cy, p.x as f32 - cx);
+                let t = (a + core::f32::consts::PI) / core::f32::consts::TAU;
+                let i = ((t * SECTORS as f32) as usize).min(SECTORS - 1);
+                acc[i] += along * along - across * across;
+                count[i] += 1;
+            }
+            for i in 0..SECTORS {
+                if count[i] >= MIN_SECTOR_POINTS {
+                    sum[i] += acc[i] / count[i] as f32;
+                    cams[i] += 1;
+                }
+            }
+        }
+        let mut out = [f32::NAN; SECTORS];
+        for i in 0..SECTORS {
+            if cams[i] > 0 {
+                out[i] = sum[i] / cams[i] as f32;
+            }
+        }
+        out
     }
 
     /// Rasterize and prepare both contours (into `prep_left`/`prep_right`), each thinned to at
@@ -362,6 +423,10 @@ impl<const V: usize, const P: usize> StereoScorer for ModelScorer<'_, V, P> {
 
     fn up_in_model(&self) -> Vec3 {
         self.model.up()
+    }
+
+    fn sector_contrast(&mut self, shape: Shape, pose: &Pose) -> [f32; SECTORS] {
+        self.sectors(shape, pose)
     }
 
     fn radius(&self) -> f32 {

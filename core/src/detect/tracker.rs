@@ -1,7 +1,9 @@
-//! The detector's state machine: global search until a pose scores above the acceptance threshold
-//! (0.65), then tracking by local refinement each frame; back to search after the response stays
-//! below the loss threshold (0.5) for 15 frames.
+//! The detector's state machine: global search until a pose is accepted (its response above a
+//! floor and its orientation contrast above the calibrated threshold, [`super::decision`]), then
+//! tracking by local refinement each frame; back to search after the response stays below the
+//! loss threshold (0.5) for 15 frames.
 
+use super::decision::{judge, DecisionParams};
 use super::global::{GlobalParams, GlobalSearch, SearchProgress};
 use super::local::{refine, LocalParams};
 use super::{Shape, StereoScorer};
@@ -20,8 +22,10 @@ pub struct DetectorParams {
     /// pushed object, a frame that tracking misfitted) in one frame instead of searching again,
     /// and costs nothing while tracking goes well. `None`: weak frames are only counted.
     pub recover: Option<LocalParams>,
-    /// Response above which a search result is accepted and tracking starts.
+    /// Response a search result must reach to be accepted (with [`decision`](Self::decision)).
     pub accept: f32,
+    /// The calibrated decision and the turn check of a search result.
+    pub decision: DecisionParams,
     /// Response below which a tracked frame counts as weak.
     pub lost: f32,
     /// Weak frames in a row after which the object counts as lost.
@@ -53,13 +57,19 @@ impl Default for DetectorParams {
                 max_points: 64,
                 ..LocalParams::default()
             },
-            accept: 0.65,
+            accept: ACCEPT_RESPONSE,
+            decision: DecisionParams::default(),
             lost: 0.5,
             lost_frames: 15,
             patches_per_frame: 2,
         }
     }
 }
+
+/// The default response floor of an accepted search result. The paper's 0.65 held only for our
+/// renderer's look; the orientation contrast decides (see [`super::decision`]), this floor only
+/// keeps out poses that barely touch an edge.
+pub const ACCEPT_RESPONSE: f32 = 0.35;
 
 /// The detector's mode.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -89,6 +99,9 @@ pub struct Detection {
     pub response: f32,
     /// Blocks scored this frame.
     pub blocks: u32,
+    /// Whether the pose's turn about up is decided by the images (the handle seen): decided when
+    /// the search accepted the object, kept while tracking.
+    pub turn_known: bool,
 }
 
 /// Global search and tracking with `K` search candidates.
@@ -98,6 +111,7 @@ pub struct Detector<const K: usize> {
     search: GlobalSearch<K>,
     pose: Option<Pose>,
     weak: u32,
+    turn_known: bool,
 }
 
 impl<const K: usize> Detector<K> {
@@ -108,6 +122,7 @@ impl<const K: usize> Detector<K> {
             search: GlobalSearch::new(),
             pose: None,
             weak: 0,
+            turn_known: false,
         }
     }
 
@@ -127,6 +142,7 @@ impl<const K: usize> Detector<K> {
         self.search.reset();
         self.pose = None;
         self.weak = 0;
+        self.turn_known = false;
     }
 
     /// Process one stereo pair (through `scorer`).
@@ -153,6 +169,7 @@ impl<const K: usize> Detector<K> {
                     pose: None,
                     response: r.response,
                     blocks: r.blocks,
+                    turn_known: false,
                 };
             }
             self.pose = Some(r.pose);
@@ -163,6 +180,7 @@ impl<const K: usize> Detector<K> {
                 pose: Some(r.pose),
                 response: r.response,
                 blocks: r.blocks,
+                turn_known: self.turn_known,
             };
         }
         let before = self.search.blocks();
@@ -176,18 +194,28 @@ impl<const K: usize> Detector<K> {
                 pose: None,
                 response: 0.0,
                 blocks: self.search.blocks() - before,
+                turn_known: false,
             },
             SearchProgress::Finished(r) => {
+                let j = judge(
+                    scorer,
+                    r,
+                    &self.params.global.full_refine,
+                    &self.params.decision,
+                );
+                let r = j.refined;
                 let blocks = r.blocks.saturating_sub(before);
                 self.search.reset();
-                if r.response >= self.params.accept {
+                if j.accepted(self.params.accept, &self.params.decision) {
                     self.pose = Some(r.pose);
                     self.weak = 0;
+                    self.turn_known = j.turn.known;
                     Detection {
                         mode: Mode::Tracking { weak_frames: 0 },
                         pose: Some(r.pose),
                         response: r.response,
                         blocks,
+                        turn_known: j.turn.known,
                     }
                 } else {
                     Detection {
@@ -195,6 +223,7 @@ impl<const K: usize> Detector<K> {
                         pose: None,
                         response: r.response,
                         blocks,
+                        turn_known: false,
                     }
                 }
             }

@@ -330,6 +330,9 @@ pub struct GraspStats {
     pub losses: u32,
     /// Times the object stayed unreachable and the detector searched again.
     pub searches_again: u32,
+    /// Searches that found the object but could not decide its turn about up (the handle not
+    /// seen): the controller does not grasp on them and searches again.
+    pub turn_unknown: u32,
     /// For the last unreachable object: an arm and another shoulder position (sit, lean) from
     /// which it has a reachable grasp, `None` if none has. The controller only moves the arms
     /// and the head, so it reports this instead of taking the posture.
@@ -837,6 +840,14 @@ impl<'a> GraspController<'a> {
         match detection.pose {
             // Weak tracked frames (below the loss threshold) keep the last good estimate.
             Some(_) if detection.response < self.config.detector.lost => return,
+            // Every grasp rule holds the handle: a pose whose turn the images did not decide is
+            // not grasped on. Before an approach, look again (a new search, on new images); an
+            // approach already under way keeps the turn it started with.
+            Some(_) if !detection.turn_known && self.object.is_none() => {
+                self.stats.turn_unknown += 1;
+                self.detector.reset();
+                return;
+            }
             Some(in_left) => {
                 self.stats.detections += 1;
                 self.stats.first_detection.get_or_insert(pair.left.time);

@@ -74,11 +74,14 @@ pub fn grab_detect_json(model: &Path, calib: &Path, left: &Path, right: &Path) -
         read_gray(right).expect("right"),
     );
     check_sizes(&rig, [(&l, left), (&r, right)]).expect("sizes");
-    let d = detect_pair(&model, rig, &l, &r, &DetectorParams::default()).expect("detect");
-    let found = d.response >= 0.65f32;
+    let params = DetectorParams::default();
+    let d = detect_pair(&model, rig, &l, &r, &params).expect("detect");
+    let found = d.response >= params.accept && d.contrast >= params.decision.min_contrast;
     json!({
         "found": found,
         "response": d.response,
+        "contrast": d.contrast,
+        "turn_known": d.turn_known,
         "model_in_left": pose_json(&d.pose),
         "timings_us": {"model": 0.0, "cns_both": 0.0, "search_and_refine": 0.0},
         "blocks": d.blocks,
