@@ -19,7 +19,10 @@ fn detect_matches(lib: &Lib, exe_name: &str) {
     let inputs = detect_inputs();
     let mut found = 0;
     for case in &inputs.cases {
+        // The loader must take the library next to the tests (the rpath), not a stale copy that
+        // cargo's LD_LIBRARY_PATH (target/debug first) may point to.
         let (out, _) = run(Command::new(&exe)
+            .env_remove("LD_LIBRARY_PATH")
             .arg("--model")
             .arg(&inputs.model)
             .arg("--calib")
