@@ -1,14 +1,12 @@
 //! One closed-loop grasp on the simulated NAO: the core's [`GraspController`] behind the hal's
 //! [`FrameLoop`], a cup placed by [`crate::trials`], the mock judging the outcome.
 
-use std::time::Instant as WallInstant;
-
 use grab_core::controller::{Controller, FrameInput};
 use grab_core::geometry::Pose;
 use grab_core::grasp::MUG_RULES;
 use grab_core::grasp_controller::stereo_cns::CnsLayout;
 use grab_core::grasp_controller::{
-    CameraSetup, GraspConfig, GraspController, GraspResources, GraspStats, Phase, Stage, StageTimer,
+    CameraSetup, GraspConfig, GraspController, GraspResources, GraspStats, Phase,
 };
 use grab_core::image::{CameraImage, GrayImage, StereoPair};
 use grab_core::joints::{Arm, JOINT_COUNT};
@@ -198,27 +196,7 @@ impl Shared {
     }
 }
 
-/// Stage timer on the wall clock.
-#[derive(Default)]
-struct WallTimer {
-    last: Option<WallInstant>,
-    /// Accumulated since the last frame, per stage, seconds.
-    acc: [f64; 4],
-}
-
-impl StageTimer for WallTimer {
-    fn begin(&mut self) {
-        self.last = Some(WallInstant::now());
-    }
-    fn end(&mut self, stage: Stage) {
-        let now = WallInstant::now();
-        if let Some(t) = self.last {
-            let i = Stage::ALL.iter().position(|s| *s == stage).unwrap_or(3);
-            self.acc[i] += (now - t).as_secs_f64();
-        }
-        self.last = Some(now);
-    }
-}
+use crate::robot_run::WallTimer;
 
 struct Timed<'c, 'a> {
     controller: &'c mut GraspController<'a>,

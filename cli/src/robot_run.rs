@@ -251,6 +251,20 @@ pub struct Supervised<'s, 'c, 'a> {
     pub last_joints: JointState,
 }
 
+impl<'s, 'c, 'a> Supervised<'s, 'c, 'a> {
+    /// `controller` under `supervisor`, timed.
+    pub fn new(supervisor: &'s mut Supervisor, controller: &'c mut GraspController<'a>) -> Self {
+        Supervised {
+            supervisor,
+            grasp: TimedGrasp {
+                controller,
+                timer: WallTimer::default(),
+            },
+            last_joints: JointState::zeroed(),
+        }
+    }
+}
+
 impl Controller for Supervised<'_, '_, '_> {
     fn step(&mut self, input: &FrameInput<'_>) -> JointCommand {
         self.last_joints = *input.joints;

@@ -23,9 +23,7 @@ use super::CmdResult;
 use crate::cli_err;
 use crate::figures::write_text;
 use crate::formats::image::GrayBuf;
-use crate::robot_run::{
-    committed_maps, with_stack, Observation, RunSetup, Stack, Supervised, TimedGrasp, WallTimer,
-};
+use crate::robot_run::{committed_maps, with_stack, Observation, RunSetup, Stack, Supervised};
 
 /// Arguments of `grab replay`.
 #[derive(Args, Debug)]
@@ -93,14 +91,7 @@ pub fn run(args: &ReplayArgs) -> CmdResult {
     let (mut obs, replayed, mismatch, final_phase) = with_stack(&mut stack, |controller| {
         let mut supervisor =
             Supervisor::new(setup.safety).map_err(|e| cli_err!("setup's safety: {e}"))?;
-        let mut adapter = Supervised {
-            supervisor: &mut supervisor,
-            grasp: TimedGrasp {
-                controller,
-                timer: WallTimer::default(),
-            },
-            last_joints: grab_core::robot::JointState::zeroed(),
-        };
+        let mut adapter = Supervised::new(&mut supervisor, controller);
         let (bus, camera, clock) = log.player();
         let mut lp = FrameLoop::new(camera, bus, clock);
         let mut obs = Observation::new(Some(maps), false);
@@ -260,13 +251,5 @@ fn write_pictures(
 
 /// The arm the grasp used, from the phases the samples went through.
 fn grasp_arm(obs: &Observation) -> Option<grab_core::joints::Arm> {
-    use grab_core::grasp_controller::Phase;
-    obs.samples.iter().find_map(|s| match s.phase {
-        Phase::Approach { arm }
-        | Phase::Close { arm, .. }
-        | Phase::Lift { arm }
-        | Phase::Holding { arm }
-        | Phase::Blocked { arm } => Some(arm),
-        _ => None,
-    })
+    obs.samples.iter().find_map(|s| s.phase.arm())
 }

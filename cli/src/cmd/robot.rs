@@ -48,7 +48,7 @@ use crate::cli_err;
 use crate::hil::{FeedDevice, Hil, HilSetup};
 use crate::robot_run::{
     committed_maps_crc32, median_p99, pose_value, with_stack, Observation, RunSetup, Stack,
-    Supervised, TimedGrasp, WallTimer,
+    Supervised,
 };
 
 /// Arguments of `grab robot`.
@@ -497,14 +497,7 @@ impl Run<'_> {
         with_stack(stack, |controller| {
             let mut supervisor =
                 Supervisor::new(self.setup.safety).map_err(|e| cli_err!("safety settings: {e}"))?;
-            let mut adapter = Supervised {
-                supervisor: &mut supervisor,
-                grasp: TimedGrasp {
-                    controller,
-                    timer: WallTimer::default(),
-                },
-                last_joints: grab_core::robot::JointState::zeroed(),
-            };
+            let mut adapter = Supervised::new(&mut supervisor, controller);
             match &self.args.record {
                 Some(path) => {
                     let mut rec = open_recorder(path)?;

@@ -266,6 +266,18 @@ impl Phase {
         }
     }
 
+    /// The arm of the phase, if one is chosen.
+    pub const fn arm(&self) -> Option<Arm> {
+        match *self {
+            Phase::Approach { arm }
+            | Phase::Close { arm, .. }
+            | Phase::Lift { arm }
+            | Phase::Holding { arm }
+            | Phase::Blocked { arm } => Some(arm),
+            _ => None,
+        }
+    }
+
     /// Whether the detector runs in this phase.
     const fn watches(&self) -> bool {
         matches!(
@@ -684,14 +696,7 @@ impl<'a> GraspController<'a> {
 
     /// The arm of the phase, if one is chosen.
     pub fn arm(&self) -> Option<Arm> {
-        match self.phase {
-            Phase::Approach { arm }
-            | Phase::Close { arm, .. }
-            | Phase::Lift { arm }
-            | Phase::Holding { arm }
-            | Phase::Blocked { arm } => Some(arm),
-            _ => None,
-        }
+        self.phase.arm()
     }
 
     /// The obstacles of an object pose: its body, its support, the legs and the extra ones
