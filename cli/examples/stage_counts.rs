@@ -10,6 +10,8 @@
 //! |---|---|
 //! | `cns_vga_<kernel>` | the CNS image of one 640×480 camera image with that kernel (scalar, sse2, ssse3, avx2) |
 //! | `cns_half` | the half-resolution level: `half_image` and its CNS (best kernel) |
+//! | `patch_scan` | one patch of the global search's scan (all its distances, 8×8 blocks, half resolution) on a rendered VGA scene with the mug fully visible (the first of `grab bench`'s detector scenes): every patch but the last, whose call also finishes the search |
+//! | `track_refine` | one tracking refinement (`refine` with the tracking parameters, full model) on that scene from the true pose 3 mm off, as `grab bench`'s `detect_track_frame`: calls = 4 |
 //! | `plan_table_i` | one Table I row-1 plan (A* alone) of each of the 9 scenes: calls = 9 |
 //! | `replan` | one `PlanSession::replan` (grasp selection, A*, waypoints, spline) from rest |
 //! | `frames` | the closed loop (`GraspController` on the simulated NAO) until the cup is lifted: `stage_search_frame` for every cycle with a new pair while searching, `stage_track_frame` while approaching (tracking, re-plan when due, motion), `stage_motion_cycle` for the cycles between pairs |
@@ -18,9 +20,15 @@
 
 use glam::{Mat3, Vec3};
 use grab_cli::bench::plan::{case_params, case_requests, cases, TABLE_I};
+use grab_cli::cmd::detect::CnsLevels;
+use grab_cli::formats::image::GrayBuf;
 use grab_cli::grasp_trial::{sim_config, Shared};
 use grab_cli::plan_scenario::LEFT_MAP;
 use grab_core::controller::{Controller, FrameInput};
+use grab_core::detect::global::{GlobalParams, GlobalSearch, SearchProgress};
+use grab_core::detect::local::{refine, LocalParams};
+use grab_core::detect::tracker::DetectorParams;
+use grab_core::detect::{Shape, StereoScorer};
 use grab_core::geometry::Pose;
 use grab_core::grasp::{leg_obstacles, object_obstacle, MapSpace, MUG_BODY, MUG_RULES};
 use grab_core::grasp_controller::{stereo_cns::CnsLayout, GraspController, GraspResources, Phase};
@@ -37,6 +45,7 @@ use grab_core::vision::kernels::Kernel;
 use grab_core::vision::pyramid::half_image;
 use grab_hal::camera::StereoCamera;
 use grab_hal::frame_loop::FrameLoop;
+use grab_hal_mock::render::RandomScene;
 use grab_hal_mock::sim::{SimConfig, SimNao};
 use std::hint::black_box;
 
@@ -44,7 +53,7 @@ const SEED: u64 = 2026;
 
 fn usage() -> ! {
     eprintln!(
-        "usage: stage_counts cns_vga_scalar|cns_vga_sse2|cns_vga_ssse3|cns_vga_avx2|cns_half|plan_table_i|replan|frames"
+        "usage: stage_counts cns_vga_scalar|cns_vga_sse2|cns_vga_ssse3|cns_vga_avx2|cns_half|patch_scan|track_refine|plan_table_i|replan|frames"
     );
     std::process::exit(2)
 }
@@ -72,6 +81,8 @@ fn main() {
             stage_cns_half(&view, &mut half, &mut out);
             vec![("cns_half", 1)]
         }
+        "patch_scan" => vec![("patch_scan", patch_scan())],
+        "track_refine" => vec![("track_refine", track_refine())],
         "plan_table_i" => vec![("plan_table_i", plan_table_i())],
         "replan" => {
             replan();
@@ -128,6 +139,84 @@ fn stage_cns_half(img: &GrayImage<'_>, half: &mut [u8], out: &mut [u8]) {
     let (w, h) = half_image(black_box(img), half).expect("half level");
     let view = GrayImage::new_checked(half, w, h, w).expect("packed");
     black_box(compute_cns_with(Kernel::best(), &view, &CnsConfig::default(), out).is_ok());
+}
+
+/// The first rendered scene with the mug fully visible in both cameras (seeds from 501, as
+/// `grab bench`'s detector stages), its CNS levels and the true pose (model in left camera).
+fn detector_scene() -> (RandomScene, CnsLevels, Pose) {
+    let mesh = grab_hal_mock::mug::mug();
+    let mut seed = 500u64;
+    loop {
+        seed += 1;
+        let s = RandomScene::generate(seed, &mesh, Vec3::Z, true);
+        let v = s.object_visibility().expect("a positive scene");
+        if !(v.in_view && v.left >= 0.95 && v.right >= 0.95) {
+            continue;
+        }
+        let (w, h) = (s.rig.left.width as usize, s.rig.left.height as usize);
+        let (mut l, mut r) = (vec![0u8; w * h], vec![0u8; w * h]);
+        s.render(0, &mut l, &mut r);
+        let buf = |data| GrayBuf {
+            data,
+            width: w,
+            height: h,
+        };
+        let levels = CnsLevels::compute(&buf(l), &buf(r)).expect("VGA");
+        let truth = s.model_in_left().expect("a positive scene");
+        return (s, levels, truth);
+    }
+}
+
+fn patch_scan() -> u32 {
+    let (scene, levels, _) = detector_scene();
+    let blob = grab_cli::cmd::model::builtin_mug_model().expect("the mug builds");
+    let model = Model::from_bytes(&blob).expect("valid blob");
+    let mut scorer = levels.scorer(&model, scene.rig).expect("scorer");
+    let params = DetectorParams::default();
+    let mut search: Box<GlobalSearch<8>> = Box::new(GlobalSearch::new());
+    let mut calls = 0;
+    // A step of 0 patches reports progress; the last patch is left (its call also finishes).
+    loop {
+        match search.step(scorer.as_mut(), &params.global, 0) {
+            SearchProgress::Scanning { done, total } if done + 1 < total => {}
+            _ => break,
+        }
+        stage_patch_scan(&mut search, scorer.as_mut(), &params.global);
+        calls += 1;
+    }
+    calls
+}
+
+#[inline(never)]
+fn stage_patch_scan<S: StereoScorer>(
+    search: &mut GlobalSearch<8>,
+    scorer: &mut S,
+    params: &GlobalParams,
+) {
+    black_box(search.step(black_box(scorer), params, 1));
+}
+
+fn track_refine() -> u32 {
+    let (scene, levels, truth) = detector_scene();
+    let blob = grab_cli::cmd::model::builtin_mug_model().expect("the mug builds");
+    let model = Model::from_bytes(&blob).expect("valid blob");
+    let mut scorer = levels.scorer(&model, scene.rig).expect("scorer");
+    let params = DetectorParams::default();
+    // Tracking from last frame's pose, 3 mm off.
+    let start = Pose::new(
+        truth.rotation,
+        truth.translation + Vec3::new(0.003, -0.002, 0.002),
+    );
+    const CALLS: u32 = 4;
+    for _ in 0..CALLS {
+        stage_track_refine(scorer.as_mut(), &start, &params.track);
+    }
+    CALLS
+}
+
+#[inline(never)]
+fn stage_track_refine<S: StereoScorer>(scorer: &mut S, start: &Pose, params: &LocalParams) {
+    black_box(refine(black_box(scorer), Shape::Full, start, params));
 }
 
 fn plan_table_i() -> u32 {

@@ -175,6 +175,9 @@ fn keep<const K: usize>(best: &mut Vec<Candidate, K>, c: Candidate, separation: 
 #[derive(Clone, Debug)]
 pub struct GlobalSearch<const K: usize> {
     next_patch: u32,
+    /// Patches of the last step's scan (0 before the first): what [`GlobalSearch::scans_only`]
+    /// predicts from.
+    total: u32,
     best: Vec<Candidate, K>,
     refined: Vec<Candidate, K>,
     blocks: u32,
@@ -191,6 +194,7 @@ impl<const K: usize> GlobalSearch<K> {
     pub const fn new() -> Self {
         GlobalSearch {
             next_patch: 0,
+            total: 0,
             best: Vec::new(),
             refined: Vec::new(),
             blocks: 0,
@@ -221,6 +225,15 @@ impl<const K: usize> GlobalSearch<K> {
         self.blocks
     }
 
+    /// Whether a [`GlobalSearch::step`] of `max_patches` would only scan, not finish, judged by
+    /// the patch count of the last step with the same scorer geometry and parameters (`false`
+    /// before the first step). A scanning step reads only the scan's level (the coarsest up to
+    /// half resolution), so a frame that only scans can leave the other levels uncomputed; see
+    /// [`GlobalSearch::step_scan`].
+    pub fn scans_only(&self, max_patches: u32) -> bool {
+        self.total != 0 && self.next_patch.saturating_add(max_patches) < self.total
+    }
+
     fn patches<S: StereoScorer>(scorer: &S, params: &GlobalParams, level: u32) -> (u32, u32) {
         let k = scorer.rig().left;
         let (pw, ph) = (
@@ -238,6 +251,29 @@ impl<const K: usize> GlobalSearch<K> {
         params: &GlobalParams,
         max_patches: u32,
     ) -> SearchProgress {
+        self.step_until(scorer, params, max_patches, true)
+    }
+
+    /// [`GlobalSearch::step`] that never finishes: it reads only the scan's level (the scorer's
+    /// coarsest up to half resolution), for a frame whose other levels were not computed. With
+    /// every patch scored it returns `Scanning { done: total, total }`, and the next
+    /// [`GlobalSearch::step`] finishes.
+    pub fn step_scan<S: StereoScorer>(
+        &mut self,
+        scorer: &mut S,
+        params: &GlobalParams,
+        max_patches: u32,
+    ) -> SearchProgress {
+        self.step_until(scorer, params, max_patches, false)
+    }
+
+    fn step_until<S: StereoScorer>(
+        &mut self,
+        scorer: &mut S,
+        params: &GlobalParams,
+        max_patches: u32,
+        finish: bool,
+    ) -> SearchProgress {
         // The scan runs on the coarsest level the scorer has (patch sizes are full-resolution
         // pixels).
         // (Half resolution at most: at quarter resolution a far mug is a few pixels wide.)
@@ -245,6 +281,7 @@ impl<const K: usize> GlobalSearch<K> {
         scorer.set_level(level);
         let (cols, rows) = Self::patches(scorer, params, level);
         let total = cols * rows;
+        self.total = total;
         let k = scorer.rig().left;
         let up_model = scorer.up_in_model();
         let up_cam = scorer.rig().up_in_left;
@@ -311,7 +348,7 @@ impl<const K: usize> GlobalSearch<K> {
             self.next_patch += 1;
             scored += 1;
         }
-        if self.next_patch < total {
+        if self.next_patch < total || !finish {
             scorer.set_level(0);
             return SearchProgress::Scanning {
                 done: self.next_patch,

@@ -145,8 +145,37 @@ impl<const K: usize> Detector<K> {
         self.turn_known = false;
     }
 
+    /// Whether this frame only scans patches of the global search ([`GlobalSearch::scans_only`]):
+    /// then it reads only the scan's level (half resolution when the scorer has it), and the
+    /// caller may compute just that level's CNS images and call [`Detector::frame_scan`].
+    pub fn scans_only(&self) -> bool {
+        self.pose.is_none() && self.search.scans_only(self.params.patches_per_frame.max(1))
+    }
+
     /// Process one stereo pair (through `scorer`).
     pub fn frame<S: StereoScorer>(&mut self, scorer: &mut S) -> Detection {
+        self.frame_levels(scorer, true)
+    }
+
+    /// [`Detector::frame`] for a frame where only the scan's level was computed (as
+    /// [`Detector::scans_only`] allows): the search scans and never finishes here. A frame
+    /// that would track (which reads full resolution) does nothing: no pose, no blocks.
+    pub fn frame_scan<S: StereoScorer>(&mut self, scorer: &mut S) -> Detection {
+        self.frame_levels(scorer, false)
+    }
+
+    fn frame_levels<S: StereoScorer>(&mut self, scorer: &mut S, all_levels: bool) -> Detection {
+        if let (Some(_), false) = (self.pose, all_levels) {
+            return Detection {
+                mode: Mode::Tracking {
+                    weak_frames: self.weak,
+                },
+                pose: None,
+                response: 0.0,
+                blocks: 0,
+                turn_known: self.turn_known,
+            };
+        }
         if let Some(pose) = self.pose {
             let mut r = refine(scorer, Shape::Full, &pose, &self.params.track);
             if let (true, Some(recover)) = (r.response < self.params.lost, &self.params.recover) {
@@ -184,11 +213,14 @@ impl<const K: usize> Detector<K> {
             };
         }
         let before = self.search.blocks();
-        match self.search.step(
-            scorer,
-            &self.params.global,
-            self.params.patches_per_frame.max(1),
-        ) {
+        let per_frame = self.params.patches_per_frame.max(1);
+        let progress = if all_levels {
+            self.search.step(scorer, &self.params.global, per_frame)
+        } else {
+            self.search
+                .step_scan(scorer, &self.params.global, per_frame)
+        };
+        match progress {
             SearchProgress::Scanning { done, total } => Detection {
                 mode: Mode::Searching { done, total },
                 pose: None,
@@ -314,5 +346,52 @@ mod tests {
             weak += 1;
         }
         assert_eq!(weak, 14);
+    }
+
+    /// Frames that only scan, run as [`Detector::frame_scan`] where [`Detector::scans_only`]
+    /// allows it, give the same detections as every frame run in full; the prediction holds
+    /// for all but the first and the last frame of a search, and a scan-only frame never
+    /// finishes (nor tracks).
+    #[test]
+    fn scan_only_frames_detect_as_full_frames() {
+        let mut s = Bump::upright(Vec3::new(-0.04, 0.03, 0.27), 2.0);
+        let params = DetectorParams {
+            patches_per_frame: 7,
+            ..DetectorParams::default()
+        };
+        let mut full: Detector<4> = Detector::new(params.clone());
+        let mut split: Detector<4> = Detector::new(params);
+        let mut scan_only = 0;
+        for frame in 0..15 {
+            let want = full.frame(&mut s);
+            let got = if split.scans_only() {
+                scan_only += 1;
+                split.frame_scan(&mut s)
+            } else {
+                split.frame(&mut s)
+            };
+            assert_eq!(got, want, "frame {frame}");
+        }
+        // 100 patches at 7 a frame: the first (no patch count yet) and the last are full.
+        assert_eq!(scan_only, 13);
+        assert!(split.pose.is_some());
+        // Tracking reads full resolution: a scan-only frame does nothing then.
+        let r = split.frame_scan(&mut s);
+        assert!(r.pose.is_none() && r.blocks == 0 && !split.scans_only());
+        // With every patch scanned, a scan-only step waits for the next full one to finish.
+        let mut search: GlobalSearch<4> = GlobalSearch::new();
+        let global = DetectorParams::default().global;
+        assert!(matches!(
+            search.step_scan(&mut s, &global, u32::MAX),
+            SearchProgress::Scanning {
+                done: 100,
+                total: 100
+            }
+        ));
+        assert!(!search.scans_only(1));
+        assert!(matches!(
+            search.step(&mut s, &global, 1),
+            SearchProgress::Finished(_)
+        ));
     }
 }

@@ -802,11 +802,19 @@ impl<'a> GraspController<'a> {
             .detector
             .tracked_pose()
             .and_then(|p| self.tracking_regions(&p, &cams.right_from_left));
+        let scan_only = regions.is_none() && self.detector.scans_only();
         let computed = match regions {
             Some(r) => {
                 self.stats.cns_pixels = r.iter().map(|r| (r.width * r.height) as u32).sum();
                 self.layout
                     .compute_regions(pair, &self.config.cns, r, self.buffer)
+            }
+            // A search frame that only scans reads the half-resolution level alone.
+            None if scan_only => {
+                let (w, h) = self.layout.size(1);
+                self.stats.cns_pixels = 2 * (w * h) as u32;
+                self.layout
+                    .compute_half(pair, &self.config.cns, self.buffer)
             }
             None => {
                 self.stats.cns_pixels = (0..stereo_cns::LEVELS)
@@ -838,7 +846,11 @@ impl<'a> GraspController<'a> {
                 self.stats.bad_frames += 1;
                 return;
             };
-            self.detector.frame(&mut scorer)
+            if scan_only {
+                self.detector.frame_scan(&mut scorer)
+            } else {
+                self.detector.frame(&mut scorer)
+            }
         };
         timer.end(Stage::Detect);
         self.last_detection = Some(detection);

@@ -158,6 +158,29 @@ impl CnsLayout {
         Ok(())
     }
 
+    /// Only the half-resolution CNS images (and the half images they come from): what a frame
+    /// of the global search that only scans reads ([`crate::detect::tracker::Detector::scans_only`];
+    /// the scan runs at half resolution). The other levels keep what an earlier frame left
+    /// there, so the scorer must not read them this frame.
+    pub fn compute_half(
+        &self,
+        pair: &StereoPair<'_>,
+        config: &CnsConfig,
+        buffer: &mut [u8],
+    ) -> Result<(), ImageError> {
+        let images = self.check(pair, buffer)?;
+        for (cam, image) in images.into_iter().enumerate() {
+            let (w1, h1) = self.sizes[1];
+            half_image(image, &mut buffer[self.gray[0]..self.gray[0] + w1 * h1])?;
+            let r = self.cns_range(1, cam);
+            let (grays, cns) = buffer.split_at_mut(r.start);
+            let half =
+                GrayImage::new_checked(&grays[self.gray[0]..self.gray[0] + w1 * h1], w1, h1, w1)?;
+            compute_cns(&half, config, &mut cns[..r.len()])?;
+        }
+        Ok(())
+    }
+
     /// Only the full-resolution CNS images, and only inside `regions` (`[left, right]`, clipped):
     /// what tracking reads. Everything else in `buffer` keeps what an earlier frame left there,
     /// so the scorer must not read outside the regions (nor the coarse levels) this frame.
