@@ -624,6 +624,49 @@ mod tests {
         }
     }
 
+    /// Images wider than one strip ([`super::super::kernels::STRIP`] columns), including
+    /// interiors that leave a last strip narrower than one 8-pixel chunk, and rectangles of
+    /// every width near a chunk's: every kernel gives the reference's bytes.
+    #[test]
+    fn wide_images_and_narrow_rects_equal_scalar_with_every_kernel() {
+        extern crate std;
+        use std::vec;
+        for (w, h) in [
+            (258, 4),
+            (259, 5),
+            (263, 4),
+            (265, 3),
+            (266, 4),
+            (520, 5),
+            (640, 4),
+        ] {
+            for sigma in [0.5f32, 1.0, 40.0] {
+                let px: std::vec::Vec<u8> = (0..w * h)
+                    .map(|i| ((i * 7919) ^ (i / w * 31) ^ (i >> 3)) as u8)
+                    .collect();
+                let img = GrayImage::new_checked(&px, w, h, w).unwrap();
+                let cfg = CnsConfig::with_sigma(sigma).unwrap();
+                let mut want = vec![0u8; 2 * w * h];
+                compute_cns_with(Kernel::Scalar, &img, &cfg, &mut want).unwrap();
+                for k in Kernel::available() {
+                    let mut got = vec![0u8; 2 * w * h];
+                    compute_cns_with(k, &img, &cfg, &mut got).unwrap();
+                    assert!(got == want, "{k:?} {w}x{h} σ {sigma}");
+                    for (x, rw) in [(1, 7), (1, 8), (3, 9), (250, 15), (100, 17)] {
+                        let mut part = vec![7u8; 2 * w * h];
+                        let r = Rect::new(x, 0, rw, h);
+                        compute_cns_rects_with(k, &img, &cfg, &[r], &mut part).unwrap();
+                        for y in 0..h {
+                            let row = 2 * y * w;
+                            let (a, b) = (row + 2 * x, row + 2 * (x + rw).min(w));
+                            assert!(part[a..b] == want[a..b], "{k:?} {w}x{h} rect {r:?}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
 

@@ -158,11 +158,14 @@ pub(crate) fn cns_interior(
     match kernel.or_scalar() {
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
         Kernel::Avx2 => avx2::cns_interior(img, reg, region, out),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        Kernel::Ssse3 => ssse3::cns_interior(img, reg, region, out),
         k => per_row_passes(k, img, reg, region, out),
     }
 }
 
-/// The CNS driver of the row-pass kernels (scalar, SSE2): strip by strip, each input row's
+/// The CNS driver of the row-pass kernels (scalar, SSE2; SSSE3 for the float quantisation):
+/// strip by strip, each input row's
 /// horizontal pass once into a 3-row ring, then the vertical pass of the row above it.
 /// Same contract as [`cns_interior`] (checked there).
 pub(crate) fn per_row_passes(
