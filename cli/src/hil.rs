@@ -279,7 +279,25 @@ impl LolaRobot for HilWorld {
             self.last = s;
         }
         let now_sim = self.sim.time().as_micros();
-        let (sim0, wall0) = *self.origin.get_or_insert((now_sim, raw_monotonic_us()));
+        self.origin.get_or_insert((now_sim, raw_monotonic_us()));
+        let v = self.world.verdict(&self.sim);
+        let mut rep = lock(&self.report);
+        rep.success = v.success;
+        rep.collisions = v.collisions;
+        rep.limit_violations = v.limit_violations;
+        rep.account = v.account;
+        rep.frames = self.sim.counters().frames;
+        rep.simulated_s = now_sim as f64 * 1e-6;
+        self.last
+    }
+
+    /// The cameras' frame of this period, if one is due: rendered after the state went out, so
+    /// the render never delays LoLA's 12 ms rhythm (a camera's image also reaches the driver a
+    /// few ms after its exposure).
+    fn after_state(&mut self) {
+        let Some((sim0, wall0)) = self.origin else {
+            return;
+        };
         if let Ok(pair) = self.camera.read_pair() {
             // The capture instant on the wall clock the driver stamps with.
             let at = |t: u64| wall0 + (t.saturating_sub(sim0) as f64 / self.time_scale) as u64;
@@ -298,15 +316,7 @@ impl LolaRobot for HilWorld {
             self.feeds[0].deliver(tl, &l);
             self.feeds[1].deliver(tr, &r);
         }
-        let v = self.world.verdict(&self.sim);
-        let mut rep = lock(&self.report);
-        rep.success = v.success;
-        rep.collisions = v.collisions;
-        rep.limit_violations = v.limit_violations;
-        rep.account = v.account;
-        rep.frames = self.sim.counters().frames;
-        rep.simulated_s = now_sim as f64 * 1e-6;
-        self.last
+        lock(&self.report).frames = self.sim.counters().frames;
     }
 
     fn command(&mut self, command: &JointCommand) {

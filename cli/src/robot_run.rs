@@ -378,6 +378,8 @@ pub struct Observation {
     pub holding_at: Option<Instant>,
     /// Stereo frames the controller got.
     pub frames: u64,
+    /// The longest cycle's controller compute, ms, and the grasp phase after it.
+    pub longest_cycle: (f64, &'static str),
     first: Option<Instant>,
     last_phase: Option<&'static str>,
     last_safety: Option<&'static str>,
@@ -433,6 +435,9 @@ impl Observation {
         }
         self.acc_frame += cycle_s;
         let phase = controller.phase();
+        if cycle_s * 1e3 > self.longest_cycle.0 {
+            self.longest_cycle = (cycle_s * 1e3, phase.name());
+        }
         if matches!(phase, Phase::Holding { .. }) && self.holding_at.is_none() {
             self.holding_at = Some(now);
         }

@@ -445,7 +445,9 @@ impl Supervisor {
         let resync = self.last_now.is_some() && dt > c.resume_gap_s;
         if self.last_now.is_some() {
             if resync {
-                self.stop(StopReason::LinkGap, now, &state.position);
+                // Hold where the last command was heading (the robot's HAL kept it): a jump back to
+                // the measured posture would be as large as the body lagged its target.
+                self.stop(StopReason::LinkGap, now, &heading);
             } else if dt > 0.018 {
                 self.stats.gaps_ridden_out += 1;
             }

@@ -93,6 +93,9 @@ pub trait LolaRobot {
     fn tick(&mut self, period_us: u64, rng: &mut Rng) -> JointState;
     /// A well-formed command arrived.
     fn command(&mut self, command: &JointCommand);
+    /// The state of the last tick has gone out: time for slow work (rendering a camera frame)
+    /// that must not delay the state, as a real robot's cameras do not delay its joint bus.
+    fn after_state(&mut self) {}
     /// The true body now (for [`LolaSim::body`]).
     fn body(&self) -> Body;
 }
@@ -533,6 +536,7 @@ fn run(
         }
         let ok = l.stream.write_all(bytes).is_ok();
         l.since_state = Some(0);
+        robot.after_state();
         if !ok {
             link = None;
             continue;

@@ -513,7 +513,9 @@ impl Run<'_> {
                     let mut event = |t, code| {
                         let _ = rec.borrow_mut().event(t, code);
                     };
-                    let (ending, mut v) = self.drive(&mut lp, &mut adapter, &mut event)?;
+                    let (ending, mut v) = self.drive(&mut lp, &mut adapter, &mut event, |b| {
+                        b.inner_mut().last_latency_us()
+                    })?;
                     let lola = lp.bus_mut().inner_mut().stats();
                     add_bus_stats(&mut v, &lola);
                     let mut r = rec.borrow_mut();
@@ -524,7 +526,10 @@ impl Run<'_> {
                 }
                 None => {
                     let mut lp = FrameLoop::new(eyes, bus, clock);
-                    let (ending, mut v) = self.drive(&mut lp, &mut adapter, &mut |_, _| {})?;
+                    let (ending, mut v) =
+                        self.drive(&mut lp, &mut adapter, &mut |_, _| {}, |b| {
+                            b.last_latency_us()
+                        })?;
                     let lola = lp.bus_mut().stats();
                     add_bus_stats(&mut v, &lola);
                     Ok((ending, v))
@@ -539,7 +544,9 @@ impl Run<'_> {
         lp: &mut FrameLoop<C, B, K>,
         adapter: &mut Supervised<'_, '_, '_>,
         event: &mut dyn FnMut(grab_core::time::Instant, u8),
+        latency_us: impl Fn(&mut B) -> Option<u64>,
     ) -> CmdResult<(Ending, Value)> {
+        let mut latencies: Vec<u64> = Vec::new();
         let give_up = Duration::from_secs_f64(self.args.give_up_s);
         let mut obs = Observation::new(None, true);
         let mut errors = serde_json::Map::new();
@@ -567,6 +574,9 @@ impl Run<'_> {
             match lp.cycle(adapter) {
                 Ok(report) => {
                     last_good = Instant::now();
+                    if let Some(l) = latency_us(lp.bus_mut()) {
+                        latencies.push(l);
+                    }
                     first_now.get_or_insert(report.now);
                     last_now = Some(report.now);
                     if report.source == grab_hal::frame_loop::CommandSource::Controller {
@@ -595,7 +605,15 @@ impl Run<'_> {
                 }
             }
         };
-        let v = summary_json(&ending, &obs, adapter, lp.stats(), errors);
+        let mut v = summary_json(&ending, &obs, adapter, lp.stats(), errors);
+        latencies.sort_unstable();
+        let q = |p: f64| {
+            latencies
+                .get(((latencies.len().max(1) - 1) as f64 * p).round() as usize)
+                .copied()
+        };
+        // State received → command written (the bus's own measure), µs.
+        v["latency_us"] = json!({"median": q(0.5), "p99": q(0.99), "max": latencies.last()});
         Ok((ending, v))
     }
 }
@@ -630,6 +648,7 @@ pub fn summary_json_of(
         "cycles": loop_stats.cycles,
         "frames": obs.frames,
         "compute_ms_per_frame": median_p99(&obs.compute_ms_per_frame),
+        "longest_cycle": {"compute_ms": obs.longest_cycle.0, "phase_after": obs.longest_cycle.1},
         "phases": obs.phases.iter().map(|p| json!({"phase": p.name, "cycles": p.cycles, "frames": p.frames, "seconds": p.seconds, "compute_ms": p.compute_ms})).collect::<Vec<_>>(),
         "safety": {
             "phases": obs.safety_phases.iter().map(|(t, n)| json!({"at_s": t, "phase": n})).collect::<Vec<_>>(),
