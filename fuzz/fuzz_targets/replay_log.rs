@@ -73,7 +73,11 @@ fuzz_target!(|data: &[u8]| {
         }
     }
     assert_eq!(states, log.states());
-    assert!(failed <= log.records.iter().filter(|r| matches!(r, Record::BusError(..))).count());
+    let recorded_failures = log
+        .records
+        .iter()
+        .filter(|r| matches!(r, Record::BusError(..)));
+    assert!(failed <= recorded_failures.count());
     assert!(pairs <= log.pairs());
     assert_eq!(bus.commands().len(), states);
 });
