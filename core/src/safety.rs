@@ -19,7 +19,8 @@
 //!   states longer than [`SafetyConfig::resume_gap_s`]. The arms hold where the stop found them
 //!   for [`SafetyConfig::stop_hold_s`], then move to [`SafetyConfig::safe_posture`] at
 //!   [`SafetyConfig::safe_speed`] — each arm turns its roll, elbow and wrist first, then swings
-//!   down — and hold there: [`SafetyPhase::Stopped`]. The task is not run again.
+//!   down; the hands close — and hold there: [`SafetyPhase::Stopped`]. The task is not run
+//!   again.
 //! * **The link rule**: a gap up to `resume_gap_s` (LoLA stalled for a few cycles; its HAL keeps
 //!   the last command) is ridden out: the task resumes. A longer gap means the HAL has probably
 //!   made the robot limp and the world may have changed unseen: the grasp is aborted as above,
@@ -195,7 +196,7 @@ pub struct SafetyConfig {
     pub stop_hold_s: f32,
     /// Speed of the retreat to the safe posture, rad/s (each joint at most its own limit).
     pub safe_speed: f32,
-    /// Where head and arms go when stopped (legs and hands are not moved).
+    /// Where head and arms go when stopped (legs are not moved; hands close).
     pub safe_posture: [f32; JOINT_COUNT],
     /// How long the task must report done before the supervisor finishes, s.
     pub done_hold_s: f32,
@@ -357,6 +358,16 @@ pub struct Supervisor {
     stats: SafetyStats,
 }
 
+/// A stopped hand closes at half its speed limit: open fingers swung down beside the body touch the
+/// thigh, and a hand that holds the object is closed already.
+fn close_hands(out: &mut JointCommand, previous: &JointCommand, dt: f32) {
+    for j in [Joint::LHand, Joint::RHand] {
+        let i = j.index();
+        // Half the limit: `dt` may be two periods long.
+        out.position[i] = toward(previous.position[i], 0.0, 0.5 * SPEED_LIMITS[i] * dt);
+    }
+}
+
 /// Move `from` toward `to` by at most `step`.
 fn toward(from: f32, to: f32, step: f32) -> f32 {
     if to > from {
@@ -494,6 +505,7 @@ impl Supervisor {
             SafetyPhase::Running | SafetyPhase::Finishing | SafetyPhase::Finished => {}
             SafetyPhase::Stopping(r) => {
                 out.position = self.hold;
+                close_hands(&mut out, &previous, step_dt);
                 if now.seconds_since(self.since) >= c.stop_hold_s as f64 {
                     self.phase = SafetyPhase::Retreating(r);
                     self.since = now;
@@ -525,6 +537,7 @@ impl Supervisor {
                         self.hold[i]
                     };
                 }
+                close_hands(&mut out, &previous, step_dt);
                 if arrived && matches!(self.phase, SafetyPhase::Retreating(_)) {
                     self.phase = SafetyPhase::Stopped(r);
                     self.since = now;
