@@ -206,10 +206,17 @@ fn the_chest_button_stops_the_grasp_the_arms_hold_then_retreat() {
             _ => None,
         })
         .unwrap();
-    assert_eq!(
-        at_press.position, before.position,
-        "holds in the same cycle"
-    );
+    for i in 0..JOINT_COUNT {
+        if i == Joint::LHand.index() || i == Joint::RHand.index() {
+            // The hands start to close.
+            assert!(at_press.position[i] <= before.position[i], "{i}");
+        } else {
+            assert_eq!(
+                at_press.position[i], before.position[i],
+                "joint {i} holds in the same cycle"
+            );
+        }
+    }
     let c = commands(&log);
     final_arm_at_safe_posture(&c);
     assert!(largest_stiffness_step(&c) <= 0.8 * 0.024 + 1e-6);
