@@ -156,7 +156,8 @@ pub fn register(b: &mut Bench) {
             i += 1;
         });
         // Less noisy on a shared machine: each scene's fastest of a few runs.
-        let best = mean_of_fastest(set.len(), 7, |j| {
+        // One whole search with its judgement, timed on the wall and in thread CPU time.
+        let mut search_scene = |j: usize| {
             let mut search: Box<GlobalSearch<8>> = Box::new(GlobalSearch::new());
             if let SearchProgress::Finished(r) =
                 search.step(scorers[j].as_mut(), &params.global, u32::MAX)
@@ -168,20 +169,9 @@ pub fn register(b: &mut Bench) {
                     &params.decision,
                 ));
             }
-        });
-        let cpu = mean_of_fastest_cpu(set.len(), 7, |j| {
-            let mut search: Box<GlobalSearch<8>> = Box::new(GlobalSearch::new());
-            if let SearchProgress::Finished(r) =
-                search.step(scorers[j].as_mut(), &params.global, u32::MAX)
-            {
-                std::hint::black_box(judge(
-                    scorers[j].as_mut(),
-                    r,
-                    &params.global.full_refine,
-                    &params.decision,
-                ));
-            }
-        });
+        };
+        let best = mean_of_fastest(set.len(), 7, &mut search_scene);
+        let cpu = mean_of_fastest_cpu(set.len(), 7, &mut search_scene);
         b.push_us(names[1], t)
             .extra("mean_of_fastest_us", best)
             .extra("mean_of_fastest_thread_cpu_us", cpu.unwrap_or(f64::NAN))

@@ -135,26 +135,39 @@ impl CnsLayout {
         for (cam, image) in images.into_iter().enumerate() {
             let r = self.cns_range(0, cam);
             compute_cns(image, config, &mut buffer[r])?;
-            // Halve the camera image, then the half, each into its gray slot (before the CNS
-            // slots, so the source and destination never overlap).
-            let (g1, rest) = buffer.split_at_mut(self.gray[1]);
-            let g1 = &mut g1[self.gray[0]..];
-            half_image(image, g1)?;
+            self.half_level(cam, image, config, buffer)?;
+            // Halve the half (in its gray slot, before the CNS slots: source and destination
+            // never overlap), then its CNS.
             let (w1, h1) = self.sizes[1];
-            let half = GrayImage::new_checked(&g1[..w1 * h1], w1, h1, w1)?;
             let (w2, h2) = self.sizes[2];
-            half_image(&half, &mut rest[..w2 * h2])?;
-            let r = self.cns_range(1, cam);
-            let (grays, cns) = buffer.split_at_mut(r.start);
+            let (g1, rest) = buffer.split_at_mut(self.gray[1]);
             let half =
-                GrayImage::new_checked(&grays[self.gray[0]..self.gray[0] + w1 * h1], w1, h1, w1)?;
-            compute_cns(&half, config, &mut cns[..r.len()])?;
+                GrayImage::new_checked(&g1[self.gray[0]..self.gray[0] + w1 * h1], w1, h1, w1)?;
+            half_image(&half, &mut rest[..w2 * h2])?;
             let r = self.cns_range(2, cam);
             let (grays, cns) = buffer.split_at_mut(r.start);
             let quarter =
                 GrayImage::new_checked(&grays[self.gray[1]..self.gray[1] + w2 * h2], w2, h2, w2)?;
             compute_cns(&quarter, config, &mut cns[..r.len()])?;
         }
+        Ok(())
+    }
+
+    /// Halve camera `cam`'s `image` into its gray slot and compute that level's CNS.
+    fn half_level(
+        &self,
+        cam: usize,
+        image: &GrayImage<'_>,
+        config: &CnsConfig,
+        buffer: &mut [u8],
+    ) -> Result<(), ImageError> {
+        let (w1, h1) = self.sizes[1];
+        half_image(image, &mut buffer[self.gray[0]..self.gray[0] + w1 * h1])?;
+        let r = self.cns_range(1, cam);
+        let (grays, cns) = buffer.split_at_mut(r.start);
+        let half =
+            GrayImage::new_checked(&grays[self.gray[0]..self.gray[0] + w1 * h1], w1, h1, w1)?;
+        compute_cns(&half, config, &mut cns[..r.len()])?;
         Ok(())
     }
 
@@ -170,13 +183,7 @@ impl CnsLayout {
     ) -> Result<(), ImageError> {
         let images = self.check(pair, buffer)?;
         for (cam, image) in images.into_iter().enumerate() {
-            let (w1, h1) = self.sizes[1];
-            half_image(image, &mut buffer[self.gray[0]..self.gray[0] + w1 * h1])?;
-            let r = self.cns_range(1, cam);
-            let (grays, cns) = buffer.split_at_mut(r.start);
-            let half =
-                GrayImage::new_checked(&grays[self.gray[0]..self.gray[0] + w1 * h1], w1, h1, w1)?;
-            compute_cns(&half, config, &mut cns[..r.len()])?;
+            self.half_level(cam, image, config, buffer)?;
         }
         Ok(())
     }
